@@ -1,0 +1,1 @@
+"""fgnlos.lidar"""
