@@ -1,0 +1,50 @@
+"""Containers of the LiDAR perception stage, shared with NLOS reasoning and
+the simulation (which produces the same container from its city truth)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Facades:
+    """k building facades (vertical rectangles) in the local ENU frame at the antenna.
+
+    Each facade spans horizontally from its bottom corners below ``e_enu_m`` to
+    those below ``f_enu_m`` and vertically from ``bottom_z_m`` to the top edge
+    E-F (the top edge of the building, TEB, eq. 3, after the height extension of
+    Algorithm 2). Coordinates are metres relative to the antenna phase centre.
+    """
+
+    e_enu_m: np.ndarray  # (k,3) top corner E
+    f_enu_m: np.ndarray  # (k,3) top corner F
+    bottom_z_m: np.ndarray  # (k,) up coordinate of the facade's lower edge (street level)
+    normal_enu: np.ndarray  # (k,3) unit horizontal normal, pointing from the facade toward the antenna
+    normal_distance_m: np.ndarray  # (k,) perpendicular distance antenna -> facade plane
+    alpha_m: np.ndarray  # (k,) eq. 2: distance antenna -> facade centre (the paper's alpha)
+    truncated: np.ndarray  # (k,) bool: height not extended and the scan reached the top of the FOV
+    ids: np.ndarray | None = None  # (k,) facade ids (city ids in simulation)
+
+    def __post_init__(self):
+        if self.ids is None:
+            self.ids = np.arange(len(self.bottom_z_m))
+
+    @property
+    def n(self) -> int:
+        return len(self.bottom_z_m)
+
+    def top_edge_az_el(self):
+        """Skyplot azimuth/elevation [rad] of E and F: (e_az, e_el, f_az, f_el)."""
+        from fgnlos.frames import enu_to_az_el
+
+        e_az, e_el = enu_to_az_el(self.e_enu_m)
+        f_az, f_el = enu_to_az_el(self.f_enu_m)
+        return e_az, e_el, f_az, f_el
+
+    @staticmethod
+    def empty() -> "Facades":
+        z3 = np.zeros((0, 3))
+        z = np.zeros(0)
+        return Facades(z3, z3.copy(), z, z3.copy(), z.copy(), z.copy(), np.zeros(0, bool))
