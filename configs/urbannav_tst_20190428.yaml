@@ -1,0 +1,22 @@
+# UrbanNav-HK 2019-04-28 Tsim Sha Tsui drive: u-blox M8T GPS+BeiDou against SPAN-CPT truth.
+# Data is read from the shared data folder (${data_dir}, override with FGNLOS_DATA).
+dataset: urbannav-hk-tst-20190428
+kind: rinex
+data:
+  obs: ${data_dir}/urbannav-hk-tst-20190428/COM3_190428_124409.obs
+  nav:
+    - ${data_dir}/urbannav-hk-tst-20190428/hksc1180.19n
+    - ${data_dir}/urbannav-hk-tst-20190428/hksc1180.19b
+  truth: ${data_dir}/urbannav-hk-tst-20190428/groundTruth_TST.csv
+  truth_format: auto
+  truth_tolerance_s: 0.1   # epochs at x.997 s match truth at whole seconds (0.003 s away)
+  tow_start: 46701
+  tow_end: 47185
+gnss:
+  systems: [G, C]
+  elev_mask_deg: 15.0
+  iono: klobuchar
+  tropo: saastamoinen
+  weights:
+    model: eq12
+methods: [wls]

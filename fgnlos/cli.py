@@ -1,0 +1,85 @@
+"""Command line: ``fgnlos run | demo | lidar``.
+
+Errors a user can cause print one line ``fgnlos: error: ...`` naming the
+file/line/key and exit 2; they never show a traceback. Ctrl-C exits 130 and
+says what was written (outputs are written atomically, metrics.json last).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from fgnlos.errors import FgnlosError
+
+
+def _cmd_run(args) -> int:
+    from fgnlos.config import load_config
+    from fgnlos.pipeline import format_table, run_config
+
+    cfg = load_config(args.config, args.set)
+    out = Path(args.out) if args.out else Path("runs") / (Path(args.config).stem)
+    result = run_config(cfg, out, progress=not args.quiet)
+    print(format_table(result.metrics))
+    print(f"outputs in {out}/ (solution.csv, metrics.json, figures)")
+    return 0
+
+
+def _cmd_demo(args) -> int:
+    from fgnlos.demo import run_demo
+
+    return run_demo(Path(args.out), quick=args.quick)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="fgnlos", description="GNSS positioning in urban canyons with LiDAR-aided NLOS correction in a GTSAM factor graph.")
+    p.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v info, -vv debug)")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="run one configured job")
+    r.add_argument("config", help="YAML config, e.g. configs/urbannav_tst_20190428.yaml")
+    r.add_argument("--out", help="output folder (default runs/<config name>)")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key (dotted), lists comma-separated")
+    r.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=_cmd_run)
+
+    d = sub.add_parser("demo", help="run the built-in simulated drives with every method")
+    d.add_argument("--out", default="runs/demo", help="output folder (default runs/demo)")
+    d.add_argument("--quick", action="store_true", help="shorter drives (for tests)")
+    d.set_defaults(func=_cmd_demo)
+
+    try:
+        from fgnlos.lidar.command import add_parser as add_lidar
+    except ImportError:
+        add_lidar = None
+    if add_lidar is not None:
+        add_lidar(sub)
+    try:
+        from fgnlos.sim.sweep import add_parser as add_sweep
+    except ImportError:
+        add_sweep = None
+    if add_sweep is not None:
+        add_sweep(sub)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)], format="%(levelname)s %(name)s: %(message)s")
+    try:
+        if getattr(args, "func", None) is None and hasattr(args, "run"):
+            return int(args.run(args) or 0)
+        return int(args.func(args) or 0)
+    except FgnlosError as err:
+        print(f"fgnlos: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("fgnlos: interrupted; files already written are complete (metrics.json is written last)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,190 @@
+"""Run configuration: YAML files merged over defaults, ``--set`` overrides, strict keys.
+
+A config is a nested dict. :data:`DEFAULTS` lists every key the pipeline
+reads; a key that is not there is an error naming it (a typo must never be
+silently ignored). The sections ``graph``, ``nlos``, ``lidar`` and ``sim``
+belong to their stages, which validate them against their own parameter
+dataclasses (:func:`dataclass_from_dict`).
+
+Values given with ``--set dotted.key=value`` are parsed as YAML scalars; a
+list-valued key takes a comma-separated list (``--set data.nav=a.19n,b.19b``).
+Strings may use ``${data_dir}`` for the shared data folder
+(:func:`fgnlos.datasets.shared_data_dir`).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from fgnlos.datasets import shared_data_dir
+from fgnlos.errors import ConfigError
+
+DEFAULTS: dict[str, Any] = {
+    "dataset": "",
+    "kind": "rinex",  # rinex | sim | smartloc
+    "data": {
+        "obs": None,
+        "nav": [],
+        "truth": None,
+        "truth_format": "auto",
+        "truth_tolerance_s": 0.1,
+        "tow_start": None,
+        "tow_end": None,
+        "input": None,
+    },
+    "gnss": {
+        "systems": ["G", "C"],
+        "elev_mask_deg": 15.0,
+        "cn0_mask_dbhz": 0.0,
+        "iono": "klobuchar",
+        "tropo": "saastamoinen",
+        "weights": {"model": "eq12", "a": 30.0, "A": 32.0, "F": 10.0, "T": 45.0, "sigma_code_m": 0.3},
+        "max_gdop": 30.0,
+    },
+    "methods": ["wls"],
+    "graph": {},
+    "nlos": {},
+    "lidar": {},
+    "sim": {},
+    "output": {"figures": True},
+}
+
+# sections whose inner keys are validated by their own stage
+OPEN_SECTIONS = ("graph", "nlos", "lidar", "sim")
+
+
+def _merge(base: dict, over: dict, prefix: str, source: str) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in (over or {}).items():
+        key = f"{prefix}{k}"
+        if k not in base:
+            raise ConfigError(key, "no such config key", source)
+        if isinstance(base[k], dict):
+            if not isinstance(v, dict):
+                raise ConfigError(key, f"expected a mapping, got {type(v).__name__}", source)
+            if not prefix and k in OPEN_SECTIONS:
+                out[k] = _merge_open(base[k], v)
+            else:
+                out[k] = _merge(base[k], v, f"{key}.", source)
+        else:
+            out[k] = _coerce(key, base[k], v, source)
+    return out
+
+
+def _merge_open(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge_open(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _coerce(key: str, default, value, source):
+    if value is None:
+        return None
+    if isinstance(default, bool):
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(key, f"expected true/false, got {value!r}", source)
+    if isinstance(default, float) and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(default, (int, float)) and not isinstance(value, (int, float)) or isinstance(value, bool) and isinstance(default, (int, float)):
+        raise ConfigError(key, f"expected a number, got {value!r}", source)
+    if isinstance(default, list):
+        if isinstance(value, str):
+            return [s.strip() for s in value.split(",") if s.strip()]
+        if not isinstance(value, list):
+            return [value]
+        return value
+    if isinstance(default, str) and not isinstance(value, str):
+        raise ConfigError(key, f"expected a string, got {value!r}", source)
+    return value
+
+
+def load_config(path: str | Path | None, overrides: list[str] | None = None) -> dict:
+    """Defaults <- YAML file <- ``--set`` overrides; raises ConfigError/InputError."""
+    from fgnlos.errors import InputError
+
+    cfg = copy.deepcopy(DEFAULTS)
+    source = None
+    if path is not None:
+        path = Path(path)
+        source = str(path)
+        if not path.exists():
+            raise InputError(path, "config file does not exist")
+        try:
+            user = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as err:
+            mark = getattr(err, "problem_mark", None)
+            raise InputError(path, f"invalid YAML ({getattr(err, 'problem', err)})", None if mark is None else mark.line + 1) from None
+        if not isinstance(user, dict):
+            raise InputError(path, "a config must be a YAML mapping")
+        cfg = _merge(cfg, user, "", source)
+    for item in overrides or []:
+        if "=" not in item:
+            raise ConfigError(item, "--set expects dotted.key=value")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        try:
+            value = yaml.safe_load(raw) if raw.strip() else None
+        except yaml.YAMLError:
+            value = raw
+        if isinstance(value, (dict,)):
+            value = raw
+        cfg = set_dotted(cfg, key, value)
+    return expand(cfg)
+
+
+def set_dotted(cfg: dict, key: str, value) -> dict:
+    parts = key.split(".")
+    node_default: Any = DEFAULTS
+    node = cfg
+    for i, p in enumerate(parts[:-1]):
+        open_section = parts[0] in OPEN_SECTIONS
+        if not isinstance(node, dict) or (p not in node and not open_section):
+            raise ConfigError(key, "no such config key (--set)")
+        node = node.setdefault(p, {})
+        node_default = node_default.get(p, {}) if isinstance(node_default, dict) else {}
+    last = parts[-1]
+    if parts[0] in OPEN_SECTIONS and len(parts) > 1:
+        node[last] = [s for s in value.split(",")] if isinstance(value, str) and "," in value else value
+        return cfg
+    if not isinstance(node, dict) or last not in node_default:
+        raise ConfigError(key, "no such config key (--set)")
+    node[last] = _coerce(key, node_default[last], value, "--set")
+    return cfg
+
+
+def expand(cfg):
+    """Replace ``${data_dir}`` in every string."""
+    if isinstance(cfg, dict):
+        return {k: expand(v) for k, v in cfg.items()}
+    if isinstance(cfg, list):
+        return [expand(v) for v in cfg]
+    if isinstance(cfg, str) and "${data_dir}" in cfg:
+        return cfg.replace("${data_dir}", str(shared_data_dir()))
+    return cfg
+
+
+def dataclass_from_dict(cls, values: dict | None, prefix: str):
+    """Build a dataclass from a config section, rejecting unknown keys by name."""
+    values = values or {}
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for k, v in values.items():
+        if k not in names:
+            raise ConfigError(f"{prefix}.{k}", f"no such config key (known: {', '.join(sorted(names))})")
+        kwargs[k] = v
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as err:
+        raise ConfigError(prefix, str(err)) from None

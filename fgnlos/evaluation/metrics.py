@@ -1,0 +1,92 @@
+"""Error statistics against ground truth, as conventions.md defines them.
+
+Horizontal error is the east-north distance in the ENU frame at the truth
+position; availability is solved epochs over epochs that have truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pymap3d
+
+from fgnlos.gnss.types import Solution, Truth
+
+from .truth import match_truth
+
+
+@dataclass
+class ErrorSeries:
+    """Per-epoch errors of one solution against truth (NaN where unsolved / no truth)."""
+
+    truth_idx: np.ndarray  # (n_epochs,) matched truth record, -1 none
+    enu_m: np.ndarray  # (n_epochs,3) estimate - truth in ENU at the truth
+    err_h_m: np.ndarray  # (n_epochs,)
+    err_3d_m: np.ndarray  # (n_epochs,)
+
+
+def truth_ecef(truth: Truth) -> np.ndarray:
+    x, y, z = pymap3d.geodetic2ecef(truth.lat_deg, truth.lon_deg, truth.height_m)
+    return np.stack([x, y, z], axis=1)
+
+
+def errors_against_truth(sol: Solution, truth: Truth, tolerance_s: float = 0.1) -> ErrorSeries:
+    idx = match_truth(sol.epoch_time_s, truth, tolerance_s)
+    n = len(idx)
+    enu = np.full((n, 3), np.nan)
+    has = idx >= 0
+    if has.any():
+        t_ecef = truth_ecef(truth)[idx[has]]
+        lat = np.radians(truth.lat_deg[idx[has]])
+        lon = np.radians(truth.lon_deg[idx[has]])
+        d = sol.pos_ecef_m[has] - t_ecef
+        sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+        enu[has, 0] = -so * d[:, 0] + co * d[:, 1]
+        enu[has, 1] = -sl * co * d[:, 0] - sl * so * d[:, 1] + cl * d[:, 2]
+        enu[has, 2] = cl * co * d[:, 0] + cl * so * d[:, 1] + sl * d[:, 2]
+    err_h = np.hypot(enu[:, 0], enu[:, 1])
+    err_3d = np.linalg.norm(enu, axis=1)
+    return ErrorSeries(idx, enu, err_h, err_3d)
+
+
+def error_stats(err: ErrorSeries, epochs_truth: int, wall_s: float) -> dict:
+    """The ``metrics.json`` entry of one method (units in the key names)."""
+    h = err.err_h_m[np.isfinite(err.err_h_m)]
+    d3 = err.err_3d_m[np.isfinite(err.err_3d_m)]
+
+    def r(x):
+        return None if x is None or not np.isfinite(x) else round(float(x), 4)
+
+    def stat(a, f):
+        return r(f(a)) if a.size else None
+
+    return {
+        "epochs_solved": int(h.size),
+        "availability": r(h.size / epochs_truth) if epochs_truth else 0.0,
+        "h_mean_m": stat(h, np.mean),
+        "h_std_m": stat(h, np.std),
+        "h_rmse_m": stat(h, lambda a: np.sqrt(np.mean(a**2))),
+        "h_p50_m": stat(h, lambda a: np.percentile(a, 50)),
+        "h_p95_m": stat(h, lambda a: np.percentile(a, 95)),
+        "h_max_m": stat(h, np.max),
+        "d3_mean_m": stat(d3, np.mean),
+        "d3_rmse_m": stat(d3, lambda a: np.sqrt(np.mean(a**2))),
+        "up_mean_m": stat(err.enu_m[np.isfinite(err.enu_m[:, 2]), 2], np.mean),
+        "wall_s": round(float(wall_s), 4),
+    }
+
+
+def nlos_detection_stats(detected: np.ndarray, truth: np.ndarray) -> dict:
+    """Precision, recall and accuracy of NLOS labels over measurement rows."""
+    d = np.asarray(detected, bool)
+    t = np.asarray(truth, bool)
+    tp = int(np.sum(d & t))
+    fp = int(np.sum(d & ~t))
+    fn = int(np.sum(~d & t))
+    tn = int(np.sum(~d & ~t))
+    prec = tp / (tp + fp) if tp + fp else None
+    rec = tp / (tp + fn) if tp + fn else None
+    acc = (tp + tn) / max(tp + fp + fn + tn, 1)
+    return {"precision": prec, "recall": rec, "accuracy": acc, "tp": tp, "fp": fp, "fn": fn, "tn": tn}
+

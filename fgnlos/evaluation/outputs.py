@@ -1,0 +1,99 @@
+"""Writers of the run outputs (conventions.md): ``solution.csv``, ``metrics.json``.
+
+Every file is written to a temporary name in the same folder and renamed, so
+an interrupted run never leaves a file that looks complete.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pymap3d
+
+from fgnlos.gnss.gpstime import gps_s_to_week_tow
+from fgnlos.gnss.types import Solution
+
+from .metrics import ErrorSeries
+
+SOLUTION_COLUMNS = [
+    "method", "gps_week", "gps_tow_s", "x_m", "y_m", "z_m", "lat_deg", "lon_deg", "height_m",
+    "n_used", "n_nlos", "n_corrected",
+]
+TRUTH_COLUMNS = ["err_h_m", "err_3d_m"]
+EXTRA_COLUMNS = ["n_downweighted", "hdop", "status"]
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _fmt(v, nd):
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return ""
+    return f"{v:.{nd}f}"
+
+
+def solution_csv_text(solutions: list[Solution], errors: dict[str, ErrorSeries] | None) -> str:
+    """CSV text: one row per epoch and method, header included.
+
+    Columns are the conventions' list, then ``err_h_m, err_3d_m`` when truth
+    exists, then the diagnostics ``n_downweighted, hdop, status`` (empty
+    status = solved; otherwise the per-epoch reason).
+    """
+    has_truth = bool(errors)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(SOLUTION_COLUMNS + (TRUTH_COLUMNS if has_truth else []) + EXTRA_COLUMNS)
+    for sol in solutions:
+        week, tow = gps_s_to_week_tow(sol.epoch_time_s)
+        p = sol.pos_ecef_m
+        lat, lon, h = pymap3d.ecef2geodetic(p[:, 0], p[:, 1], p[:, 2])
+        err = errors.get(sol.method) if errors else None
+        for k in range(len(sol.epoch_time_s)):
+            row = [
+                sol.method, int(week[k]), f"{tow[k]:.3f}",
+                _fmt(p[k, 0], 3), _fmt(p[k, 1], 3), _fmt(p[k, 2], 3),
+                _fmt(float(lat[k]), 9), _fmt(float(lon[k]), 9), _fmt(float(h[k]), 3),
+                int(sol.n_used[k]), int(sol.n_nlos[k]), int(sol.n_corrected[k]),
+            ]
+            if has_truth:
+                row += [_fmt(float(err.err_h_m[k]), 3) if err else "", _fmt(float(err.err_3d_m[k]), 3) if err else ""]
+            row += [int(sol.n_downweighted[k]), _fmt(float(sol.hdop[k]), 2), str(sol.status[k] or "")]
+            w.writerow(row)
+    return buf.getvalue()
+
+
+def write_solution_csv(path: Path, solutions: list[Solution], errors: dict[str, ErrorSeries] | None) -> None:
+    atomic_write_text(path, solution_csv_text(solutions, errors))
+
+
+def write_json(path: Path, obj) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n")
+
+
+def _json_default(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return None if not np.isfinite(o) else float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o)}")

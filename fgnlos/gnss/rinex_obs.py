@@ -1,0 +1,269 @@
+"""RINEX 3.02-3.04 observation reader.
+
+Hand-written because the well-known Python reader (georinex 1.16) needs 37 s
+for the 1.9 MB UrbanNav file (facts.md); this one reads it in well under
+0.3 s. The record layout is fixed-width: per satellite line a 3-character id
+then 16 characters per observation type (F14.3 value, LLI digit, signal
+strength digit), in the order of the header's ``SYS / # / OBS TYPES``.
+
+Per system one signal is chosen for each observable by
+:data:`SIGNAL_PRIORITY` (first present code wins): e.g. GPS L1 C/A ``C1C``,
+BeiDou B1I as ``C2I`` (RINEX 3.02+) or ``C1I`` (the RINEX 3.01 spelling that
+some converters still write).
+
+Epoch flags: 0 OK and 1 (power failure since the previous epoch) carry
+observations; 2-5 are event records whose following header lines are
+skipped; 6 (cycle-slip records) are skipped. Flag 1 epochs are kept and
+flagged so that estimators can reset what a power failure breaks.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from fgnlos.errors import InputError
+
+from .gpstime import calendar_to_gps_s
+from .types import ObsData
+
+# Pseudorange code types in order of preference, per system (primary band).
+SIGNAL_PRIORITY = {
+    "G": ("C1C", "C1W", "C1P", "C1X", "C1S", "C1L"),
+    "C": ("C2I", "C1I", "C2X", "C2Q"),
+    "E": ("C1C", "C1X", "C1B"),
+    "R": ("C1C", "C1P"),
+    "J": ("C1C", "C1X", "C1S", "C1L"),
+}
+
+_FIELD = 16
+
+
+def _epoch_time(line: str, path, lineno: int) -> tuple[float, int, int]:
+    try:
+        year = int(line[2:6])
+        month = int(line[7:9])
+        day = int(line[10:12])
+        hour = int(line[13:15])
+        minute = int(line[16:18])
+        sec = float(line[19:29])
+        flag = int(line[31:32]) if line[31:32].strip() else 0
+        nsat = int(line[32:35])
+    except ValueError:
+        raise InputError(path, f"garbled epoch record {line.rstrip()!r}", lineno) from None
+    if not (1980 <= year <= 2100 and 1 <= month <= 12 and 1 <= day <= 31 and 0 <= hour < 24 and 0 <= minute < 60 and 0 <= sec < 61):
+        raise InputError(path, f"epoch date out of range in {line.rstrip()!r}", lineno)
+    return calendar_to_gps_s(year, month, day, hour, minute, sec), flag, nsat
+
+
+def _parse_header(lines: list[str], path) -> tuple[int, dict, dict, np.ndarray | None, dict]:
+    if not lines:
+        raise InputError(path, "empty file, expected a RINEX observation header", 1)
+    first = lines[0]
+    if "RINEX VERSION / TYPE" not in first:
+        raise InputError(path, "not a RINEX file (no 'RINEX VERSION / TYPE' on the first line)", 1)
+    try:
+        version = float(first[:9])
+    except ValueError:
+        raise InputError(path, f"unreadable RINEX version {first[:9]!r}", 1) from None
+    if first[20:21] != "O":
+        raise InputError(path, f"RINEX file type {first[20:21]!r} is not 'O' (observation)", 1)
+    if not 3.0 <= version < 4.0:
+        raise InputError(path, f"RINEX version {version} not supported (3.02-3.04 are)", 1)
+    obs_types: dict[str, list[str]] = {}
+    glo_freq: dict[str, int] = {}
+    approx = None
+    pending_sys = None
+    pending_n = 0
+    for i, line in enumerate(lines):
+        label = line[60:80].strip()
+        if label == "END OF HEADER":
+            return i + 1, obs_types, glo_freq, approx, {"version": version}
+        if label == "SYS / # / OBS TYPES":
+            if line[0] != " ":
+                pending_sys = line[0]
+                try:
+                    pending_n = int(line[3:6])
+                except ValueError:
+                    raise InputError(path, "garbled 'SYS / # / OBS TYPES' count", i + 1) from None
+                obs_types[pending_sys] = []
+            if pending_sys is None:
+                raise InputError(path, "continuation of 'SYS / # / OBS TYPES' without a system", i + 1)
+            obs_types[pending_sys].extend(line[7:60].split())
+        elif label == "APPROX POSITION XYZ":
+            try:
+                approx = np.array([float(line[0:14]), float(line[14:28]), float(line[28:42])])
+            except ValueError:
+                approx = None
+        elif label == "GLONASS SLOT / FRQ #":
+            toks = line[4:60].split()
+            for k in range(0, len(toks) - 1, 2):
+                try:
+                    glo_freq[f"R{int(toks[k][1:]):02d}"] = int(toks[k + 1])
+                except ValueError:
+                    raise InputError(path, "garbled 'GLONASS SLOT / FRQ #' entry", i + 1) from None
+    raise InputError(path, "truncated header: no 'END OF HEADER'", len(lines))
+
+
+def _choose(types: list[str], sysletter: str) -> dict[str, int | None]:
+    """Column indices of the chosen code/phase/Doppler/C/N0 for one system."""
+    code = next((c for c in SIGNAL_PRIORITY.get(sysletter, ()) if c in types), None)
+    out: dict[str, int | None] = {"code": None, "phase": None, "doppler": None, "cn0": None, "code_type": code}
+    if code is None:
+        return out
+    band_attr = code[1:]
+    out["code"] = types.index(code)
+    for key, letter in (("phase", "L"), ("doppler", "D"), ("cn0", "S")):
+        name = letter + band_attr
+        if name in types:
+            out[key] = types.index(name)
+        else:  # same band, any attribute
+            alt = next((t for t in types if t[0] == letter and t[1] == band_attr[0]), None)
+            out[key] = None if alt is None else types.index(alt)
+    return out
+
+
+def read_obs(path: str | Path, systems: tuple[str, ...] | None = None) -> ObsData:
+    """Read a RINEX 3 observation file.
+
+    Parameters
+    ----------
+    path : RINEX 3.02-3.04 observation file (mixed systems allowed)
+    systems : keep only these system letters (e.g. ``('G', 'C')``); None = all known
+
+    Returns
+    -------
+    ObsData with one row per (epoch, satellite) that has a pseudorange of the
+    chosen signal. Raises :class:`InputError` (file and line) for a malformed
+    header, epoch record or observation value. A file that ends inside an
+    epoch keeps the complete epochs and records a warning.
+    """
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("ascii", errors="replace")
+    except OSError as err:
+        raise InputError(path, f"cannot read observation file ({err.strerror})") from None
+    lines = text.splitlines()
+    start, obs_types, glo_freq, approx, _ = _parse_header(lines, path)
+    keep = set(systems) if systems else set(SIGNAL_PRIORITY)
+    chosen = {s: _choose(t, s) for s, t in obs_types.items() if s in keep}
+    warnings: list[str] = []
+    for s in list(chosen):
+        if chosen[s]["code"] is None:
+            warnings.append(f"{path}: system {s} has no supported pseudorange type in {obs_types[s]}; skipped")
+            del chosen[s]
+
+    ep_time: list[float] = []
+    ep_flag: list[int] = []
+    ep_line: list[int] = []
+    row_epoch: list[int] = []
+    row_sat: list[str] = []
+    row_line: list[int] = []
+    sat_lines: list[str] = []
+
+    i = start
+    n_lines = len(lines)
+    while i < n_lines:
+        line = lines[i]
+        if not line.strip():
+            i += 1
+            continue
+        if line[0] != ">":
+            raise InputError(path, f"expected an epoch record starting with '>', got {line[:20].rstrip()!r}", i + 1)
+        t, flag, nsat = _epoch_time(line, path, i + 1)
+        if flag in (2, 3, 4, 5):  # event: nsat header lines follow
+            i += 1 + nsat
+            continue
+        if flag == 6:
+            i += 1 + nsat
+            continue
+        if flag > 6:
+            raise InputError(path, f"unknown epoch flag {flag}", i + 1)
+        if i + nsat >= n_lines:
+            warnings.append(f"{path}:{i + 1}: file ends inside this epoch ({n_lines - i - 1} of {nsat} satellites); epoch dropped")
+            break
+        ep_idx = len(ep_time)
+        ep_time.append(t)
+        ep_flag.append(flag)
+        ep_line.append(i + 1)
+        for k in range(1, nsat + 1):
+            sl = lines[i + k]
+            if sl[:1] == ">":
+                raise InputError(path, f"epoch declares {nsat} satellites but only {k - 1} follow", i + 1)
+            s = sl[0]
+            if s not in chosen:
+                continue
+            try:
+                prn = int(sl[1:3])
+            except ValueError:
+                raise InputError(path, f"garbled satellite id {sl[:3]!r}", i + k + 1) from None
+            row_epoch.append(ep_idx)
+            row_sat.append(f"{s}{prn:02d}")
+            row_line.append(i + k + 1)
+            sat_lines.append(sl)
+        i += nsat + 1
+
+    n = len(row_sat)
+    sat = np.array(row_sat, dtype="<U3")
+    sysl = sat.astype("<U1")
+    out = {k: np.full(n, np.nan) for k in ("code", "phase", "doppler", "cn0")}
+    lli = np.zeros(n, dtype=np.int8)
+    code_type = np.empty(n, dtype="<U3")
+    line_no = np.array(row_line, dtype=np.int64)
+    for s, cols in chosen.items():
+        idx = np.nonzero(sysl == s)[0]
+        if idx.size == 0:
+            continue
+        code_type[idx] = cols["code_type"]
+        width = 3 + _FIELD * len(obs_types[s])
+        padded = [sat_lines[j].ljust(width) for j in idx]
+        for key in ("code", "phase", "doppler", "cn0"):
+            c = cols[key]
+            if c is None:
+                continue
+            a = 3 + _FIELD * c
+            raw = np.array([p[a : a + 14] for p in padded])
+            stripped = np.char.strip(raw)
+            present = stripped != ""
+            vals = np.full(idx.size, np.nan)
+            try:
+                vals[present] = stripped[present].astype(float)
+            except ValueError:
+                bad = next(j for j, v in zip(idx[present], stripped[present]) if not _is_float(v))
+                raise InputError(path, f"garbled {obs_types[s][c]} value {_field_at(sat_lines[bad], a)!r}", int(line_no[bad])) from None
+            out[key][idx] = vals
+            if key == "phase":
+                lli_chars = np.array([p[a + 14] for p in padded])
+                lli[idx] = np.where(np.char.isdigit(lli_chars), lli_chars, "0").astype(np.int8)
+    has_code = np.isfinite(out["code"]) & (out["code"] > 0)
+    sel = np.nonzero(has_code)[0]
+    return ObsData(
+        path=str(path),
+        epoch_time_s=np.array(ep_time, dtype=float),
+        epoch_flag=np.array(ep_flag, dtype=np.int8),
+        epoch_line=np.array(ep_line, dtype=np.int64),
+        epoch_idx=np.array(row_epoch, dtype=np.int64)[sel],
+        sat=sat[sel],
+        code_m=out["code"][sel],
+        phase_cyc=out["phase"][sel],
+        doppler_hz=out["doppler"][sel],
+        cn0_dbhz=out["cn0"][sel],
+        lli=lli[sel],
+        code_type=code_type[sel],
+        glo_freq_num=glo_freq,
+        approx_pos_ecef_m=approx,
+        warnings=warnings,
+    )
+
+
+def _is_float(s: str) -> bool:
+    try:
+        float(s)
+        return True
+    except ValueError:
+        return False
+
+
+def _field_at(line: str, a: int) -> str:
+    return line[a : a + 14]

@@ -1,0 +1,204 @@
+"""Configurations of the graph estimators and the method-name grammar.
+
+A method name selects a configuration; a dict (the YAML ``graph:`` section)
+overrides its fields. No GTSAM import here, so the CLI/config layer can
+validate names and keys without loading GTSAM.
+
+Grammar (``parse_method``)::
+
+    fgo_snapshot[_<kernel>]
+    fgo_window[_nc][_<kernel>]
+    fgo_batch[_nc][_<kernel>|_gnc]
+
+``<kernel>`` is one of :data:`KERNELS`; it applies to the pseudorange
+factors (the Doppler factors keep ``doppler_kernel``, Gaussian by default).
+``_nc`` only sets ``nlos_correction=True``: the NLOS engineer's factor
+source reads it (see :mod:`fgnlos.graph.sources`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+
+from fgnlos.errors import ConfigError
+
+# Robust kernels and their default thresholds, in units of the measurement
+# sigma (whitened residual). Defaults are the usual 95%-efficiency constants.
+KERNELS = {
+    "none": None,
+    "huber": 1.345,
+    "cauchy": 2.3849,
+    "gemanmcclure": 2.0,
+    "dcs": 1.0,
+    "tukey": 4.6851,
+}
+MODES = ("snapshot", "window", "batch")
+
+
+@dataclass(frozen=True)
+class GraphParams:
+    """All knobs of the graph estimators (SI units; thresholds in sigmas).
+
+    The motion model is constant velocity (``motion='cv'``): per epoch step
+    ``dt`` [s] the factors are ``x_k - x_{k-1} - dt*v_k = 0`` with sigma
+    ``accel_sigma_mps2*dt^2/2 + pos_sigma_floor_m`` and
+    ``v_k - v_{k-1} = 0`` with sigma ``accel_sigma_mps2*dt``; or a position
+    random walk (``motion='rw'``) with sigma ``rw_sigma_mps*dt``.
+    The clocks (seconds, as GTSAM's pseudorange factors take them) follow
+    ``b_k - b_{k-1} - dt*d_k = 0`` with sigma ``clock_sigma_m/c`` and one
+    drift state shared by all constellations (one oscillator),
+    ``d_k - d_{k-1} = 0`` with sigma ``drift_sigma_mps*sqrt(dt)/c``.
+    """
+
+    mode: str = "snapshot"
+    method: str = "fgo_snapshot"
+    kernel: str = "none"  # pseudorange factors (set by the method name)
+    doppler_kernel: str = "none"
+    thresholds: dict = field(default_factory=dict)  # kernel -> threshold [sigma], overrides KERNELS
+    gnc: bool = False  # batch only: GncLMOptimizer over the pseudorange factors
+    gnc_loss: str = "gm"  # 'gm' (Geman-McClure) or 'tls'
+    nlos_correction: bool = False  # '_nc' suffix: read by the NLOS factor source
+    # window / batch
+    lag_s: float = 10.0
+    smoother: str = "incremental"  # 'incremental' (iSAM2) or 'batch' fixed-lag smoother
+    relin_iterations: int = 1  # extra smoother updates per epoch (robust kernels converge better)
+    max_gap_s: float | None = None  # time gap that restarts the chain; None = lag_s (window), 10 s (batch)
+    max_bridge_s: float = 10.0  # longest span without measurements bridged by the motion model
+    motion: str = "cv"  # 'cv' (constant velocity), 'rw' (position random walk)
+    accel_sigma_mps2: float = 3.0
+    pos_sigma_floor_m: float = 0.1
+    rw_sigma_mps: float = 15.0
+    vel_prior_sigma_mps: float = 30.0  # first epoch of a chain
+    clock_sigma_m: float = 1.0  # clock bias process noise per step [m]
+    drift_sigma_mps: float = 1.0  # clock drift random walk [m/s per sqrt(s)]
+    drift_prior_sigma_mps: float = 3000.0  # first epoch of a chain [m/s]
+    clock_jump_m: float = 1000.0  # clock prediction error taken as a receiver clock jump [m]
+    use_doppler: bool = True
+    doppler_sigma_mps: float = 0.5  # Doppler range-rate sigma [m/s]
+    # snapshot (mirrors fgnlos.gnss.wls so that fgo_snapshot == wls)
+    max_gdop: float = 30.0
+    max_iterations: int = 50
+    extras: tuple = field(default=())  # unknown-to-us method suffixes kept for other engines
+
+    def threshold(self, kernel: str) -> float | None:
+        """Threshold [sigma] of ``kernel``: the config's, else the default."""
+        return float(self.thresholds.get(kernel, KERNELS[kernel])) if kernel != "none" else None
+
+    @property
+    def gap_s(self) -> float:
+        if self.max_gap_s is not None:
+            return self.max_gap_s
+        return self.lag_s if self.mode == "window" else 10.0
+
+
+_CHOICES = {
+    "mode": MODES,
+    "kernel": tuple(KERNELS),
+    "doppler_kernel": tuple(KERNELS),
+    "gnc_loss": ("gm", "tls"),
+    "smoother": ("incremental", "batch"),
+    "motion": ("cv", "rw"),
+}
+_POSITIVE = {
+    "lag_s", "accel_sigma_mps2", "pos_sigma_floor_m", "rw_sigma_mps", "vel_prior_sigma_mps",
+    "clock_sigma_m", "drift_sigma_mps", "drift_prior_sigma_mps", "clock_jump_m",
+    "doppler_sigma_mps", "max_gdop", "max_bridge_s",
+}
+
+
+def parse_method(name: str) -> GraphParams:
+    """Method name -> default :class:`GraphParams` of that configuration.
+
+    Raises :class:`ConfigError` (key ``methods``) for a name outside the
+    grammar in the module docstring.
+    """
+    parts = str(name).split("_")
+    if len(parts) < 2 or parts[0] != "fgo" or parts[1] not in MODES:
+        raise ConfigError("methods", f"unknown graph method '{name}' (expected fgo_snapshot, fgo_window[_<kernel>], fgo_batch[_<kernel>])")
+    mode = parts[1]
+    kw: dict = {"mode": mode, "method": str(name)}
+    for tok in parts[2:]:
+        if tok == "nc":
+            kw["nlos_correction"] = True
+        elif tok == "gnc" and mode == "batch":
+            kw["gnc"] = True
+        elif tok in KERNELS:
+            if "kernel" in kw:
+                raise ConfigError("methods", f"'{name}' names two robust kernels")
+            kw["kernel"] = tok
+        else:
+            raise ConfigError("methods", f"unknown suffix '{tok}' in method '{name}' (kernels: {', '.join(KERNELS)}; also 'nc', and 'gnc' for fgo_batch)")
+    return GraphParams(**kw)
+
+
+def params_from_dict(base: GraphParams, overrides: dict | None, prefix: str = "graph") -> GraphParams:
+    """Apply a config dict (YAML ``graph:`` section) to ``base``.
+
+    Unknown keys and bad values raise :class:`ConfigError` naming
+    ``<prefix>.<key>``. The method name fixes ``mode``; a kernel named in the
+    method name wins over the dict's ``kernel`` (one ``graph:`` section serves
+    several methods). ``thresholds`` maps kernel names to thresholds [sigma].
+    """
+    if not overrides:
+        return base
+    if not isinstance(overrides, dict):
+        raise ConfigError(prefix, f"expected a mapping, got {type(overrides).__name__}")
+    known = {f.name: f for f in fields(GraphParams)}
+    kw = {}
+    for key, value in overrides.items():
+        full = f"{prefix}.{key}"
+        if key not in known or key in ("method", "extras"):
+            raise ConfigError(full, f"unknown key (known: {', '.join(sorted(k for k in known if k not in ('method', 'extras')))})")
+        default = getattr(base, key)
+        if key == "mode":
+            if str(value) != base.mode:
+                raise ConfigError(full, f"the method name '{base.method}' fixes mode '{base.mode}'")
+            continue
+        if key == "kernel" and base.kernel != "none":
+            continue
+        if key == "thresholds":
+            if not isinstance(value, dict):
+                raise ConfigError(full, "expected a mapping kernel -> threshold")
+            clean = {}
+            for kname, thr in value.items():
+                if kname not in KERNELS or kname == "none":
+                    raise ConfigError(f"{full}.{kname}", f"unknown kernel (kernels: {', '.join(k for k in KERNELS if k != 'none')})")
+                try:
+                    thr = float(thr)
+                except (TypeError, ValueError):
+                    raise ConfigError(f"{full}.{kname}", f"expected a number, got {thr!r}") from None
+                if not thr > 0:
+                    raise ConfigError(f"{full}.{kname}", f"must be positive, got {thr!r}")
+                clean[kname] = thr
+            kw[key] = {**base.thresholds, **clean}
+            continue
+        if key in _CHOICES:
+            value = str(value).lower()
+            if value not in _CHOICES[key]:
+                raise ConfigError(full, f"'{value}' is not one of {', '.join(_CHOICES[key])}")
+        elif isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(full, f"expected true/false, got {value!r}")
+        elif isinstance(default, int) and not isinstance(default, bool):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ConfigError(full, f"expected a non-negative integer, got {value!r}")
+        elif key == "max_gap_s" or isinstance(default, float):
+            if value is not None:
+                try:
+                    value = float(value)
+                except (TypeError, ValueError):
+                    raise ConfigError(full, f"expected a number, got {value!r}") from None
+                if not value > 0:  # also rejects NaN
+                    raise ConfigError(full, f"must be positive, got {value!r}")
+            elif key in _POSITIVE:
+                raise ConfigError(full, "must be a positive number")
+        kw[key] = value
+    return replace(base, **kw)
+
+
+def resolve_params(method: str, params: dict | GraphParams | None) -> GraphParams:
+    """Method name plus optional overrides -> validated :class:`GraphParams`."""
+    base = parse_method(method)
+    if isinstance(params, GraphParams):
+        return replace(params, mode=base.mode, method=base.method)
+    return params_from_dict(base, params)

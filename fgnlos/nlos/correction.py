@@ -1,0 +1,265 @@
+"""NLOS correction: the paper's model (eq. 7-9), a reflector-aware variant,
+and exclusion, applied to a RangeTable.
+
+Methods (conventions.md names -> ``correction``):
+  wls / fgo_*          'none'       labels only
+  wls_ne               'exclude'    every detected NLOS row unusable
+  wls_nc               'paper'      delay = 2 alpha cos(el), alpha of the blocking facade
+  wls_nc_reflector     'reflector'  delay of the geometrically chosen reflector
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Sequence
+
+import numpy as np
+
+from fgnlos.errors import ConfigError
+from fgnlos.frames import az_el_to_enu
+from fgnlos.gnss.types import RangeTable
+from fgnlos.lidar.types import Facades
+
+from .detection import NlosLabels, detect_nlos
+from .facade_geometry import facade_geometry, ray_hits
+from .params import NlosParams
+
+CORRECTIONS = ("none", "exclude", "paper", "reflector")
+
+
+def paper_delay_m(alpha_m, el_rad):
+    """NLOS delay of the paper's model [m], eq. 7-9.
+
+    gamma = gamma_1 + gamma_2 = alpha sec(el) (1 + cos 2 el) = 2 alpha cos(el),
+    since 1 + cos 2el = 2 cos^2 el. alpha [m] is eq. 2's distance from the
+    receiver to the (blocking) facade; el [rad].
+    """
+    return 2.0 * np.asarray(alpha_m, dtype=float) * np.cos(np.asarray(el_rad, dtype=float))
+
+
+def nlos_sigma_m(sigma_m, delay_m, k: float):
+    """Noise of a corrected NLOS pseudorange: sqrt(sigma^2 + (k * delay)^2) [m]."""
+    s = np.asarray(sigma_m, dtype=float)
+    return np.sqrt(s * s + (k * np.asarray(delay_m, dtype=float)) ** 2)
+
+
+def correction_for_method(method: str) -> str:
+    """Map a method name (conventions.md) to the NLOS correction it implies."""
+    parts = method.split("_")
+    if "ne" in parts:
+        return "exclude"
+    if "nc" in parts:
+        return "reflector" if "reflector" in parts else "paper"
+    return "none"
+
+
+@dataclass
+class Reflection:
+    """Chosen reflector per satellite (all arrays (n,) or (n,3)).
+
+    reflector_idx : index into the Facades, -1 when none is valid
+    delay_m : far-field extra path 2 d cos(el) cos(daz) [m], NaN when invalid
+    valid : a reflector was found
+    specular_enu_m : reflection point on the facade (antenna-local ENU) [m]
+    """
+
+    reflector_idx: np.ndarray
+    delay_m: np.ndarray
+    valid: np.ndarray
+    specular_enu_m: np.ndarray
+
+
+def choose_reflector(sat_dir_enu, facades: Facades, exclude_idx=None) -> Reflection:
+    """Facade that can reflect each satellite's signal into the antenna (image method).
+
+    For facade i (plane n.p = -d, antenna at the origin, satellite at infinity
+    in unit direction u): the reflected ray reaches the antenna as if it came
+    straight from the antenna's mirror image r' = -2 d n, so the specular
+    point is P = r' + (d / n.u) u, and the extra path over the direct one is
+    -u . r' = 2 d (n.u) = 2 d cos(el) cos(daz), daz = azimuth(sat) - azimuth(n).
+    Facade i is valid when n.u > 0 (the satellite is in front of it), P lies
+    inside the rectangle, and neither leg (P toward the satellite, P to the
+    antenna) hits another facade. Among valid facades the shortest extra path
+    wins. ``exclude_idx`` (n,) optionally forbids one facade per satellite.
+
+    sat_dir_enu : (n,3) unit ENU directions antenna -> satellite
+    """
+    u = np.asarray(sat_dir_enu, dtype=float).reshape(-1, 3)
+    n_sat, k = len(u), facades.n
+    if n_sat == 0 or k == 0:
+        return Reflection(np.full(n_sat, -1), np.full(n_sat, np.nan), np.zeros(n_sat, bool), np.full((n_sat, 3), np.nan))
+    g = facade_geometry(facades)
+    nu = u @ g.normal.T  # (n,k) = cos(el) cos(daz)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(nu > 1e-9, g.distance_m / nu, np.nan)
+    image = -2.0 * g.distance_m[:, None] * g.normal  # (k,3) mirrored antenna
+    P = image[None] + t[..., None] * u[:, None, :]  # (n,k,3)
+    # P is in facade i's plane by construction; check it lies inside the rectangle
+    s = np.einsum("nkj,kj->nk", P - g.e, g.along)
+    top = g.top_e_z_m + (g.top_f_z_m - g.top_e_z_m) * np.divide(s, g.length_m, out=np.zeros_like(s), where=g.length_m > 0)
+    inside = g.valid & (nu > 1e-9) & (s >= 0) & (s <= g.length_m) & (P[..., 2] >= g.bottom_z_m) & (P[..., 2] <= top)
+    Pz = np.where(inside[..., None], P, 0.0)
+    own = np.eye(k, dtype=bool)[None]  # a facade never obstructs its own reflection
+    leg_sat = np.isfinite(ray_hits(Pz, u[:, None, :], g)) & ~own  # (n,k,m)
+    leg_rx = np.isfinite(ray_hits(Pz, -Pz, g, t_max=1.0)) & ~own
+    ok = inside & ~leg_sat.any(-1) & ~leg_rx.any(-1)
+    if exclude_idx is not None:
+        ex = np.asarray(exclude_idx).reshape(-1)
+        ok &= np.arange(k)[None, :] != ex[:, None]
+    delay = np.where(ok, 2.0 * g.distance_m * nu, np.inf)
+    best = np.argmin(delay, axis=1)
+    valid = ok.any(axis=1)
+    rows = np.arange(n_sat)
+    idx = np.where(valid, best, -1)
+    return Reflection(
+        idx,
+        np.where(valid, delay[rows, best], np.nan),
+        valid,
+        np.where(valid[:, None], P[rows, best], np.nan),
+    )
+
+
+@dataclass
+class NlosApplied:
+    """A RangeTable after NLOS handling, with what was done to each row.
+
+    ``table`` is a copy in which ``pseudorange_m`` has the delay subtracted
+    (the frozen correction), ``nlos_delay_m`` holds that delay (so the
+    uncorrected value is ``pseudorange_m + nlos_delay_m``), ``nlos_flag`` the
+    detection, ``usable`` is False for excluded rows and ``sigma_m`` is
+    inflated for corrected (nlos_sigma_m) and down-weighted rows.
+
+    Per row (n,): blocking_facade / reflector_idx index that epoch's Facades
+    (-1 none); reflector_point_enu_m / reflector_normal_enu give the chosen
+    plane (E corner, unit normal) in the epoch's antenna-local ENU, NaN where
+    none (the graph's position-dependent factor needs them); corrected,
+    excluded, downweighted are bool. Per epoch: n_nlos, n_corrected,
+    n_excluded, n_usable, available (n_usable >= 3 + number of systems).
+    """
+
+    table: RangeTable
+    correction: str
+    blocking_facade: np.ndarray
+    reflector_idx: np.ndarray
+    reflector_point_enu_m: np.ndarray
+    reflector_normal_enu: np.ndarray
+    corrected: np.ndarray
+    excluded: np.ndarray
+    downweighted: np.ndarray
+
+    def _per_epoch(self, mask):
+        return np.bincount(self.table.epoch_idx[mask], minlength=self.table.n_epochs)
+
+    @property
+    def n_nlos(self):
+        return self._per_epoch(self.table.nlos_flag)
+
+    @property
+    def n_corrected(self):
+        return self._per_epoch(self.corrected)
+
+    @property
+    def n_excluded(self):
+        return self._per_epoch(self.excluded)
+
+    @property
+    def n_usable(self):
+        return self._per_epoch(self.table.usable)
+
+    @property
+    def available(self):
+        return epoch_available(self.table)
+
+
+def epoch_available(table: RangeTable) -> np.ndarray:
+    """(n_epochs,) bool: enough usable rows for a fix (3 position + one clock per system).
+
+    With GPS+BeiDou that is 5, the paper's count behind WLS-NE's availability
+    loss (Tables 2-3).
+    """
+    u = table.usable.astype(bool)
+    n_used = np.bincount(table.epoch_idx[u], minlength=table.n_epochs)
+    sys_idx = np.unique(table.system, return_inverse=True)[1].reshape(-1)
+    pairs = np.unique(table.epoch_idx[u].astype(np.int64) * 64 + sys_idx[u])
+    n_sys = np.bincount(pairs // 64, minlength=table.n_epochs)
+    return (n_used >= 3 + n_sys) & (n_sys > 0)
+
+
+def apply_nlos(
+    table: RangeTable,
+    facades_per_epoch: Sequence[Facades | None],
+    correction: str,
+    params: NlosParams | None = None,
+    mode: str = "skyplot",
+) -> NlosApplied:
+    """Detect NLOS per epoch and correct / exclude / down-weight the rows.
+
+    facades_per_epoch : one Facades (antenna-local ENU) or None per epoch of
+        ``table``; None or empty means no detection at that epoch.
+    correction : one of CORRECTIONS (see ``correction_for_method``).
+    Only usable rows are labelled; the others keep nlos_flag False.
+    """
+    p = params or NlosParams()
+    if correction not in CORRECTIONS:
+        raise ConfigError("nlos.correction", f"must be one of {', '.join(CORRECTIONS)}, got {correction!r}")
+    if len(facades_per_epoch) != table.n_epochs:
+        raise ConfigError("nlos.facades", f"{len(facades_per_epoch)} facade sets for {table.n_epochs} epochs")
+    n = len(table.epoch_idx)
+    if table.nlos_delay_m is not None and np.any(np.nan_to_num(table.nlos_delay_m) != 0):
+        raise ValueError("apply_nlos expects a table without NLOS corrections (nlos_delay_m must be 0)")
+    flag = np.zeros(n, bool)
+    blocking = np.full(n, -1)
+    refl = np.full(n, -1)
+    delay = np.zeros(n)
+    has_delay = np.zeros(n, bool)
+    no_refl = np.zeros(n, bool)
+    plane_pt = np.full((n, 3), np.nan)
+    plane_n = np.full((n, 3), np.nan)
+    usable0 = table.usable.astype(bool)
+    for ep, rows in enumerate(table.epoch_rows()):
+        fac = facades_per_epoch[ep]
+        rows = rows[usable0[rows]]
+        if fac is None or fac.n == 0 or len(rows) == 0:
+            continue
+        lab = detect_nlos(table.azim_rad[rows], table.elev_rad[rows], table.cn0_dbhz[rows], fac, p, mode)
+        flag[rows] = lab.flag
+        blocking[rows] = lab.blocking_facade
+        nl = rows[lab.flag]
+        if len(nl) == 0 or correction in ("none", "exclude"):
+            continue
+        el = table.elev_rad[nl]
+        if correction == "paper":
+            delay[nl] = paper_delay_m(fac.alpha_m[blocking[nl]], el)
+            has_delay[nl] = True
+            continue
+        r = choose_reflector(az_el_to_enu(table.azim_rad[nl], el), fac)
+        g = facade_geometry(fac)
+        refl[nl] = r.reflector_idx
+        ok = r.valid
+        delay[nl[ok]] = r.delay_m[ok]
+        has_delay[nl[ok]] = True
+        plane_pt[nl[ok]] = g.e[r.reflector_idx[ok]]
+        plane_n[nl[ok]] = g.normal[r.reflector_idx[ok]]
+        bad = nl[~ok]
+        if p.no_reflector == "paper":
+            delay[bad] = paper_delay_m(fac.alpha_m[blocking[bad]], table.elev_rad[bad])
+            has_delay[bad] = True
+        else:
+            no_refl[bad] = True
+
+    excluded = flag & (correction == "exclude")
+    if correction == "reflector" and p.no_reflector == "exclude":
+        excluded |= no_refl
+    downweighted = no_refl & (p.no_reflector == "downweight")
+    sigma = table.sigma_m.astype(float).copy()
+    sigma[has_delay] = nlos_sigma_m(sigma[has_delay], delay[has_delay], p.delay_sigma_frac)
+    sigma[downweighted] *= p.no_reflector_sigma_scale
+    out = replace(
+        table,
+        pseudorange_m=table.pseudorange_m - delay,
+        nlos_delay_m=delay,
+        nlos_flag=flag,
+        usable=usable0 & ~excluded,
+        sigma_m=sigma,
+    )
+    return NlosApplied(out, correction, blocking, refl, plane_pt, plane_n, has_delay, excluded, downweighted)

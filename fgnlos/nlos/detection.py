@@ -1,0 +1,164 @@
+"""NLOS detection: Algorithm 3 of Wen, Zhang & Hsu (NAVIGATION 2019).
+
+Reading of the printed Algorithm 3, line by line (the print is garbled; its
+LOS/NLOS branches read inverted against the text and Figure 5). Skyplot
+coordinates (Figure 5): polar, north up, azimuth clockwise, radius
+r = 90 deg - elevation in DEGREES, O the centre (zenith); Cartesian
+x = r sin(az), y = r cos(az). Areas are therefore deg^2, which is the only
+unit in which Table 1's S_threshold = 10 is a sensible margin (the whole
+skyplot is pi * 90^2 = 25,400 deg^2; in rad^2 it is 7.75, so 10 rad^2 would
+swallow everything).
+
+* lines 1-2, 24-25: every (edge, satellite) pair; here one numpy broadcast
+  over (satellites x edges). A satellite is NLOS when ANY edge blocks it (the
+  print would correct it once per blocking edge; we correct once, with the
+  nearest blocking facade, smallest alpha).
+* line 3: theta_1 = angle EOS, theta_2 = angle FOS at the zenith O, i.e. the
+  azimuth separations of S from the edge ends E and F.
+* lines 4-12: S = S_SEO + S_SFO + S_SEF - S_EOF. For S inside triangle EOF
+  (between the zenith and the edge: higher than the building) the three
+  small triangles tile EOF and S = 0; outside, S > 0. Inside the sector EOF
+  and beyond the edge (lower than the building), S = 2 S_SEF = |EF| * h.
+* lines 13-15 ("if SNR > thr or theta_1 < thr or theta_2 < thr: break"):
+  read as "this satellite is LOS for this edge" (continue with the next edge,
+  not a break out of the satellite loop). C/N0 strictly above
+  SNR_threshold -> LOS; theta strictly below theta_thres -> LOS (an edge
+  end's position is uncertain). A NaN C/N0 is not "strong": the geometry
+  decides.
+* line 16 ("if S > S_thr and (theta_1+theta_2) < angle EOF < 180: LOS"):
+  read as the NLOS condition. (theta_1+theta_2) = angle EOF exactly when S
+  lies in the edge's azimuth sector and is larger outside it, so the printed
+  strict '<' can never hold; we test equality within 1e-9 rad. angle EOF <
+  180 deg excludes an edge through the zenith's vertical (undefined sector).
+  Then S > S_threshold means "beyond the edge by a margin" -> NLOS.
+* lines 17-22: LOS / corrected sets -> ``NlosLabels`` here; the correction
+  itself (line 20, eq. 7-9 with the edge's alpha) is in ``correction.py``.
+
+``mode='exact'`` replaces the skyplot triangle test (a straight 3D edge maps
+to a curve on the skyplot, so the chord EF is an approximation, worst for
+long near edges) by the 3D test "the ray from the antenna toward the
+satellite hits the facade rectangle"; the C/N0 rule and the theta_thres end
+margins are the same. For pure geometry pass
+``NlosParams(snr_threshold_dbhz=inf, theta_thres_deg=0)``.
+
+Defined input behaviour: elevation outside [-90, 90] deg (in radians) or any
+non-finite azimuth/elevation raises InputError (it usually means degrees were
+passed as radians); satellites below the horizon (elevation < 0) are
+labelled LOS with no blocking facade (they cannot be judged from top edges,
+and the positioning mask removes them anyway). Zero-length edges never block.
+An edge crossing north needs no special case: angles and areas are computed
+in Cartesian skyplot coordinates, never by subtracting azimuths.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fgnlos.errors import InputError
+from fgnlos.frames import az_el_to_enu
+from fgnlos.lidar.types import Facades
+
+from .facade_geometry import facade_geometry, ray_hits
+from .params import NlosParams
+
+MODES = ("skyplot", "exact")
+_SECTOR_TOL_RAD = 1e-9
+
+
+@dataclass
+class NlosLabels:
+    """Per-satellite result of detection.
+
+    flag : (n,) bool, NLOS
+    blocking_facade : (n,) int, index into the Facades of the nearest blocking
+        facade (smallest alpha_m in 'skyplot' mode, nearest hit in 'exact'
+        mode), -1 for LOS
+    """
+
+    flag: np.ndarray
+    blocking_facade: np.ndarray
+
+
+def skyplot_xy_deg(az_rad, el_rad):
+    """Figure 5 skyplot coordinates [deg]: r = 90 - el, x = r sin az (east), y = r cos az (north)."""
+    r = 90.0 - np.degrees(np.asarray(el_rad, dtype=float))
+    az = np.asarray(az_rad, dtype=float)
+    return np.stack([r * np.sin(az), r * np.cos(az)], axis=-1)
+
+
+def _check_sats(sat_az_rad, sat_el_rad, cn0_dbhz):
+    az = np.atleast_1d(np.asarray(sat_az_rad, dtype=float))
+    el = np.atleast_1d(np.asarray(sat_el_rad, dtype=float))
+    cn0 = np.atleast_1d(np.asarray(cn0_dbhz, dtype=float))
+    if not (az.shape == el.shape == cn0.shape) or az.ndim != 1:
+        raise InputError(None, f"detect_nlos: azimuth {az.shape}, elevation {el.shape} and C/N0 {cn0.shape} must be equal 1-D shapes")
+    bad = ~(np.isfinite(az) & np.isfinite(el))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InputError(None, f"detect_nlos: satellite {i} has non-finite azimuth/elevation ({az[i]}, {el[i]})")
+    out = np.abs(el) > np.pi / 2 + 1e-12
+    if out.any():
+        i = int(np.flatnonzero(out)[0])
+        raise InputError(None, f"detect_nlos: satellite {i} elevation {el[i]:.6g} rad is outside [-pi/2, pi/2] (degrees passed as radians?)")
+    return az, el, cn0
+
+
+def _angle(a, b):
+    """Unsigned angle [rad] between 2D vectors (broadcast), robust near 0 and pi."""
+    cross = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    dot = a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
+    return np.arctan2(np.abs(cross), dot)
+
+
+def _cross2(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def detect_nlos(sat_az_rad, sat_el_rad, cn0_dbhz, facades: Facades, params: NlosParams | None = None, mode: str = "skyplot") -> NlosLabels:
+    """Label satellites LOS/NLOS against the facades' top edges (Algorithm 3).
+
+    sat_az_rad, sat_el_rad : (n,) azimuth clockwise from north, elevation [rad]
+    cn0_dbhz : (n,) C/N0 [dB-Hz] (NaN allowed: the geometry decides)
+    facades : the epoch's facades in antenna-local ENU
+    mode : 'skyplot' (the paper's triangle-area test) or 'exact' (3D ray vs
+        facade rectangle)
+    """
+    p = params or NlosParams()
+    if mode not in MODES:
+        raise InputError(None, f"detect_nlos: mode must be one of {MODES}, got {mode!r}")
+    az, el, cn0 = _check_sats(sat_az_rad, sat_el_rad, cn0_dbhz)
+    n, k = len(az), facades.n
+    if n == 0 or k == 0:
+        return NlosLabels(np.zeros(n, bool), np.full(n, -1, int))
+    geom = facade_geometry(facades)
+    e_az, e_el, f_az, f_el = facades.top_edge_az_el()
+
+    s_xy = skyplot_xy_deg(az, el)[:, None, :]  # (n,1,2)
+    e_xy = skyplot_xy_deg(e_az, e_el)[None]  # (1,k,2)
+    f_xy = skyplot_xy_deg(f_az, f_el)[None]
+    theta1 = _angle(e_xy, s_xy)  # angle EOS
+    theta2 = _angle(f_xy, s_xy)  # angle FOS
+    eof = _angle(e_xy, f_xy)  # angle EOF
+    theta_thr = np.radians(p.theta_thres_deg)
+    strong = cn0 > p.snr_threshold_dbhz  # NaN -> False
+    eligible = (~strong & (el >= 0.0))[:, None] & (theta1 >= theta_thr) & (theta2 >= theta_thr) & geom.valid
+
+    if mode == "skyplot":
+        # triangle areas (line 4-12); O is the origin so S_SEO = |E x S| / 2 etc.
+        s_seo = 0.5 * np.abs(_cross2(e_xy, s_xy))
+        s_sfo = 0.5 * np.abs(_cross2(f_xy, s_xy))
+        s_sef = 0.5 * np.abs(_cross2(e_xy - s_xy, f_xy - s_xy))
+        s_eof = 0.5 * np.abs(_cross2(e_xy, f_xy))
+        area = s_seo + s_sfo + s_sef - s_eof
+        in_sector = (theta1 + theta2 <= eof + _SECTOR_TOL_RAD) & (eof < np.pi - _SECTOR_TOL_RAD)
+        blocks = eligible & in_sector & (area > p.s_threshold_deg2)
+        rank = np.where(blocks, np.asarray(facades.alpha_m, dtype=float)[None, :], np.inf)
+    else:
+        t = ray_hits(np.zeros(3), az_el_to_enu(az, el), geom)  # (n,k), unit direction so t is metres
+        blocks = eligible & np.isfinite(t)
+        rank = np.where(blocks, t, np.inf)
+    flag = blocks.any(axis=1)
+    blocking = np.where(flag, np.argmin(rank, axis=1), -1)
+    return NlosLabels(flag, blocking)

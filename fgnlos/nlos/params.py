@@ -1,0 +1,84 @@
+"""Parameters of NLOS detection and correction (Table 1 of Wen et al. 2019).
+
+Table 1's ``ele_thres`` (20 deg) is the elevation mask of positioning
+(sec. 4.2), not a detection rule: fgnlos applies it once, where the
+RangeTable's ``usable`` flag is built, so that every method (``wls`` included)
+sees the same satellites. Table 1's ``a, A, F`` belong to the weighting model
+(eq. 12). Neither is repeated here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from fgnlos.errors import ConfigError
+
+NO_REFLECTOR_POLICIES = ("downweight", "exclude", "paper")
+
+
+@dataclass(frozen=True)
+class NlosParams:
+    """Thresholds of Algorithm 3 and the correction's noise model.
+
+    s_threshold_deg2 : S_threshold [deg^2]. Skyplot coordinates are degrees of
+        zenith angle (radius 90 deg - elevation, centre O = zenith), so S is an
+        area in deg^2. For a satellite inside the edge's azimuth sector and
+        beyond the edge, S = 2 S_SEF = |EF| * h (chord length times the
+        satellite's distance from the chord, both in deg): the satellite must be
+        at least S_threshold / |EF| degrees beyond the chord to be NLOS.
+    snr_threshold_dbhz : C/N0 above which a satellite is LOS whatever the
+        geometry (Algorithm 3 line 13: strictly greater is LOS).
+    theta_thres_deg : theta_thres: a satellite whose azimuth (angle at O) is
+        within this of either end of an edge is LOS for that edge (the
+        extended edge's ends are uncertain). Strictly smaller is LOS.
+    no_reflector : what ``wls_nc_reflector`` does with an NLOS satellite for
+        which no facade can reflect the signal: 'downweight' (default: keep the
+        uncorrected measurement with sigma * no_reflector_sigma_scale, which
+        keeps availability -- the paper's argument against exclusion, Tables
+        2-3 -- while its unknown positive bias counts little), 'exclude', or
+        'paper' (fall back to eq. 7-9 with the blocking facade's alpha).
+    no_reflector_sigma_scale : sigma multiplier of 'downweight'.
+    delay_sigma_frac : k of the corrected-measurement noise
+        sigma' = sqrt(sigma^2 + (k * delay)^2): the correction's own uncertainty
+        (wrong reflector, facade distance error) grows with the delay.
+    """
+
+    s_threshold_deg2: float = 10.0
+    snr_threshold_dbhz: float = 45.0
+    theta_thres_deg: float = 5.0
+    no_reflector: str = "downweight"
+    no_reflector_sigma_scale: float = 10.0
+    delay_sigma_frac: float = 0.25
+
+    def __post_init__(self):
+        for name in ("s_threshold_deg2", "theta_thres_deg", "no_reflector_sigma_scale", "delay_sigma_frac"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0):
+                raise ConfigError(f"nlos.{name}", f"must be a finite number >= 0, got {v!r}")
+        v = self.snr_threshold_dbhz
+        if not isinstance(v, (int, float, np.floating)) or np.isnan(v):
+            raise ConfigError("nlos.snr_threshold_dbhz", f"must be a number (inf disables the C/N0 rule), got {v!r}")
+        if self.no_reflector not in NO_REFLECTOR_POLICIES:
+            raise ConfigError("nlos.no_reflector", f"must be one of {', '.join(NO_REFLECTOR_POLICIES)}, got {self.no_reflector!r}")
+        if self.no_reflector_sigma_scale < 1:
+            raise ConfigError("nlos.no_reflector_sigma_scale", f"must be >= 1, got {self.no_reflector_sigma_scale!r}")
+
+    @classmethod
+    def from_dict(cls, d: dict | None, prefix: str = "nlos") -> "NlosParams":
+        """Build from a config mapping; unknown keys raise ConfigError naming the key."""
+        d = dict(d or {})
+        known = {f.name for f in fields(cls)}
+        for key in d:
+            if key not in known:
+                raise ConfigError(f"{prefix}.{key}", f"unknown key (known: {', '.join(sorted(known))})")
+        out = {}
+        for key, v in d.items():
+            if key != "no_reflector":
+                try:
+                    v = float(v)
+                except (TypeError, ValueError):
+                    raise ConfigError(f"{prefix}.{key}", f"must be a number, got {v!r}") from None
+            out[key] = v
+        return cls(**out)

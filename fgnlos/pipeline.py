@@ -1,0 +1,259 @@
+"""The pipeline: compose the stages from a config and write the run outputs.
+
+Stages (one package each): ``gnss`` (RINEX -> RangeTable -> WLS), ``lidar``
+(scans -> facades), ``nlos`` (facades + satellites -> labels, corrections),
+``graph`` (GTSAM estimators), ``sim`` (simulated drives with truth),
+``evaluation`` (truth, metrics, outputs, figures). This module only wires
+them; it holds no algorithm.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fgnlos.config import dataclass_from_dict
+from fgnlos.errors import ConfigError, FgnlosError, InputError
+from fgnlos.evaluation.metrics import ErrorSeries, error_stats, errors_against_truth, nlos_detection_stats
+from fgnlos.evaluation.outputs import write_json, write_solution_csv
+from fgnlos.gnss.gpstime import gps_s_to_week_tow
+from fgnlos.gnss.types import RangeTable, Solution, Truth
+
+
+@dataclass
+class RunResult:
+    dataset: str
+    solutions: list[Solution]
+    errors: dict[str, ErrorSeries]
+    metrics: dict
+    table: RangeTable | None = None
+    truth: Truth | None = None
+    extras: dict = field(default_factory=dict)
+
+
+def measurement_params(cfg: dict):
+    from fgnlos.gnss.measurements import MeasurementParams
+    from fgnlos.gnss.weights import WeightParams
+
+    g = cfg["gnss"]
+    return MeasurementParams(
+        systems=tuple(g["systems"]),
+        elev_mask_deg=float(g["elev_mask_deg"]),
+        cn0_mask_dbhz=float(g["cn0_mask_dbhz"]),
+        iono=g["iono"],
+        tropo=g["tropo"],
+        weights=dataclass_from_dict(WeightParams, g["weights"], "gnss.weights"),
+    )
+
+
+def _check_file(path, key: str) -> Path:
+    if path in (None, ""):
+        raise ConfigError(key, "is required for this job")
+    p = Path(path)
+    if not p.exists():
+        raise InputError(p, f"does not exist (config key '{key}')")
+    return p
+
+
+def load_rinex_drive(cfg: dict):
+    """Read obs, nav and truth of a RINEX drive and build its RangeTable + WLS."""
+    from fgnlos.evaluation.truth import read_truth
+    from fgnlos.gnss.measurements import build_range_table
+    from fgnlos.gnss.rinex_nav import read_nav
+    from fgnlos.gnss.rinex_obs import read_obs
+    from fgnlos.gnss.wls import WlsParams
+
+    d = cfg["data"]
+    obs_path = _check_file(d["obs"], "data.obs")
+    if not d["nav"]:
+        raise ConfigError("data.nav", "at least one navigation file is required")
+    nav_paths = [_check_file(p, "data.nav") for p in d["nav"]]
+    params = measurement_params(cfg)
+    obs = read_obs(obs_path, systems=params.systems)
+    if obs.n_epochs == 0:
+        raise InputError(obs_path, "no observation epochs")
+    nav = read_nav(nav_paths)
+    week, tow = gps_s_to_week_tow(obs.epoch_time_s)
+    keep = np.ones(obs.n_epochs, bool)
+    if d["tow_start"] is not None:
+        keep &= tow >= float(d["tow_start"]) - 0.5
+    if d["tow_end"] is not None:
+        keep &= tow <= float(d["tow_end"]) + 0.5
+    if not keep.any():
+        raise ConfigError("data.tow_start", f"no epoch of {obs_path} lies in TOW {d['tow_start']}..{d['tow_end']} (file spans {tow.min():.0f}..{tow.max():.0f})")
+    _check_nav_covers(nav, obs.epoch_time_s[keep], nav_paths)
+    truth = None
+    if d["truth"]:
+        truth = read_truth(_check_file(d["truth"], "data.truth"), d["truth_format"])
+    wls_params = WlsParams(max_gdop=float(cfg["gnss"]["max_gdop"]))
+    table, wls = build_range_table(obs, nav, params, wls_params, epoch_mask=keep)
+    return obs, nav, table, wls.solution, truth
+
+
+def _check_nav_covers(nav, epoch_time_s, nav_paths):
+    span = getattr(nav, "time_span_s", None)
+    if span is None:
+        return
+    t0, t1 = span
+    if not (np.isfinite(t0) and np.isfinite(t1)):
+        return
+    # ephemerides are valid for hours around their reference times
+    if epoch_time_s.max() < t0 - 4 * 3600 or epoch_time_s.min() > t1 + 4 * 3600:
+        from fgnlos.gnss.gpstime import gps_s_to_datetime
+
+        raise InputError(
+            nav_paths[0],
+            f"navigation data covers {gps_s_to_datetime(t0):%Y-%m-%d %H:%M}..{gps_s_to_datetime(t1):%Y-%m-%d %H:%M} GPST "
+            f"but the observations are at {gps_s_to_datetime(epoch_time_s.min()):%Y-%m-%d %H:%M}: wrong day?",
+        )
+
+
+def solve_methods(cfg: dict, table: RangeTable, wls: Solution, extras: dict | None = None, progress: bool = True) -> list[Solution]:
+    """Run every method the config lists on one RangeTable."""
+    from tqdm import tqdm
+
+    methods = list(cfg["methods"])
+    if not methods:
+        raise ConfigError("methods", "no method listed")
+    out: list[Solution] = []
+    bar = tqdm(methods, desc="methods", disable=not progress or len(methods) < 2, leave=False)
+    for m in bar:
+        bar.set_postfix_str(m)
+        t0 = time.perf_counter()
+        if m == "wls":
+            sol = wls
+        elif m.startswith("fgo_"):
+            from fgnlos.graph import run_graph
+
+            sol = run_graph(table, m, cfg.get("graph") or {}, init=wls)
+        elif m.startswith("wls_"):
+            sol = _nlos_wls(cfg, table, m, extras)
+        else:
+            raise ConfigError("methods", f"unknown method '{m}'")
+        if not sol.wall_s:
+            sol.wall_s = time.perf_counter() - t0
+        out.append(sol)
+    return out
+
+
+def _nlos_wls(cfg, table, method, extras):
+    if not extras or "nlos_tables" not in extras:
+        raise ConfigError("methods", f"method '{method}' needs NLOS labels from LiDAR (a simulated drive or a drive with scans); this drive has none")
+    from fgnlos.gnss.wls import WlsParams, solve_wls
+
+    t = extras["nlos_tables"].get(method)
+    if t is None:
+        raise ConfigError("methods", f"unknown NLOS method '{method}'")
+    return solve_wls(t, WlsParams(max_gdop=float(cfg["gnss"]["max_gdop"])), method=method)
+
+
+def evaluate(dataset: str, solutions: list[Solution], truth: Truth | None, tolerance_s: float, table: RangeTable | None = None, nlos_labels: dict | None = None) -> tuple[dict, dict]:
+    errors: dict[str, ErrorSeries] = {}
+    metrics: dict = {"dataset": dataset, "epochs_truth": 0, "methods": {}}
+    if truth is not None and solutions:
+        t = solutions[0].epoch_time_s
+        from fgnlos.evaluation.truth import match_truth
+
+        epochs_truth = int(np.sum(match_truth(t, truth, tolerance_s) >= 0))
+        if epochs_truth == 0:
+            raise InputError(truth.source, f"no truth record within {tolerance_s} s of any solved epoch (no time overlap)")
+        metrics["epochs_truth"] = epochs_truth
+        for sol in solutions:
+            errors[sol.method] = errors_against_truth(sol, truth, tolerance_s)
+            metrics["methods"][sol.method] = error_stats(errors[sol.method], epochs_truth, sol.wall_s)
+    else:
+        for sol in solutions:
+            metrics["methods"][sol.method] = {"epochs_solved": int(sol.solved.sum()), "wall_s": round(sol.wall_s, 4)}
+    if nlos_labels:
+        metrics["nlos"] = {m: nlos_detection_stats(det, tru) for m, (det, tru) in nlos_labels.items()}
+    return errors, metrics
+
+
+def write_outputs(out_dir: Path, cfg: dict, result: RunResult, figures: bool = True) -> list[Path]:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    write_solution_csv(out_dir / "solution.csv", result.solutions, result.errors)
+    written.append(out_dir / "solution.csv")
+    write_json(out_dir / "config_used.json", {"config": cfg, "software": software_versions()})
+    written.append(out_dir / "config_used.json")
+    if figures and cfg["output"]["figures"]:
+        from fgnlos.evaluation.figures import plot_errors, plot_track
+
+        if result.errors:
+            plot_errors(out_dir / "errors.png", result.solutions, result.errors, title=result.dataset)
+            written.append(out_dir / "errors.png")
+        origin = None
+        if result.table is not None and np.isfinite(result.table.ref_pos_ecef_m).any():
+            origin = np.nanmedian(result.table.ref_pos_ecef_m, axis=0)
+        if origin is not None:
+            plot_track(out_dir / "track.png", result.solutions, result.truth, origin, title=result.dataset)
+            written.append(out_dir / "track.png")
+    # metrics.json last: its presence means the run completed
+    write_json(out_dir / "metrics.json", result.metrics)
+    written.append(out_dir / "metrics.json")
+    return written
+
+
+def software_versions() -> dict:
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version()}
+    for pkg in ("fgnlos", "numpy", "scipy", "gtsam", "open3d-cpu", "pymap3d"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            pass
+    return out
+
+
+def run_config(cfg: dict, out_dir: Path | None, progress: bool = True) -> RunResult:
+    kind = cfg.get("kind", "rinex")
+    if kind == "rinex":
+        obs, nav, table, wls, truth = load_rinex_drive(cfg)
+        extras: dict = {}
+        for w in obs.warnings:
+            print(f"warning: {w}")
+        sols = solve_methods(cfg, table, wls, extras, progress)
+        errors, metrics = evaluate(cfg["dataset"] or Path(cfg["data"]["obs"]).name, sols, truth, float(cfg["data"]["truth_tolerance_s"]), table)
+        result = RunResult(cfg["dataset"], sols, errors, metrics, table, truth)
+    elif kind == "sim":
+        from fgnlos.sim.run import run_sim_config
+
+        result = run_sim_config(cfg, progress)
+    elif kind == "smartloc":
+        raise ConfigError("kind", "the smartLoc input format is not implemented yet")
+    else:
+        raise ConfigError("kind", f"unknown job kind '{kind}' (rinex, sim)")
+    if out_dir is not None:
+        write_outputs(Path(out_dir), cfg, result)
+    return result
+
+
+def format_table(metrics: dict) -> str:
+    """The comparison table printed at the end of a run."""
+    cols = [("epochs_solved", "solved", "{:d}"), ("availability", "avail", "{:.1%}"), ("h_mean_m", "2D mean", "{:.2f}"),
+            ("h_rmse_m", "2D RMSE", "{:.2f}"), ("h_p95_m", "2D p95", "{:.2f}"), ("d3_rmse_m", "3D RMSE", "{:.2f}"),
+            ("up_mean_m", "up mean", "{:+.2f}"), ("wall_s", "wall s", "{:.3f}")]
+    lines = [f"{metrics.get('dataset', '')}: {metrics.get('epochs_truth', 0)} epochs with truth"]
+    head = f"{'method':<28}" + "".join(f"{c[1]:>10}" for c in cols)
+    lines.append(head)
+    for name, m in metrics["methods"].items():
+        row = f"{name:<28}"
+        for key, _, fmt in cols:
+            v = m.get(key)
+            row += f"{(fmt.format(v) if v is not None else '-'):>10}"
+        lines.append(row)
+    if "nlos" in metrics:
+        lines.append("NLOS detection (rows): " + "; ".join(
+            f"{k}: precision {v['precision'] if v['precision'] is None else round(v['precision'], 3)}, recall {v['recall'] if v['recall'] is None else round(v['recall'], 3)}, accuracy {v['accuracy']:.3f}"
+            for k, v in metrics["nlos"].items()))
+    return "\n".join(lines)
+
+
+__all__ = ["run_config", "format_table", "write_outputs", "RunResult", "FgnlosError", "json"]
