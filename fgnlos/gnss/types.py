@@ -88,6 +88,7 @@ class SatStates:
     group_delay_s: np.ndarray  # (n,) GPS TGD / BeiDou TGD1 (B1I) / Galileo BGD E1-E5a [s]
     valid: np.ndarray  # (n,) bool: an ephemeris was found, healthy and in its fit interval
     iode: np.ndarray  # (n,) ephemeris issue used (for diagnostics), -1 when invalid
+    ura_m: np.ndarray | None = None  # (n,) broadcast user range accuracy [m] (RTKLIB's ephemeris variance), NaN unknown
 
 
 @dataclass

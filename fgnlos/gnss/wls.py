@@ -84,7 +84,8 @@ def gauss_newton_batch(
         raise ValueError("rows must be sorted by epoch")
     sys_list = list(systems) if systems else sorted(set(system.tolist()))
     S = len(sys_list)
-    sys_idx = np.searchsorted(np.array(sys_list), system) if n else np.zeros(0, int)
+    lookup = {s: k for k, s in enumerate(sys_list)}
+    sys_idx = np.array([lookup[s] for s in system], dtype=int) if n else np.zeros(0, int)
     nx = 3 + S
     x = np.zeros((n_epochs, nx))
     x[:, :3] = x0_ecef_m
@@ -102,9 +103,9 @@ def gauss_newton_batch(
         ok = ok & np.isfinite(pr) & np.isfinite(var) & (var > 0) & active[epoch_idx]
         rng, los = geometric_range(sat_pos_ecef_m, pos_rows)
         clk = x[epoch_idx, 3:][np.arange(n), sys_idx] if n else np.zeros(0)
-        v = pr - (rng + clk)
+        v = np.where(ok, pr - (rng + clk), 0.0)
         w = np.where(ok, 1.0 / np.where(ok, var, 1.0), 0.0)
-        H = np.concatenate([-los, row_onehot], axis=1)  # (n, nx)
+        H = np.concatenate([-np.where(ok[:, None], los, 0.0), row_onehot], axis=1)  # (n, nx)
         Hw = H * w[:, None]
         N_rows = Hw[:, :, None] * H[:, None, :]
         b_rows = Hw * v[:, None]
@@ -176,7 +177,8 @@ def dops(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, used, sys_list
     e = -so * los[:, 0] + co * los[:, 1]
     nn = -sl * co * los[:, 0] - sl * so * los[:, 1] + cl * los[:, 2]
     u = cl * co * los[:, 0] + cl * so * los[:, 1] + sl * los[:, 2]
-    sys_idx = np.searchsorted(np.array(sys_list), system)
+    lookup = {s: k for k, s in enumerate(sys_list)}
+    sys_idx = np.array([lookup[s] for s in system], dtype=int)
     onehot = np.zeros((n, S))
     onehot[np.arange(n), sys_idx] = 1.0
     H = np.concatenate([-np.stack([e, nn, u], axis=1), onehot], axis=1) * ok[:, None]

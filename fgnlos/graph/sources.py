@@ -74,6 +74,7 @@ class FactorRecord:
     sigma: float
     estimator: object  # gtsam mEstimator or None (Gaussian)
     kind: str = "pseudorange"
+    index: int = -1  # position of the factor in its epoch's graph
 
 
 @dataclass
@@ -152,8 +153,8 @@ class PseudorangeSource:
         for r, s in zip(rows.tolist(), sys.tolist()):
             sigma = float(t.sigma_m[r])
             f = gtsam.PseudorangeFactor(xk, ctx.keys.clocks[s], float(ctx.pr_m[r]), t.sat_pos_ecef_m[r], 0.0, noise(sigma, self.estimator))
+            ctx.records.append(FactorRecord(r, f, sigma, self.estimator, index=ctx.graph.size()))
             ctx.graph.add(f)
-            ctx.records.append(FactorRecord(r, f, sigma, self.estimator))
         ctx.claimed[rows] = True
         ctx.n_used += len(rows)
 
@@ -191,8 +192,8 @@ class DopplerSource:
                 t.sat_pos_ecef_m[r], t.sat_vel_ecef_mps[r], ctx.lin_pos_ecef_m, dt,
                 drift if np.isfinite(drift) else 0.0, model,
             )
+            ctx.records.append(FactorRecord(r, f, self.sigma, self.estimator, kind="doppler", index=ctx.graph.size()))
             ctx.graph.add(f)
-            ctx.records.append(FactorRecord(r, f, self.sigma, self.estimator, kind="doppler"))
 
 
 class MotionSource:

@@ -67,6 +67,8 @@ def clean_points(xyz_m, min_range_m: float, max_range_m: float, path=None):
     the wrong shape is an InputError; an empty scan is a valid empty result.
     """
     a = np.asarray(xyz_m, dtype=float)
+    if a.size == 0:
+        return np.zeros((0, 3)), 0
     if a.ndim != 2 or a.shape[1] < 3:
         raise InputError(path, f"points must be an (n,3) array, got shape {a.shape}")
     a = a[:, :3]

@@ -1,1 +1,43 @@
-"""fgnlos.nlos"""
+"""NLOS detection and correction (Wen, Zhang & Hsu, NAVIGATION 2019, sec. 4).
+
+Public API:
+  NlosParams                   Table 1 thresholds + correction noise config
+  detect_nlos(...)->NlosLabels Algorithm 3 ('skyplot' or 'exact' mode)
+  paper_delay_m(alpha, el)     eq. 7-9: 2 alpha cos(el)
+  choose_reflector(...)        image-method reflector -> Reflection
+  apply_nlos(table, facades_per_epoch, correction) -> NlosApplied
+  correction_for_method(name)  'wls_nc' -> 'paper' etc.
+  nlos_sigma_m, epoch_available
+  graph: fgnlos.nlos.graph_factor (mirror_satellites, nlos_factor_rows, ...)
+  figures: fgnlos.nlos.figures (matplotlib, imported on demand)
+"""
+
+from .correction import (
+    CORRECTIONS,
+    NlosApplied,
+    Reflection,
+    apply_nlos,
+    choose_reflector,
+    correction_for_method,
+    epoch_available,
+    nlos_sigma_m,
+    paper_delay_m,
+)
+from .detection import NlosLabels, detect_nlos, skyplot_xy_deg
+from .params import NlosParams
+
+__all__ = [
+    "CORRECTIONS",
+    "NlosApplied",
+    "NlosLabels",
+    "NlosParams",
+    "Reflection",
+    "apply_nlos",
+    "choose_reflector",
+    "correction_for_method",
+    "detect_nlos",
+    "epoch_available",
+    "nlos_sigma_m",
+    "paper_delay_m",
+    "skyplot_xy_deg",
+]

@@ -156,7 +156,7 @@ def detect_nlos(sat_az_rad, sat_el_rad, cn0_dbhz, facades: Facades, params: Nlos
         blocks = eligible & in_sector & (area > p.s_threshold_deg2)
         rank = np.where(blocks, np.asarray(facades.alpha_m, dtype=float)[None, :], np.inf)
     else:
-        t = ray_hits(np.zeros(3), az_el_to_enu(az, el), geom)  # (n,k), unit direction so t is metres
+        t = ray_hits(np.zeros(3), az_el_to_enu(az, el), geom, top_margin_m=1e-9)  # (n,k), unit direction so t is metres
         blocks = eligible & np.isfinite(t)
         rank = np.where(blocks, t, np.inf)
     flag = blocks.any(axis=1)

@@ -78,24 +78,26 @@ def facade_geometry(facades: Facades) -> FacadeGeometry:
     return FacadeGeometry(e, normal, along, length, bottom, e[:, 2].copy(), f[:, 2].copy(), dist, valid)
 
 
-def ray_hits(origin_m, dir_vec, geom: FacadeGeometry, t_max=np.inf):
+def ray_hits(origin_m, dir_vec, geom: FacadeGeometry, t_max=np.inf, top_margin_m: float = 0.0):
     """Ray parameter t of the hit of rays o + t*d (t > 0) with each facade.
 
     origin_m, dir_vec : (...,3) broadcastable; t_max : (...) broadcastable.
     Returns t of shape (..., k), ``inf`` where the ray misses the rectangle
     (or hits beyond t_max, or the facade is invalid). Walls are opaque from
-    both sides.
+    both sides. A hit must be at least ``top_margin_m`` below the top edge
+    (detection passes 1 nm so that a ray grazing the edge is LOS, as a
+    satellite on the skyplot chord is).
     """
     o = np.asarray(origin_m, dtype=float)[..., None, :]
     d = np.asarray(dir_vec, dtype=float)[..., None, :]
-    denom = np.sum(d * geom.normal, axis=-1)
-    num = np.sum((geom.e - o) * geom.normal, axis=-1)
+    # misses are inf/nan here and masked below
     with np.errstate(divide="ignore", invalid="ignore"):
+        denom = np.sum(d * geom.normal, axis=-1)
+        num = np.sum((geom.e - o) * geom.normal, axis=-1)
         t = num / denom
-    p = o + t[..., None] * d
-    s = np.sum((p - geom.e) * geom.along, axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        frac = np.where(geom.length_m > 0, s / np.where(geom.length_m > 0, geom.length_m, 1.0), 0.0)
+        p = o + t[..., None] * d
+        s = np.sum((p - geom.e) * geom.along, axis=-1)
+        frac = s / np.where(geom.length_m > 0, geom.length_m, 1.0)
     top = geom.top_e_z_m + (geom.top_f_z_m - geom.top_e_z_m) * frac
     z = p[..., 2]
     t_max = np.asarray(t_max, dtype=float)[..., None]
@@ -107,6 +109,6 @@ def ray_hits(origin_m, dir_vec, geom: FacadeGeometry, t_max=np.inf):
         & (s >= 0.0)
         & (s <= geom.length_m)
         & (z >= geom.bottom_z_m)
-        & (z <= top)
+        & (z <= top - top_margin_m)
     )
     return np.where(hit, t, np.inf)

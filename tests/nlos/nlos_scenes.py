@@ -35,3 +35,25 @@ def walls(*specs) -> Facades:
 
 def deg(*v):
     return np.radians(np.array(v, dtype=float))
+
+
+def range_table(az_deg, el_deg, cn0, sats, epoch_idx, n_epochs, sigma_m=3.0, pr_m=2.2e7):
+    """A minimal RangeTable for apply_nlos (geometry-free fields are filled with placeholders)."""
+    from fgnlos.gnss.types import RangeTable
+
+    n = len(az_deg)
+    return RangeTable(
+        epoch_time_s=np.arange(n_epochs, dtype=float) + 1.2e9,
+        ref_pos_ecef_m=np.tile([-2418000.0, 5385000.0, 2405000.0], (n_epochs, 1)),
+        epoch_idx=np.asarray(epoch_idx),
+        sat=np.asarray(sats, dtype="<U3"),
+        pseudorange_m=np.full(n, pr_m),
+        sat_pos_ecef_m=np.zeros((n, 3)),
+        elev_rad=np.radians(np.asarray(el_deg, float)),
+        azim_rad=np.radians(np.asarray(az_deg, float)),
+        cn0_dbhz=np.asarray(cn0, float),
+        sigma_m=np.full(n, sigma_m),
+        usable=np.ones(n, bool),
+        nlos_delay_m=np.zeros(n),
+        nlos_flag=np.zeros(n, bool),
+    )

@@ -1,0 +1,283 @@
+"""Shared machinery of the graph estimators: input checks, initial values,
+clock-jump detection, building one epoch's factors, and the output arrays."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+
+from fgnlos.errors import InputError
+from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
+from fgnlos.gnss.geometry import geometric_range
+from fgnlos.gnss.types import RangeTable, Solution
+
+from .params import GraphParams
+from .sources import DopplerSource, EpochContext, EpochKeys, MotionSource, PseudorangeSource, clock_key, drift_key, pos_key, vel_key
+
+C = SPEED_OF_LIGHT_MPS
+
+
+@dataclass
+class Prepared:
+    """Validated, per-epoch view of a RangeTable."""
+
+    table: RangeTable
+    t_s: np.ndarray  # (E,) seconds since the first epoch
+    pr_m: np.ndarray  # (n,) pseudorange minus nlos_delay_m
+    valid: np.ndarray  # (n,) bool usable pseudorange rows
+    doppler_ok: np.ndarray  # (n,) bool
+    rows: list  # per epoch: valid row indices
+    system: np.ndarray  # (n,) '<U1'
+    init_pos: np.ndarray  # (E,3) initial fixes (init Solution, else table.ref_pos_ecef_m), NaN when none
+
+    def systems_at(self, k: int) -> list[str]:
+        return sorted(set(self.system[self.rows[k]].tolist()))
+
+    def enough(self, k: int) -> str:
+        """'' when epoch k alone determines position and its clocks, else why not."""
+        n = len(self.rows[k])
+        need = 3 + len(self.systems_at(k))
+        if n == 0:
+            return "no usable satellites"
+        return "" if n >= need else f"too few satellites: {n} usable for {need} states"
+
+
+def prepare(table: RangeTable, params: GraphParams, init: Solution | None) -> Prepared:
+    """Check the table and pick the usable rows of each epoch.
+
+    A row is used when ``usable`` and its pseudorange, sigma and satellite
+    position are finite (a NaN there is dropped, not propagated). Epoch times
+    must be finite; the window and batch graphs need them strictly increasing
+    (two epochs with the same time raise :class:`InputError`).
+    """
+    t = table
+    n = len(t.epoch_idx)
+    E = t.n_epochs
+    for name in ("sat", "pseudorange_m", "sat_pos_ecef_m", "sigma_m", "usable"):
+        v = getattr(t, name)
+        if v is None or len(v) != n:
+            raise InputError(None, f"RangeTable.{name} has {0 if v is None else len(v)} rows, epoch_idx has {n}")
+    if n and (t.epoch_idx.min() < 0 or t.epoch_idx.max() >= E):
+        raise InputError(None, f"RangeTable.epoch_idx outside 0..{E - 1}")
+    times = np.asarray(t.epoch_time_s, dtype=float)
+    if not np.all(np.isfinite(times)):
+        k = int(np.nonzero(~np.isfinite(times))[0][0])
+        raise InputError(None, f"epoch {k}: time is not finite")
+    if params.mode != "snapshot" and E > 1:
+        d = np.diff(times)
+        if np.any(d <= 0):
+            k = int(np.nonzero(d <= 0)[0][0])
+            what = "the same time" if d[k] == 0 else "decreasing times"
+            raise InputError(None, f"epochs {k} and {k + 1} have {what} ({times[k]:.3f} / {times[k + 1]:.3f} GPS s): the {params.mode} graph needs increasing epoch times")
+    nlos = t.nlos_delay_m if t.nlos_delay_m is not None else np.zeros(n)
+    # Same convention as fgnlos.gnss.wls.solve_wls: the estimator subtracts the NLOS delay.
+    pr = t.pseudorange_m - np.where(np.isfinite(nlos), nlos, 0.0)
+    with np.errstate(invalid="ignore"):
+        valid = (
+            np.asarray(t.usable, dtype=bool)
+            & np.isfinite(pr)
+            & np.all(np.isfinite(t.sat_pos_ecef_m), axis=1)
+            & np.isfinite(t.sigma_m)
+            & (t.sigma_m > 0)
+        )
+        if t.doppler_hz is not None and t.wavelength_m is not None and t.sat_vel_ecef_mps is not None:
+            dop = valid & np.isfinite(t.doppler_hz) & np.isfinite(t.wavelength_m) & (t.wavelength_m > 0) & np.all(np.isfinite(t.sat_vel_ecef_mps), axis=1)
+        else:
+            dop = np.zeros(n, dtype=bool)
+    if not params.use_doppler or params.motion != "cv":
+        dop[:] = False
+    all_rows = t.epoch_rows()
+    rows = [r[valid[r]] for r in all_rows]
+    init_pos = np.full((E, 3), np.nan)
+    if t.ref_pos_ecef_m is not None and len(t.ref_pos_ecef_m) == E:
+        init_pos[:] = t.ref_pos_ecef_m
+    if init is not None:
+        if len(init.epoch_time_s) != E or not np.allclose(init.epoch_time_s, times, atol=1e-3, equal_nan=True):
+            raise InputError(None, f"init solution '{init.method}' has {len(init.epoch_time_s)} epochs not matching the table's {E}")
+        ok = np.all(np.isfinite(init.pos_ecef_m), axis=1)
+        init_pos[ok] = init.pos_ecef_m[ok]
+    return Prepared(t, times - times[0] if E else times, pr, valid, dop, rows, t.sat.astype("<U1"), init_pos)
+
+
+@dataclass
+class State:
+    """Estimate (or prediction) of one epoch's states; clocks in seconds."""
+
+    pos: np.ndarray
+    clocks: dict
+    vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    drift: float = 0.0
+
+    def predict(self, dt: float) -> "State":
+        return State(self.pos + self.vel * dt, {s: b + self.drift * dt for s, b in self.clocks.items()}, self.vel.copy(), self.drift)
+
+
+def median_clocks(prep: Prepared, k: int, pos: np.ndarray) -> dict:
+    """Per-constellation clock [s] from the median residual at ``pos`` (robust to a few outliers)."""
+    rows = prep.rows[k]
+    if len(rows) == 0:
+        return {}
+    rng, _ = geometric_range(prep.table.sat_pos_ecef_m[rows], pos)
+    res = prep.pr_m[rows] - rng
+    sys = prep.system[rows]
+    return {s: float(np.median(res[sys == s])) / C for s in sorted(set(sys.tolist()))}
+
+
+class Builder:
+    """Creates the keys, initial values and factors of one epoch of a chain."""
+
+    def __init__(self, prep: Prepared, params: GraphParams, extra_sources=()):
+        self.prep = prep
+        self.p = params
+        self.sources = list(extra_sources) + [PseudorangeSource(params)]
+        if params.mode != "snapshot":
+            self.sources.append(MotionSource(params))
+            if params.use_doppler and params.motion == "cv":
+                self.sources.append(DopplerSource(params))
+        self.claimed = np.zeros(len(prep.pr_m), dtype=bool)
+
+    def epoch(self, k: int, guess: State, prev: EpochKeys | None = None, dt: float | None = None):
+        """Build epoch k. ``guess`` is the prediction (or the fix at a chain start).
+
+        The constellations with a clock state are those measured at k plus
+        those of the previous epoch (bridged by the clock model). A clock
+        whose measured median residual disagrees with the prediction by more
+        than ``clock_jump_m`` is a receiver clock jump: it is re-initialised
+        from the residuals and not tied to the previous epoch.
+        Returns (ctx, init State).
+        """
+        p, prep = self.p, self.prep
+        measured = median_clocks(prep, k, guess.pos)
+        systems = sorted(set(measured) | set(prev.clocks if prev is not None else ()))
+        clocks, linked = {}, {}
+        for s in systems:
+            has_prev = prev is not None and s in prev.clocks
+            pred = guess.clocks.get(s)
+            if s in measured and (not has_prev or pred is None or abs(measured[s] - pred) * C > p.clock_jump_m):
+                clocks[s] = measured[s]
+                linked[s] = False
+            else:
+                clocks[s] = pred
+                linked[s] = has_prev
+        use_v = p.mode != "snapshot" and p.motion == "cv"
+        keys = EpochKeys(k, pos_key(k), vel_key(k) if use_v else None, drift_key(k), {s: clock_key(s, k) for s in systems})
+        ctx = EpochContext(
+            table=prep.table, params=p, k=k, t_s=float(prep.t_s[k]), dt_s=dt, rows=prep.rows[k], pr_m=prep.pr_m,
+            doppler_ok=prep.doppler_ok, keys=keys, prev=prev, linked=linked, lin_pos_ecef_m=np.asarray(guess.pos, dtype=float),
+            claimed=self.claimed,
+        )
+        init = State(np.asarray(guess.pos, dtype=float), clocks, np.asarray(guess.vel, dtype=float), float(guess.drift))
+        v = ctx.values
+        v.insert(keys.x, init.pos)
+        for s, key in keys.clocks.items():
+            v.insert(key, float(clocks[s]))
+        stamps = [keys.x] + list(keys.clocks.values())
+        if p.mode != "snapshot":
+            v.insert(keys.d, init.drift)
+            stamps.append(keys.d)
+            if keys.v is not None:
+                v.insert(keys.v, init.vel)
+                stamps.append(keys.v)
+        ctx.stamps.update({key: ctx.t_s for key in stamps})
+        for src in self.sources:
+            src.add(ctx)
+        return ctx, init
+
+
+def read_state(values, keys: EpochKeys) -> State:
+    """State of an epoch from a gtsam.Values."""
+    pos = values.atPoint3(keys.x)
+    clocks = {s: values.atDouble(key) for s, key in keys.clocks.items()}
+    vel = values.atPoint3(keys.v) if keys.v is not None else np.zeros(3)
+    drift = values.atDouble(keys.d) if values.exists(keys.d) else 0.0
+    return State(np.asarray(pos, dtype=float), clocks, np.asarray(vel, dtype=float), float(drift))
+
+
+class Output:
+    """Per-epoch and per-row results being filled in by an estimator."""
+
+    def __init__(self, prep: Prepared):
+        E, n = prep.table.n_epochs, len(prep.pr_m)
+        self.prep = prep
+        self.pos = np.full((E, 3), np.nan)
+        self.vel = np.full((E, 3), np.nan)
+        self.drift = np.full(E, np.nan)
+        self.clocks: dict = {}
+        self.status = np.array([""] * E, dtype=object)
+        self.n_used = np.zeros(E, dtype=int)
+        self.n_down = np.zeros(E, dtype=int)
+        self.row_used = np.zeros(n, dtype=bool)
+        self.row_weight = np.full(n, np.nan)
+        self.doppler_weight = np.full(n, np.nan)
+
+    def record(self, ctx: EpochContext, state: State, values=None, weights=None) -> None:
+        """Store epoch ``ctx.k`` at its final estimate; robust weights from ``values``.
+
+        ``weights`` (index in the epoch's graph -> weight) overrides the
+        m-estimator weights (GNC).
+        """
+        k = ctx.k
+        self.pos[k] = state.pos
+        self.vel[k] = state.vel if ctx.keys.v is not None else np.nan
+        self.drift[k] = state.drift
+        for s, b in state.clocks.items():
+            self.clocks.setdefault(s, np.full(len(self.pos), np.nan))[k] = b * C
+        self.n_used[k] = ctx.n_used
+        self.status[k] = ""
+        n_down = 0
+        for rec in ctx.records:
+            if rec.kind == "pseudorange":
+                self.row_used[rec.row] = True
+            w = np.nan
+            if weights is not None:
+                w = float(weights[rec.index])
+            elif rec.estimator is not None and values is not None:
+                r = float(rec.factor.unwhitenedError(values)[0]) / rec.sigma
+                w = float(rec.estimator.weight(r))
+            elif rec.estimator is None:
+                w = 1.0
+            if rec.kind == "doppler":
+                self.doppler_weight[rec.row] = w
+            else:
+                self.row_weight[rec.row] = w
+                n_down += bool(w < 0.5)
+        self.n_down[k] = n_down
+
+    def fail(self, k: int, reason: str) -> None:
+        self.pos[k] = np.nan
+        self.status[k] = reason
+
+    def solution(self, method: str, wall_s: float, max_gdop: float | None = None) -> Solution:
+        from fgnlos.gnss.wls import dops
+
+        prep = self.prep
+        t = prep.table
+        order = np.argsort(t.epoch_idx, kind="stable")
+        sys_list = sorted(set(prep.system.tolist()))
+        pos = self.pos.copy()
+        hdop, pdop, gdop = dops(t.epoch_idx[order], t.n_epochs, prep.system[order], t.sat_pos_ecef_m[order], np.where(np.isfinite(pos), pos, np.nan), self.row_used[order], sys_list) if len(order) else (np.full(len(pos), np.nan),) * 3
+        status = self.status.copy()
+        if max_gdop is not None:
+            bad = np.isfinite(gdop) & (gdop > max_gdop)
+            for k in np.nonzero(bad)[0]:
+                status[k] = f"GDOP {gdop[k]:.1f} above limit {max_gdop:g}"
+            pos[bad] = np.nan
+        for k in np.nonzero(~np.all(np.isfinite(pos), axis=1) & (status == ""))[0]:
+            status[k] = "unsolved"
+        used = self.row_used
+        E = t.n_epochs
+        n_nlos = np.bincount(t.epoch_idx[used & t.nlos_flag], minlength=E) if t.nlos_flag is not None else None
+        n_corr = (
+            np.bincount(t.epoch_idx[used & t.nlos_flag & (np.nan_to_num(t.nlos_delay_m) > 0)], minlength=E)
+            if t.nlos_flag is not None and t.nlos_delay_m is not None
+            else None
+        )
+        solved = np.all(np.isfinite(pos), axis=1)
+        clocks = {s: np.where(solved, v, np.nan) for s, v in self.clocks.items()}
+        return Solution(
+            method=method, epoch_time_s=np.asarray(t.epoch_time_s, dtype=float), pos_ecef_m=pos, clock_m=clocks,
+            n_used=np.where(solved, self.n_used, 0), n_nlos=n_nlos, n_corrected=n_corr,
+            n_downweighted=np.where(solved, self.n_down, 0), hdop=hdop, pdop=pdop, status=status, wall_s=wall_s,
+        )

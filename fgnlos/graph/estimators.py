@@ -1,0 +1,284 @@
+"""The three graph configurations: snapshot, fixed-lag window, whole-drive batch."""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+
+from fgnlos.gnss.types import RangeTable, Solution
+
+from .engine import Builder, Output, Prepared, State, median_clocks, prepare, read_state
+from .params import GraphParams, resolve_params
+
+
+@dataclass
+class GraphResult:
+    """Solution plus per-row diagnostics of a graph run."""
+
+    solution: Solution
+    row_used: np.ndarray  # (n,) bool pseudorange row in the graph
+    row_weight: np.ndarray  # (n,) robust weight of the pseudorange factor at the final estimate (1 Gaussian, NaN unused)
+    doppler_weight: np.ndarray  # (n,) same for the Doppler factors
+    vel_ecef_mps: np.ndarray  # (E,3) NaN where not estimated
+    drift_sps: np.ndarray  # (E,)
+    params: GraphParams
+
+
+def lm_params(max_iterations: int = 50) -> gtsam.LevenbergMarquardtParams:
+    """LM settings for graphs whose clock states are in seconds.
+
+    The clock columns of the Jacobian are c = 3e8 times the position columns.
+    GTSAM's default damping ``lambda*I`` would then damp the clock 1e17 times
+    less than the position (and make the lambda schedule meaningless);
+    diagonal damping ``lambda*diag(J^T J)`` is invariant to that scaling.
+    Elimination is exact to the last digits anyway (tests: fgo_snapshot == wls
+    to 1e-6 m).
+    """
+    lm = gtsam.LevenbergMarquardtParams()
+    lm.setDiagonalDamping(True)
+    lm.setMaxIterations(max_iterations)
+    lm.setRelativeErrorTol(1e-12)
+    lm.setAbsoluteErrorTol(1e-12)
+    return lm
+
+
+def _snapshot(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
+    """Each epoch alone: pseudorange factors only, LM from the fix (or the Earth's centre, as WLS)."""
+    b = Builder(prep, p, sources)
+    lm = lm_params(p.max_iterations)
+    for k in range(prep.table.n_epochs):
+        reason = prep.enough(k)
+        if reason:
+            out.fail(k, reason)
+            continue
+        x0 = prep.init_pos[k] if np.all(np.isfinite(prep.init_pos[k])) else np.zeros(3)
+        ctx, _ = b.epoch(k, State(x0, {}))
+        try:
+            opt = gtsam.LevenbergMarquardtOptimizer(ctx.graph, ctx.values, lm)
+            res = opt.optimize()
+        except RuntimeError as e:  # indeterminant system (degenerate geometry)
+            out.fail(k, f"graph solve failed: {str(e).splitlines()[0][:80]}")
+            continue
+        out.record(ctx, read_state(res, ctx.keys), res)
+
+
+class _Chain:
+    """A run of epochs tied by between-factors (ends at a gap or a long outage)."""
+
+    def __init__(self, t_s: float):
+        self.window: deque = deque()  # (ctx) still in the smoother
+        self.last_ctx = None
+        self.last_state: State | None = None
+        self.t_last = t_s
+        self.t_last_meas = t_s
+
+
+def _chain_start(prep: Prepared, p: GraphParams, k: int, sources) -> tuple[State | None, str]:
+    """Initial state of a chain's first epoch: the fix, or the snapshot graph's solution."""
+    reason = prep.enough(k)
+    if reason:
+        return None, reason
+    x0 = prep.init_pos[k]
+    if not np.all(np.isfinite(x0)):
+        tmp = Output(prep)
+        _snapshot_one(prep, p, k, tmp, sources)
+        if not np.all(np.isfinite(tmp.pos[k])):
+            return None, tmp.status[k] or "no initial fix"
+        x0 = tmp.pos[k]
+    return State(np.asarray(x0, float), median_clocks(prep, k, x0)), ""
+
+
+def _snapshot_one(prep, p, k, out, sources):
+    ctx, _ = Builder(prep, GraphParams(mode="snapshot"), ()).epoch(k, State(np.zeros(3), {}))
+    try:
+        res = gtsam.LevenbergMarquardtOptimizer(ctx.graph, ctx.values, lm_params()).optimize()
+        out.record(ctx, read_state(res, ctx.keys), res)
+    except RuntimeError as e:
+        out.fail(k, f"graph solve failed: {str(e).splitlines()[0][:80]}")
+
+
+def _new_smoother(p: GraphParams):
+    if p.smoother == "batch":
+        return gtsam.BatchFixedLagSmoother(p.lag_s, lm_params(20))
+    isam = gtsam.ISAM2Params()
+    # Positions relinearise when they move 1 cm; a clock (in seconds) enters
+    # the pseudorange linearly, so its own threshold never matters.
+    isam.setRelinearizeThreshold(0.01)
+    isam.relinearizeSkip = 1
+    return gtsam.IncrementalFixedLagSmoother(p.lag_s, isam)
+
+
+def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
+    """Fixed-lag smoother; each epoch reports the estimate it has when it leaves the window."""
+    E = prep.table.n_epochs
+    b = Builder(prep, p, sources)
+    t = prep.t_s
+    chain: _Chain | None = None
+    smoother = None
+
+    def flush(values=None):
+        nonlocal chain
+        if chain is not None and chain.window:
+            values = values if values is not None else smoother.calculateEstimate()
+            while chain.window:
+                ctx = chain.window.popleft()
+                out.record(ctx, read_state(values, ctx.keys), values)
+        chain = None
+
+    for k in range(E):
+        rows = prep.rows[k]
+        if chain is not None:
+            if t[k] - chain.t_last > p.gap_s:
+                flush()
+            elif len(rows) == 0 and t[k] - chain.t_last_meas > p.max_bridge_s:
+                flush()
+                out.fail(k, f"no usable satellites for more than {p.max_bridge_s:g} s")
+                continue
+        if chain is None:
+            state0, reason = _chain_start(prep, p, k, sources)
+            if state0 is None:
+                out.fail(k, reason)
+                continue
+            chain = _Chain(t[k])
+            smoother = _new_smoother(p)
+            ctx, _ = b.epoch(k, state0)
+        else:
+            dt = t[k] - chain.t_last
+            ctx, _ = b.epoch(k, chain.last_state.predict(dt), chain.last_ctx.keys, dt)
+        try:
+            smoother.update(ctx.graph, ctx.values, ctx.stamps)
+            for _ in range(p.relin_iterations):
+                smoother.update()
+            values = smoother.calculateEstimate()
+        except RuntimeError as e:
+            # The smoother is unusable: lose the un-reported epochs of this chain, restart.
+            msg = f"graph solve failed: {str(e).splitlines()[0][:80]}"
+            for c in list(chain.window) + [ctx]:
+                out.fail(c.k, msg)
+            chain = None
+            continue
+        chain.window.append(ctx)
+        chain.last_ctx = ctx
+        chain.last_state = read_state(values, ctx.keys)
+        chain.t_last = t[k]
+        if len(rows):
+            chain.t_last_meas = t[k]
+        # Report the epochs the next update will marginalise, with the value
+        # they have now (GTSAM drops keys with stamp < newest - lag).
+        t_next = t[k + 1] if k + 1 < E else np.inf
+        while chain.window and chain.window[0].t_s < t_next - p.lag_s:
+            c = chain.window.popleft()
+            out.record(c, read_state(values, c.keys), values)
+    flush()
+
+
+def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
+    """Whole drive in one graph: LM, or GncLMOptimizer (pseudoranges Gaussian inside GNC)."""
+    E = prep.table.n_epochs
+    b = Builder(prep, p, sources)
+    t = prep.t_s
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    ctxs, offsets = [], []
+    last_ctx, last_state, t_last, t_last_meas = None, None, None, None
+    for k in range(E):
+        rows = prep.rows[k]
+        if last_ctx is not None and (t[k] - t_last > p.gap_s or (len(rows) == 0 and t[k] - t_last_meas > p.max_bridge_s)):
+            last_ctx = None
+            if len(rows) == 0:
+                out.fail(k, f"no usable satellites for more than {p.max_bridge_s:g} s")
+                continue
+        if last_ctx is None:
+            state0, reason = _chain_start(prep, p, k, sources)
+            if state0 is None:
+                out.fail(k, reason)
+                continue
+            ctx, init = b.epoch(k, state0)
+            t_last_meas = t[k]
+        else:
+            dt = t[k] - t_last
+            guess = last_state.predict(dt)
+            fix = prep.init_pos[k]
+            if np.all(np.isfinite(fix)) and len(rows):
+                # Initial values from the per-epoch fixes; velocity and drift by differences.
+                guess = State(fix.copy(), guess.clocks, (fix - last_state.pos) / dt, guess.drift)
+            ctx, init = b.epoch(k, guess, last_ctx.keys, dt)
+            linked = [s for s, ok in ctx.linked.items() if ok and s in last_state.clocks]
+            if linked and len(rows):
+                s = linked[0]
+                init.drift = (init.clocks[s] - last_state.clocks[s]) / dt
+        offsets.append(graph.size())
+        graph.push_back(ctx.graph)
+        values.insert(ctx.values)
+        ctxs.append(ctx)
+        last_ctx, last_state, t_last = ctx, init, t[k]
+        if len(rows):
+            t_last_meas = t[k]
+    if not ctxs:
+        return
+    try:
+        if p.gnc:
+            gp = gtsam.GncLMParams(lm_params(100))
+            gp.setLossType(gtsam.GncLossType.GM if p.gnc_loss == "gm" else gtsam.GncLossType.TLS)
+            meas = set()
+            for ctx, off in zip(ctxs, offsets):
+                meas.update(off + r.index for r in ctx.records if r.kind == "pseudorange")
+            gp.setKnownInliers([i for i in range(graph.size()) if i not in meas])
+            gnc = gtsam.GncLMOptimizer(graph, values, gp)
+            # Inlier threshold: chi-square 99% of a 1-D residual (about 2.58 sigma).
+            gnc.setInlierCostThresholdsAtProbability(0.99)
+            res = gnc.optimize()
+            weights = np.asarray(gnc.getWeights())
+        else:
+            res = gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(100)).optimize()
+            weights = None
+    except RuntimeError as e:
+        msg = f"graph solve failed: {str(e).splitlines()[0][:80]}"
+        for ctx in ctxs:
+            out.fail(ctx.k, msg)
+        return
+    for ctx, off in zip(ctxs, offsets):
+        w = weights[off : off + ctx.graph.size()] if weights is not None else None
+        out.record(ctx, read_state(res, ctx.keys), res, w)
+
+
+_RUNNERS = {"snapshot": _snapshot, "window": _window, "batch": _batch}
+
+
+def run_graph_detailed(
+    table: RangeTable, method: str, params: dict | GraphParams | None = None, init: Solution | None = None, extra_sources=()
+) -> GraphResult:
+    """Like :func:`run_graph`, also returning per-row weights and the velocity/drift states.
+
+    ``extra_sources`` are :class:`fgnlos.graph.sources.FactorSource` objects
+    run before the built-in ones at every epoch.
+    """
+    p = resolve_params(method, params)
+    t0 = time.perf_counter()
+    prep = prepare(table, p, init)
+    out = Output(prep)
+    _RUNNERS[p.mode](prep, p, out, list(extra_sources))
+    sol = out.solution(p.method, time.perf_counter() - t0, p.max_gdop if p.mode == "snapshot" else None)
+    return GraphResult(sol, out.row_used, out.row_weight, out.doppler_weight, out.vel, out.drift / 1.0, p)
+
+
+def run_graph(table: RangeTable, method: str, params: dict | None = None, init: Solution | None = None) -> Solution:
+    """Run the graph estimator ``method`` (see :func:`fgnlos.graph.params.parse_method`).
+
+    Parameters
+    ----------
+    table : the estimator input (pseudoranges corrected, sigma_m, usable).
+    method : ``fgo_snapshot``, ``fgo_window[_<kernel>]``, ``fgo_batch[_<kernel>|_gnc]``.
+    params : overrides of :class:`GraphParams` fields (the YAML ``graph:``
+        section); an unknown key or value raises ConfigError naming it.
+    init : per-epoch fixes (e.g. ``wls``) used as initial values; default
+        ``table.ref_pos_ecef_m``, else the snapshot graph's own solution.
+
+    Returns a :class:`Solution`: positions, clocks c*dt [m] per constellation,
+    n_used, n_downweighted (robust weight < 0.5 at the final estimate),
+    HDOP/PDOP of the used rows, and a status string for unsolved epochs.
+    """
+    return run_graph_detailed(table, method, params, init).solution

@@ -1,0 +1,271 @@
+"""One scan -> building facades with top edges in the antenna ENU frame.
+
+Stages (each timed in ``StageTimes``): clean (finite + range limits),
+ground (grid-of-lowest-points model), voxel (0.3 m centroids), cluster
+(Algorithm 1 + eq. 1 boxes), surfaces (vertical planar segments and
+Algorithm 2's tests), heights (getHeight), transform (eq. 2-5).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from fgnlos.errors import ConfigError
+from fgnlos.frames import enu_to_az_el
+
+from .preprocess import GroundModel, clean_points, fit_ground, split_ground, voxel_centroids
+from .segmentation import Clusters, euclidean_clusters, oriented_box
+from .surfaces import Segment, SurfaceRecord, extract_segments, is_building
+from .transform import SensorPose
+from .types import Facades
+
+
+@dataclass
+class PerceptionParams:
+    """Every threshold of the LiDAR chain. The paper leaves the values open;
+    these were chosen for a roof-mounted Velodyne HDL-32E (32 beams from
+    +10.67 to -30.67 deg, 1.33 deg apart) in Hong Kong streets.
+
+    Range and grid
+      min_range_m 2.5: drops the own vehicle and its roof rack.
+      max_range_m 80: beyond it, the 1.33 deg ring spacing (1.9 m on a wall)
+        leaves too few rings to see a plane.
+      ground_cell_m 2, ground_tol_m 0.25: column size of the ground model and
+        the height above the local ground below which a point is ground
+        (curbs are 0.15 m).
+      voxel_m 0.3: facts.md measured 10-66 ms clustering after a 0.2-0.3 m grid.
+    Algorithm 1
+      r_search_m 0.9: a wall 35 m away has rings 0.8 m apart; a smaller
+        radius cuts distant walls into single-ring strips of no height.
+      min_cluster_points 20, max_cluster_points 10**6 (no upper bound).
+    Algorithm 2
+      num_thres 80 raw points: a 10 m wall at 50 m gets 5 rings of ~70 points.
+      len_thres_m 6: longer than a car or a van (4.5-5.5 m).
+      hei_thres_m 6: taller than any road vehicle (a Hong Kong double-decker
+        is 4.4 m, the legal limit 4.6 m); trees that tall are rejected by
+        the planarity tests.
+      len_thres_truncated_m 13, hei_min_truncated_m 2.5: the top beam cuts a
+        facade 10 m away at 2.15 + 1.9 = 4 m, below hei_thres; a surface
+        whose points reach the top of the field of view is accepted when it
+        is longer than the longest bus (12.8 m) and taller than 2.5 m.
+      plane_tol_m 0.3: inlier distance to the plane (window sills, 2 cm noise).
+      band_m 1.5, min_fill 0.7: at least 70 % of the cluster's points within
+        1.5 m of the plane lie on it (walls ~0.9, tree crowns < 0.5).
+      max_rms_m 0.15, max_tilt_deg 12: planarity and verticality.
+      gap_m 2.5: a segment is cut where its points leave a longer gap.
+      fov_top_deg 10.67, fov_margin_deg 0.6: top beam; the next beam is at 9.33.
+    """
+
+    min_range_m: float = 2.5
+    max_range_m: float = 80.0
+    ground_cell_m: float = 2.0
+    ground_tol_m: float = 0.25
+    voxel_m: float = 0.3
+    r_search_m: float = 0.9
+    min_cluster_points: int = 20
+    max_cluster_points: int = 1_000_000
+    num_thres: int = 80
+    len_thres_m: float = 6.0
+    hei_thres_m: float = 6.0
+    len_thres_truncated_m: float = 13.0
+    hei_min_truncated_m: float = 2.5
+    plane_tol_m: float = 0.3
+    band_m: float = 1.5
+    min_fill: float = 0.7
+    max_rms_m: float = 0.15
+    max_tilt_deg: float = 12.0
+    gap_m: float = 2.5
+    max_planes_per_cluster: int = 4
+    ransac_hypotheses: int = 64
+    fov_top_deg: float = 10.67
+    fov_margin_deg: float = 0.6
+    seed: int = 0
+
+    def __post_init__(self):
+        for k, v in asdict(self).items():
+            if not np.isfinite(v) or (v <= 0 and k not in ("seed",)):
+                raise ConfigError(f"lidar.{k}", f"must be a positive number, got {v!r}")
+        if self.min_range_m >= self.max_range_m:
+            raise ConfigError("lidar.min_range_m", "must be below lidar.max_range_m")
+
+
+@dataclass
+class StageTimes:
+    """Wall time of each stage [s]."""
+
+    clean_s: float = 0.0
+    ground_s: float = 0.0
+    voxel_s: float = 0.0
+    cluster_s: float = 0.0
+    surfaces_s: float = 0.0
+    heights_s: float = 0.0
+    transform_s: float = 0.0
+
+    @property
+    def total_s(self) -> float:
+        return sum(asdict(self).values())
+
+    def as_dict(self) -> dict:
+        return dict(asdict(self), total_s=self.total_s)
+
+
+@dataclass
+class Perception:
+    """Everything one scan produced (the figures use the intermediate parts)."""
+
+    facades: Facades
+    surfaces: list[SurfaceRecord]
+    times: StageTimes
+    clusters: Clusters
+    ground: GroundModel
+    segments: list[Segment] = field(default_factory=list)
+    reasons: list[str] = field(default_factory=list)  # per segment: why kept/rejected
+    n_input: int = 0
+    n_nonfinite: int = 0
+    n_ground: int = 0
+
+
+def _receiver_llh(receiver_llh, receiver_ecef_m):
+    if receiver_llh is not None:
+        return tuple(float(v) for v in receiver_llh)
+    if receiver_ecef_m is not None:
+        import pymap3d
+
+        x, y, z = (float(v) for v in receiver_ecef_m)
+        lat, lon, h = pymap3d.ecef2geodetic(x, y, z)
+        return float(lat), float(lon), float(h)
+    return None
+
+
+def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: float = 0.0, *,
+             pose: SensorPose | None = None, height_list=None, receiver_llh=None,
+             receiver_ecef_m=None) -> Perception:
+    """The whole chain on one scan (sensor-frame points, metres).
+
+    heading_rad : vehicle heading clockwise from north (ignored if ``pose`` is given)
+    pose : full SensorPose (attitude, extrinsic, lever arm)
+    height_list : PointHeightList / FootprintHeightList or None (then the scanned height is kept)
+    receiver_llh : (lat_deg, lon_deg, h_m) of the antenna (previous fix), or receiver_ecef_m
+    """
+    p = params or PerceptionParams()
+    pose = pose or SensorPose(heading_rad)
+    llh = _receiver_llh(receiver_llh, receiver_ecef_m)
+    if height_list is not None and llh is None:
+        raise ConfigError("receiver_llh", "a building height list needs the receiver position")
+    times = StageTimes()
+    t0 = time.perf_counter()
+    xyz, n_bad = clean_points(points_xyz, p.min_range_m, p.max_range_m)
+    n_input = int(np.asarray(points_xyz).shape[0]) if np.size(points_xyz) else 0
+    t1 = time.perf_counter()
+    times.clean_s = t1 - t0
+    ground = fit_ground(xyz, p.ground_cell_m, seed=p.seed)
+    is_ground, _ = split_ground(xyz, ground, p.ground_tol_m)
+    obj = xyz[~is_ground]
+    t2 = time.perf_counter()
+    times.ground_s = t2 - t1
+    cent, cnt, _ = voxel_centroids(obj, p.voxel_m)
+    t3 = time.perf_counter()
+    times.voxel_s = t3 - t2
+    cl = euclidean_clusters(cent, cnt, p.r_search_m, p.min_cluster_points, p.max_cluster_points)
+    t4 = time.perf_counter()
+    times.cluster_s = t4 - t3
+    cand = np.nonzero(cl.n_points > p.num_thres)[0]  # Algorithm 2 line 3
+    segs = extract_segments(cl, ground, p, cand)
+    verdict = [is_building(s, p) for s in segs]
+    kept = [s for s, (ok, _) in zip(segs, verdict) if ok]
+    t5 = time.perf_counter()
+    times.surfaces_s = t5 - t4
+    geo = _edges(kept, pose, p)
+    t6 = time.perf_counter()
+    times.transform_s = t6 - t5
+    ext_h = np.full(len(kept), np.nan)
+    if height_list is not None and kept:
+        ext_h = height_list.lookup(geo["centre_enu"], geo["normal_enu"], llh)
+    t7 = time.perf_counter()
+    times.heights_s = t7 - t6
+    facades, records = _assemble(kept, cl, geo, ext_h, pose, p, getattr(height_list, "source", "list"))
+    times.transform_s += time.perf_counter() - t7
+    return Perception(facades, records, times, cl, ground, segs, [r for _, r in verdict],
+                      n_input, n_bad, int(is_ground.sum()))
+
+
+def detect_facades(points_xyz, params: PerceptionParams | None = None, heading_rad: float = 0.0, *,
+                   pose: SensorPose | None = None, height_list=None, receiver_llh=None,
+                   receiver_ecef_m=None) -> tuple[Facades, list[SurfaceRecord], StageTimes]:
+    """(Facades in antenna ENU, per-surface records, stage times); see :func:`perceive`."""
+    r = perceive(points_xyz, params, heading_rad, pose=pose, height_list=height_list,
+                 receiver_llh=receiver_llh, receiver_ecef_m=receiver_ecef_m)
+    return r.facades, r.surfaces, r.times
+
+
+def _edges(kept: list[Segment], pose: SensorPose, p: PerceptionParams) -> dict:
+    """Scanned geometry of each kept segment, in the LiDAR frame and in antenna ENU."""
+    k = len(kept)
+    left = np.zeros((k, 2))
+    right = np.zeros((k, 2))
+    for i, s in enumerate(kept):
+        view = -s.normal_xy  # looking from the sensor at the wall
+        lv = np.array([-view[1], view[0]])  # the viewer's left
+        a, b = (s.p0_xy, s.p1_xy) if (s.p0_xy - s.p1_xy) @ lv > 0 else (s.p1_xy, s.p0_xy)
+        left[i], right[i] = a, b
+    bottom = np.array([s.bottom_z_m for s in kept]).reshape(k)
+    top = np.array([s.top_z_m for s in kept]).reshape(k)
+    mid_xy = 0.5 * (left + right)
+    centre_l = np.c_[mid_xy, 0.5 * (bottom + top)]
+    base_l = np.c_[mid_xy, bottom]
+    n_l = np.array([np.r_[s.normal_xy, 0.0] for s in kept]).reshape(k, 3)
+    n_e = pose.lidar_dir_to_enu(n_l)
+    n_e[:, 2] = 0.0
+    n_e /= np.maximum(np.linalg.norm(n_e, axis=1, keepdims=True), 1e-12)
+    return dict(left=left, right=right, bottom=bottom, top=top, centre_l=centre_l,
+                centre_enu=pose.lidar_to_enu(base_l), normal_l=n_l, normal_enu=n_e,
+                box_centre_enu=pose.lidar_to_enu(centre_l))
+
+
+def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParams, source: str):
+    k = len(kept)
+    if k == 0:
+        return Facades.empty(), []
+    scanned_h = g["top"] - g["bottom"]
+    has = np.isfinite(ext_h)
+    # A list height below the scanned top means the list entry is a lower
+    # neighbour; the scan is the better lower bound.
+    height = np.where(has, np.fmax(ext_h, scanned_h), scanned_h)
+    top = g["bottom"] + height
+    reaches = np.array([s.top_elev_deg >= p.fov_top_deg - p.fov_margin_deg for s in kept])
+    truncated = ~has & reaches
+    e_l = np.c_[g["left"], top]
+    f_l = np.c_[g["right"], top]
+    e_e, f_e = pose.lidar_to_enu(e_l), pose.lidar_to_enu(f_l)
+    bl = pose.lidar_to_enu(np.c_[g["left"], g["bottom"]])
+    br = pose.lidar_to_enu(np.c_[g["right"], g["bottom"]])
+    bottom_u = 0.5 * (bl[:, 2] + br[:, 2])
+    n_e = g["normal_enu"].copy()
+    # Normal toward the antenna (the ENU origin).
+    flip = (e_e[:, :2] * n_e[:, :2]).sum(1) > 0
+    n_e[flip] *= -1
+    dist = np.abs((e_e[:, :2] * n_e[:, :2]).sum(1))
+    alpha = np.linalg.norm(g["box_centre_enu"], axis=1)
+    alpha_l = np.linalg.norm(g["centre_l"], axis=1)
+    e_az, e_el = enu_to_az_el(e_e)
+    f_az, f_el = enu_to_az_el(f_e)
+    facades = Facades(e_e, f_e, bottom_u, n_e, dist, alpha, truncated, np.arange(k))
+    recs = []
+    for i, s in enumerate(kept):
+        box = oriented_box(cl.points_m[s.idx])  # eq. 1 of the scanned part
+        recs.append(SurfaceRecord(
+            id=i, cluster=int(s.cluster), n_points=int(s.n_points), box=box.round(4).tolist(),
+            e_lidar_m=e_l[i].round(4).tolist(), f_lidar_m=f_l[i].round(4).tolist(),
+            normal_lidar=g["normal_l"][i].round(5).tolist(), length_m=float(s.length_m),
+            height_m=float(height[i]), scanned_height_m=float(scanned_h[i]),
+            height_source=source if has[i] else "scan", truncated=bool(truncated[i]),
+            alpha_lidar_m=float(alpha_l[i]), alpha_m=float(alpha[i]), normal_distance_m=float(dist[i]),
+            rms_m=float(s.rms_m), fill=float(s.fill),
+            e_az_deg=float(np.degrees(e_az[i])), e_el_deg=float(np.degrees(e_el[i])),
+            f_az_deg=float(np.degrees(f_az[i])), f_el_deg=float(np.degrees(f_el[i])),
+            extra=dict(tilt_deg=round(s.normal_tilt_deg, 3), top_elev_deg=round(s.top_elev_deg, 3),
+                       bottom_z_lidar_m=round(float(g["bottom"][i]), 4))))
+    return facades, recs
