@@ -14,9 +14,13 @@
     Elevation-only: var = a^2 + b^2 / sin^2(el) (RTKLIB's code model without
     the atmosphere terms), a = b = ``sigma_code_m`` / sqrt(2) * sqrt(2).
 ``rtklib``
-    RTKLIB ``pntpos`` default variance, to compare fixes with RTKLIB under
-    the same weighting: (eratio * err)^2 * (1 + 1/sin^2 el) * efact^2 +
-    code-bias 0.3^2 + (0.5 * iono)^2 + (0.3 / (sin el + 0.1))^2.
+    RTKLIB 2.4.3 ``pntpos`` default variance (the version ``pyrtklib``
+    wraps), to compare fixes with RTKLIB under the same weighting::
+
+        efact^2 * 100^2 * (0.003^2 + 0.003^2 / sin el)      (varerr)
+        + URA^2                                             (ephemeris, var_uraeph)
+        + 0.3^2                                             (ERR_CBIAS)
+        + (0.5 * iono)^2 + (0.3 / (sin el + 0.1))^2         (ERR_BRDCI, ERR_SAAS)
 """
 
 from __future__ import annotations
@@ -49,7 +53,7 @@ class WeightParams:
 _EFACT = {"G": 1.0, "C": 1.0, "E": 1.0, "J": 1.0, "R": 1.5}
 
 
-def pseudorange_variance_m2(params: WeightParams, elev_rad, cn0_dbhz, system=None, iono_m=None):
+def pseudorange_variance_m2(params: WeightParams, elev_rad, cn0_dbhz, system=None, iono_m=None, ura_m=None):
     """Variance [m^2] of each pseudorange row under ``params.model``.
 
     Rows with non-positive elevation get +inf (never used). A missing C/N0
@@ -67,7 +71,9 @@ def pseudorange_variance_m2(params: WeightParams, elev_rad, cn0_dbhz, system=Non
         var = params.sigma_code_m**2 * (1.0 + 1.0 / sin_el**2)
     else:  # rtklib
         efact = np.ones_like(el) if system is None else np.array([_EFACT.get(s, 1.0) for s in np.asarray(system)])
-        var = params.sigma_code_m**2 * (1.0 + 1.0 / sin_el**2) * efact**2
+        var = efact**2 * params.sigma_code_m**2 * (1.0 + 1.0 / sin_el)  # RTKLIB 2.4.3: b^2 / sin(el)
+        if ura_m is not None:
+            var = var + np.where(np.isfinite(ura_m), np.asarray(ura_m, dtype=float) ** 2, 0.0)
         var = var + 0.3**2  # ERR_CBIAS
         if iono_m is not None:
             var = var + (0.5 * np.asarray(iono_m, dtype=float)) ** 2  # ERR_BRDCI

@@ -57,6 +57,10 @@ class PerceptionParams:
       max_rms_m 0.15, max_tilt_deg 12: planarity and verticality.
       gap_m 2.5: a segment is cut where its points leave a longer gap.
       fov_top_deg 10.67, fov_margin_deg 0.6: top beam; the next beam is at 9.33.
+      min_cut_fraction 0.5: a surface counts as cut by the field of view when
+        the top beam is its highest return in at least half of its 1 m
+        columns (real frame: the 37 m facade 0.68, a 33 m row of railings and
+        cars beside the road 0.06).
     """
 
     min_range_m: float = 2.5
@@ -82,6 +86,7 @@ class PerceptionParams:
     ransac_hypotheses: int = 64
     fov_top_deg: float = 10.67
     fov_margin_deg: float = 0.6
+    min_cut_fraction: float = 0.5
     seed: int = 0
 
     def __post_init__(self):
@@ -166,18 +171,22 @@ def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: fl
     obj = xyz[~is_ground]
     t2 = time.perf_counter()
     times.ground_s = t2 - t1
-    cent, cnt, _ = voxel_centroids(obj, p.voxel_m)
+    cent, cnt, vox_of_point = voxel_centroids(obj, p.voxel_m)
     t3 = time.perf_counter()
     times.voxel_s = t3 - t2
     cl = euclidean_clusters(cent, cnt, p.r_search_m, p.min_cluster_points, p.max_cluster_points)
     t4 = time.perf_counter()
     times.cluster_s = t4 - t3
-    cand = np.nonzero(cl.n_points > p.num_thres)[0]  # Algorithm 2 line 3
+    # Algorithm 2 lines 3 and 5 on the cluster boxes U_i: no segment of a
+    # cluster can be longer than its box's diagonal.
+    cand = np.nonzero((cl.n_points > p.num_thres)
+                      & (np.hypot(cl.boxes[:, 6], cl.boxes[:, 7]) > p.len_thres_m))[0]
     segs = extract_segments(cl, ground, p, cand)
     verdict = [is_building(s, p) for s in segs]
     kept = [s for s, (ok, _) in zip(segs, verdict) if ok]
     t5 = time.perf_counter()
     times.surfaces_s = t5 - t4
+    _refine_ends(kept, obj, vox_of_point, p)
     geo = _edges(kept, pose, p)
     t6 = time.perf_counter()
     times.transform_s = t6 - t5
@@ -199,6 +208,32 @@ def detect_facades(points_xyz, params: PerceptionParams | None = None, heading_r
     r = perceive(points_xyz, params, heading_rad, pose=pose, height_list=height_list,
                  receiver_llh=receiver_llh, receiver_ecef_m=receiver_ecef_m)
     return r.facades, r.surfaces, r.times
+
+
+def _refine_ends(kept: list[Segment], obj: np.ndarray, vox_of_point: np.ndarray,
+                 p: PerceptionParams) -> None:
+    """Move each kept segment's ends to its extreme raw points along the line.
+
+    Voxel centroids sit up to half a voxel inside the true end (0.15 m, i.e.
+    0.4 deg of azimuth at 20 m); the raw points are at the scan spacing.
+    """
+    if not kept:
+        return
+    owner = np.full(vox_of_point.max() + 1 if len(vox_of_point) else 0, -1)
+    for i, s in enumerate(kept):
+        owner[s.idx] = i
+    who = owner[vox_of_point] if len(vox_of_point) else np.zeros(0, int)
+    for i, s in enumerate(kept):
+        pts = obj[who == i, :2]
+        if len(pts) < 2:
+            continue
+        u = (s.p1_xy - s.p0_xy) / max(s.length_m, 1e-9)
+        c = 0.5 * (s.p0_xy + s.p1_xy)
+        d = pts - c
+        on = np.abs(d @ s.normal_xy) < p.plane_tol_m
+        t = d[on] @ u
+        if t.size >= 2:
+            s.p0_xy, s.p1_xy = c + t.min() * u, c + t.max() * u
 
 
 def _edges(kept: list[Segment], pose: SensorPose, p: PerceptionParams) -> dict:
@@ -235,7 +270,7 @@ def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParam
     # neighbour; the scan is the better lower bound.
     height = np.where(has, np.fmax(ext_h, scanned_h), scanned_h)
     top = g["bottom"] + height
-    reaches = np.array([s.top_elev_deg >= p.fov_top_deg - p.fov_margin_deg for s in kept])
+    reaches = np.array([s.cut_fraction >= p.min_cut_fraction for s in kept])
     truncated = ~has & reaches
     e_l = np.c_[g["left"], top]
     f_l = np.c_[g["right"], top]
@@ -267,5 +302,6 @@ def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParam
             e_az_deg=float(np.degrees(e_az[i])), e_el_deg=float(np.degrees(e_el[i])),
             f_az_deg=float(np.degrees(f_az[i])), f_el_deg=float(np.degrees(f_el[i])),
             extra=dict(tilt_deg=round(s.normal_tilt_deg, 3), top_elev_deg=round(s.top_elev_deg, 3),
+                       cut_fraction=round(s.cut_fraction, 3),
                        bottom_z_lidar_m=round(float(g["bottom"][i]), 4))))
     return facades, recs

@@ -146,7 +146,12 @@ def fit_ground(xyz_m: np.ndarray, cell_m: float = 2.0, fit_range_m: float = 40.0
     plane = _ransac_plane(fit_pts, plane_tol_m, max_slope_deg, np.random.default_rng(seed))
     dev = lows[:, 2] - (plane[0] * lows[:, 0] + plane[1] * lows[:, 1] + plane[2])
     ok = np.abs(dev) < ground_dev_m
-    return GroundModel(plane, cell_m, uniq[ok], zmin[ok])
+    # A column's minimum is biased low by the range noise (2-3 sigma); the
+    # mean of its points within 0.1 m of the minimum is not.
+    band = xyz_m[:, 2] < zmin[inv] + 0.1
+    zb = np.bincount(inv[band], weights=xyz_m[band, 2], minlength=len(uniq))
+    nb = np.bincount(inv[band], minlength=len(uniq))
+    return GroundModel(plane, cell_m, uniq[ok], zb[ok] / nb[ok])
 
 
 def split_ground(xyz_m: np.ndarray, ground: GroundModel, ground_tol_m: float = 0.25,

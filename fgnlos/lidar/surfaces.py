@@ -36,6 +36,7 @@ class Segment:
     bottom_z_m: float  # ground height under the segment centre
     top_z_m: float  # highest scanned point
     top_elev_deg: float  # highest elevation angle of its points seen from the sensor
+    cut_fraction: float  # fraction of its occupied 1 m columns whose top is the top beam
 
     @property
     def length_m(self) -> float:
@@ -195,14 +196,21 @@ def _make_segment(cl, ground, params, ci, remaining, sel, c, u, n, t_all, s_all)
     mid = 0.5 * (p0 + p1)
     bottom = float(ground.height_at(mid[None])[0])
     elev = np.degrees(np.arctan2(pts[:, 2], np.hypot(pts[:, 0], pts[:, 1])))
+    # Is the surface cut by the top of the field of view along most of its
+    # length (a facade), or only where it is nearest (a bus, a row of cars)?
+    col = np.floor(t - t0).astype(np.int64)
+    col_top = np.full(col.max() + 1, -np.inf)
+    np.maximum.at(col_top, col, elev)
+    occ = np.isfinite(col_top)
+    cut = float((col_top[occ] >= params.fov_top_deg - params.fov_margin_deg).mean())
     return Segment(ci, idx, int(w.sum()), p0, p1, n2, abs(off), rms, fill, tilt, bottom,
-                   float(pts[:, 2].max()), float(elev.max()))
+                   float(pts[:, 2].max()), float(elev.max()), cut)
 
 
 def is_building(seg: Segment, params) -> tuple[bool, str]:
     """Algorithm 2's test (lines 3-5) plus planarity/verticality; returns (ok, reason)."""
     scanned_h = seg.top_z_m - seg.bottom_z_m
-    reaches_top = seg.top_elev_deg >= params.fov_top_deg - params.fov_margin_deg
+    reaches_top = seg.cut_fraction >= params.min_cut_fraction
     if seg.n_points <= params.num_thres:
         return False, "num"
     if seg.length_m <= params.len_thres_m:
@@ -214,7 +222,8 @@ def is_building(seg: Segment, params) -> tuple[bool, str]:
     if scanned_h > params.hei_thres_m:
         return True, "ok"
     # Facades nearer than ~20 m are cut by the top beam below hei_thres; such
-    # a cut surface is taken when it is longer than any road vehicle.
+    # a surface is taken when the top beam cuts it along most of its length
+    # and it is longer than any road vehicle.
     if reaches_top and scanned_h > params.hei_min_truncated_m and seg.length_m > params.len_thres_truncated_m:
         return True, "ok-truncated"
     return False, "hei"

@@ -15,10 +15,13 @@ s, Earth-fixed plane and receiver r, Sagnac of each leg)
 
 while the factor computes |s' - r| + OMEGA/c (s' x r)_z + c dt. The
 difference ``range_adjust_m`` = OMEGA/c [(s x P)_z + (P x r)_z - (s' x r)_z]
-is below a millimetre (|s - s'| is tens of metres) and changes by far less
-over tens of metres of r, so it is evaluated once at the prior and
-subtracted from the measured pseudorange. (The extra ~100 ns of flight moves
-the satellite by < 1 mm; ignored.)
+is NOT small -- s' lies across the plane, ~2e7 m from s, so it reaches tens
+of metres (52 m for an east-facing wall in Hong Kong; exactly 0 for a wall
+facing north or south, whose mirror leaves (s x r)_z unchanged) -- but it is
+nearly constant: its gradient is OMEGA/c |s' - s| ~ 1e-5 m per metre of
+receiver motion, so evaluated once at a prior 20 m off it is wrong by
+< 0.2 mm. It is subtracted from the measured pseudorange. (The extra
+~100 ns of flight moves the satellite by < 1 mm; ignored.)
 
 When is the position-dependent factor right? When the facade plane is fixed
 in the world (a city model / map, simulated city truth, or facades held in a
@@ -83,7 +86,9 @@ class MirroredSatellites:
 
     pos_ecef_m : (n,3) satellite mirrored in the reflector plane
     range_adjust_m : (n,) subtract from the (uncorrected) pseudorange before
-        building the factor (Earth-rotation term of the bent path, < 1 mm)
+        building the factor: Earth-rotation term of the bent path minus
+        GTSAM's term for s' (tens of metres, but constant to < 0.2 mm over
+        20 m of receiver motion)
     delay_m : (n,) exact extra path of the reflection at the given receiver
         position (finite satellite distance, Sagnac included) [m]
     specular_ecef_m : (n,3) reflection point at that receiver position
