@@ -33,7 +33,12 @@ def _cmd_demo(args) -> int:
     return run_demo(Path(args.out), quick=args.quick)
 
 
-def build_parser() -> argparse.ArgumentParser:
+# Subcommands living in their stage packages; imported only when used, so that
+# `fgnlos run` does not pay for open3d or the simulator at start-up.
+_STAGE_COMMANDS = {"lidar": "fgnlos.lidar.command", "sweep": "fgnlos.sim.sweep"}
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fgnlos", description="GNSS positioning in urban canyons with LiDAR-aided NLOS correction in a GTSAM factor graph.")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more logging (-v info, -vv debug)")
     sub = p.add_subparsers(dest="command", required=True)
@@ -50,23 +55,26 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--quick", action="store_true", help="shorter drives (for tests)")
     d.set_defaults(func=_cmd_demo)
 
-    try:
-        from fgnlos.lidar.command import add_parser as add_lidar
-    except ImportError:
-        add_lidar = None
-    if add_lidar is not None:
-        add_lidar(sub)
-    try:
-        from fgnlos.sim.sweep import add_parser as add_sweep
-    except ImportError:
-        add_sweep = None
-    if add_sweep is not None:
-        add_sweep(sub)
+    import importlib
+
+    for name, module in _STAGE_COMMANDS.items():
+        if command is not None and command != name:
+            sub.add_parser(name, help=f"(see 'fgnlos {name} --help')", add_help=False)
+            continue
+        try:
+            mod = importlib.import_module(module)
+        except ImportError:
+            continue
+        sp = mod.add_parser(sub)
+        if sp is not None and getattr(mod, "run", None) is not None and sp.get_default("func") is None:
+            sp.set_defaults(func=mod.run)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(command if command in ("run", "demo", *_STAGE_COMMANDS) else None)
     args = parser.parse_args(argv)
     logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)], format="%(levelname)s %(name)s: %(message)s")
     try:

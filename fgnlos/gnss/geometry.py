@@ -50,14 +50,18 @@ def ecef_to_geodetic_rad(pos_ecef_m):
     return np.asarray(lat), np.asarray(lon), np.asarray(h)
 
 
-def elevation_azimuth(sat_pos_ecef_m, rx_pos_ecef_m):
+def elevation_azimuth(sat_pos_ecef_m, rx_pos_ecef_m, rx_lat_rad=None, rx_lon_rad=None):
     """Elevation and azimuth (clockwise from north) [rad] of satellites seen from receivers.
 
-    ``rx_pos_ecef_m`` may be one (3,) position or one per row (n,3).
+    ``rx_pos_ecef_m`` may be one (3,) position or one per row (n,3); pass the
+    receivers' geodetic latitude/longitude when known to save the conversion.
     """
     s = np.asarray(sat_pos_ecef_m, dtype=float)
     r = np.broadcast_to(np.asarray(rx_pos_ecef_m, dtype=float), s.shape)
-    lat, lon, _ = ecef_to_geodetic_rad(r)
+    if rx_lat_rad is None or rx_lon_rad is None:
+        lat, lon, _ = ecef_to_geodetic_rad(r)
+    else:
+        lat, lon = rx_lat_rad, rx_lon_rad
     lat = np.atleast_1d(lat)
     lon = np.atleast_1d(lon)
     d = s - r

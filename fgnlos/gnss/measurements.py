@@ -93,10 +93,13 @@ def _row_model(rows: _Rows, epoch_time_s, nav, params: MeasurementParams):
     valid = rows.states.valid & np.isfinite(rows.pr_sat_corrected_m)
     cn0_ok = ~(rows.cn0_dbhz < params.cn0_mask_dbhz) if params.cn0_mask_dbhz > 0 else np.ones(len(valid), bool)
 
-    def parts(pos_rows):
-        initialised = np.linalg.norm(pos_rows, axis=1) > 1e6
-        el, az = elevation_azimuth(rows.states.pos_ecef_m, np.where(initialised[:, None], pos_rows, [6378137.0, 0, 0]))
-        lat, lon, h = ecef_to_geodetic_rad(np.where(initialised[:, None], pos_rows, [6378137.0, 0, 0]))
+    def parts(pos_epochs):
+        init_ep = np.linalg.norm(pos_epochs, axis=1) > 1e6
+        safe = np.where(init_ep[:, None], pos_epochs, [6378137.0, 0, 0])
+        lat_e, lon_e, h_e = (np.atleast_1d(v) for v in ecef_to_geodetic_rad(safe))
+        k = rows.epoch_idx
+        initialised, lat, lon, h = init_ep[k], lat_e[k], lon_e[k], h_e[k]
+        el, az = elevation_azimuth(rows.states.pos_ecef_m, safe[k], lat, lon)
         iono = np.zeros(len(el))
         tropo = np.zeros(len(el))
         if params.iono == "klobuchar":
@@ -110,8 +113,8 @@ def _row_model(rows: _Rows, epoch_time_s, nav, params: MeasurementParams):
         pr = rows.pr_sat_corrected_m - iono - tropo
         return pr, var, usable, el, az, iono, tropo
 
-    def model(pos_rows):
-        pr, var, usable, *_ = parts(pos_rows)
+    def model(pos_epochs):
+        pr, var, usable, *_ = parts(pos_epochs)
         return pr, var, usable
 
     return model, parts
@@ -171,7 +174,7 @@ def build_range_table(
         np.broadcast_to(x0, (n_epochs, 3)), wls_params, systems=tuple(s for s in params.systems),
     )
     ref = _reference_positions(pos, x0)
-    pr, var, usable, el, az, iono, tropo = parts(ref[epoch_idx])
+    pr, var, usable, el, az, iono, tropo = parts(ref)
     n = len(epoch_idx)
     table = RangeTable(
         epoch_time_s=epoch_time,

@@ -60,7 +60,7 @@ class WlsResult:
     iterations: np.ndarray  # (n_epochs,) iterations taken
 
 
-# update(pos_per_row (n,3)) -> (pseudorange_m (n,), variance_m2 (n,), usable (n,) bool)
+# model(pos_per_epoch (n_epochs,3)) -> per row (pseudorange_m (n,), variance_m2 (n,), usable (n,) bool)
 RowModel = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
@@ -99,7 +99,7 @@ def gauss_newton_batch(
         if not active.any():
             break
         pos_rows = x[epoch_idx, :3]
-        pr, var, ok = model(pos_rows)
+        pr, var, ok = model(x[:, :3])
         ok = ok & np.isfinite(pr) & np.isfinite(var) & (var > 0) & active[epoch_idx]
         rng, los = geometric_range(sat_pos_ecef_m, pos_rows)
         clk = x[epoch_idx, 3:][np.arange(n), sys_idx] if n else np.zeros(0)
@@ -143,7 +143,7 @@ def gauss_newton_batch(
         active[idx[done]] = False
     # final residuals / used rows at the converged states
     pos_rows = x[epoch_idx, :3]
-    pr, var, ok = model(pos_rows)
+    pr, var, ok = model(x[:, :3])
     ok = ok & np.isfinite(pr) & np.isfinite(var)
     rng, los = geometric_range(sat_pos_ecef_m, pos_rows)
     clk = x[epoch_idx, 3:][np.arange(n), sys_idx] if n else np.zeros(0)
@@ -172,7 +172,8 @@ def dops(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, used, sys_list
     pos_rows = pos_ecef_m[epoch_idx]
     ok = used & np.all(np.isfinite(pos_rows), axis=1)
     _, los = geometric_range(sat_pos_ecef_m, np.where(np.isfinite(pos_rows), pos_rows, 0.0))
-    lat, lon, _ = ecef_to_geodetic_rad(np.where(np.isfinite(pos_ecef_m), pos_ecef_m, 1.0)[epoch_idx])
+    lat_e, lon_e, _ = ecef_to_geodetic_rad(np.where(np.isfinite(pos_ecef_m), pos_ecef_m, 1.0))
+    lat, lon = np.atleast_1d(lat_e)[epoch_idx], np.atleast_1d(lon_e)[epoch_idx]
     sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
     e = -so * los[:, 0] + co * los[:, 1]
     nn = -sl * co * los[:, 0] - sl * so * los[:, 1] + cl * los[:, 2]
@@ -186,17 +187,16 @@ def dops(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, used, sys_list
     present = sum_by_epoch(onehot * ok[:, None], epoch_idx, n_epochs)
     for s in range(S):
         N[:, 3 + s, 3 + s] += np.where(present[:, s] > 0, 0.0, _PIN_WEIGHT)
-    solved = np.all(np.isfinite(pos_ecef_m), axis=1)
-    for k in np.nonzero(solved)[0]:
+    solved = np.nonzero(np.all(np.isfinite(pos_ecef_m), axis=1))[0]
+    if solved.size:
         try:
-            Q = np.linalg.inv(N[k])
+            Q = np.linalg.inv(N[solved])
         except np.linalg.LinAlgError:
-            continue
-        d = np.diag(Q)
-        hdop[k] = np.sqrt(d[0] + d[1])
-        pdop[k] = np.sqrt(d[0] + d[1] + d[2])
-        clk_terms = d[3:][present[k] > 0]
-        gdop[k] = np.sqrt(d[:3].sum() + clk_terms.sum())
+            Q = np.stack([np.linalg.pinv(N[k]) for k in solved])
+        d = np.diagonal(Q, axis1=1, axis2=2)
+        hdop[solved] = np.sqrt(d[:, 0] + d[:, 1])
+        pdop[solved] = np.sqrt(d[:, 0] + d[:, 1] + d[:, 2])
+        gdop[solved] = np.sqrt(d[:, :3].sum(axis=1) + (d[:, 3:] * (present[solved] > 0)).sum(axis=1))
     return hdop, pdop, gdop
 
 

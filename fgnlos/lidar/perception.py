@@ -56,6 +56,8 @@ class PerceptionParams:
         1.5 m of the plane lie on it (walls ~0.9, tree crowns < 0.5).
       max_rms_m 0.15, max_tilt_deg 12: planarity and verticality.
       gap_m 2.5: a segment is cut where its points leave a longer gap.
+      end_step_m 0.6: its ends then grow through raw points closer than this
+        (the scan spacing of 0.2 deg at 80 m is 0.28 m).
       fov_top_deg 10.67, fov_margin_deg 0.6: top beam; the next beam is at 9.33.
       min_cut_fraction 0.5: a surface counts as cut by the field of view when
         the top beam is its highest return in at least half of its 1 m
@@ -82,6 +84,7 @@ class PerceptionParams:
     max_rms_m: float = 0.15
     max_tilt_deg: float = 12.0
     gap_m: float = 2.5
+    end_step_m: float = 0.6
     max_planes_per_cluster: int = 4
     ransac_hypotheses: int = 64
     fov_top_deg: float = 10.67
@@ -186,7 +189,7 @@ def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: fl
     kept = [s for s, (ok, _) in zip(segs, verdict) if ok]
     t5 = time.perf_counter()
     times.surfaces_s = t5 - t4
-    _refine_ends(kept, obj, vox_of_point, p)
+    _refine_ends(kept, cl, obj, vox_of_point, p)
     geo = _edges(kept, pose, p)
     t6 = time.perf_counter()
     times.transform_s = t6 - t5
@@ -210,30 +213,38 @@ def detect_facades(points_xyz, params: PerceptionParams | None = None, heading_r
     return r.facades, r.surfaces, r.times
 
 
-def _refine_ends(kept: list[Segment], obj: np.ndarray, vox_of_point: np.ndarray,
+def _refine_ends(kept: list[Segment], cl: Clusters, obj: np.ndarray, vox_of_point: np.ndarray,
                  p: PerceptionParams) -> None:
     """Move each kept segment's ends to its extreme raw points along the line.
 
     Voxel centroids sit up to half a voxel inside the true end (0.15 m, i.e.
-    0.4 deg of azimuth at 20 m); the raw points are at the scan spacing.
+    0.4 deg of azimuth at 20 m), and at a corner the voxels shared with the
+    other wall went to the plane extracted first. So the ends are grown
+    through the raw points of the whole cluster that lie on this plane, as
+    long as they continue without a gap longer than ``end_step_m``.
     """
     if not kept:
         return
-    owner = np.full(vox_of_point.max() + 1 if len(vox_of_point) else 0, -1)
-    for i, s in enumerate(kept):
-        owner[s.idx] = i
-    who = owner[vox_of_point] if len(vox_of_point) else np.zeros(0, int)
-    for i, s in enumerate(kept):
-        pts = obj[who == i, :2]
-        if len(pts) < 2:
-            continue
+    pt_cluster = cl.labels[vox_of_point]
+    for s in kept:
+        pts = obj[pt_cluster == s.cluster, :2]
         u = (s.p1_xy - s.p0_xy) / max(s.length_m, 1e-9)
         c = 0.5 * (s.p0_xy + s.p1_xy)
         d = pts - c
-        on = np.abs(d @ s.normal_xy) < p.plane_tol_m
-        t = d[on] @ u
-        if t.size >= 2:
-            s.p0_xy, s.p1_xy = c + t.min() * u, c + t.max() * u
+        t = d[np.abs(d @ s.normal_xy) < p.plane_tol_m] @ u
+        half = 0.5 * s.length_m
+        t_hi = _grow(np.sort(t[t > half]), half, p.end_step_m)
+        t_lo = -_grow(np.sort(-t[t < -half]), half, p.end_step_m)
+        s.p0_xy, s.p1_xy = c + t_lo * u, c + t_hi * u
+
+
+def _grow(t_sorted: np.ndarray, start: float, step: float) -> float:
+    """Last position reached from ``start`` through ``t_sorted`` without a gap > step."""
+    if t_sorted.size == 0:
+        return start
+    gaps = np.diff(np.r_[start, t_sorted]) > step
+    k = int(np.argmax(gaps)) if gaps.any() else t_sorted.size
+    return float(t_sorted[k - 1]) if k > 0 else start
 
 
 def _edges(kept: list[Segment], pose: SensorPose, p: PerceptionParams) -> dict:

@@ -194,7 +194,9 @@ def _make_segment(cl, ground, params, ci, remaining, sel, c, u, n, t_all, s_all)
     if off < 0:  # orient the normal toward the sensor origin
         n2, off = -n2, -off
     mid = 0.5 * (p0 + p1)
-    bottom = float(ground.height_at(mid[None])[0])
+    # Street level just in front of the facade: the ground column that holds
+    # the wall's own base may only have its lowest ring, a ring spacing up.
+    bottom = float(ground.height_at((mid + n2 * ground.cell_m)[None])[0])
     elev = np.degrees(np.arctan2(pts[:, 2], np.hypot(pts[:, 0], pts[:, 1])))
     # Is the surface cut by the top of the field of view along most of its
     # length (a facade), or only where it is nearest (a bus, a row of cars)?

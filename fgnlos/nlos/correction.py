@@ -20,8 +20,8 @@ from fgnlos.frames import az_el_to_enu
 from fgnlos.gnss.types import RangeTable
 from fgnlos.lidar.types import Facades
 
-from .detection import NlosLabels, detect_nlos
-from .facade_geometry import facade_geometry, ray_hits
+from .detection import MODES, _check_sats, _detect
+from .facade_geometry import FacadeGeometry, facade_geometry, ray_hits
 from .params import NlosParams
 
 CORRECTIONS = ("none", "exclude", "paper", "reflector")
@@ -88,7 +88,11 @@ def choose_reflector(sat_dir_enu, facades: Facades, exclude_idx=None) -> Reflect
     n_sat, k = len(u), facades.n
     if n_sat == 0 or k == 0:
         return Reflection(np.full(n_sat, -1), np.full(n_sat, np.nan), np.zeros(n_sat, bool), np.full((n_sat, 3), np.nan))
-    g = facade_geometry(facades)
+    return _choose(u, facade_geometry(facades), exclude_idx)
+
+
+def _choose(u, g: FacadeGeometry, exclude_idx=None) -> Reflection:
+    n_sat, k = len(u), g.n
     nu = u @ g.normal.T  # (n,k) = cos(el) cos(daz)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(nu > 1e-9, g.distance_m / nu, np.nan)
@@ -98,11 +102,14 @@ def choose_reflector(sat_dir_enu, facades: Facades, exclude_idx=None) -> Reflect
     s = np.einsum("nkj,kj->nk", P - g.e, g.along)
     top = g.top_e_z_m + (g.top_f_z_m - g.top_e_z_m) * np.divide(s, g.length_m, out=np.zeros_like(s), where=g.length_m > 0)
     inside = g.valid & (nu > 1e-9) & (s >= 0) & (s <= g.length_m) & (P[..., 2] >= g.bottom_z_m) & (P[..., 2] <= top)
-    Pz = np.where(inside[..., None], P, 0.0)
-    own = np.eye(k, dtype=bool)[None]  # a facade never obstructs its own reflection
-    leg_sat = np.isfinite(ray_hits(Pz, u[:, None, :], g)) & ~own  # (n,k,m)
-    leg_rx = np.isfinite(ray_hits(Pz, -Pz, g, t_max=1.0)) & ~own
-    ok = inside & ~leg_sat.any(-1) & ~leg_rx.any(-1)
+    # obstruction of both legs, only for the (satellite, facade) pairs still in play
+    si, fi = np.nonzero(inside)
+    Pc = P[si, fi]  # (c,3)
+    other = np.arange(k)[None, :] != fi[:, None]  # a facade never obstructs its own reflection
+    leg_sat = np.isfinite(ray_hits(Pc, u[si], g)) & other  # (c,m)
+    leg_rx = np.isfinite(ray_hits(Pc, -Pc, g, t_max=1.0)) & other
+    ok = np.zeros_like(inside)
+    ok[si, fi] = ~(leg_sat.any(1) | leg_rx.any(1))
     if exclude_idx is not None:
         ex = np.asarray(exclude_idx).reshape(-1)
         ok &= np.arange(k)[None, :] != ex[:, None]
@@ -202,6 +209,8 @@ def apply_nlos(
     p = params or NlosParams()
     if correction not in CORRECTIONS:
         raise ConfigError("nlos.correction", f"must be one of {', '.join(CORRECTIONS)}, got {correction!r}")
+    if mode not in MODES:
+        raise ConfigError("nlos.mode", f"must be one of {', '.join(MODES)}, got {mode!r}")
     if len(facades_per_epoch) != table.n_epochs:
         raise ConfigError("nlos.facades", f"{len(facades_per_epoch)} facade sets for {table.n_epochs} epochs")
     n = len(table.epoch_idx)
@@ -221,7 +230,8 @@ def apply_nlos(
         rows = rows[usable0[rows]]
         if fac is None or fac.n == 0 or len(rows) == 0:
             continue
-        lab = detect_nlos(table.azim_rad[rows], table.elev_rad[rows], table.cn0_dbhz[rows], fac, p, mode)
+        g = facade_geometry(fac)
+        lab = _detect(*_check_sats(table.azim_rad[rows], table.elev_rad[rows], table.cn0_dbhz[rows]), fac, g, p, mode)
         flag[rows] = lab.flag
         blocking[rows] = lab.blocking_facade
         nl = rows[lab.flag]
@@ -232,8 +242,7 @@ def apply_nlos(
             delay[nl] = paper_delay_m(fac.alpha_m[blocking[nl]], el)
             has_delay[nl] = True
             continue
-        r = choose_reflector(az_el_to_enu(table.azim_rad[nl], el), fac)
-        g = facade_geometry(fac)
+        r = _choose(az_el_to_enu(table.azim_rad[nl], el), g)
         refl[nl] = r.reflector_idx
         ok = r.valid
         delay[nl[ok]] = r.delay_m[ok]

@@ -60,7 +60,7 @@ from fgnlos.errors import InputError
 from fgnlos.frames import az_el_to_enu
 from fgnlos.lidar.types import Facades
 
-from .facade_geometry import facade_geometry, ray_hits
+from .facade_geometry import FacadeGeometry, facade_geometry, ray_hits
 from .params import NlosParams
 
 MODES = ("skyplot", "exact")
@@ -129,10 +129,12 @@ def detect_nlos(sat_az_rad, sat_el_rad, cn0_dbhz, facades: Facades, params: Nlos
     if mode not in MODES:
         raise InputError(None, f"detect_nlos: mode must be one of {MODES}, got {mode!r}")
     az, el, cn0 = _check_sats(sat_az_rad, sat_el_rad, cn0_dbhz)
-    n, k = len(az), facades.n
-    if n == 0 or k == 0:
-        return NlosLabels(np.zeros(n, bool), np.full(n, -1, int))
-    geom = facade_geometry(facades)
+    if len(az) == 0 or facades.n == 0:
+        return NlosLabels(np.zeros(len(az), bool), np.full(len(az), -1, int))
+    return _detect(az, el, cn0, facades, facade_geometry(facades), p, mode)
+
+
+def _detect(az, el, cn0, facades: Facades, geom: FacadeGeometry, p: NlosParams, mode: str) -> NlosLabels:
     e_az, e_el, f_az, f_el = facades.top_edge_az_el()
 
     s_xy = skyplot_xy_deg(az, el)[:, None, :]  # (n,1,2)

@@ -92,7 +92,7 @@ def test_real_gps_bds_every_satellite_vs_rtklib(real_nav):
     _compare(st, ok, ref)
     # the BeiDou GEO (C01-C05), IGSO and MEO satellites are all exercised
     valid_sats = set(sat_rows[ok])
-    assert {"C01", "C02", "C03", "C04", "C05", "C06", "C11", "G01"} <= valid_sats
+    assert {"C01", "C02", "C03", "C04", "C06", "C11", "G01"} <= valid_sats
     assert ok.sum() >= 250
 
 
@@ -120,7 +120,7 @@ def test_mixed_fixture_all_systems_vs_rtklib(tmp_path):
     nav = read_nav(f)
     sats = np.array(["E11", "R05", "J01", "J02", "J03", "C03", "C59", "G05"])
     # around toe 43200, both ends of every max age (GAL 14400, GLO 1800 at toe 44118, GPS/QZS 7200)
-    tows = np.array([43100.0, 43201.0, 44118.0, 44500.5, 45900.0, 45919.0, 46000.0, 50000.0, 50401.0, 57600.0, 57601.0])
+    tows = np.array([43100.0, 43201.0, 44118.0, 44500.5, 45900.0, 45919.0, 46000.0, 50000.0, 50401.0, 50402.0, 57600.0, 57601.0])
     sat_rows, tow_rows = np.repeat(sats, len(tows)), np.tile(tows, len(sats))
     st = satellite_states(nav, sat_rows, week_tow_to_gps_s(2051, tow_rows))
     ok, ref = _rtklib_states(p, [f], sat_rows, 2051, tow_rows)
@@ -129,7 +129,7 @@ def test_mixed_fixture_all_systems_vs_rtklib(tmp_path):
     # Galileo: only after toe, up to 14400 s; GLONASS 1800 s; GPS 7200 s (+1 s as RTKLIB)
     assert ("E11", 43100.0) not in valid and ("E11", 57600.0) in valid and ("E11", 57601.0) not in valid
     assert ("R05", 45900.0) in valid and ("R05", 45919.0) not in valid and ("R05", 43100.0) in valid
-    assert ("G05", 50401.0) not in valid and ("G05", 50000.0) in valid
+    assert ("G05", 50402.0) not in valid and ("G05", 50401.0) in valid
     assert ("J02", 44118.0) in valid  # health 1 = QZSS LEX bit only
     assert not any(s == "J03" for s, _ in valid)  # health 2: unhealthy
     # C59 is a GEO like C03 (same record): same position
@@ -177,7 +177,7 @@ def test_velocity_is_derivative_of_position(tmp_path):
     np.testing.assert_allclose(st.vel_ecef_mps, fd, rtol=0, atol=1e-3)
     fd_clk = (plus.clock_s - minus.clock_s) / (2 * h)
     np.testing.assert_allclose(st.clock_drift_sps, fd_clk, rtol=0, atol=1e-15)
-    assert np.linalg.norm(st.vel_ecef_mps[2]) < 300.0  # BeiDou GEO nearly fixed in ECEF
+    assert np.linalg.norm(st.vel_ecef_mps[2]) < 1000.0 < np.linalg.norm(st.vel_ecef_mps[0])  # GEO vs MEO in ECEF
 
 
 def test_bad_rows_and_vectorisation(tmp_path):

@@ -115,7 +115,7 @@ def test_mixed_file_all_systems(tmp_path):
     assert nav.gal.tgd1_s[0] == -1.1e-9 and nav.gal.tgd2_s[0] == -1.3e-9 and nav.gal.iodc[0] == -1
     r = nav.glo
     assert r.sat[0] == "R05" and r.freq_num[0] == 1 and nav.glonass_frequency_number("R05") == 1
-    assert nav.glo_freq_num == {5: 1}
+    assert nav.glo_freq_num == {"R05": 1}
     # 12:15:00 UTC + 18 s = GPS week 2051 TOW 44118
     assert r.toe_s[0] == week_tow_to_gps_s(2051, 44118.0)
     assert r.tof_s[0] == week_tow_to_gps_s(2051, 44088.0)
