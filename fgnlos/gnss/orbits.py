@@ -169,7 +169,7 @@ def _select(tab, usable: np.ndarray, sat: np.ndarray, t: np.ndarray, letter: str
         age = np.abs(dt)
         bad = age > max_age
         if letter == "E":
-            bad |= dt < -1e9  # RTKLIB: Galileo records only after their toe
+            bad |= dt <= 0.0  # RTKLIB: Galileo records only after their toe
         age = np.where(bad, np.inf, age)
         # prefer minimal age, then latest ttr / file position: sort the
         # candidates so that argmin's first hit is the preferred record

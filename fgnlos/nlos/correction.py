@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-from fgnlos.errors import ConfigError
+from fgnlos.errors import ConfigError, InputError
 from fgnlos.frames import az_el_to_enu
 from fgnlos.gnss.types import RangeTable
 from fgnlos.lidar.types import Facades
@@ -212,7 +212,7 @@ def apply_nlos(
     if mode not in MODES:
         raise ConfigError("nlos.mode", f"must be one of {', '.join(MODES)}, got {mode!r}")
     if len(facades_per_epoch) != table.n_epochs:
-        raise ConfigError("nlos.facades", f"{len(facades_per_epoch)} facade sets for {table.n_epochs} epochs")
+        raise InputError(None, f"apply_nlos: {len(facades_per_epoch)} facade sets for a table of {table.n_epochs} epochs")
     n = len(table.epoch_idx)
     if table.nlos_delay_m is not None and np.any(np.nan_to_num(table.nlos_delay_m) != 0):
         raise ValueError("apply_nlos expects a table without NLOS corrections (nlos_delay_m must be 0)")

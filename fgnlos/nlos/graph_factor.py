@@ -16,7 +16,7 @@ s, Earth-fixed plane and receiver r, Sagnac of each leg)
 while the factor computes |s' - r| + OMEGA/c (s' x r)_z + c dt. The
 difference ``range_adjust_m`` = OMEGA/c [(s x P)_z + (P x r)_z - (s' x r)_z]
 is NOT small -- s' lies across the plane, ~2e7 m from s, so it reaches tens
-of metres (52 m for an east-facing wall in Hong Kong; exactly 0 for a wall
+of metres (about 50 m for walls facing east or west in Hong Kong; 0 for a wall
 facing north or south, whose mirror leaves (s x r)_z unchanged) -- but it is
 nearly constant: its gradient is OMEGA/c |s' - s| ~ 1e-5 m per metre of
 receiver motion, so evaluated once at a prior 20 m off it is wrong by
@@ -41,6 +41,8 @@ import numpy as np
 
 from fgnlos.gnss.constants import OMEGA_EARTH_RADPS, SPEED_OF_LIGHT_MPS
 from fgnlos.gnss.geometry import ecef_to_geodetic_rad, sagnac_m
+
+from fgnlos.gnss.types import RangeTable
 
 from .correction import NlosApplied
 
@@ -127,7 +129,7 @@ def mirror_satellites(sat_pos_ecef_m, plane_point_ecef_m, plane_normal_ecef, rx_
 class NlosFactorRows:
     """Everything a graph needs to add reflected rows as native PseudorangeFactors.
 
-    rows : (m,) row indices into the NlosApplied table
+    rows : (m,) row indices into the table the rows came from
     pseudorange_m : (m,) uncorrected pseudorange minus range_adjust_m
     sat_pos_ecef_m : (m,3) mirrored satellite positions
     sigma_m : (m,) inflated noise (NlosApplied's sqrt(sigma^2 + (k delay)^2))
@@ -141,23 +143,41 @@ class NlosFactorRows:
     delay_at_prior_m: np.ndarray
 
 
+def nlos_factor_inputs(rows: RangeTable, plane_point_ecef_m, plane_normal_ecef, rx_prior_ecef_m=None) -> NlosFactorRows:
+    """Mirrored-satellite factor inputs for a RangeTable row subset with one reflector plane per row.
+
+    rows : the NLOS rows (``table.take(idx)``); their uncorrected pseudorange
+        is ``pseudorange_m + nlos_delay_m`` (a frozen correction is undone)
+    plane_point_ecef_m, plane_normal_ecef : (m,3) reflector plane of each row
+    rx_prior_ecef_m : (m,3) or (3,) where the Earth-rotation adjustment is
+        evaluated; default each row's epoch ref_pos_ecef_m
+    ``NlosFactorRows.rows`` is then simply 0..m-1.
+    """
+    m_rows = len(rows.epoch_idx)
+    prior = rows.ref_pos_ecef_m[rows.epoch_idx] if rx_prior_ecef_m is None else rx_prior_ecef_m
+    m = mirror_satellites(rows.sat_pos_ecef_m, plane_point_ecef_m, plane_normal_ecef, prior)
+    delay = np.zeros(m_rows) if rows.nlos_delay_m is None else rows.nlos_delay_m
+    pr = rows.pseudorange_m + delay - m.range_adjust_m
+    return NlosFactorRows(np.arange(m_rows), pr, m.pos_ecef_m, rows.sigma_m.astype(float).copy(), m.delay_m)
+
+
 def nlos_factor_rows(applied: NlosApplied, anchor_ecef_m, rx_prior_ecef_m=None) -> NlosFactorRows:
     """Reflected rows of a ``wls_nc_reflector`` NlosApplied as mirrored-satellite factor inputs.
 
     anchor_ecef_m : (n_epochs,3) ECEF position each epoch's facades are
         attached to (see the module docstring for when this is meaningful)
-    rx_prior_ecef_m : (n_epochs,3) where the Sagnac adjustment is evaluated;
-        default the table's ref_pos_ecef_m
+    rx_prior_ecef_m : (n_epochs,3) where the Earth-rotation adjustment is
+        evaluated; default the table's ref_pos_ecef_m
     """
     t = applied.table
-    rows = np.flatnonzero(t.usable & (applied.reflector_idx >= 0))
-    ep = t.epoch_idx[rows]
+    idx = np.flatnonzero(t.usable & (applied.reflector_idx >= 0))
+    ep = t.epoch_idx[idx]
     anchor = np.asarray(anchor_ecef_m, dtype=float).reshape(-1, 3)[ep]
-    prior = np.asarray(t.ref_pos_ecef_m if rx_prior_ecef_m is None else rx_prior_ecef_m, dtype=float).reshape(-1, 3)[ep]
-    pt, nv = facade_planes_to_ecef(applied.reflector_point_enu_m[rows], applied.reflector_normal_enu[rows], anchor)
-    m = mirror_satellites(t.sat_pos_ecef_m[rows], pt, nv, prior)
-    pr = t.pseudorange_m[rows] + t.nlos_delay_m[rows] - m.range_adjust_m
-    return NlosFactorRows(rows, pr, m.pos_ecef_m, t.sigma_m[rows].copy(), m.delay_m)
+    prior = None if rx_prior_ecef_m is None else np.asarray(rx_prior_ecef_m, dtype=float).reshape(-1, 3)[ep]
+    pt, nv = facade_planes_to_ecef(applied.reflector_point_enu_m[idx], applied.reflector_normal_enu[idx], anchor)
+    out = nlos_factor_inputs(t.take(idx), pt, nv, prior)
+    out.rows = idx
+    return out
 
 
 def pseudorange_factors(pos_key: int, clock_key: int, pseudorange_m, sat_pos_ecef_m, sigma_m):

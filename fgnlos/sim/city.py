@@ -224,8 +224,29 @@ def _box_triangles(city: City, lo, hi):
     return enu.astype(np.float32), tris
 
 
-def _frontage(rng, c_face: float, side: int, s_from: float, s_to: float, cp, boxes, along_a: bool):
-    """Buildings along one street side from ``s_from`` to ``s_to``.
+def _building(rng, cp, s0, s1, c_face, side, along_a, boxes):
+    """One building on [s0, s1] along the street: a plain box, or a podium at the facade line
+    with a tower set back behind it (Hong Kong's common form)."""
+    depth = rng.uniform(*cp.depth_range_m)
+    height = rng.uniform(*cp.height_range_m)
+    hp = rng.uniform(*cp.podium_height_range_m)
+    setback = rng.uniform(*cp.setback_range_m)
+    parts = []
+    if rng.random() < cp.podium_prob and height > hp + 10.0 and depth - setback >= 8.0:
+        parts.append((c_face, c_face + side * depth, 0.0, hp))
+        parts.append((c_face + side * setback, c_face + side * depth, hp, height))
+    else:
+        parts.append((c_face, c_face + side * depth, 0.0, height))
+    for x0, x1, z0, z1 in parts:
+        lo_c, hi_c = min(x0, x1), max(x0, x1)
+        if along_a:
+            boxes.append(([s0, lo_c, z0], [s1, hi_c, z1], KIND_BUILDING))
+        else:
+            boxes.append(([lo_c, s0, z0], [hi_c, s1, z1], KIND_BUILDING))
+
+
+def _frontage(rng, c_face: float, side: int, s_from: float, s_to: float, cp, boxes, along_a: bool, openings=()):
+    """Buildings along one street side from ``s_from`` to ``s_to``, leaving ``openings`` (side streets) free.
 
     ``c_face`` is the facade's across coordinate, ``side`` +1/-1 the direction
     the building extends away from the street. ``along_a`` True: the street
@@ -233,19 +254,17 @@ def _frontage(rng, c_face: float, side: int, s_from: float, s_to: float, cp, box
     """
     s = s_from
     while s < s_to:
-        length = rng.uniform(*cp.facade_length_range_m)
-        end = min(s + length, s_to)
+        end = min(s + rng.uniform(*cp.facade_length_range_m), s_to)
+        for o0, o1 in openings:  # stop at a side street, continue after it
+            if s < o1 and end > o0:
+                end = o0
+                break
         if end - s >= 4.0:
-            depth = rng.uniform(*cp.depth_range_m)
-            height = rng.uniform(*cp.height_range_m)
-            across = sorted([c_face, c_face + side * depth])
-            if along_a:
-                boxes.append(([s, across[0], 0.0], [end, across[1], height], KIND_BUILDING))
-            else:
-                boxes.append(([across[0], s, 0.0], [across[1], end, height], KIND_BUILDING))
+            _building(rng, cp, s, end, c_face, side, along_a, boxes)
         s = end + rng.uniform(*cp.gap_range_m)
-
-
+        for o0, o1 in openings:
+            if o0 - 1e-9 <= s < o1 or (end >= o0 - 1e-9 and end < o1 and s < o1):
+                s = o1
 def _box(center_a, center_c, size, kind, z0=0.0):
     la, wc, h = size
     return ([center_a - la / 2, center_c - wc / 2, z0], [center_a + la / 2, center_c + wc / 2, z0 + h], kind)
@@ -265,12 +284,25 @@ def build_city(params: SimParams, main_range_m, cross_range_m, keep_clear=None) 
     dmax = cp.depth_range_m[1]
     boxes: list = []
     # main street: both sides, from the intersection's edges outwards
+    # side streets crossing the main street every block, outward from the intersection (distance |a|)
+    openings = {}
+    for sign in (+1, -1):
+        ops, s = [], w2
+        far = main_range_m[1] if sign > 0 else -main_range_m[0]
+        while True:
+            s += rng.uniform(*cp.block_length_range_m)
+            if s >= far:
+                break
+            wdt = rng.uniform(*cp.side_street_width_range_m)
+            ops.append((s, s + wdt))
+            s += wdt
+        openings[sign] = ops
     for side in (+1, -1):
         c_face = side * w2
-        _frontage(rng, c_face, side, w2, main_range_m[1], cp, boxes, along_a=True)
+        _frontage(rng, c_face, side, w2, main_range_m[1], cp, boxes, along_a=True, openings=openings[1])
         # the -a half is generated outward from the intersection too (mirror the a axis)
         tmp: list = []
-        _frontage(rng, c_face, side, w2, -main_range_m[0], cp, tmp, along_a=True)
+        _frontage(rng, c_face, side, w2, -main_range_m[0], cp, tmp, along_a=True, openings=openings[-1])
         for lo, hi, k in tmp:
             boxes.append(([-hi[0], lo[1], lo[2]], [-lo[0], hi[1], hi[2]], k))
     # cross street: starts behind the main street's corner buildings

@@ -41,6 +41,11 @@ class CityParams:
     n_parked: int = 12  # parked cars along the kerbs
     n_moving: int = 4  # moving cars on the main street (plus the moving bus)
     furniture_spacing_m: float = 25.0  # pillars / trees along each sidewalk
+    block_length_range_m: list = field(default_factory=lambda: [80.0, 160.0])  # main street between side streets
+    side_street_width_range_m: list = field(default_factory=lambda: [10.0, 18.0])
+    podium_prob: float = 0.5  # share of buildings built as a podium at the street line + set-back tower
+    podium_height_range_m: list = field(default_factory=lambda: [10.0, 25.0])
+    setback_range_m: list = field(default_factory=lambda: [3.0, 10.0])  # tower set back from the podium facade
 
 
 @dataclass
@@ -165,6 +170,12 @@ class SimParams:
             if not isinstance(v, numbers.Integral) or v < 0:
                 raise ConfigError(f"{k}.city.{name}", f"must be a non-negative integer, got {v!r}")
         _pos(f"{k}.city.furniture_spacing_m", c.furniture_spacing_m)
+        _range(f"{k}.city.block_length_range_m", c.block_length_range_m, lo=10.0)
+        _range(f"{k}.city.side_street_width_range_m", c.side_street_width_range_m, lo=2.0)
+        _range(f"{k}.city.podium_height_range_m", c.podium_height_range_m, lo=0.0, strict_lo=True)
+        _range(f"{k}.city.setback_range_m", c.setback_range_m, lo=0.0)
+        if not isinstance(c.podium_prob, numbers.Real) or not 0.0 <= c.podium_prob <= 1.0:
+            raise ConfigError(f"{k}.city.podium_prob", f"must be in [0, 1], got {c.podium_prob!r}")
         n = self.noise
         for f in fields(n):
             v = getattr(n, f.name)

@@ -12,7 +12,8 @@ For every satellite above the receiver mask:
      Extra path = |s - r'| - |s - r|, which in the far field is
      2 d cos(el) cos(daz) (d: antenna-plane distance), the paper's
      eqs. 7-9 for daz = 0. Of several, the SHORTEST is the one received.
-   * double bounce (s -> B -> A -> r) by mirroring twice; shortest kept.
+   * double bounce (s -> B -> A -> r) between building facades by mirroring
+     twice; shortest kept.
    * knife-edge diffraction over a roof edge facing the antenna with the
      satellite behind it: the edge point of shortest path (Keller's cone),
      excess path Delta, Fresnel parameter nu = 2 sqrt(Delta / lambda) (the
@@ -95,7 +96,12 @@ def _inside(faces: Faces, idx, p, tol=1e-6):
 
 def _plane_d(faces: Faces, idx, p):
     """Signed distance of points p (n,3) in front of face planes idx (n,)."""
-    return np.einsum("ij,ij->i", p[:, :2] - faces.p0_m[idx], faces.normal[idx])
+    return _plane_d2(faces, idx, p[:, :2])
+
+
+def _plane_d2(faces: Faces, idx, p2):
+    p0, n = faces.p0_m[idx], faces.normal[idx]
+    return (p2[:, 0] - p0[:, 0]) * n[:, 0] + (p2[:, 1] - p0[:, 1]) * n[:, 1]
 
 
 def _n3(faces: Faces, idx):
@@ -157,18 +163,25 @@ def trace_epoch(scene, faces: Faces, r_enu, sat_enu, cn0_los_dbhz, loss_by_face_
 
     # ---- double bounce: s -> B -> A -> r ----
     if prop.double_bounce:
-        FA = np.flatnonzero(front & (hd <= prop.max_double_m))
-        FB = np.flatnonzero(hd <= prop.max_double_m)
-        s2 = np.repeat(B, len(FA) * len(FB))
-        a2 = np.tile(np.repeat(FA, len(FB)), len(B))
-        b2 = np.tile(FB, len(B) * len(FA))
-        keep = (a2 != b2) & (faces.box_id[a2] != faces.box_id[b2])
-        s2, a2, b2 = s2[keep], a2[keep], b2[keep]
+        # between building facades only (vehicle/furniture faces are small and multiply the pairs)
+        near_b = (hd <= prop.max_double_m) & (faces.kind == KIND_BUILDING)
+        FA = np.flatnonzero(front & near_b)
+        FB = np.flatnonzero(near_b)
+        # satellite-independent pair filter first: the antenna's image in A must lie in front of B,
+        # and B must reach in front of A (one of its ends at positive distance)
+        pa, pb = np.repeat(FA, len(FB)), np.tile(FB, len(FA))
+        dA_p = _plane_d(faces, pa, np.broadcast_to(r, (len(pa), 3)))
+        r1_p = r - 2.0 * dA_p[:, None] * _n3(faces, pa)
+        d1B_p = _plane_d(faces, pb, r1_p)
+        reach = np.maximum(_plane_d2(faces, pa, faces.p0_m[pb]), _plane_d2(faces, pa, faces.p1_m[pb]))
+        okp = (pa != pb) & (faces.box_id[pa] != faces.box_id[pb]) & (d1B_p > 0.05) & (reach > 0.05)
+        pa, pb, dA_p, r1_p, d1B_p = pa[okp], pb[okp], dA_p[okp], r1_p[okp], d1B_p[okp]
+        npair = len(pa)
+        s2 = np.repeat(B, npair)
+        q = np.tile(np.arange(npair), len(B))
+        a2, b2, dA, r1, d1B = pa[q], pb[q], dA_p[q], r1_p[q], d1B_p[q]
         S = sat_enu[s2]
         nA, nB = _n3(faces, a2), _n3(faces, b2)
-        dA = _plane_d(faces, a2, np.broadcast_to(r, S.shape))
-        r1 = r - 2.0 * dA[:, None] * nA
-        d1B = _plane_d(faces, b2, r1)
         dsB = _plane_d(faces, b2, S)
         r2 = r1 - 2.0 * d1B[:, None] * nB
         with np.errstate(divide="ignore", invalid="ignore"):

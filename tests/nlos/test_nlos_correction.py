@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from nlos_scenes import deg, range_table, walls
 
-from fgnlos.errors import ConfigError
+from fgnlos.errors import ConfigError, InputError
 from fgnlos.frames import az_el_to_enu
 from fgnlos.lidar.types import Facades
 from fgnlos.nlos import (
@@ -147,7 +147,9 @@ def test_apply_without_facades_and_bad_calls():
     assert not a.table.nlos_flag.any() and a.n_corrected.sum() == 0
     with pytest.raises(ConfigError, match="nlos.correction"):
         apply_nlos(t, [None, None], "wls_nc")
-    with pytest.raises(ConfigError, match="2 epochs"):
+    with pytest.raises(ConfigError, match="nlos.mode"):
+        apply_nlos(t, [None, None], "paper", mode="raytrace")
+    with pytest.raises(InputError, match="1 facade sets for a table of 2 epochs"):
         apply_nlos(t, [None], "paper")
     with pytest.raises(ValueError, match="without NLOS corrections"):
         apply_nlos(apply_nlos(t, [CANYON, CANYON], "paper").table, [CANYON, CANYON], "paper")

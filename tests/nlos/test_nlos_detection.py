@@ -160,3 +160,22 @@ def test_building_due_east_of_vehicle():
     # conventions.md's sign check: a wall due east is seen at azimuth 90 deg (clockwise from north)
     east = walls(((15, -20), (15, 20), 30))
     assert run([90, 270], [30, 30], fac=east).flag.tolist() == [True, False]
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_labels_invariant_under_rotating_the_whole_scene(mode):
+    # rotating facades and satellites by the same azimuth moves edges across north at some angles:
+    # the labels must not change (no azimuth wrap-around bug anywhere)
+    rng = np.random.default_rng(11)
+    fac = walls(((-20, 15), (20, 15), 30), ((12, -30), (12, 10), 45), ((-9, -5), (-9, -25), 12))
+    az = rng.uniform(0, 2 * np.pi, 300)
+    el = rng.uniform(0, np.pi / 2, 300)
+    cn0 = np.full(300, 30.0)
+    ref = detect_nlos(az, el, cn0, fac, mode=mode)
+    assert 30 < ref.flag.sum() < 270
+    for rot_deg in (17.0, 90.0, 143.0, 250.0, 333.0):
+        c, s = np.cos(np.radians(rot_deg)), np.sin(np.radians(rot_deg))
+        R = np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])  # clockwise by rot_deg seen from above
+        rf = Facades(fac.e_enu_m @ R.T, fac.f_enu_m @ R.T, fac.bottom_z_m, fac.normal_enu @ R.T, fac.normal_distance_m, fac.alpha_m, fac.truncated)
+        lab = detect_nlos(np.mod(az + np.radians(rot_deg), 2 * np.pi), el, cn0, rf, mode=mode)
+        assert np.array_equal(lab.flag, ref.flag) and np.array_equal(lab.blocking_facade, ref.blocking_facade)

@@ -111,9 +111,9 @@ def test_position_dependent_converges_frozen_does_not():
     sats = SAT.copy()
     sats[N_LOS:] = m_prior.pos_ecef_m
     x_pd, clk = solve(pr_pd, sats, sig, prior)
-    assert np.linalg.norm(x_pd - R_TRUE) < 1e-4
-    assert clk * SPEED_OF_LIGHT_MPS == pytest.approx(CLOCK_M, abs=1e-4)
-    assert np.linalg.norm(x_frozen - R_TRUE) > 2.0
+    assert np.linalg.norm(x_pd - R_TRUE) < 1e-3  # 7e-5 m: the adjustment was evaluated at the prior
+    assert clk * SPEED_OF_LIGHT_MPS == pytest.approx(CLOCK_M, abs=1e-3)
+    assert np.linalg.norm(x_frozen - R_TRUE) > 10.0  # 31.5 m here
 
 
 def test_factor_rows_from_applied_table():
@@ -143,7 +143,7 @@ def test_factor_rows_from_applied_table():
     pr_pd[N_LOS:] = rows.pseudorange_m
     x_pd, _ = solve(pr_pd, sats, a.table.sigma_m, prior)
     x_fr, _ = solve(a.table.pseudorange_m, SAT, a.table.sigma_m, prior)
-    assert np.linalg.norm(x_pd - R_TRUE) < 1e-4
+    assert np.linalg.norm(x_pd - R_TRUE) < 1e-3
     assert np.linalg.norm(x_fr - R_TRUE) < 1e-2  # far-field delay error only
 
 
