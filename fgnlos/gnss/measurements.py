@@ -108,7 +108,7 @@ def _row_model(rows: _Rows, epoch_time_s, nav, params: MeasurementParams):
             tropo = np.where(initialised, saastamoinen_m(lat, h, el), 0.0)
         # before the first fix the geometry is unknown: no mask, unit weights (RTKLIB does the same)
         el_w = np.where(initialised, el, np.pi / 2)
-        var = pseudorange_variance_m2(params.weights, el_w, rows.cn0_dbhz, rows.system, iono)
+        var = pseudorange_variance_m2(params.weights, el_w, rows.cn0_dbhz, rows.system, iono, rows.states.ura_m)
         usable = valid & cn0_ok & (~initialised | (el >= mask_rad))
         pr = rows.pr_sat_corrected_m - iono - tropo
         return pr, var, usable, el, az, iono, tropo

@@ -112,6 +112,7 @@ def satellite_states(nav: NavData, sat: np.ndarray, t_tx_gps_s: np.ndarray, *, g
         group_delay_s=np.full(n, np.nan),
         valid=np.zeros(n, bool),
         iode=np.full(n, -1, dtype=np.int64),
+        ura_m=np.full(n, np.nan),
     )
     if n == 0:
         return out
@@ -146,7 +147,19 @@ def satellite_states(nav: NavData, sat: np.ndarray, t_tx_gps_s: np.ndarray, *, g
         out.group_delay_s[r] = gd[good]
         out.valid[r] = True
         out.iode[r] = eph.iode[good]
+        if letter != "R":
+            out.ura_m[r] = _ura_rtklib(eph.accuracy_m[good])
     return out
+
+
+# RTKLIB's URA table: a broadcast accuracy maps to the first bin at or above it
+_URA_BINS_M = np.array([2.4, 3.4, 4.85, 6.85, 9.65, 13.65, 24.0, 48.0, 96.0, 192.0, 384.0, 768.0, 1536.0, 3072.0, 6144.0])
+
+
+def _ura_rtklib(accuracy_m: np.ndarray) -> np.ndarray:
+    """URA [m] as RTKLIB uses it for the ephemeris variance (uraindex + var_uraeph)."""
+    k = np.searchsorted(_URA_BINS_M, np.asarray(accuracy_m, dtype=float), side="left")
+    return np.where(k < len(_URA_BINS_M), _URA_BINS_M[np.minimum(k, len(_URA_BINS_M) - 1)], 6144.0)
 
 
 def _select(tab, usable: np.ndarray, sat: np.ndarray, t: np.ndarray, letter: str) -> np.ndarray:

@@ -127,7 +127,12 @@ def _linear(keys_blocks, sigma: np.ndarray):
             lin.insert(key, 0.0)
         else:
             lin.insert(key, np.zeros(A.shape[1]))
-    jf = gtsam.JacobianFactor(*args, np.zeros(len(sigma)), gtsam.noiseModel.Diagonal.Sigmas(sigma))
+    # Not Diagonal.Sigmas: its "smart" mode turns sigmas below about 1e-8 into
+    # a hard Constrained model, and a clock sigma of 1 m is 3.3e-9 s. As a
+    # constraint the clock chain was solved 0.1-1 m wrong (measured against a
+    # dense least-squares solve, tests/graph/test_conditioning.py).
+    assert np.all(sigma == sigma[0])
+    jf = gtsam.JacobianFactor(*args, np.zeros(len(sigma)), gtsam.noiseModel.Isotropic.Sigma(len(sigma), float(sigma[0])))
     return gtsam.LinearContainerFactor(jf, lin)
 
 

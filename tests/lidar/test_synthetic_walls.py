@@ -160,15 +160,17 @@ def test_wall_behind_bus_found_and_bus_rejected(bus_scene):
     assert inner[0] == pytest.approx(12.63, abs=0.3)
 
 
-def test_pitch_rotates_edges_consistently(canyon):
-    """A nose-up pitch lowers the ENU height of points ahead and raises those behind."""
-    pose0 = SensorPose(0.0)
-    pose1 = SensorPose(0.0, pitch_rad=np.radians(2.0))
-    r0 = perceive(canyon, PerceptionParams(), pose=pose0)
-    r1 = perceive(canyon, PerceptionParams(), pose=pose1)
-    # E of the right facade is at +x (ahead): its elevation drops by ~pitch there? No: a
-    # nose-up body lifts points ahead. Check the sign through frames.enu_R_body directly.
+def test_attitude_and_extrinsic_go_through_enu_R_body(canyon):
+    """With pitch, roll and an extrinsic, the ENU corners are enu_R_body @ body_T_lidar @ E_lidar."""
     from fgnlos.frames import enu_R_body
 
-    R = enu_R_body(0.0, np.radians(2.0))
-    np.testing.assert_allclose(r1.facades.e_enu_m, r0.facades.e_enu_m @ R.T, atol=1e-9)
+    T = np.eye(4)
+    T[:3, :3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]  # UrbanNav-like 90 deg mount
+    T[2, 3] = -0.28
+    pose = SensorPose(np.radians(200.0), np.radians(2.0), np.radians(-1.5), T, np.array([0.1, 0.2, 0.3]))
+    res = perceive(canyon, PerceptionParams(), pose=pose)
+    R = enu_R_body(np.radians(200.0), np.radians(2.0), np.radians(-1.5))
+    e_l = np.array([s.e_lidar_m for s in res.surfaces])
+    want = (e_l @ T[:3, :3].T + T[:3, 3] - [0.1, 0.2, 0.3]) @ R.T
+    np.testing.assert_allclose(res.facades.e_enu_m, want, atol=2e-4)  # records round to 0.1 mm
+    np.testing.assert_allclose(pose.antenna_in_lidar(), np.linalg.solve(T[:3, :3], [0.1, 0.2, 0.3 + 0.28]), atol=1e-12)
