@@ -66,7 +66,8 @@ def rtklib_spp(obs_path, nav_paths, elev_mask_deg=15.0, systems=("G", "C")) -> R
         pos.append(rr if np.linalg.norm(rr) > 1e6 else np.full(3, np.nan))
         valid.append(bool(stat))
         ns.append(int(sol.ns))
-        text = "".join(chr(msg[k]) if isinstance(msg[k], int) else str(msg[k]) for k in range(60)).split("\x00")[0]
+        first = msg[0]  # pyrtklib returns the C string from an offset as str
+        text = first.split("\x00")[0] if isinstance(first, str) else ""
         msgs.append(text)
         i += m
     t2 = time.perf_counter()

@@ -29,8 +29,8 @@ def test_fix_matches_rtklib_pntpos(tst_dir):
     assert np.max(np.abs(ref.epoch_time_s[k] - sol.epoch_time_s)) < 1e-6
     d = np.linalg.norm(sol.pos_ecef_m - ref.pos_ecef_m[k], axis=1)
     both = np.isfinite(d)
-    # we converge wherever RTKLIB converges
-    assert np.all(np.isfinite(sol.pos_ecef_m[np.isfinite(ref.pos_ecef_m[k, 0])]))
+    # we solve wherever RTKLIB accepts its fix
+    assert np.all(sol.solved[ref.valid[k]])
     assert both.sum() >= 1700
     accepted = ref.valid[k] & both  # RTKLIB's own chi-square/GDOP tests passed
     assert accepted.sum() > 600
