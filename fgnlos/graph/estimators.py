@@ -31,15 +31,17 @@ class GraphResult:
 def lm_params(max_iterations: int = 50) -> gtsam.LevenbergMarquardtParams:
     """LM settings for graphs whose clock states are in seconds.
 
-    The clock columns of the Jacobian are c = 3e8 times the position columns.
-    GTSAM's default damping ``lambda*I`` would then damp the clock 1e17 times
-    less than the position (and make the lambda schedule meaningless);
-    diagonal damping ``lambda*diag(J^T J)`` is invariant to that scaling.
-    Elimination is exact to the last digits anyway (tests: fgo_snapshot == wls
-    to 1e-6 m).
+    The clock columns of the Jacobian are c = 3e8 times the position
+    columns. GTSAM's default damping ``lambda*I`` therefore leaves the clock
+    (curvature c^2/sigma^2 ~ 1e16) practically undamped and damps only the
+    position: Gauss-Newton on the clock, in which the pseudorange is linear,
+    and LM on the position. That is what we want, and it is what we keep.
+    Diagonal damping (``lambda*diag(J^T J)``), the textbook remedy for badly
+    scaled states, was worse here: it stopped on "improvements" of 5e-8 in a
+    chi^2 of 190, below the float noise of the residuals (|s - r| ~ 2e7 m),
+    0.5 mm away from the WLS fix; plain LM lands within 1e-5 m of it.
     """
     lm = gtsam.LevenbergMarquardtParams()
-    lm.setDiagonalDamping(True)
     lm.setMaxIterations(max_iterations)
     lm.setRelativeErrorTol(1e-12)
     lm.setAbsoluteErrorTol(1e-12)
@@ -222,6 +224,7 @@ def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
     try:
         if p.gnc:
             gp = gtsam.GncLMParams(lm_params(100))
+            gp.setAllowNonNoiseModelFactors(True)  # the LinearContainerFactor motion/clock models
             gp.setLossType(gtsam.GncLossType.GM if p.gnc_loss == "gm" else gtsam.GncLossType.TLS)
             meas = set()
             for ctx, off in zip(ctxs, offsets):

@@ -234,7 +234,7 @@ def _read_ascii(body: bytes, dt: np.dtype, n: int, path, data_line: int) -> np.n
     except ValueError as exc:
         msg = str(exc).splitlines()[0]
         row = re.search(r"row (\d+)", msg) or re.search(r"line (\d+)", msg)
-        line = data_line + int(row.group(1)) if row else data_line
+        line = data_line + 1 + int(row.group(1)) if row else data_line  # numpy rows are 0-based
         raise InputError(path, f"malformed ASCII point data: {msg}", line) from None
     if table.shape != (n, per_point):
         raise InputError(path, f"header says POINTS {n} of {per_point} values, the data holds "

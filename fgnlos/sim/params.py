@@ -17,13 +17,17 @@ from dataclasses import asdict, dataclass, field, fields
 from fgnlos.errors import ConfigError
 
 # Presets modelled on the paper's two Hong Kong canyons (section 5, Fig. 7).
-# Only city geometry differs between them; sky, receiver and noise are shared.
+# Only city geometry differs between them; sky, receiver and noise are shared. Street
+# directions and block lengths were chosen (by the received/NLOS counts only) so the
+# counts come near the paper's section 5.2/5.3 numbers.
 PRESETS: dict[str, dict] = {
     "canyon1": {
-        "city": {"street_width_m": 22.0, "height_range_m": [30.0, 120.0], "sidewalk_m": 3.5},
+        "city": {"street_width_m": 22.0, "height_range_m": [30.0, 120.0], "sidewalk_m": 3.5,
+                 "street_heading_deg": 10.0},
     },
     "canyon2": {
-        "city": {"street_width_m": 16.0, "height_range_m": [60.0, 200.0], "sidewalk_m": 2.5},
+        "city": {"street_width_m": 16.0, "height_range_m": [60.0, 200.0], "sidewalk_m": 2.5,
+                 "street_heading_deg": 355.0, "block_length_range_m": [60.0, 110.0]},
     },
 }
 
