@@ -138,7 +138,7 @@ class Builder:
                 self.sources.append(DopplerSource(params))
         self.claimed = np.zeros(len(prep.pr_m), dtype=bool)
 
-    def epoch(self, k: int, guess: State, prev: EpochKeys | None = None, dt: float | None = None):
+    def epoch(self, k: int, guess: State, prev: EpochKeys | None = None, dt: float | None = None, prev_state: State | None = None, prev_values=None):
         """Build epoch k. ``guess`` is the prediction (or the fix at a chain start).
 
         The constellations with a clock state are those measured at k plus
@@ -146,7 +146,8 @@ class Builder:
         whose measured median residual disagrees with the prediction by more
         than ``clock_jump_m`` is a receiver clock jump: it is re-initialised
         from the residuals and not tied to the previous epoch.
-        Returns (ctx, init State).
+        ``prev_state``/``prev_values``: the previous epoch's current values
+        (linearisation point of the between-factors). Returns (ctx, init State).
         """
         p, prep = self.p, self.prep
         measured = median_clocks(prep, k, guess.pos)
@@ -166,11 +167,12 @@ class Builder:
         ctx = EpochContext(
             table=prep.table, params=p, k=k, t_s=float(prep.t_s[k]), dt_s=dt, rows=prep.rows[k], pr_m=prep.pr_m,
             doppler_ok=prep.doppler_ok, keys=keys, prev=prev, linked=linked, lin_pos_ecef_m=np.asarray(guess.pos, dtype=float),
-            claimed=self.claimed,
+            claimed=self.claimed, prev_state=prev_state, prev_values=prev_values,
         )
         init = State(np.asarray(guess.pos, dtype=float), clocks, np.asarray(guess.vel, dtype=float), float(guess.drift))
+        ctx.init_state = init
         v = ctx.values
-        v.insert(keys.x, init.pos)
+        v.insertPoint3(keys.x, init.pos)
         for s, key in keys.clocks.items():
             v.insert(key, float(clocks[s]))
         stamps = [keys.x] + list(keys.clocks.values())
@@ -178,7 +180,7 @@ class Builder:
             v.insert(keys.d, init.drift)
             stamps.append(keys.d)
             if keys.v is not None:
-                v.insert(keys.v, init.vel)
+                v.insertPoint3(keys.v, init.vel)
                 stamps.append(keys.v)
         ctx.stamps.update({key: ctx.t_s for key in stamps})
         for src in self.sources:

@@ -11,7 +11,7 @@ import numpy as np
 
 from fgnlos.gnss.types import RangeTable, Solution
 
-from .engine import Builder, Output, Prepared, State, median_clocks, prepare, read_state
+from .engine import C, Builder, Output, Prepared, State, median_clocks, prepare, read_state
 from .params import GraphParams, resolve_params
 
 
@@ -121,6 +121,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
     t = prep.t_s
     chain: _Chain | None = None
     smoother = None
+    values = None  # the smoother's current estimate (linearisation point of new between-factors)
 
     def flush(values=None):
         nonlocal chain
@@ -150,7 +151,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             ctx, _ = b.epoch(k, state0)
         else:
             dt = t[k] - chain.t_last
-            ctx, _ = b.epoch(k, chain.last_state.predict(dt), chain.last_ctx.keys, dt)
+            ctx, _ = b.epoch(k, chain.last_state.predict(dt), chain.last_ctx.keys, dt, chain.last_state, values)
         try:
             smoother.update(ctx.graph, ctx.values, ctx.stamps)
             for _ in range(p.relin_iterations):
@@ -207,11 +208,12 @@ def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             if np.all(np.isfinite(fix)) and len(rows):
                 # Initial values from the per-epoch fixes; velocity and drift by differences.
                 guess = State(fix.copy(), guess.clocks, (fix - last_state.pos) / dt, guess.drift)
-            ctx, init = b.epoch(k, guess, last_ctx.keys, dt)
-            linked = [s for s, ok in ctx.linked.items() if ok and s in last_state.clocks]
-            if linked and len(rows):
-                s = linked[0]
-                init.drift = (init.clocks[s] - last_state.clocks[s]) / dt
+                measured = median_clocks(prep, k, fix)
+                common = [s for s in measured if s in last_state.clocks and abs(measured[s] - guess.clocks[s]) * C < p.clock_jump_m]
+                if common:
+                    guess.drift = (measured[common[0]] - last_state.clocks[common[0]]) / dt
+                    guess.clocks = {s: b + (guess.drift - last_state.drift) * dt for s, b in guess.clocks.items()}
+            ctx, init = b.epoch(k, guess, last_ctx.keys, dt, last_state, last_ctx.values)
         offsets.append(graph.size())
         graph.push_back(ctx.graph)
         values.insert(ctx.values)

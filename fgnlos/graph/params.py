@@ -61,7 +61,7 @@ class GraphParams:
     # window / batch
     lag_s: float = 10.0
     smoother: str = "incremental"  # 'incremental' (iSAM2) or 'batch' fixed-lag smoother
-    relin_iterations: int = 1  # extra smoother updates per epoch (robust kernels converge better)
+    relin_iterations: int = 0  # extra smoother updates per epoch (measured: no gain on the simulated drive)
     max_gap_s: float | None = None  # time gap that restarts the chain; None = lag_s (window), 10 s (batch)
     max_bridge_s: float = 10.0  # longest span without measurements bridged by the motion model
     motion: str = "cv"  # 'cv' (constant velocity), 'rw' (position random walk)

@@ -94,6 +94,9 @@ class EpochContext:
     linked: dict  # system -> bool, clock tied to the previous epoch (False after a jump / new)
     lin_pos_ecef_m: np.ndarray  # (3,) initial value of the position (prediction or fix)
     claimed: np.ndarray  # (n,) bool, shared over sources
+    init_state: object = None  # engine.State: initial values of this epoch's states
+    prev_state: object = None  # engine.State: values of the previous epoch's states in prev_values
+    prev_values: object = None  # gtsam.Values of the previous epoch's states (linearisation point)
     graph: object = field(default_factory=lambda: gtsam.NonlinearFactorGraph())
     values: object = field(default_factory=lambda: gtsam.Values())
     stamps: dict = field(default_factory=dict)  # key -> t_s for the fixed-lag smoother
@@ -113,26 +116,26 @@ class FactorSource(Protocol):
     def add(self, ctx: EpochContext) -> None: ...
 
 
-def _linear(keys_blocks, sigma: np.ndarray):
-    """Native linear factor sum_i A_i x_i = 0 with diagonal sigmas, linearised at zero.
+def _linear(keys_blocks, sigma: float, lin, x0):
+    """Native linear factor ``sum_i A_i x_i = 0`` with isotropic ``sigma``.
 
-    With the linearisation point at zero, LinearContainerFactor's error is
-    exactly ||sum A_i x_i||^2_Sigma for vector-space states.
+    ``lin`` is a gtsam.Values holding (at least) these keys, ``x0`` their
+    values in it as arrays. LinearContainerFactor keeps the Jacobian
+    ``A (x - x0) - b`` with ``b = -sum A_i x0_i``, which equals the linear
+    model exactly for vector-space states. (Sharing one ``lin`` per epoch
+    avoids building Values in Python: inserting a double into a Values
+    costs 22 us through pybind11's overload list, a Point3 1 us.)
     """
     args = []
-    lin = gtsam.Values()
-    for key, A in keys_blocks:
+    b = 0.0
+    for (key, A), x in zip(keys_blocks, x0):
         args += [key, A]
-        if A.shape[1] == 1:
-            lin.insert(key, 0.0)
-        else:
-            lin.insert(key, np.zeros(A.shape[1]))
-    # Not Diagonal.Sigmas: its "smart" mode turns sigmas below about 1e-8 into
-    # a hard Constrained model, and a clock sigma of 1 m is 3.3e-9 s. As a
-    # constraint the clock chain was solved 0.1-1 m wrong (measured against a
-    # dense least-squares solve, tests/graph/test_conditioning.py).
-    assert np.all(sigma == sigma[0])
-    jf = gtsam.JacobianFactor(*args, np.zeros(len(sigma)), gtsam.noiseModel.Isotropic.Sigma(len(sigma), float(sigma[0])))
+        b = b - A @ np.atleast_1d(x)
+    # Isotropic, not Diagonal.Sigmas: the latter's "smart" mode turns sigmas
+    # below about 1e-8 into a hard Constrained model, and a clock sigma of
+    # 1 m is 3.3e-9 s. As a constraint the clock chain was solved 0.1-1 m
+    # wrong (checked against a dense least-squares solve of the same graph).
+    jf = gtsam.JacobianFactor(*args, np.atleast_1d(b), gtsam.noiseModel.Isotropic.Sigma(len(np.atleast_1d(b)), float(sigma)))
     return gtsam.LinearContainerFactor(jf, lin)
 
 
@@ -228,15 +231,18 @@ class MotionSource:
             return
         dt = float(ctx.dt_s)
         pv = ctx.prev
+        ps, cs = ctx.prev_state, ctx.init_state
+        lin = gtsam.Values(ctx.values)
+        lin.insert(ctx.prev_values)
         if kk.v is not None:
             s_pos = p.accel_sigma_mps2 * dt * dt / 2 + p.pos_sigma_floor_m * np.sqrt(dt)
-            g.add(_linear([(pv.x, -_I3), (kk.x, _I3), (kk.v, -dt * _I3)], np.full(3, s_pos)))
+            g.add(_linear([(pv.x, -_I3), (kk.x, _I3), (kk.v, -dt * _I3)], s_pos, lin, [ps.pos, cs.pos, cs.vel]))
             g.add(gtsam.BetweenFactorPoint3(pv.v, kk.v, np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, p.accel_sigma_mps2 * dt)))
         else:
             g.add(gtsam.BetweenFactorPoint3(pv.x, kk.x, np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, p.rw_sigma_mps * dt)))
         g.add(gtsam.BetweenFactorDouble(pv.d, kk.d, 0.0, gtsam.noiseModel.Isotropic.Sigma(1, p.drift_sigma_mps * np.sqrt(dt) / c)))
-        s_clk = np.array([p.clock_sigma_m * np.sqrt(dt) / c])
+        s_clk = p.clock_sigma_m * np.sqrt(dt) / c
         one = np.ones((1, 1))
         for s, key in kk.clocks.items():
             if ctx.linked.get(s, False):
-                g.add(_linear([(pv.clocks[s], -one), (key, one), (kk.d, -dt * one)], s_clk))
+                g.add(_linear([(pv.clocks[s], -one), (key, one), (kk.d, -dt * one)], s_clk, lin, [ps.clocks[s], cs.clocks[s], cs.drift]))

@@ -100,6 +100,11 @@ def run(args) -> int:
     from .plots import plot_skyplot, plot_top_view
     from .transform import SensorPose
 
+    # First use of scipy.spatial/sparse costs ~0.3 s of imports; load them
+    # before the clock so that the printed stage times are per-frame costs.
+    import scipy.sparse.csgraph  # noqa: F401
+    import scipy.spatial  # noqa: F401
+
     t0 = time.perf_counter()
     params = _params(args.set)
     cloud = load_frame(args.frame, args.topic, args.index)

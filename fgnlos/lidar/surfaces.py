@@ -109,10 +109,13 @@ def _ransac_line(xy: np.ndarray, w: np.ndarray, tol_m: float, rng, n_hyp: int):
         return None
     a, d = a[ok], d[ok] / nd[ok, None]
     nrm = np.stack([-d[:, 1], d[:, 0]], axis=1)
-    dist = np.abs((xy[None] - a[:, None]) @ nrm[:, :, None])[..., 0]
-    score = ((dist < tol_m) * w[None]).sum(1)
+    # Score the hypotheses on at most 1,000 points (one matrix product); the
+    # winner is refined on all of them below.
+    sub = rng.choice(m, 1000, replace=False) if m > 1000 else slice(None)
+    dist = np.abs(xy[sub] @ nrm.T - (a * nrm).sum(1))
+    score = w[sub] @ (dist < tol_m)
     j = int(np.argmax(score))
-    inl = dist[j] < tol_m
+    inl = np.abs((xy - a[j]) @ nrm[j]) < tol_m
     # Two refinement passes: fit on inliers, re-select inliers.
     for _ in range(2):
         if inl.sum() < 2:

@@ -107,8 +107,10 @@ class NavSource:
         self.nav = read_nav(paths)
         ok = []
         for t in (t_start_s, t_end_s):
-            st = self.states(self.CANDIDATES, np.full(len(self.CANDIDATES), t))
-            ok.append(st.valid)
+            try:
+                ok.append(np.asarray(self.states(self.CANDIDATES, np.full(len(self.CANDIDATES), t)).valid, bool))
+            except (KeyError, ValueError, IndexError):  # no ephemeris at all for that time
+                ok.append(np.zeros(len(self.CANDIDATES), bool))
         both = ok[0] & ok[1]
         if both.sum() < 4:
             raise ConfigError(key, f"ephemeris in {', '.join(map(str, paths))} does not cover the drive "

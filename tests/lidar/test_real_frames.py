@@ -9,9 +9,14 @@ from fgnlos.lidar.pcd import read_pcd
 from fgnlos.lidar.perception import PerceptionParams, perceive
 
 
+from fgnlos.datasets import LIDAR_FRAMES
+
+from ..conftest import require_shared
+
+
 @pytest.fixture(scope="module")
-def frame2(lidar_dir):
-    return perceive(read_pcd(lidar_dir / "2.pcd").xyz_m, PerceptionParams(), 0.0)
+def frame2():
+    return perceive(read_pcd(require_shared(LIDAR_FRAMES, "2.pcd")).xyz_m, PerceptionParams(), 0.0)
 
 
 def test_frame2_finds_the_long_facade(frame2):

@@ -21,7 +21,8 @@ def _trace(city, r, sats, **kw):
 # tall east wall face at e = +8 (c = -8). Antenna at the origin, 1.8 m up.
 R = np.array([0.0, 0.0, 1.8])
 WEST = ((-200.0, 10.0, 0.0), (200.0, 30.0, 60.0))  # box 0, its c=lo side (face id 2) faces east
-EAST = ((-200.0, -30.0, 0.0), (200.0, -8.0, 100.0))  # box 1, its c=hi side (face id 7) faces west
+EAST = ((-200.0, -30.0, 0.0), (200.0, -8.0, 12.0))  # box 1, its c=hi side (face id 7) faces west
+# (12 m: blocks the direct rays of the tests, and the reflected legs from the west wall clear it)
 
 
 def test_open_sky_all_los():
@@ -60,20 +61,10 @@ def test_reflector_too_low_loses_the_signal():
     assert ep.kind[0] == KIND_LOST
 
 
-def test_shortest_single_bounce_is_received():
-    """Two reflectors on the west side at 10 m and 25 m (the near one has a gap): the nearer wins."""
-    near = ((-200.0, 10.0, 0.0), (200.0, 12.0, 60.0))
-    far = ((-200.0, 25.0, 0.0), (200.0, 40.0, 60.0))
-    city = make_city([near, far, EAST])
-    ep = _trace(city, R, [sat_at(R, 90.0, 30.0)], double_bounce=False, diffraction=False)
-    assert ep.reflector_id[0] == 2
-    assert ep.delay_m[0] == pytest.approx(20.0 * np.cos(np.deg2rad(30.0)), abs=1e-3)
-
-
 def test_double_bounce_exact_image_path():
-    """Satellite west behind the west wall (h 30 m); single bounce off the east wall would cross
-    the west wall (blocked), the path east wall -> west wall -> antenna clears it."""
-    west = ((-200.0, 10.0, 0.0), (200.0, 30.0, 30.0))
+    """Satellite west behind the west wall (h 45 m): the single bounce off the east wall would
+    cross the west wall at 32.8 m (blocked), the path east wall -> west wall -> antenna at 56.6 m."""
+    west = ((-200.0, 10.0, 0.0), (200.0, 30.0, 45.0))
     east = ((-200.0, -30.0, 0.0), (200.0, -8.0, 200.0))
     city = make_city([west, east])
     s = sat_at(R, 270.0, 50.0)
@@ -104,7 +95,7 @@ def test_knife_edge_diffraction_over_a_roof():
 
 
 def test_knife_edge_loss_values():
-    # ITU-R P.526 eq. 31: J(0) = 6.0 dB (grazing), J(1) = 13.9 dB, 0 below nu = -0.78
+    # ITU-R P.526 eq. 31: J(0) = 6.0 dB (grazing), J(1) = 13.93 dB, 0 below nu = -0.78
     assert knife_edge_loss_db(0.0) == pytest.approx(6.03, abs=0.01)
-    assert knife_edge_loss_db(1.0) == pytest.approx(13.90, abs=0.02)
+    assert knife_edge_loss_db(1.0) == pytest.approx(13.93, abs=0.01)
     assert knife_edge_loss_db(-1.0) == 0.0

@@ -1,0 +1,54 @@
+"""SimParams: presets, round trip, and one ConfigError naming the key for each bad input."""
+
+import pytest
+
+from fgnlos.errors import ConfigError
+from fgnlos.sim import SimParams
+
+
+def test_presets_and_round_trip():
+    p1 = SimParams.from_dict({"sim": {"preset": "canyon1", "seed": 3}})
+    p2 = SimParams.from_dict({"preset": "canyon2"})
+    assert p1.city.street_width_m == 22.0 and p1.city.height_range_m == [30.0, 120.0]
+    assert p2.city.street_width_m == 16.0 and p2.city.height_range_m == [60.0, 200.0]
+    d = p1.to_dict()
+    assert d["sim"]["seed"] == 3 and d["sim"]["city"]["street_width_m"] == 22.0
+    assert SimParams.from_dict(d) == p1
+    p3 = SimParams.from_dict({"sim": {"preset": "canyon1", "city": {"street_width_m": 30},
+                                      "noise": {"yaw_deg": 2, "building_height_m": 4.0}, "nav": None}})
+    assert p3.city.street_width_m == 30.0 and p3.city.height_range_m == [30.0, 120.0]
+    assert p3.noise.yaw_deg == 2 and p3.noise.building_height_m == 4.0
+
+
+@pytest.mark.parametrize("cfg,key", [
+    ({"preset": "canyon9"}, "sim.preset"),
+    ({"city": {"street_width_m": 1.5}}, "sim.city.street_width_m"),
+    ({"city": {"height_range_m": [-5, 50]}}, "sim.city.height_range_m"),
+    ({"city": {"height_range_m": [80, 50]}}, "sim.city.height_range_m"),
+    ({"city": {"height_range_m": 50}}, "sim.city.height_range_m"),
+    ({"seed": 1.5}, "sim.seed"),
+    ({"seed": "abc"}, "sim.seed"),
+    ({"seed": True}, "sim.seed"),
+    ({"duration_s": -3}, "sim.duration_s"),
+    ({"noise": {"yaw_deg": -1}}, "sim.noise.yaw_deg"),
+    ({"noise": {"yaw": 1}}, "sim.noise.yaw"),
+    ({"colour": 1}, "sim.colour"),
+    ({"city": 5}, "sim.city"),
+])
+def test_bad_values_name_the_key(cfg, key):
+    with pytest.raises(ConfigError) as ei:
+        SimParams.from_dict({"sim": cfg})
+    assert ei.value.key == key
+    assert f"'{key}'" in str(ei.value) and "\n" not in str(ei.value)
+
+
+def test_nav_that_does_not_cover_the_drive(tmp_path):
+    """A nav file without ephemeris for the drive's time: ConfigError on sim.nav (never a traceback)."""
+    from fgnlos.sim import simulate_drive
+
+    nav = tmp_path / "empty.19n"
+    nav.write_text("     3.02           N: GNSS NAV DATA    G: GPS              RINEX VERSION / TYPE\n"
+                   "                                                            END OF HEADER\n")
+    with pytest.raises(ConfigError) as ei:
+        simulate_drive({"sim": {"duration_s": 5, "nav": str(nav)}})
+    assert ei.value.key == "sim.nav"
