@@ -101,7 +101,9 @@ class RangeTable:
         pseudorange_m = |sat_pos - rx| + sagnac(sat_pos, rx) + c * dt_rx[system] + nlos + mp + noise
 
     which is exactly GTSAM 4.3's ``PseudorangeFactor`` model with a satellite
-    clock of 0. Elevation/azimuth, the atmosphere terms and the weights were
+    clock of 0. An NLOS correction is applied by subtracting it from
+    ``pseudorange_m`` and recording it in ``nlos_delay_m`` (estimators use
+    ``pseudorange_m`` as it is; the raw value is ``pseudorange_m + nlos_delay_m``). Elevation/azimuth, the atmosphere terms and the weights were
     computed at ``ref_pos_ecef_m`` of the row's epoch (the WLS fix when it
     converged, else the best available prior).
     """
@@ -127,7 +129,7 @@ class RangeTable:
     wavelength_m: np.ndarray = None  # (n,)
     sigma_m: np.ndarray = None  # (n,) pseudorange standard deviation from the weighting model [m]
     usable: np.ndarray = None  # (n,) bool: valid ephemeris, above the mask, finite
-    nlos_delay_m: np.ndarray = None  # (n,) NLOS correction applied (0 = none) [m]
+    nlos_delay_m: np.ndarray = None  # (n,) NLOS delay ALREADY SUBTRACTED from pseudorange_m (0 = none) [m]
     nlos_flag: np.ndarray = None  # (n,) bool, detected NLOS
     truth_nlos: np.ndarray | None = None  # (n,) bool truth label (simulated drives only)
     truth_delay_m: np.ndarray | None = None  # (n,) true extra path (simulated drives only)

@@ -213,7 +213,7 @@ def solve_wls(table: RangeTable, params: WlsParams | None = None, method: str = 
     t0 = time.perf_counter()
     order = np.argsort(table.epoch_idx, kind="stable")
     t = table.take(order)
-    pr = t.pseudorange_m - np.where(np.isfinite(t.nlos_delay_m), t.nlos_delay_m, 0.0) if t.nlos_delay_m is not None else t.pseudorange_m
+    pr = t.pseudorange_m  # NLOS corrections, if any, are already subtracted (RangeTable.nlos_delay_m)
     var = t.sigma_m**2
     usable = t.usable.copy()
 

@@ -141,8 +141,11 @@ def simulate_drive(
     # Doppler with GTSAM DopplerFactor's model (checked numerically): range rate
     # u.(v_s - v_r) + Sagnac rate + c*drift = -lambda * D
     lam = np.array([_WAVELENGTH_M[s] for s in sys_arr])
-    sag_rate = OMEGA_EARTH_RADPS * (sat_vel[:, 0] * rx_rows[:, 1] - sat_vel[:, 1] * rx_rows[:, 0]) / SPEED_OF_LIGHT_MPS
-    rr = np.einsum("ij,ij->i", los, sat_vel - rx_vel[ep]) + sag_rate + SPEED_OF_LIGHT_MPS * drift[ep]
+    vr = rx_vel[ep]
+    sag_rate = OMEGA_EARTH_RADPS * (
+        sat_vel[:, 0] * rx_rows[:, 1] + sat_pos[:, 0] * vr[:, 1] - sat_vel[:, 1] * rx_rows[:, 0] - sat_pos[:, 1] * vr[:, 0]
+    ) / SPEED_OF_LIGHT_MPS
+    rr = np.einsum("ij,ij->i", los, sat_vel - vr) + sag_rate + SPEED_OF_LIGHT_MPS * drift[ep]
     doppler = -(rr + doppler_sigma_mps * rng.standard_normal(len(ep))) / lam
     keep = el > elev_mask_rad
     n = int(keep.sum())

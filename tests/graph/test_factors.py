@@ -20,15 +20,15 @@ def test_pseudorange_factor_is_range_with_sagnac_plus_c_times_clock_seconds():
 
 
 def test_doppler_factor_sign_convention():
-    # range rate = u.(v_s - v_r) + Sagnac rate + c*(b1 - b0)/dt - c*drift_sat = -lambda*D (RINEX sign)
+    # range rate = u.(v_s - v_r) + d/dt Sagnac + c*(b1 - b0)/dt - c*drift_sat = -lambda*D (RINEX sign)
     lam, dt, D = 0.19, 2.0, 1234.5
     f = gtsam.DopplerFactor(1, 2, 3, D, lam, SAT, SAT_VEL, RX, dt, 1e-9, UNIT)
     _, u = geometric_range(SAT, RX)
     v_rx = np.array([3.0, -4.0, 1.0])
-    sag = OMEGA_EARTH_RADPS * (SAT_VEL[0] * RX[1] - SAT_VEL[1] * RX[0]) / C
+    sag = OMEGA_EARTH_RADPS * (SAT_VEL[0] * RX[1] + SAT[0] * v_rx[1] - SAT_VEL[1] * RX[0] - SAT[1] * v_rx[0]) / C
     pred = u @ (SAT_VEL - v_rx) + sag + C * (2e-8 - 1e-8) / dt - C * 1e-9
     assert abs(f.measuredRangeRate() + lam * D) < 1e-9
-    assert abs(f.evaluateError(v_rx, 1e-8, 2e-8)[0] - (pred + lam * D)) < 1e-6
+    assert abs(f.evaluateError(v_rx, 1e-8, 2e-8)[0] - (pred + lam * D)) < 1e-7
 
 
 def test_diagonal_sigmas_turns_clock_sigmas_into_constraints():

@@ -100,7 +100,9 @@ def test_truth_facades(drive):
     d = fac.normal_distance_m[across]
     assert d.min() == pytest.approx(11.0 - c_lane, abs=0.01)
     assert np.any(np.abs(d - (11.0 + c_lane)) < 0.01)
-    assert np.all(fac.bottom_z_m == pytest.approx(-1.8, abs=0.01))
+    # street-level facades start 1.8 m below the antenna, set-back towers on their podium (>= 10 m)
+    assert np.all((np.abs(fac.bottom_z_m + 1.8) < 0.01) | (fac.bottom_z_m > 8.0))
+    assert np.sum(np.abs(fac.bottom_z_m + 1.8) < 0.01) >= 4
     assert not fac.truncated.any()
 
 
