@@ -223,9 +223,13 @@ def run_config(cfg: dict, out_dir: Path | None, progress: bool = True) -> RunRes
         errors, metrics = evaluate(cfg["dataset"] or Path(cfg["data"]["obs"]).name, sols, truth, float(cfg["data"]["truth_tolerance_s"]), table)
         result = RunResult(cfg["dataset"], sols, errors, metrics, table, truth)
     elif kind == "sim":
-        from fgnlos.sim.run import run_sim_config
+        from fgnlos.pipeline_sim import run_sim_config, write_sim_figures
 
         result = run_sim_config(cfg, progress)
+        if out_dir is not None and cfg["output"]["figures"]:
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+            write_sim_figures(Path(out_dir), result)
+            result.extras["sim"].write(out_dir)
     elif kind == "smartloc":
         raise ConfigError("kind", "the smartLoc input format is not implemented yet")
     else:

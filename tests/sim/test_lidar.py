@@ -7,7 +7,7 @@ import pytest
 from fgnlos.sim.lidar import HDL32_ELEV_DEG, beam_directions, scan
 from fgnlos.sim.params import LidarParams
 
-from helpers import make_city
+from sim_helpers import make_city
 
 SENSOR = np.array([0.0, 0.0, 2.1])
 

@@ -6,7 +6,7 @@ import pytest
 from fgnlos.sim.propagation import (KIND_DIFFRACTED, KIND_DOUBLE, KIND_LOS, KIND_LOST, KIND_SINGLE,
                                     knife_edge_loss_db, trace_epoch)
 
-from helpers import make_city, prop, sat_at
+from sim_helpers import make_city, prop, sat_at
 
 WL = 0.19029367
 

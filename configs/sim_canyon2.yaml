@@ -1,0 +1,17 @@
+# Simulated drive modelled on the paper's urban canyon 2 (street 16 m wide, buildings 60-200 m).
+# Every sim.* key can be overridden with --set (sim.seed, sim.duration_s, sim.city.street_width_m, ...).
+dataset: sim-canyon2
+kind: sim
+sim:
+  preset: canyon2
+  seed: 1
+gnss:
+  systems: [G, C]
+  elev_mask_deg: 20.0      # the paper's ele_thres (Table 1)
+  weights:
+    model: eq12            # paper eq. 12 with Table 1's a, A, F, T
+nlos:
+  mode: skyplot            # Algorithm 3 on the skyplot ('exact': ray against the 3D facade)
+lidar:
+  source: scan             # 'truth' replaces perception by the city's exact facades
+methods: [wls, wls_ne, wls_nc, wls_nc_reflector, fgo_window, fgo_window_huber, fgo_window_nc_huber, fgo_window_nc_reflector_huber]
