@@ -38,7 +38,7 @@ def main() -> None:
     print(f"simulated: {t.n_epochs} epochs, {len(t.epoch_idx)} rows, sats/epoch median {np.median(n_per):.0f} (min {n_per.min()}, max {n_per.max()})")
     t_wls, w = _median_time(lambda: solve_wls(t), a.repeat)
     t.ref_pos_ecef_m = w.pos_ecef_m.copy()
-    print(f"{'method':22s} {'median s':>9s} {'epochs/s':>9s} {'x wls':>7s} {'h rms m':>8s}")
+    print(f"{'method':22s} {'median s':>9s} {'epochs/s':>9s} {'x wls':>7s} {'3d rms m':>8s}")
     rows = [("wls", t_wls, w)]
     for m, over in [
         ("fgo_snapshot", None),

@@ -26,11 +26,19 @@ class InputError(FgnlosError):
             where = f"{where}:{line}"
         super().__init__(f"{where}: {message}")
 
+    def __reduce__(self):  # picklable across worker processes
+        return (InputError, (self.path, self.message, self.line))
+
 
 class ConfigError(FgnlosError):
     """A configuration key that does not exist or has a wrong value."""
 
     def __init__(self, key: str, message: str, source: str | None = None):
         self.key = key
+        self.message = message
+        self.source = source
         prefix = f"{source}: " if source else ""
         super().__init__(f"{prefix}config key '{key}': {message}")
+
+    def __reduce__(self):
+        return (ConfigError, (self.key, self.message, self.source))

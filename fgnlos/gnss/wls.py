@@ -93,6 +93,8 @@ def gauss_newton_batch(
     converged = np.zeros(n_epochs, dtype=bool)
     iters = np.zeros(n_epochs, dtype=int)
     status = np.array([""] * n_epochs, dtype=object)
+    sat_ok = np.all(np.isfinite(sat_pos_ecef_m), axis=1)
+    sat_pos_ecef_m = np.where(sat_ok[:, None], sat_pos_ecef_m, 0.0)
     row_onehot = np.zeros((n, S))
     row_onehot[np.arange(n), sys_idx] = 1.0
     for it in range(params.max_iter):
@@ -100,7 +102,7 @@ def gauss_newton_batch(
             break
         pos_rows = x[epoch_idx, :3]
         pr, var, ok = model(x[:, :3])
-        ok = ok & np.isfinite(pr) & np.isfinite(var) & (var > 0) & active[epoch_idx]
+        ok = ok & sat_ok & np.isfinite(pr) & np.isfinite(var) & (var > 0) & active[epoch_idx]
         rng, los = geometric_range(sat_pos_ecef_m, pos_rows)
         clk = x[epoch_idx, 3:][np.arange(n), sys_idx] if n else np.zeros(0)
         v = np.where(ok, pr - (rng + clk), 0.0)
@@ -144,7 +146,7 @@ def gauss_newton_batch(
     # final residuals / used rows at the converged states
     pos_rows = x[epoch_idx, :3]
     pr, var, ok = model(x[:, :3])
-    ok = ok & np.isfinite(pr) & np.isfinite(var)
+    ok = ok & sat_ok & np.isfinite(pr) & np.isfinite(var)
     rng, los = geometric_range(sat_pos_ecef_m, pos_rows)
     clk = x[epoch_idx, 3:][np.arange(n), sys_idx] if n else np.zeros(0)
     good = converged[epoch_idx] & ok

@@ -25,7 +25,7 @@ class Prepared:
 
     table: RangeTable
     t_s: np.ndarray  # (E,) seconds since the first epoch
-    pr_m: np.ndarray  # (n,) pseudorange minus nlos_delay_m
+    pr_m: np.ndarray  # (n,) pseudorange as the estimator uses it (NLOS delay already subtracted)
     valid: np.ndarray  # (n,) bool usable pseudorange rows
     doppler_ok: np.ndarray  # (n,) bool
     rows: list  # per epoch: valid row indices
@@ -71,9 +71,9 @@ def prepare(table: RangeTable, params: GraphParams, init: Solution | None) -> Pr
             k = int(np.nonzero(d <= 0)[0][0])
             what = "the same time" if d[k] == 0 else "decreasing times"
             raise InputError(None, f"epochs {k} and {k + 1} have {what} ({times[k]:.3f} / {times[k + 1]:.3f} GPS s): the {params.mode} graph needs increasing epoch times")
-    nlos = t.nlos_delay_m if t.nlos_delay_m is not None else np.zeros(n)
-    # Same convention as fgnlos.gnss.wls.solve_wls: the estimator subtracts the NLOS delay.
-    pr = t.pseudorange_m - np.where(np.isfinite(nlos), nlos, 0.0)
+    # RangeTable convention: an NLOS delay is already subtracted from pseudorange_m
+    # (nlos_delay_m only records it), as in fgnlos.gnss.wls.solve_wls.
+    pr = np.asarray(t.pseudorange_m, dtype=float)
     with np.errstate(invalid="ignore"):
         valid = (
             np.asarray(t.usable, dtype=bool)

@@ -87,7 +87,7 @@ class EpochContext:
     t_s: float  # seconds since the first epoch of the table
     dt_s: float | None  # since the previous epoch of the chain; None at a chain start
     rows: np.ndarray  # valid pseudorange rows of this epoch (table row indices)
-    pr_m: np.ndarray  # (n,) pseudorange to use (table pseudorange minus nlos_delay_m)
+    pr_m: np.ndarray  # (n,) pseudorange to use (table pseudorange; NLOS delay already subtracted)
     doppler_ok: np.ndarray  # (n,) bool rows with a usable Doppler
     keys: EpochKeys
     prev: EpochKeys | None

@@ -56,3 +56,11 @@ def test_range_model_matches_gtsam_pseudorange_factor():
     v.insert(1, 123.0 / 299792458.0)
     assert abs(f.unwhitenedError(v)[0]) < 1e-6
     assert abs(r - np.linalg.norm(sp - rx)) > 1.0  # the Sagnac term is really there
+
+
+def test_nan_satellite_position_marked_usable_is_dropped():
+    table, truth = make_table(n_epochs=1)
+    table.sat_pos_ecef_m[2] = np.nan
+    sol = solve_wls(table)
+    np.testing.assert_allclose(sol.pos_ecef_m[0], truth[0], atol=1e-4)
+    assert sol.n_used[0] == 7
