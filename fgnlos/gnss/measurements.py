@@ -201,9 +201,8 @@ def build_range_table(
         nlos_delay_m=np.zeros(n),
         nlos_flag=np.zeros(n, bool),
     )
-    for e in range(n_epochs):
-        if not status[e] and not np.all(np.isfinite(pos[e])):
-            status[e] = "unsolved"
+    unsolved = ~np.all(np.isfinite(pos), axis=1) & (status == "")
+    status[unsolved] = "unsolved"
     sol = _solution("wls", epoch_time, table, pos, clocks, status, used, sys_list, wls_params, time.perf_counter() - t0)
     return table, WlsResult(solution=sol, residual_m=resid, used=used, iterations=iters)
 

@@ -29,6 +29,13 @@ from .types import RangeTable, Solution
 _PIN_WEIGHT = 1e6  # [1/m^2] pseudo-observation pinning an absent clock to 0
 
 
+def _system_index(system: np.ndarray, sys_list) -> np.ndarray:
+    """Index of each row's system letter in ``sys_list`` (vectorised)."""
+    letters, inverse = np.unique(np.asarray(system), return_inverse=True)
+    pos = {s: k for k, s in enumerate(sys_list)}
+    return np.array([pos[s] for s in letters], dtype=int)[inverse] if len(letters) else np.zeros(0, int)
+
+
 def sum_by_epoch(values: np.ndarray, epoch_idx: np.ndarray, n_epochs: int) -> np.ndarray:
     """Sum row values (n, ...) per epoch -> (n_epochs, ...); rows sorted by epoch.
 
@@ -84,8 +91,7 @@ def gauss_newton_batch(
         raise ValueError("rows must be sorted by epoch")
     sys_list = list(systems) if systems else sorted(set(system.tolist()))
     S = len(sys_list)
-    lookup = {s: k for k, s in enumerate(sys_list)}
-    sys_idx = np.array([lookup[s] for s in system], dtype=int) if n else np.zeros(0, int)
+    sys_idx = _system_index(system, sys_list)
     nx = 3 + S
     x = np.zeros((n_epochs, nx))
     x[:, :3] = x0_ecef_m
@@ -180,8 +186,7 @@ def dops(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, used, sys_list
     e = -so * los[:, 0] + co * los[:, 1]
     nn = -sl * co * los[:, 0] - sl * so * los[:, 1] + cl * los[:, 2]
     u = cl * co * los[:, 0] + cl * so * los[:, 1] + sl * los[:, 2]
-    lookup = {s: k for k, s in enumerate(sys_list)}
-    sys_idx = np.array([lookup[s] for s in system], dtype=int)
+    sys_idx = _system_index(system, sys_list)
     onehot = np.zeros((n, S))
     onehot[np.arange(n), sys_idx] = 1.0
     H = np.concatenate([-np.stack([e, nn, u], axis=1), onehot], axis=1) * ok[:, None]

@@ -1,0 +1,154 @@
+"""Why NLOS detection / correction misses: numbers against simulation truth.
+
+Truth kinds follow ``fgnlos.sim.drive.SimLabels``: 0 LOS, 1 single bounce,
+2 double bounce, 3 diffracted. Diffracted signals carry centimetre-level
+delays (knife-edge excess path), so missing them costs the position nothing
+and "correcting" them with a reflection model costs metres: recall is
+reported both over all non-LOS rows (the metric's definition) and over
+reflected rows only (kinds 1-2), the label the correction is meant for.
+
+Public API:
+  label_stats(detected, kind)                      extra keys for metrics["nlos"]
+  missed_causes(table, kind, flag, facades, ...)   missed NLOS by first fixing relaxation
+  correction_errors(applied, kind, delay_true_m, ...) correction error by kind
+Run ``python -m fgnlos.nlos.diagnosis --help`` for the multi-seed tables.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Sequence
+
+import numpy as np
+
+from fgnlos.gnss.types import RangeTable
+from fgnlos.lidar.types import Facades
+
+from .correction import NlosApplied
+from .detection import _check_sats, _detect
+from .facade_geometry import facade_geometry
+from .params import NlosParams
+
+KIND_NAMES = {1: "single", 2: "double", 3: "diffracted"}
+# relaxations applied cumulatively; a missed row's cause is the first that detects it
+CAUSES = ("cn0_rule", "theta_margin", "chord_vs_exact", "not_perceived", "no_blocking_facade")
+
+
+def _ratio(a: int, b: int):
+    return round(a / b, 4) if b else None
+
+
+def label_stats(detected, kind) -> dict:
+    """Recall over reflected-only rows and per path kind; share of detections that are reflected.
+
+    detected : (n,) bool detection; kind : (n,) int truth kind (0 LOS).
+    """
+    d = np.asarray(detected, bool)
+    k = np.asarray(kind)
+    refl = (k == 1) | (k == 2)
+    out = {
+        "recall_reflected": _ratio(int(np.sum(d & refl)), int(refl.sum())),
+        "precision_reflected": _ratio(int(np.sum(d & refl)), int(d.sum())),
+        "n_reflected": int(refl.sum()),
+    }
+    for kk, name in KIND_NAMES.items():
+        m = k == kk
+        out[f"recall_{name}"] = _ratio(int(np.sum(d & m)), int(m.sum()))
+        out[f"n_{name}"] = int(m.sum())
+    return out
+
+
+def _flags(table: RangeTable, rows_by_epoch, facades_per_epoch, params: NlosParams, mode: str) -> np.ndarray:
+    flag = np.zeros(len(table.epoch_idx), bool)
+    for ep, rows in enumerate(rows_by_epoch):
+        fac = facades_per_epoch[ep]
+        if fac is None or fac.n == 0 or len(rows) == 0:
+            continue
+        lab = _detect(*_check_sats(table.azim_rad[rows], table.elev_rad[rows], table.cn0_dbhz[rows]), fac,
+                      facade_geometry(fac), params, mode)
+        flag[rows] = lab.flag
+    return flag
+
+
+def missed_causes(
+    table: RangeTable,
+    kind,
+    flag,
+    facades_per_epoch: Sequence[Facades | None],
+    params: NlosParams | None = None,
+    mode: str = "skyplot",
+    truth_facades_per_epoch: Sequence[Facades | None] | None = None,
+) -> dict:
+    """Missed non-LOS rows (usable, truth kind != 0, not flagged) by kind and cause.
+
+    Causes, tried cumulatively in this order (the first that detects the row):
+    'cn0_rule' C/N0 rule off; 'theta_margin' also theta_thres = 0;
+    'chord_vs_exact' also the exact 3D ray test instead of the skyplot chord
+    (skipped when ``mode`` is already 'exact'); 'not_perceived' also the city's
+    true facades (only with ``truth_facades_per_epoch``); else
+    'no_blocking_facade' (nothing in the facade set blocks the ray: e.g. the
+    blocker is beyond the facade range or not a facade top edge).
+    Returns {kind name: {'n_missed', cause: count}} plus 'false_positive':
+    LOS rows flagged.
+    """
+    p = params or NlosParams()
+    k = np.asarray(kind)
+    f = np.asarray(flag, bool)
+    usable = table.usable.astype(bool)
+    missed = usable & (k != 0) & ~f
+    rows_by_epoch = [r[missed[r]] for r in table.epoch_rows()]
+    steps = [("cn0_rule", replace(p, snr_threshold_dbhz=np.inf), mode, facades_per_epoch),
+             ("theta_margin", replace(p, snr_threshold_dbhz=np.inf, theta_thres_deg=0.0), mode, facades_per_epoch)]
+    if mode != "exact":
+        steps.append(("chord_vs_exact", replace(p, snr_threshold_dbhz=np.inf, theta_thres_deg=0.0), "exact", facades_per_epoch))
+    if truth_facades_per_epoch is not None:
+        steps.append(("not_perceived", replace(p, snr_threshold_dbhz=np.inf, theta_thres_deg=0.0), "exact", truth_facades_per_epoch))
+    cause = np.full(len(k), "", dtype="<U24")
+    left = missed.copy()
+    for name, pp, md, facs in steps:
+        rb = [r[left[r]] for r in rows_by_epoch]
+        hit = _flags(table, rb, facs, pp, md) & left
+        cause[hit] = name
+        left &= ~hit
+    cause[left] = "no_blocking_facade"
+    out = {}
+    for kk, name in KIND_NAMES.items():
+        m = missed & (k == kk)
+        out[name] = {"n_true": int(np.sum(usable & (k == kk))), "n_missed": int(m.sum())}
+        out[name].update({c: int(np.sum(m & (cause == c))) for c in CAUSES})
+    out["false_positive"] = int(np.sum(usable & (k == 0) & f))
+    return out
+
+
+def correction_errors(applied: NlosApplied, kind, delay_true_m, reflector_id_true=None, facades_per_epoch=None) -> dict:
+    """Applied delay minus true delay [m] on corrected rows, by truth kind (0 = LOS: false correction).
+
+    With ``reflector_id_true`` and the facades (whose ``ids`` are city face
+    ids, i.e. ``lidar.source: truth``), also the share of single-bounce rows
+    whose chosen reflector is the true one.
+    """
+    k = np.asarray(kind)
+    tru = np.asarray(delay_true_m, float)
+    c = applied.corrected & applied.table.usable
+    e = applied.table.nlos_delay_m - tru
+    out = {}
+    for kk, name in {0: "los", **KIND_NAMES}.items():
+        m = c & (k == kk)
+        if not m.any():
+            out[name] = {"n": 0}
+            continue
+        out[name] = {"n": int(m.sum()), "mean_m": round(float(e[m].mean()), 2), "mae_m": round(float(np.abs(e[m]).mean()), 2),
+                     "true_mean_m": round(float(tru[m].mean()), 2)}
+    out["not_corrected_nlos"] = int(np.sum(applied.table.usable & ~c & (k != 0)))
+    if reflector_id_true is not None and facades_per_epoch is not None and applied.correction == "reflector":
+        t = applied.table
+        m = c & (k == 1) & (applied.reflector_idx >= 0)
+        rows = np.flatnonzero(m)
+        chosen = np.array([facades_per_epoch[t.epoch_idx[r]].ids[applied.reflector_idx[r]] for r in rows], dtype=np.int64)
+        ok = chosen == np.asarray(reflector_id_true)[rows]
+        out["single_reflector_match"] = _ratio(int(ok.sum()), len(rows))
+        if ok.any():
+            out["single_mae_m_right_reflector"] = round(float(np.abs(e[rows[ok]]).mean()), 2)
+        if (~ok).any():
+            out["single_mae_m_wrong_reflector"] = round(float(np.abs(e[rows[~ok]]).mean()), 2)
+    return out
