@@ -121,7 +121,7 @@ def solve_methods(cfg: dict, table: RangeTable, wls: Solution, extras: dict | No
     if not methods:
         raise ConfigError("methods", "no method listed")
     out: list[Solution] = []
-    bar = tqdm(methods, desc="methods", disable=not progress or len(methods) < 2, leave=False)
+    bar = tqdm(methods, desc="methods", disable=not progress or len(methods) < 2, leave=False, delay=2.0)
     for m in bar:
         bar.set_postfix_str(m)
         t0 = time.perf_counter()
