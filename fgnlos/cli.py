@@ -35,7 +35,7 @@ def _cmd_demo(args) -> int:
 
 # Subcommands living in their stage packages; imported only when used, so that
 # `fgnlos run` does not pay for open3d or the simulator at start-up.
-_STAGE_COMMANDS = {"lidar": "fgnlos.lidar.command", "sweep": "fgnlos.sim.sweep"}
+_STAGE_COMMANDS = {"lidar": "fgnlos.lidar.command", "sweep": "fgnlos.sim.sweep", "batch": "fgnlos.batch"}
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:

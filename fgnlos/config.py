@@ -86,9 +86,50 @@ def _merge_open(base: dict, over: dict) -> dict:
     return out
 
 
+# Keys whose default (None or a list) does not tell their type: what they must hold.
+_NUMBER_KEYS = ("data.tow_start", "data.tow_end")
+_PATH_KEYS = ("data.obs", "data.truth", "data.input")
+_STR_LIST_KEYS = ("data.nav", "gnss.systems", "methods")
+_SYSTEM_LETTERS = ("G", "R", "E", "C", "J")
+# Allowed closed ranges of numeric keys (a NaN or an infinite value is never allowed).
+_RANGES = {
+    "data.truth_tolerance_s": (0.0, 3600.0),
+    "gnss.elev_mask_deg": (-90.0, 90.0),
+    "gnss.cn0_mask_dbhz": (0.0, 100.0),
+    "gnss.max_gdop": (0.0, float("inf")),
+}
+
+
+def _check_typed(key: str, value, source):
+    """Type checks of the keys listed above; returns the value normalised."""
+    if key in _NUMBER_KEYS:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(key, f"expected a number, got {value!r}", source)
+        value = float(value)
+    elif key in _PATH_KEYS and not isinstance(value, str):
+        raise ConfigError(key, f"expected a file path, got {value!r}", source)
+    elif key in _STR_LIST_KEYS:
+        bad = [v for v in value if not isinstance(v, str) or not v.strip()]
+        if bad:
+            raise ConfigError(key, f"expected a list of names, got the item {bad[0]!r}", source)
+        if key == "gnss.systems":
+            unknown = [v for v in value if v not in _SYSTEM_LETTERS]
+            if unknown:
+                raise ConfigError(key, f"unknown system letter {unknown[0]!r} (known: {', '.join(_SYSTEM_LETTERS)})", source)
+    if isinstance(value, float):
+        lo, hi = _RANGES.get(key, (-float("inf"), float("inf")))
+        if not (value == value and abs(value) != float("inf") and lo <= value <= hi):
+            raise ConfigError(key, f"{value!r} is not a finite number in [{lo:g}, {hi:g}]", source)
+    return value
+
+
 def _coerce(key: str, default, value, source):
     if value is None:
         return None
+    return _check_typed(key, _coerce_type(key, default, value, source), source)
+
+
+def _coerce_type(key: str, default, value, source):
     if isinstance(default, bool):
         if isinstance(value, bool):
             return value
@@ -100,6 +141,8 @@ def _coerce(key: str, default, value, source):
     if isinstance(default, list):
         if isinstance(value, str):
             return [s.strip() for s in value.split(",") if s.strip()]
+        if isinstance(value, dict):
+            raise ConfigError(key, f"expected a list, got a mapping {value!r}", source)
         if not isinstance(value, list):
             return [value]
         return value

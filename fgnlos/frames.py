@@ -18,6 +18,12 @@ import numpy as np
 TWO_PI = 2.0 * np.pi
 
 
+def _wrap_2pi(angle_rad):
+    """Angle in [0, 2pi): ``np.mod(-1e-300, 2pi)`` rounds to exactly 2pi, which the half-open range excludes."""
+    a = np.mod(angle_rad, TWO_PI)
+    return np.where(a >= TWO_PI, 0.0, a)
+
+
 def heading_to_enu_yaw(heading_rad):
     """Heading (clockwise from north) -> ENU yaw (counter-clockwise from east) [rad]."""
     return np.mod(np.pi / 2.0 - np.asarray(heading_rad, dtype=float) + np.pi, TWO_PI) - np.pi
@@ -25,7 +31,7 @@ def heading_to_enu_yaw(heading_rad):
 
 def enu_yaw_to_heading(yaw_rad):
     """ENU yaw (counter-clockwise from east) -> heading (clockwise from north) in [0, 2pi)."""
-    return np.mod(np.pi / 2.0 - np.asarray(yaw_rad, dtype=float), TWO_PI)
+    return _wrap_2pi(np.pi / 2.0 - np.asarray(yaw_rad, dtype=float))
 
 
 def rot_z(angle_rad: float) -> np.ndarray:
@@ -52,7 +58,7 @@ def enu_to_az_el(enu):
     """ENU direction vectors (...,3) -> (azimuth clockwise from north in [0,2pi), elevation) [rad]."""
     v = np.asarray(enu, dtype=float)
     e, n, u = v[..., 0], v[..., 1], v[..., 2]
-    az = np.mod(np.arctan2(e, n), TWO_PI)
+    az = _wrap_2pi(np.arctan2(e, n))
     el = np.arctan2(u, np.hypot(e, n))
     return az, el
 

@@ -194,6 +194,10 @@ def write_outputs(out_dir: Path, cfg: dict, result: RunResult, figures: bool = T
         if origin is not None:
             plot_track(out_dir / "track.png", result.solutions, result.truth, origin, title=result.dataset)
             written.append(out_dir / "track.png")
+    from fgnlos.io import write_exports, write_report
+
+    written += write_exports(out_dir, result.solutions, result.truth, result.dataset)
+    written.append(write_report(out_dir, cfg, result, software_versions()))
     # metrics.json last: its presence means the run completed
     write_json(out_dir / "metrics.json", result.metrics)
     written.append(out_dir / "metrics.json")
@@ -231,9 +235,14 @@ def run_config(cfg: dict, out_dir: Path | None, progress: bool = True) -> RunRes
             write_sim_figures(Path(out_dir), result)
             result.extras["sim"].write(out_dir)
     elif kind == "smartloc":
-        raise ConfigError("kind", "the smartLoc input format is not implemented yet")
+        from fgnlos.io.smartloc import load_smartloc_drive
+
+        table, wls, truth = load_smartloc_drive(cfg)
+        sols = solve_methods(cfg, table, wls, {}, progress)
+        errors, metrics = evaluate(cfg["dataset"] or Path(cfg["data"]["input"]).name, sols, truth, float(cfg["data"]["truth_tolerance_s"]), table)
+        result = RunResult(cfg["dataset"], sols, errors, metrics, table, truth)
     else:
-        raise ConfigError("kind", f"unknown job kind '{kind}' (rinex, sim)")
+        raise ConfigError("kind", f"unknown job kind '{kind}' (rinex, sim, smartloc)")
     if out_dir is not None:
         write_outputs(Path(out_dir), cfg, result)
     return result

@@ -109,7 +109,13 @@ def run_sim_config(cfg: dict, progress: bool = True):
         facades, perception_s = perceive_drive(sim, wls, cfg, progress)
     ncfg = dict(cfg.get("nlos") or {})
     mode = ncfg.pop("mode", "skyplot")
+    position_dependent = _as_bool(ncfg.pop("position_dependent", False), "nlos.position_dependent")
     nparams = NlosParams.from_dict(ncfg, prefix="nlos")
+    if position_dependent and (cfg.get("lidar") or {}).get("source", "scan") != "truth":
+        # LiDAR facades are measured relative to the antenna: anchoring them at an erroneous
+        # prior and letting the delay follow the estimate feeds the prior's error back
+        # (fgnlos.nlos.graph_factor docstring); only world-fixed planes make it consistent
+        raise ConfigError("nlos.position_dependent", "needs world-anchored facades: set lidar.source: truth")
     applied: dict[str, object] = {}
 
     def nlos_table(correction):
@@ -133,7 +139,10 @@ def run_sim_config(cfg: dict, progress: bool = True):
 
             base, corr = _split_nlos_suffix(m)
             t = table if corr is None else nlos_table(corr).table
-            sol = run_graph(t, base, cfg.get("graph") or {}, init=wls)
+            if corr == "reflector" and position_dependent:
+                sol = _run_graph_position_dependent(nlos_table(corr), base, cfg.get("graph") or {}, wls, sim)
+            else:
+                sol = run_graph(t, base, cfg.get("graph") or {}, init=wls)
             sol.method = m
         else:
             raise ConfigError("methods", f"unknown method '{m}' for a simulated drive")
@@ -146,14 +155,23 @@ def run_sim_config(cfg: dict, progress: bool = True):
             sol.n_corrected = a.n_corrected.astype(int)
         sols.append(sol)
 
+    from fgnlos.nlos.diagnosis import label_stats
+
     labels_truth = sim.labels.kind != 0
-    nlos_labels = {}
+    nlos_labels, extra_labels = {}, {}
     for corr, a in applied.items():
         rows = table.usable
         name = {"exclude": "wls_ne", "paper": "wls_nc", "reflector": "wls_nc_reflector"}.get(corr, corr)
         nlos_labels[name] = (a.table.nlos_flag[rows], labels_truth[rows])
+        # precision/recall/accuracy stay over all non-LOS rows; diffracted rows (cm delays)
+        # are split out so that recall over reflected rows can be read beside them
+        extra_labels[name] = label_stats(a.table.nlos_flag[rows], sim.labels.kind[rows])
     dataset = f"sim-{sp.preset}-seed{sp.seed}"
     errors, metrics = evaluate(dataset, sols, sim.truth, 0.05, table, nlos_labels)
+    for name, extra in extra_labels.items():
+        metrics["nlos"][name].update(extra)
+    if position_dependent:
+        metrics["nlos_position_dependent"] = True
     metrics["sim"] = {"stats": sim.stats(float(cfg["gnss"]["elev_mask_deg"])), "simulate_s": round(sim_s, 3),
                       "perception_s": round(perception_s, 3)}
     metrics["nlos_delay_error"] = _delay_errors(applied, sim, table)
@@ -184,7 +202,10 @@ def _split_nlos_suffix(method: str):
 
 
 def _delay_errors(applied, sim, table) -> dict:
-    """Error of the applied NLOS corrections against the true extra path, on true single-bounce NLOS rows."""
+    """Error of the applied NLOS corrections against the true extra path on corrected true-NLOS rows,
+    plus ``by_kind`` (LOS = false corrections, single, double, diffracted)."""
+    from fgnlos.nlos.diagnosis import correction_errors
+
     out = {}
     truth = sim.labels.delay_m
     for corr, a in applied.items():
@@ -196,8 +217,41 @@ def _delay_errors(applied, sim, table) -> dict:
             continue
         e = a.table.nlos_delay_m[rows] - truth[rows]
         out[corr] = {"n": int(rows.sum()), "mean_m": round(float(np.mean(e)), 3), "mae_m": round(float(np.mean(np.abs(e))), 3),
-                     "rmse_m": round(float(np.sqrt(np.mean(e**2))), 3)}
+                     "rmse_m": round(float(np.sqrt(np.mean(e**2))), 3),
+                     "by_kind": correction_errors(a, sim.labels.kind, truth)}
     return out
+
+
+def _as_bool(v, key: str) -> bool:
+    if isinstance(v, bool):
+        return v
+    s = str(v).strip().lower()
+    if s in ("true", "1", "yes", "on"):
+        return True
+    if s in ("false", "0", "no", "off"):
+        return False
+    raise ConfigError(key, f"must be true or false, got {v!r}")
+
+
+def _run_graph_position_dependent(applied, method: str, graph_cfg: dict, wls: Solution, sim) -> Solution:
+    """Graph with the reflected rows as mirrored-satellite factors (delay follows the estimate).
+
+    The facades of ``lidar.source: truth`` are the city's planes expressed at the true
+    antenna (``SimDrive.truth_facades``), so that antenna position is only the anchor that
+    puts the map's planes back into ECEF (world-fixed planes), not an input to the estimate.
+    The Earth-rotation adjustment is evaluated at the WLS fix (constant to < 0.2 mm over
+    20 m, graph_factor docstring).
+    """
+    from fgnlos.graph import run_graph_detailed
+    from fgnlos.graph.params import resolve_params
+    from fgnlos.nlos.graph_factor import nlos_factor_rows
+    from fgnlos.nlos.graph_source import MirroredNlosSource
+
+    t = applied.table
+    prior = np.where(np.isfinite(wls.pos_ecef_m).all(axis=1)[:, None], wls.pos_ecef_m, t.ref_pos_ecef_m)
+    rows = nlos_factor_rows(applied, anchor_ecef_m=sim.pos_ecef_m, rx_prior_ecef_m=prior)
+    src = MirroredNlosSource(rows, len(t.epoch_idx), resolve_params(method, graph_cfg))
+    return run_graph_detailed(t, method, graph_cfg, init=wls, extra_sources=[src]).solution
 
 
 def write_sim_figures(out_dir: Path, result) -> None:
@@ -212,3 +266,62 @@ def write_sim_figures(out_dir: Path, result) -> None:
     n = a.table.n_epochs
     epochs = sorted(set(int(k) for k in np.linspace(0, n - 1, 6)))
     save_skyplot_strip(Path(out_dir) / "skyplots.png", a, facades, epochs)
+
+
+def keep_correction_in_band(applied, base: RangeTable, elev_lo_rad: float, elev_hi_rad: float) -> RangeTable:
+    """Paper section 5.4's manual test: NLOS handling kept only for rows with elevation in [lo, hi).
+
+    ``applied`` is the NlosApplied of ``base`` (the weighted, uncorrected
+    table given to ``apply_nlos``). Rows outside the band get back
+    everything of ``base`` (pseudorange, sigma, usable, no delay, no flag),
+    so only in-band rows differ from ``base``.
+    """
+    t = applied.table.take(np.arange(len(applied.table.epoch_idx)))
+    out = ~((base.elev_rad >= elev_lo_rad) & (base.elev_rad < elev_hi_rad))
+    t.pseudorange_m[out] = base.pseudorange_m[out]
+    t.sigma_m[out] = base.sigma_m[out]
+    t.usable[out] = base.usable[out]
+    t.nlos_delay_m[out] = 0.0
+    t.nlos_flag[out] = False
+    return t
+
+
+def perceive_variants(sim, wls: Solution, cfg: dict, headings_rad: list, height_lists: list,
+                      progress: bool = False) -> tuple[list, float]:
+    """Facades per epoch for several (measured heading, height list) variants of one drive.
+
+    The sensitivity studies (paper Tables 6-7) change only the INS yaw or the
+    building height list, never the scan: each epoch is scanned once and
+    perceived once per variant. ``headings_rad[i]`` is (n_epochs,) clockwise
+    from north, ``height_lists[i]`` a SimDrive.height_list tuple. Returns
+    (one facade list per variant, wall time [s]).
+    """
+    from tqdm import tqdm
+
+    from fgnlos.config import dataclass_from_dict
+    from fgnlos.gnss.geometry import ecef_to_geodetic_rad
+    from fgnlos.lidar.heights import PointHeightList
+    from fgnlos.lidar.perception import PerceptionParams, detect_facades
+    from fgnlos.lidar.transform import SensorPose
+
+    if len(headings_rad) != len(height_lists):
+        raise ValueError("perceive_variants: one heading series per height list")
+    lcfg = cfg.get("lidar") or {}
+    params = dataclass_from_dict(PerceptionParams, lcfg.get("params") or {}, "lidar.params")
+    lists = [PointHeightList(np.asarray(la), np.asarray(lo), np.asarray(h)) for _, la, lo, h in height_lists]
+    k_scan = np.clip(np.searchsorted(sim.lidar_times_s, sim.epoch_time_s), 0, len(sim.lidar_times_s) - 1)
+    t0 = time.perf_counter()
+    out = [[] for _ in lists]
+    last_fix = None
+    for k in tqdm(range(sim.n_epochs), desc="perception", disable=not progress, leave=False):
+        if wls.solved[k]:
+            last_fix = wls.pos_ecef_m[k]
+        fix = last_fix if last_fix is not None else sim.origin_ecef_m  # prior: previous fix (Algorithm 2)
+        la, lo, hh = ecef_to_geodetic_rad(fix)
+        llh = (float(np.degrees(la)), float(np.degrees(lo)), float(hh))
+        scan = sim.lidar_scan(int(k_scan[k]))
+        for i, heights in enumerate(lists):
+            pose = SensorPose(heading_rad=float(headings_rad[i][k]), body_T_lidar=sim.body_T_lidar)
+            fac, _, _ = detect_facades(scan, params, pose=pose, height_list=heights, receiver_llh=llh)
+            out[i].append(fac)
+    return out, time.perf_counter() - t0

@@ -43,6 +43,8 @@ _RECORD_LINES = {"G": 8, "J": 8, "E": 8, "C": 8, "I": 8, "R": 4, "S": 4}
 
 # --------------------------------------------------------------------------- parsing
 
+_MAX_ABS_VALUE = 1e15
+
 
 def _num(text: str, path: str, line_no: int, what: str) -> float:
     """One fixed-width RINEX number; blank is 0.0 (RINEX 3 'spare' fields)."""
@@ -50,9 +52,15 @@ def _num(text: str, path: str, line_no: int, what: str) -> float:
     if not s:
         return 0.0
     try:
-        return float(s.replace("D", "E").replace("d", "e"))
+        v = float(s.replace("D", "E").replace("d", "e"))
     except ValueError:
         raise InputError(path, f"garbled number {s!r} in {what}", line_no) from None
+    # 'nan', 'inf' and overflowing exponents parse as floats but are never
+    # broadcast values; no ephemeris quantity comes near 1e15 in magnitude
+    # (the largest, GLONASS positions in km and toe in s, are below 1e8).
+    if not abs(v) < _MAX_ABS_VALUE:
+        raise InputError(path, f"number {s!r} out of range in {what}", line_no)
+    return v
 
 
 def _int(text: str, path: str, line_no: int, what: str) -> int:

@@ -15,6 +15,10 @@ Epoch flags: 0 OK and 1 (power failure since the previous epoch) carry
 observations; 2-5 are event records whose following header lines are
 skipped; 6 (cycle-slip records) are skipped. Flag 1 epochs are kept and
 flagged so that estimators can reset what a power failure breaks.
+
+Epoch records that go back in time are sorted and repeated epochs keep their
+first record, each case reported in ``ObsData.warnings`` (downstream stages
+assume strictly increasing time).
 """
 
 from __future__ import annotations
@@ -52,6 +56,8 @@ def _epoch_time(line: str, path, lineno: int) -> tuple[float, int, int]:
         nsat = int(line[32:35])
     except ValueError:
         raise InputError(path, f"garbled epoch record {line.rstrip()!r}", lineno) from None
+    if nsat < 0:  # a negative count would move the reader backwards (an endless loop)
+        raise InputError(path, f"negative satellite count {nsat} in epoch record", lineno)
     if not (1980 <= year <= 2100 and 1 <= month <= 12 and 1 <= day <= 31 and 0 <= hour < 24 and 0 <= minute < 60 and 0 <= sec < 61):
         raise InputError(path, f"epoch date out of range in {line.rstrip()!r}", lineno)
     return calendar_to_gps_s(year, month, day, hour, minute, sec), flag, nsat
@@ -191,18 +197,37 @@ def read_obs(path: str | Path, systems: tuple[str, ...] | None = None) -> ObsDat
             sl = lines[i + k]
             if sl[:1] == ">":
                 raise InputError(path, f"epoch declares {nsat} satellites but only {k - 1} follow", i + 1)
+            if not sl.strip():
+                raise InputError(path, f"blank line where satellite {k} of {nsat} of the epoch at line {i + 1} should be", i + k + 1)
             s = sl[0]
             if s not in chosen:
                 continue
             try:
                 prn = int(sl[1:3])
             except ValueError:
-                raise InputError(path, f"garbled satellite id {sl[:3]!r}", i + k + 1) from None
+                prn = -1
+            if not 1 <= prn <= 99:
+                raise InputError(path, f"garbled satellite id {sl[:3]!r}", i + k + 1)
             row_epoch.append(ep_idx)
             row_sat.append(f"{s}{prn:02d}")
             row_line.append(i + k + 1)
             sat_lines.append(sl)
         i += nsat + 1
+
+    order_ep = _time_order(ep_time, ep_line, path, warnings)
+    if order_ep is not None:
+        new_idx = np.full(len(ep_time), -1, dtype=np.int64)
+        new_idx[order_ep] = np.arange(len(order_ep))
+        ep_time = [ep_time[k] for k in order_ep]
+        ep_flag = [ep_flag[k] for k in order_ep]
+        ep_line = [ep_line[k] for k in order_ep]
+        re = new_idx[np.array(row_epoch, dtype=np.int64)]
+        rows = np.nonzero(re >= 0)[0]
+        rows = rows[np.argsort(re[rows], kind="stable")]  # rows stay grouped by epoch, in time order
+        row_epoch = re[rows].tolist()
+        row_sat = [row_sat[j] for j in rows]
+        row_line = [row_line[j] for j in rows]
+        sat_lines = [sat_lines[j] for j in rows]
 
     n = len(row_sat)
     sat = np.array(row_sat, dtype="<U3")
@@ -255,6 +280,35 @@ def read_obs(path: str | Path, systems: tuple[str, ...] | None = None) -> ObsDat
         approx_pos_ecef_m=approx,
         warnings=warnings,
     )
+
+
+# Two epoch records closer than this are the same epoch written twice [s].
+_DUPLICATE_TOL_S = 1e-3
+
+
+def _time_order(ep_time, ep_line, path, warnings) -> list[int] | None:
+    """Epoch order for a file whose epochs go back in time or repeat.
+
+    Returns the indices of the epochs to keep, in time order, or None when the file is already strictly increasing (the
+    normal case, no copy). A repeated epoch (same time within 1 ms, e.g. a
+    logger that wrote a record twice) keeps its first record; epochs out of
+    order (e.g. two logs concatenated) are sorted. Both are reported in
+    ``warnings`` with the line of the first offender, never silently: the
+    estimators downstream assume strictly increasing time.
+    """
+    t = np.asarray(ep_time, dtype=float)
+    if t.size < 2 or np.all(np.diff(t) > _DUPLICATE_TOL_S):
+        return None
+    back = np.nonzero(np.diff(t) < -_DUPLICATE_TOL_S)[0]
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    dup = np.concatenate([[False], np.diff(ts) <= _DUPLICATE_TOL_S])
+    if back.size:
+        warnings.append(f"{path}:{ep_line[back[0] + 1]}: {back.size} epoch record(s) go back in time; epochs sorted by time")
+    if dup.any():
+        first = int(order[np.argmax(dup)])
+        warnings.append(f"{path}:{ep_line[first]}: {int(dup.sum())} repeated epoch record(s) dropped (first record of each time kept)")
+    return order[~dup].tolist()
 
 
 def _is_float(s: str) -> bool:

@@ -14,7 +14,7 @@ from fgnlos.gnss.geometry import geometric_range
 from fgnlos.gnss.types import RangeTable, Solution
 
 from .params import GraphParams
-from .sources import DopplerSource, EpochContext, EpochKeys, MotionSource, PseudorangeSource, clock_key, drift_key, pos_key, vel_key
+from .sources import DopplerSource, EpochContext, EpochKeys, MotionSource, PseudorangeSource, clock_key, drift_key, linear_factor, pos_key, vel_key
 
 C = SPEED_OF_LIGHT_MPS
 
@@ -114,15 +114,23 @@ class State:
         return State(self.pos + self.vel * dt, {s: b + self.drift * dt for s, b in self.clocks.items()}, self.vel.copy(), self.drift)
 
 
-def median_clocks(prep: Prepared, k: int, pos: np.ndarray) -> dict:
-    """Per-constellation clock [s] from the median residual at ``pos`` (robust to a few outliers)."""
+def median_clocks(prep: Prepared, k: int, pos: np.ndarray, geometry=None) -> dict:
+    """Per-constellation clock [s] from the median residual at ``pos`` (robust to a few outliers).
+
+    ``geometry``: (range, los) of the epoch's rows at ``pos`` when already computed.
+    """
     rows = prep.rows[k]
     if len(rows) == 0:
         return {}
-    rng, _ = geometric_range(prep.table.sat_pos_ecef_m[rows], pos)
+    rng, _ = geometry if geometry is not None else geometric_range(prep.table.sat_pos_ecef_m[rows], pos)
     res = prep.pr_m[rows] - rng
     sys = prep.system[rows]
-    return {s: float(np.median(res[sys == s])) / C for s in sorted(set(sys.tolist()))}
+    out = {}
+    for s in sorted(set(sys.tolist())):
+        r = np.sort(res[sys == s])  # np.median costs 25 us per call on these few values
+        m = len(r) // 2
+        out[s] = float(r[m] if len(r) % 2 else 0.5 * (r[m - 1] + r[m])) / C
+    return out
 
 
 class Builder:
@@ -146,11 +154,14 @@ class Builder:
         whose measured median residual disagrees with the prediction by more
         than ``clock_jump_m`` is a receiver clock jump: it is re-initialised
         from the residuals and not tied to the previous epoch.
-        ``prev_state``/``prev_values``: the previous epoch's current values
-        (linearisation point of the between-factors). Returns (ctx, init State).
+        ``prev_state``/``prev_values``: the previous epoch's initial State and
+        its ``ctx.values`` (linearisation point of the linear between-epoch
+        factor, exact at any point). Returns (ctx, init State).
         """
         p, prep = self.p, self.prep
-        measured = median_clocks(prep, k, guess.pos)
+        rows_k = prep.rows[k]
+        geom = geometric_range(prep.table.sat_pos_ecef_m[rows_k], np.asarray(guess.pos, dtype=float)) if len(rows_k) else None
+        measured = median_clocks(prep, k, guess.pos, geom)
         systems = sorted(set(measured) | set(prev.clocks if prev is not None else ()))
         clocks, linked = {}, {}
         for s in systems:
@@ -169,22 +180,41 @@ class Builder:
             doppler_ok=prep.doppler_ok, keys=keys, prev=prev, linked=linked, lin_pos_ecef_m=np.asarray(guess.pos, dtype=float),
             claimed=self.claimed, prev_state=prev_state, prev_values=prev_values,
         )
+        if geom is not None:
+            ctx.los_rows, ctx.los = rows_k, geom[1]  # rows_k is sorted (epoch_rows keeps table order)
         init = State(np.asarray(guess.pos, dtype=float), clocks, np.asarray(guess.vel, dtype=float), float(guess.drift))
         ctx.init_state = init
         v = ctx.values
         v.insertPoint3(keys.x, init.pos)
+        x0 = ctx.x0
+        x0[keys.x] = init.pos
         for s, key in keys.clocks.items():
             v.insert(key, float(clocks[s]))
+            x0[key] = clocks[s]
         stamps = [keys.x] + list(keys.clocks.values())
         if p.mode != "snapshot":
-            v.insert(keys.d, init.drift)
+            v.insert(keys.d, np.array([init.drift]))  # a 1-vector (see sources.drift_key)
+            x0[keys.d] = init.drift
             stamps.append(keys.d)
             if keys.v is not None:
                 v.insertPoint3(keys.v, init.vel)
+                x0[keys.v] = init.vel
                 stamps.append(keys.v)
+        if prev is not None and prev_state is not None:
+            x0[prev.x] = prev_state.pos
+            x0[prev.d] = prev_state.drift
+            if prev.v is not None:
+                x0[prev.v] = prev_state.vel
+            for s, key in prev.clocks.items():
+                x0[key] = prev_state.clocks[s]
         ctx.stamps.update({key: ctx.t_s for key in stamps})
         for src in self.sources:
             src.add(ctx)
+        if ctx.linear:
+            lin = gtsam.Values(ctx.values)
+            if prev_values is not None:
+                lin.insert(prev_values)
+            ctx.graph.add(linear_factor(ctx.linear, lin, x0))
         return ctx, init
 
 
@@ -193,7 +223,7 @@ def read_state(values, keys: EpochKeys) -> State:
     pos = values.atPoint3(keys.x)
     clocks = {s: values.atDouble(key) for s, key in keys.clocks.items()}
     vel = values.atPoint3(keys.v) if keys.v is not None else np.zeros(3)
-    drift = values.atDouble(keys.d) if values.exists(keys.d) else 0.0
+    drift = float(values.atVector(keys.d)[0]) if values.exists(keys.d) else 0.0
     return State(np.asarray(pos, dtype=float), clocks, np.asarray(vel, dtype=float), float(drift))
 
 

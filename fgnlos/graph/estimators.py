@@ -110,7 +110,13 @@ def _new_smoother(p: GraphParams):
     # Positions relinearise when they move 1 cm; a clock (in seconds) enters
     # the pseudorange linearly, so its own threshold never matters.
     isam.setRelinearizeThreshold(0.01)
-    isam.relinearizeSkip = 1
+    # Check for relinearisation every 10th update (GTSAM's default), not every
+    # update: a pseudorange is linear to 1e-6 m over 10 m of position error
+    # (second-order term dx^2/2R), so what relinearising changes is only the
+    # robust weights, and on the simulated drives skip 10 vs 1 moved the RMS
+    # by < 2 cm (benchmarks/bench_graph.py) at a third less iSAM2 time.
+    isam.relinearizeSkip = 10
+    isam.findUnusedFactorSlots = True  # the fixed-lag smoother removes factors: reuse their slots
     return gtsam.IncrementalFixedLagSmoother(p.lag_s, isam)
 
 
@@ -151,7 +157,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             ctx, _ = b.epoch(k, state0)
         else:
             dt = t[k] - chain.t_last
-            ctx, _ = b.epoch(k, chain.last_state.predict(dt), chain.last_ctx.keys, dt, chain.last_state, values)
+            ctx, _ = b.epoch(k, chain.last_state.predict(dt), chain.last_ctx.keys, dt, chain.last_ctx.init_state, chain.last_ctx.values)
         try:
             smoother.update(ctx.graph, ctx.values, ctx.stamps)
             for _ in range(p.relin_iterations):

@@ -31,7 +31,8 @@ from typing import Protocol
 import gtsam
 import numpy as np
 
-from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
+from fgnlos.gnss.constants import OMEGA_EARTH_RADPS, SPEED_OF_LIGHT_MPS
+from fgnlos.gnss.geometry import geometric_range
 from fgnlos.gnss.types import RangeTable
 
 from .params import GraphParams
@@ -47,7 +48,12 @@ def vel_key(k: int) -> int:
 
 
 def drift_key(k: int) -> int:
-    """Receiver clock drift [s/s], one per epoch (shared by the constellations)."""
+    """Receiver clock drift [s/s], one per epoch (shared by the constellations).
+
+    Stored as a 1-vector, not a double: only linear factors touch it, and
+    inserting a double into gtsam.Values costs 25-45 us through pybind11's
+    overload list against 1.4 us for a vector.
+    """
     return gtsam.symbol("d", k)
 
 
@@ -96,16 +102,26 @@ class EpochContext:
     claimed: np.ndarray  # (n,) bool, shared over sources
     init_state: object = None  # engine.State: initial values of this epoch's states
     prev_state: object = None  # engine.State: values of the previous epoch's states in prev_values
-    prev_values: object = None  # gtsam.Values of the previous epoch's states (linearisation point)
+    prev_values: object = None  # gtsam.Values of the previous epoch's states (its initial values: linearisation point of the linear factors)
     graph: object = field(default_factory=lambda: gtsam.NonlinearFactorGraph())
     values: object = field(default_factory=lambda: gtsam.Values())
     stamps: dict = field(default_factory=dict)  # key -> t_s for the fixed-lag smoother
     records: list = field(default_factory=list)
     n_used: int = 0  # pseudorange-type measurements added
+    linear: list = field(default_factory=list)  # LinearRows; the engine adds them as ONE factor after all sources
+    los_rows: np.ndarray | None = None  # rows of ``los`` (this epoch's valid rows)
+    los: np.ndarray | None = None  # (len(rows),3) unit line of sight at lin_pos_ecef_m (Sagnac-rotated satellite)
+    x0: dict = field(default_factory=dict)  # key -> array: values of this and the previous epoch's states in ``values``/``prev_values``
 
     @property
     def start(self) -> bool:
         return self.prev is None
+
+    def los_at(self, rows: np.ndarray) -> np.ndarray | None:
+        """Line of sight of ``rows`` (a subset of ``self.rows``) from the cached one, else None."""
+        if self.los is None:
+            return None
+        return self.los[np.searchsorted(self.los_rows, rows)]
 
 
 class FactorSource(Protocol):
@@ -116,27 +132,55 @@ class FactorSource(Protocol):
     def add(self, ctx: EpochContext) -> None: ...
 
 
-def _linear(keys_blocks, sigma: float, lin, x0):
-    """Native linear factor ``sum_i A_i x_i = 0`` with isotropic ``sigma``.
+@dataclass
+class LinearRows:
+    """Rows of a linear model ``sum_i A_i x_i = rhs`` with per-row sigma (not yet whitened).
 
-    ``lin`` is a gtsam.Values holding (at least) these keys, ``x0`` their
-    values in it as arrays. LinearContainerFactor keeps the Jacobian
-    ``A (x - x0) - b`` with ``b = -sum A_i x0_i``, which equals the linear
-    model exactly for vector-space states. (Sharing one ``lin`` per epoch
-    avoids building Values in Python: inserting a double into a Values
-    costs 22 us through pybind11's overload list, a Point3 1 us.)
+    ``blocks``: (key, A_i) pairs, at most three (the largest JacobianFactor
+    GTSAM's Python wrapper builds); A_i is (m, dim x_i).
     """
-    args = []
-    b = 0.0
-    for (key, A), x in zip(keys_blocks, x0):
-        args += [key, A]
-        b = b - A @ np.atleast_1d(x)
-    # Isotropic, not Diagonal.Sigmas: the latter's "smart" mode turns sigmas
-    # below about 1e-8 into a hard Constrained model, and a clock sigma of
-    # 1 m is 3.3e-9 s. As a constraint the clock chain was solved 0.1-1 m
-    # wrong (checked against a dense least-squares solve of the same graph).
-    jf = gtsam.JacobianFactor(*args, np.atleast_1d(b), gtsam.noiseModel.Isotropic.Sigma(len(np.atleast_1d(b)), float(sigma)))
+
+    blocks: list
+    rhs: np.ndarray  # (m,)
+    sigma: float  # same for every row
+
+
+def linear_factor(items, lin, x0: dict):
+    """One native factor for all linear rows of an epoch (see :class:`LinearRows`).
+
+    Each item is whitened by hand (A/sigma, b/sigma, unit noise) rather than
+    given a Diagonal noise model: Diagonal.Sigmas turns sigmas below about
+    1e-8 into hard constraints, and a clock sigma of 1 m is 3.3e-9 s (as a
+    constraint the clock chain was solved 0.1-1 m wrong). The items are
+    stacked into a single JacobianFactor (GTSAM combines a
+    GaussianFactorGraph natively) wrapped in a LinearContainerFactor, which
+    keeps ``A (x - x0) - b`` with ``b = rhs - sum A_i x0_i``: exact for these
+    vector-space states at any linearisation point ``x0``. One factor per
+    epoch instead of one per model/Doppler row is what halves iSAM2's update
+    (benchmarks/bench_graph.py). ``lin`` is a gtsam.Values holding the keys,
+    ``x0`` their values there as arrays.
+    """
+    unit = gtsam.noiseModel.Unit.Create
+    gfg = gtsam.GaussianFactorGraph()
+    for it in items:
+        w = 1.0 / float(it.sigma)
+        b = it.rhs
+        args = []
+        for key, A in it.blocks:
+            x = x0[key]
+            b = b - (A @ x if A.shape[1] > 1 else A[:, 0] * x)
+            args += [key, A * w]
+        gfg.add(gtsam.JacobianFactor(*args, b * w, unit(len(b))))
+    jf = gtsam.JacobianFactor(gfg) if gfg.size() > 1 else gfg.at(0)
     return gtsam.LinearContainerFactor(jf, lin)
+
+
+def _linear(keys_blocks, sigma: float, lin, x0):
+    """Native linear factor ``sum_i A_i x_i = 0`` with isotropic ``sigma`` (one model)."""
+    keys = [k for k, _ in keys_blocks]
+    m = np.asarray(keys_blocks[0][1]).shape[0]
+    blocks = [(k, np.asarray(A, dtype=float).reshape(m, -1)) for k, A in keys_blocks]
+    return linear_factor([LinearRows(blocks, np.zeros(m), sigma)], lin, dict(zip(keys, x0)))
 
 
 _I3 = np.eye(3)
@@ -168,7 +212,7 @@ class PseudorangeSource:
 
 
 class DopplerSource:
-    """GTSAM ``DopplerFactor(v_k, b_{k-1}, b_k)``: range rate from the RINEX D observation.
+    """Doppler range-rate rows on ``(v_k, b_{k-1}, b_k)``, GTSAM ``DopplerFactor``'s model.
 
     GTSAM's model (checked numerically in tests/graph/test_factors.py):
     ``-lambda*D = u.(v_sat - v_rx) + Sagnac rate + c*(b_k - b_{k-1})/dt - c*drift_sat``
@@ -176,6 +220,14 @@ class DopplerSource:
     the clock drift enters through the two bias states; the RINEX sign
     convention (positive Doppler for an approaching satellite) fits as is.
     Skipped at a chain start and for a constellation whose clock jumped.
+
+    With the Gaussian Doppler kernel (default) the model is linear in the
+    states, so the rows are computed here with numpy, vectorised over the
+    epoch, and go into the epoch's single linear factor (tested equal to
+    ``DopplerFactor``'s linearisation): 15-20 native DopplerFactors per
+    epoch cost more in iSAM2 than all pseudoranges. A robust Doppler kernel
+    keeps one ``DopplerFactor`` per row (a robust model needs a nonlinear
+    factor).
     """
 
     name = "doppler"
@@ -183,25 +235,67 @@ class DopplerSource:
     def __init__(self, params: GraphParams):
         self.estimator = m_estimator(params.doppler_kernel, params.threshold(params.doppler_kernel))
         self.sigma = float(params.doppler_sigma_mps)
+        self._model = noise(self.sigma, self.estimator)
 
     def add(self, ctx: EpochContext) -> None:
         if ctx.prev is None or ctx.keys.v is None:
             return
         t = ctx.table
         rows = ctx.rows[ctx.doppler_ok[ctx.rows]]
+        if len(rows) == 0:
+            return
+        sys = t.sat[rows].astype("<U1")
+        unlinked = [s for s in ctx.keys.clocks if not ctx.linked.get(s, False)]
+        if unlinked:
+            keep = ~np.isin(sys, unlinked)
+            rows, sys = rows[keep], sys[keep]
+        if len(rows) == 0:
+            return
         dt = float(ctx.dt_s)
-        model = noise(self.sigma, self.estimator)
-        for r, s in zip(rows.tolist(), t.sat[rows].astype("<U1").tolist()):
-            if not ctx.linked.get(s, False):
-                continue
-            drift = float(t.sat_clock_drift_sps[r])
-            f = gtsam.DopplerFactor(
-                ctx.keys.v, ctx.prev.clocks[s], ctx.keys.clocks[s], float(t.doppler_hz[r]), float(t.wavelength_m[r]),
-                t.sat_pos_ecef_m[r], t.sat_vel_ecef_mps[r], ctx.lin_pos_ecef_m, dt,
-                drift if np.isfinite(drift) else 0.0, model,
-            )
-            ctx.records.append(FactorRecord(r, f, self.sigma, self.estimator, kind="doppler", index=ctx.graph.size()))
-            ctx.graph.add(f)
+        drift = t.sat_clock_drift_sps[rows]
+        drift = np.where(np.isfinite(drift), drift, 0.0)
+        if self.estimator is not None:
+            for r, s, dr in zip(rows.tolist(), sys.tolist(), drift.tolist()):
+                f = gtsam.DopplerFactor(
+                    ctx.keys.v, ctx.prev.clocks[s], ctx.keys.clocks[s], float(t.doppler_hz[r]), float(t.wavelength_m[r]),
+                    t.sat_pos_ecef_m[r], t.sat_vel_ecef_mps[r], ctx.lin_pos_ecef_m, dt, dr, self._model,
+                )
+                ctx.records.append(FactorRecord(r, f, self.sigma, self.estimator, kind="doppler", index=ctx.graph.size()))
+                ctx.graph.add(f)
+            return
+        A_v, a_clk, rhs = doppler_rows(t.sat_pos_ecef_m[rows], t.sat_vel_ecef_mps[rows], ctx.lin_pos_ecef_m,
+                                       t.doppler_hz[rows] * t.wavelength_m[rows], drift, dt, ctx.los_at(rows))
+        for s in sorted(set(sys.tolist())):
+            m = sys == s
+            ctx.linear.append(LinearRows([(ctx.keys.v, A_v[m]), (ctx.prev.clocks[s], -a_clk[m][:, None]), (ctx.keys.clocks[s], a_clk[m][:, None])], rhs[m], self.sigma))
+        idx = ctx.graph.size()  # the linear factor the engine appends after the sources
+        ctx.records.extend(FactorRecord(r, None, self.sigma, None, kind="doppler", index=idx) for r in rows.tolist())
+
+
+def doppler_rows(sat_pos_ecef_m, sat_vel_ecef_mps, lin_pos_ecef_m, lambda_doppler_mps, sat_drift_sps, dt_s, los=None):
+    """Linear Doppler model of GTSAM 4.3 ``DopplerFactor`` as rows ``A_v v + a (b_k - b_{k-1}) = rhs``.
+
+    Hand-written (vectorised) because the wrapper has no way to get many
+    factors' Jacobians in one call; tests/graph/test_factors.py checks it
+    against ``DopplerFactor.linearize``. Model::
+
+        u.(v_s - v) + w_e/c (vs_x r_y + s_x v_y - vs_y r_x - s_y v_x) + c (b_k - b_{k-1})/dt - c d_s = -lambda D
+
+    with ``u`` the unit line of sight (Sagnac-rotated, as
+    :func:`fgnlos.gnss.geometry.geometric_range`) from ``r`` =
+    ``lin_pos_ecef_m`` (``los``: that unit vector when already computed). Returns ``A_v`` (m,3) [-], ``a`` (m,) = c/dt
+    [m/s per s of clock], ``rhs`` (m,) [m/s].
+    """
+    s = np.asarray(sat_pos_ecef_m, dtype=float)
+    vs = np.asarray(sat_vel_ecef_mps, dtype=float)
+    r = np.asarray(lin_pos_ecef_m, dtype=float)
+    u = los if los is not None else geometric_range(s, np.broadcast_to(r, s.shape))[1]
+    k = OMEGA_EARTH_RADPS / SPEED_OF_LIGHT_MPS
+    A_v = -u + k * np.stack([-s[:, 1], s[:, 0], np.zeros(len(s))], axis=1)
+    const = np.einsum("ij,ij->i", u, vs) + k * (vs[:, 0] * r[1] - vs[:, 1] * r[0]) - SPEED_OF_LIGHT_MPS * np.asarray(sat_drift_sps, dtype=float)
+    rhs = -np.asarray(lambda_doppler_mps, dtype=float) - const
+    a = np.full(len(s), SPEED_OF_LIGHT_MPS / float(dt_s))
+    return A_v, a, rhs
 
 
 class MotionSource:
@@ -213,7 +307,9 @@ class MotionSource:
     ``rw*dt``; clock ``b_k - b_{k-1} - dt*d_k`` sigma
     ``clock_sigma_m*sqrt(dt)/c``; drift ``d_k - d_{k-1}`` sigma
     ``drift_sigma_mps*sqrt(dt)/c``. Clock states are in seconds (GTSAM's
-    pseudorange factors take seconds), hence the divisions by c.
+    pseudorange factors take seconds), hence the divisions by c. All of
+    these are linear: they go into the epoch's single linear factor
+    (:func:`linear_factor`).
     """
 
     name = "motion"
@@ -222,27 +318,28 @@ class MotionSource:
         self.p = params
 
     def add(self, ctx: EpochContext) -> None:
-        p, g, kk = self.p, ctx.graph, ctx.keys
+        p, kk, L = self.p, ctx.keys, ctx.linear
         c = SPEED_OF_LIGHT_MPS
         if ctx.prev is None:
             if kk.v is not None:
-                g.add(gtsam.PriorFactorPoint3(kk.v, np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, p.vel_prior_sigma_mps)))
-            g.add(gtsam.PriorFactorDouble(kk.d, 0.0, gtsam.noiseModel.Isotropic.Sigma(1, p.drift_prior_sigma_mps / c)))
+                L.append(LinearRows([(kk.v, _I3)], np.zeros(3), p.vel_prior_sigma_mps))
+            L.append(LinearRows([(kk.d, _ONE)], np.zeros(1), p.drift_prior_sigma_mps / c))
             return
         dt = float(ctx.dt_s)
         pv = ctx.prev
-        ps, cs = ctx.prev_state, ctx.init_state
-        lin = gtsam.Values(ctx.values)
-        lin.insert(ctx.prev_values)
         if kk.v is not None:
             s_pos = p.accel_sigma_mps2 * dt * dt / 2 + p.pos_sigma_floor_m * np.sqrt(dt)
-            g.add(_linear([(pv.x, -_I3), (kk.x, _I3), (kk.v, -dt * _I3)], s_pos, lin, [ps.pos, cs.pos, cs.vel]))
-            g.add(gtsam.BetweenFactorPoint3(pv.v, kk.v, np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, p.accel_sigma_mps2 * dt)))
+            L.append(LinearRows([(pv.x, -_I3), (kk.x, _I3), (kk.v, -dt * _I3)], _Z3, s_pos))
+            L.append(LinearRows([(pv.v, -_I3), (kk.v, _I3)], _Z3, p.accel_sigma_mps2 * dt))
         else:
-            g.add(gtsam.BetweenFactorPoint3(pv.x, kk.x, np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, p.rw_sigma_mps * dt)))
-        g.add(gtsam.BetweenFactorDouble(pv.d, kk.d, 0.0, gtsam.noiseModel.Isotropic.Sigma(1, p.drift_sigma_mps * np.sqrt(dt) / c)))
+            L.append(LinearRows([(pv.x, -_I3), (kk.x, _I3)], _Z3, p.rw_sigma_mps * dt))
+        L.append(LinearRows([(pv.d, -_ONE), (kk.d, _ONE)], _Z1, p.drift_sigma_mps * np.sqrt(dt) / c))
         s_clk = p.clock_sigma_m * np.sqrt(dt) / c
-        one = np.ones((1, 1))
         for s, key in kk.clocks.items():
             if ctx.linked.get(s, False):
-                g.add(_linear([(pv.clocks[s], -one), (key, one), (kk.d, -dt * one)], s_clk, lin, [ps.clocks[s], cs.clocks[s], cs.drift]))
+                L.append(LinearRows([(pv.clocks[s], -_ONE), (key, _ONE), (kk.d, -dt * _ONE)], _Z1, s_clk))
+
+
+_ONE = np.ones((1, 1))
+_Z1 = np.zeros(1)
+_Z3 = np.zeros(3)

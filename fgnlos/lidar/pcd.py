@@ -252,6 +252,11 @@ def _read_compressed(body: bytes, dt: np.dtype, n: int, path, data_line: int) ->
     if len(body) < 8:
         raise InputError(path, "binary_compressed data lacks its size words", data_line)
     csize, usize = struct.unpack("<II", body[:8])
+    # An LZF back reference of 3 bytes expands to at most 264 bytes: a header
+    # claiming more than that ratio lies, and believing it would allocate
+    # gigabytes before the data is even looked at.
+    if usize > 88 * csize + 8:
+        raise InputError(path, f"binary_compressed sizes ({csize} compressed, {usize} raw) are impossible for LZF", data_line)
     if usize != n * dt.itemsize or len(body) < 8 + csize:
         raise InputError(path, f"binary_compressed sizes ({csize} compressed, {usize} raw) do not fit "
                          f"POINTS {n} of {dt.itemsize} bytes in {len(body) - 8} bytes", data_line)

@@ -8,7 +8,9 @@ Public API:
   apply_nlos(table, facades_per_epoch, correction) -> NlosApplied
   correction_for_method(name)  'wls_nc' -> 'paper' etc.
   nlos_sigma_m, epoch_available
-  graph: fgnlos.nlos.graph_factor (mirror_satellites, nlos_factor_rows, ...)
+  graph: fgnlos.nlos.graph_factor (mirror_satellites, nlos_factor_rows, ...),
+         fgnlos.nlos.graph_source.MirroredNlosSource (FactorSource, imports GTSAM on use)
+  diagnosis: fgnlos.nlos.diagnosis (label_stats, missed_causes, correction_errors)
   figures: fgnlos.nlos.figures (matplotlib, imported on demand)
 """
 

@@ -88,6 +88,35 @@ def skyplot_xy_deg(az_rad, el_rad):
     return np.stack([r * np.sin(az), r * np.cos(az)], axis=-1)
 
 
+def joint_elevation_rad(facades: Facades, gap_m: float, end_el_rad=None):
+    """Per facade end, the elevation [rad] up to which the outline continues past it.
+
+    An end of facade i is a joint when an end of another facade lies within
+    ``gap_m`` horizontally (the LiDAR cut one wall into segments, or two
+    buildings / two walls of a corner meet). The wall is then continuous up to
+    the lower of the two tops' elevations at the joint, and theta_thres (the
+    uncertainty of where an edge ends) does not apply to a satellite below
+    that. Returns (joint_el_e, joint_el_f), each (k,), -inf at a free end (and
+    everywhere when ``gap_m`` <= 0: the literal per-facade margin).
+    """
+    k = facades.n
+    if end_el_rad is None:
+        _, e_el, _, f_el = facades.top_edge_az_el()
+    else:
+        e_el, f_el = end_el_rad
+    out = np.full(2 * k, -np.inf)
+    if gap_m <= 0 or k < 2:
+        return out[:k], out[k:]
+    ends = np.concatenate([np.asarray(facades.e_enu_m, float)[:, :2], np.asarray(facades.f_enu_m, float)[:, :2]])
+    el = np.concatenate([np.asarray(e_el, float), np.asarray(f_el, float)])
+    owner = np.concatenate([np.arange(k), np.arange(k)])
+    d = np.linalg.norm(ends[:, None, :] - ends[None, :, :], axis=-1)
+    near = (d <= gap_m) & (owner[:, None] != owner[None, :])
+    both = np.minimum(el[:, None], el[None, :])
+    out = np.where(near, both, -np.inf).max(axis=1)
+    return out[:k], out[k:]
+
+
 def _check_sats(sat_az_rad, sat_el_rad, cn0_dbhz):
     az = np.atleast_1d(np.asarray(sat_az_rad, dtype=float))
     el = np.atleast_1d(np.asarray(sat_el_rad, dtype=float))
@@ -145,7 +174,12 @@ def _detect(az, el, cn0, facades: Facades, geom: FacadeGeometry, p: NlosParams, 
     eof = _angle(e_xy, f_xy)  # angle EOF
     theta_thr = np.radians(p.theta_thres_deg)
     strong = cn0 > p.snr_threshold_dbhz  # NaN -> False
-    eligible = (~strong & (el >= 0.0))[:, None] & (theta1 >= theta_thr) & (theta2 >= theta_thr) & geom.valid
+    # theta_thres is the uncertainty of an edge END; where another facade continues the
+    # outline from that end (a joint), a satellite below both tops there is not near an end
+    j_e, j_f = joint_elevation_rad(facades, p.joint_gap_m, (e_el, f_el))
+    end_e_ok = (theta1 >= theta_thr) | (el[:, None] < j_e[None, :])
+    end_f_ok = (theta2 >= theta_thr) | (el[:, None] < j_f[None, :])
+    eligible = (~strong & (el >= 0.0))[:, None] & end_e_ok & end_f_ok & geom.valid
 
     if mode == "skyplot":
         # triangle areas (line 4-12); O is the origin so S_SEO = |E x S| / 2 etc.

@@ -33,27 +33,40 @@ class NlosParams:
     theta_thres_deg : theta_thres: a satellite whose azimuth (angle at O) is
         within this of either end of an edge is LOS for that edge (the
         extended edge's ends are uncertain). Strictly smaller is LOS.
+    joint_gap_m : an edge end within this horizontal distance of another
+        facade's end is a joint, not an end: theta_thres is not applied there
+        to satellites below both tops (see ``detection.joint_elevation_rad``).
+        Algorithm 1 clusters a continuous wall into ONE bounding box, so the
+        paper's edges had no internal ends; a city model or the plane
+        segmentation cut walls into per-building facades, whose joints must
+        not open 2 x 5 deg gaps of false LOS. 0 restores the literal
+        per-facade margin.
     no_reflector : what ``wls_nc_reflector`` does with an NLOS satellite for
         which no facade can reflect the signal: 'downweight' (default: keep the
         uncorrected measurement with sigma * no_reflector_sigma_scale, which
         keeps availability -- the paper's argument against exclusion, Tables
         2-3 -- while its unknown positive bias counts little), 'exclude', or
         'paper' (fall back to eq. 7-9 with the blocking facade's alpha).
-    no_reflector_sigma_scale : sigma multiplier of 'downweight'.
+    no_reflector_sigma_scale : sigma multiplier of 'downweight' (3; was 10, which
+        acts almost like exclusion and loses the geometry the paper keeps).
     delay_sigma_frac : k of the corrected-measurement noise
         sigma' = sqrt(sigma^2 + (k * delay)^2): the correction's own uncertainty
-        (wrong reflector, facade distance error) grows with the delay.
+        (wrong reflector, facade distance error) grows with the delay. 0.1 (was
+        0.25): single-bounce corrections from LiDAR facades were measured at MAE
+        1.9 m on a mean delay of 12 m; inflating more hands the fix to the
+        undetected NLOS rows (20 simulated drives, fgnlos.nlos.diagnosis).
     """
 
     s_threshold_deg2: float = 10.0
     snr_threshold_dbhz: float = 45.0
     theta_thres_deg: float = 5.0
+    joint_gap_m: float = 1.0
     no_reflector: str = "downweight"
-    no_reflector_sigma_scale: float = 10.0
-    delay_sigma_frac: float = 0.25
+    no_reflector_sigma_scale: float = 3.0
+    delay_sigma_frac: float = 0.1
 
     def __post_init__(self):
-        for name in ("s_threshold_deg2", "theta_thres_deg", "no_reflector_sigma_scale", "delay_sigma_frac"):
+        for name in ("s_threshold_deg2", "theta_thres_deg", "joint_gap_m", "no_reflector_sigma_scale", "delay_sigma_frac"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0):
                 raise ConfigError(f"nlos.{name}", f"must be a finite number >= 0, got {v!r}")

@@ -195,6 +195,17 @@ def city_facades(city: City, antenna_enu_m, t_s: float, max_range_m: float = 100
                    np.zeros(len(idx), bool), faces.face_id[idx])
 
 
+def measured_heading(heading_rad: np.ndarray, yaw_sigma_deg: float, seed: int) -> np.ndarray:
+    """INS heading [rad, clockwise from north] with white N(0, yaw_sigma^2) noise from the seed's own stream.
+
+    One unit-normal draw per epoch scaled by the sigma, so drives that differ
+    only in ``sim.noise.yaw_deg`` see the same noise shape (the yaw study
+    compares like with like).
+    """
+    z = np.random.default_rng([seed, 8]).standard_normal(len(heading_rad))
+    return np.mod(heading_rad + np.deg2rad(yaw_sigma_deg) * z, 2 * np.pi)
+
+
 def _sat_source(params: SimParams, t0: float, t1: float):
     if params.nav:
         src = NavSource(params.nav, t0, t1)
@@ -297,7 +308,6 @@ def simulate_drive(params: SimParams | dict | None = None) -> SimDrive:
         truth_delay_m=delay[r].copy())
     labels = SimLabels(kind[r], rid[r], rid2[r], delay[r], loss[r], point[r], mp[r], noise[r], atm[r])
 
-    yaw_noise = np.random.default_rng([seed, 8]).normal(0.0, np.deg2rad(params.noise.yaw_deg), n_ep)
     truth = Truth(t_ep, np.asarray(lat), np.asarray(lon), np.asarray(hgt), heading,
                   source=f"sim:{params.preset}:seed={seed}")
     li = params.lidar
@@ -305,7 +315,7 @@ def simulate_drive(params: SimParams | dict | None = None) -> SimDrive:
         params.start_gps_s + np.arange(int(np.floor(params.duration_s * li.rate_hz + 1e-9))) / li.rate_hz
     body_T_lidar = np.eye(4)
     body_T_lidar[2, 3] = li.height_above_antenna_m
-    return SimDrive(params, org, truth, rx, enu, heading, np.mod(heading + yaw_noise, 2 * np.pi), speed, table,
+    return SimDrive(params, org, truth, rx, enu, heading, measured_heading(heading, params.noise.yaw_deg, seed), speed, table,
                     labels, clock_m, clock_info, city, traj,
                     city.height_list(params.noise.building_height_m, seed), lidar_t, body_T_lidar,
                     wall_s=time.perf_counter() - wall0)

@@ -233,12 +233,24 @@ def _build(cls, d: dict, prefix: str):
             kwargs[key] = _build(sub, val, f"{prefix}.{key}")
         else:
             default = names[key].default
+            if cls is not SimParams and isinstance(val, (list, tuple)):
+                # `--set sim.city.height_range_m=40,160` arrives as strings: numbers are meant
+                val = [_number(x) for x in val]
             if isinstance(default, float) and isinstance(val, numbers.Real) and not isinstance(val, bool):
                 val = float(val)
             elif isinstance(default, float) and not isinstance(val, numbers.Real):
                 raise ConfigError(f"{prefix}.{key}", f"must be a number, got {val!r}")
             kwargs[key] = val
     return cls(**kwargs)
+
+
+def _number(x):
+    if isinstance(x, str):
+        try:
+            return float(x)
+        except ValueError:
+            return x  # left for the range check to name the key
+    return x
 
 
 def _pos(key, v, hi=None):

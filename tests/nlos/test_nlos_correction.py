@@ -121,7 +121,7 @@ def test_apply_paper_and_reflector():
     for row, d in want.items():
         assert p.table.nlos_delay_m[row] == pytest.approx(d, abs=1e-9)
         assert p.table.pseudorange_m[row] == pytest.approx(2.2e7 - d, abs=1e-6)
-        assert p.table.sigma_m[row] == pytest.approx(np.hypot(3.0, 0.25 * d), abs=1e-9)
+        assert p.table.sigma_m[row] == pytest.approx(np.hypot(3.0, 0.1 * d), abs=1e-9)
     assert p.n_corrected.tolist() == [2, 1] and p.table.usable.all()
 
     r = apply_nlos(t, [CANYON, CANYON], "reflector", mode="exact")
@@ -131,9 +131,9 @@ def test_apply_paper_and_reflector():
     np.testing.assert_allclose(r.reflector_normal_enu[2], [1, 0, 0], atol=1e-12)
     np.testing.assert_allclose(r.reflector_point_enu_m[2], [-10, -30, 40], atol=1e-12)
     # G04 (az 270, el 25) could only reflect off the east wall, but that leg hits the 40 m west wall:
-    # default policy: kept uncorrected, sigma x 10
+    # default policy: kept uncorrected, sigma x 3
     assert r.reflector_idx[3] == -1 and r.table.nlos_delay_m[3] == 0 and r.downweighted[3]
-    assert r.table.sigma_m[3] == pytest.approx(30.0) and r.table.usable[3]
+    assert r.table.sigma_m[3] == pytest.approx(9.0) and r.table.usable[3]
     assert r.n_corrected.tolist() == [1, 1]
     x = apply_nlos(t, [CANYON, CANYON], "reflector", NlosParams(no_reflector="exclude"), mode="exact")
     assert not x.table.usable[3] and x.n_excluded.tolist() == [1, 0]

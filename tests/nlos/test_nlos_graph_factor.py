@@ -135,7 +135,7 @@ def test_factor_rows_from_applied_table():
     m = mirror_satellites(SAT[N_LOS:], p0, nv, prior)
     np.testing.assert_allclose(rows.sat_pos_ecef_m, m.pos_ecef_m, atol=1e-6)
     np.testing.assert_allclose(rows.pseudorange_m, pr[N_LOS:] - m.range_adjust_m, atol=1e-9)
-    np.testing.assert_allclose(rows.sigma_m, np.hypot(1.0, 0.25 * a.table.nlos_delay_m[N_LOS:]))
+    np.testing.assert_allclose(rows.sigma_m, np.hypot(1.0, 0.1 * a.table.nlos_delay_m[N_LOS:]))
     # planes anchored at the true antenna: the mirrored factors and the frozen LiDAR correction both land on the truth
     sats = SAT.copy()
     sats[N_LOS:] = rows.sat_pos_ecef_m

@@ -52,3 +52,14 @@ def test_nav_that_does_not_cover_the_drive(tmp_path):
     with pytest.raises(ConfigError) as ei:
         simulate_drive({"sim": {"duration_s": 5, "nav": str(nav)}})
     assert ei.value.key == "sim.nav"
+
+
+def test_range_keys_from_the_command_line_are_numbers():
+    """`--set sim.city.height_range_m=40,160` gives strings; they must become the numbers meant."""
+    from fgnlos.config import load_config
+
+    cfg = load_config(None, ["sim.city.height_range_m=40,160.5", "sim.city.gap_range_m=2,12"])
+    p = SimParams.from_dict(cfg["sim"])
+    assert p.city.height_range_m == [40.0, 160.5] and p.city.gap_range_m == [2.0, 12.0]
+    with pytest.raises(ConfigError, match="sim.city.height_range_m"):
+        SimParams.from_dict(load_config(None, ["sim.city.height_range_m=40,tall"])["sim"])

@@ -1,0 +1,233 @@
+"""``fgnlos sweep``: the paper's sensitivity studies on simulated drives (section 5.4-5.5).
+
+Studies (each one CSV + one markdown table in ``--out``, the paper's values beside ours):
+
+* ``tables-4-5``: correct only the NLOS satellites of one elevation band
+  (20-36, 36-54, 54-72 deg; Tables 4-5) on canyon1 and canyon2.
+* ``table-6``: building height list noise N(0, d^2), d = 2, 4, 6, 8 m
+  (``sim.noise.building_height_m``; the paper's Table 6, whose header says
+  "Yaw Bias" but whose text, section 5.5 item 4, is this study).
+* ``table-7``: INS yaw noise N(0, delta^2), delta = 1, 2, 4, 6, 8 deg on canyon2
+  (``sim.noise.yaw_deg``; Table 7).
+
+One job = one (study, canyon, seed): the drive is simulated and scanned
+once, and every noise level of the study is perceived from the same scans
+(``pipeline_sim.perceive_variants``); the noise of level sigma is sigma times
+one fixed unit-normal draw of the seed, so levels differ only in the noise
+size. Jobs run in worker processes (``--workers``) and are aggregated in job
+order, so the tables depend on the seeds only, not on the worker count.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fgnlos.errors import ConfigError
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent.parent / "configs"
+STUDIES = ("tables-4-5", "table-6", "table-7")
+BANDS_DEG = ((20.0, 36.0), (36.0, 54.0), (54.0, 72.0))
+HEIGHT_NOISE_M = (2.0, 4.0, 6.0, 8.0)
+YAW_NOISE_DEG = (1.0, 2.0, 4.0, 6.0, 8.0)
+# Default sizes: `fgnlos sweep all` in a few minutes on 2 cores (perception is ~0.1 s per epoch and level).
+DEFAULTS = {"trials": 2, "duration_s": 120.0}
+QUICK = {"trials": 1, "duration_s": 12.0, "overrides": ("sim.lidar.azimuth_step_deg=0.48", "sim.stops=0")}
+TABLE6_PRESET = "canyon1"
+TABLE7_PRESET = "canyon2"
+
+
+@dataclass(frozen=True)
+class SweepJob:
+    """One simulated drive of one study; ``levels`` are the noise sigmas (m or deg) besides 0."""
+
+    study: str  # 'tables-4-5' | 'table-6' | 'table-7'
+    preset: str
+    seed: int
+    duration_s: float
+    levels: tuple = ()
+    overrides: tuple = ()  # extra `--set` style config overrides
+
+
+@dataclass
+class JobResult:
+    """Per-epoch horizontal errors and per-row detections of one job.
+
+    ``err_h_m`` maps a column name ('wls', 'wls_nc', 'band_20_36', 'wls_nc@2') to
+    (n_epochs,) errors [m], NaN where unsolved. ``detected[i]`` is the NLOS flag
+    of level i (level 0 = no added noise first) on the usable rows, whose
+    labels are ``truth_nlos`` and epochs ``epoch_idx``; ``band_rows`` counts the
+    corrected rows per band.
+    """
+
+    job: SweepJob
+    n_epochs: int
+    err_h_m: dict
+    levels: tuple
+    detected: list
+    truth_nlos: np.ndarray
+    epoch_idx: np.ndarray
+    band_rows: dict = field(default_factory=dict)
+    band_sats: dict = field(default_factory=dict)
+    wall_s: float = 0.0
+
+
+def _job_config(job: SweepJob) -> dict:
+    from fgnlos.config import load_config
+
+    over = [f"sim.seed={job.seed}", f"sim.duration_s={job.duration_s:g}", "methods=wls,wls_nc", *job.overrides]
+    return load_config(CONFIG_DIR / f"sim_{job.preset}.yaml", over)
+
+
+def run_job(job: SweepJob) -> JobResult:
+    """Simulate, scan once, perceive every level, correct (paper eq. 7-9), solve WLS, evaluate."""
+    from fgnlos.evaluation.metrics import errors_against_truth
+    from fgnlos.gnss.wls import WlsParams, solve_wls
+    from fgnlos.nlos import NlosParams, apply_nlos
+    from fgnlos.pipeline_sim import _weighted, keep_correction_in_band, perceive_variants
+
+    from .drive import measured_heading, simulate_drive
+    from .params import SimParams
+
+    t0 = time.perf_counter()
+    cfg = _job_config(job)
+    sp = SimParams.from_dict(cfg.get("sim") or {})
+    sim = simulate_drive(sp)
+    table = _weighted(sim.ranges, cfg)
+    wp = WlsParams(max_gdop=float(cfg["gnss"]["max_gdop"]))
+    wls = solve_wls(table, wp, method="wls", x0_ecef_m=sim.origin_ecef_m)
+    levels = (0.0, *job.levels)
+    if job.study == "table-7":
+        headings = [measured_heading(sim.heading_rad, lv, sp.seed) for lv in levels]
+        heights = [sim.city.height_list(0.0, sp.seed)] * len(levels)
+    elif job.study == "table-6":
+        headings = [measured_heading(sim.heading_rad, 0.0, sp.seed)] * len(levels)
+        heights = [sim.city.height_list(lv, sp.seed) for lv in levels]
+    elif job.study == "tables-4-5":
+        headings, heights = [sim.heading_meas_rad], [sim.height_list]
+    else:
+        raise ConfigError("study", f"unknown study {job.study!r}")
+    facade_sets, _ = perceive_variants(sim, wls, cfg, headings, heights)
+
+    ncfg = dict(cfg.get("nlos") or {})
+    mode = ncfg.pop("mode", "skyplot")
+    nparams = NlosParams.from_dict(ncfg, prefix="nlos")
+
+    def err(sol):
+        return errors_against_truth(sol, sim.truth, 0.05).err_h_m
+
+    errs = {"wls": err(wls)}
+    rows = table.usable
+    detected = []
+    band_rows, band_sats = {}, {}
+    for lv, fac in zip(levels, facade_sets):
+        a = apply_nlos(table, fac, "paper", nparams, mode=mode)
+        detected.append(a.table.nlos_flag[rows].copy())
+        name = "wls_nc" if lv == 0.0 else f"wls_nc@{lv:g}"
+        errs[name] = err(solve_wls(a.table, wp, method=name, x0_ecef_m=sim.origin_ecef_m))
+        if job.study == "tables-4-5":
+            for lo, hi in BANDS_DEG:
+                key = f"band_{lo:g}_{hi:g}"
+                tb = keep_correction_in_band(a, table, np.deg2rad(lo), np.deg2rad(hi))
+                errs[key] = err(solve_wls(tb, wp, method=key, x0_ecef_m=sim.origin_ecef_m))
+                in_band = a.corrected & (table.elev_rad >= np.deg2rad(lo)) & (table.elev_rad < np.deg2rad(hi))
+                band_rows[key] = int(in_band.sum())
+                band_sats[key] = sorted(set(table.sat[in_band].tolist()))
+    return JobResult(job, sim.n_epochs, errs, levels, detected, sim.labels.kind[rows] != 0,
+                     table.epoch_idx[rows], band_rows, band_sats, time.perf_counter() - t0)
+
+
+def plan_jobs(study: str, trials: int, duration_s: float, seed0: int = 1, overrides: tuple = ()) -> list[SweepJob]:
+    """The jobs of one study (or 'all'), heaviest first."""
+    if study == "all":
+        return [j for s in ("table-7", "table-6", "tables-4-5") for j in plan_jobs(s, trials, duration_s, seed0, overrides)]
+    seeds = range(seed0, seed0 + trials)
+    if study == "tables-4-5":
+        return [SweepJob(study, p, s, duration_s, (), overrides) for p in ("canyon1", "canyon2") for s in seeds]
+    if study == "table-6":
+        return [SweepJob(study, TABLE6_PRESET, s, duration_s, HEIGHT_NOISE_M, overrides) for s in seeds]
+    if study == "table-7":
+        return [SweepJob(study, TABLE7_PRESET, s, duration_s, YAW_NOISE_DEG, overrides) for s in seeds]
+    raise ConfigError("study", f"must be one of {', '.join(STUDIES)} or all, got {study!r}")
+
+
+def run_jobs(jobs: list[SweepJob], workers: int = 2) -> list[JobResult]:
+    """Run jobs in ``workers`` processes (1: in this process); results in job order."""
+    if workers <= 1 or len(jobs) <= 1:
+        return [run_job(j) for j in jobs]
+    with ProcessPoolExecutor(max_workers=min(workers, len(jobs))) as ex:
+        return list(ex.map(run_job, jobs))
+
+
+def run_sweep(study: str, out_dir, trials: int | None = None, workers: int = 2, quick: bool = False,
+              duration_s: float | None = None, seed0: int = 1, overrides: tuple = ()) -> dict:
+    """Run a study (or 'all'), write its CSV/markdown tables into ``out_dir``; returns {study: markdown}."""
+    from . import sweep_tables as st
+
+    size = QUICK if quick else DEFAULTS
+    trials = int(size["trials"] if trials is None else trials)
+    if trials < 1:
+        raise ConfigError("--trials", f"must be >= 1, got {trials}")
+    if workers < 1:
+        raise ConfigError("--workers", f"must be >= 1, got {workers}")
+    duration_s = float(size["duration_s"] if duration_s is None else duration_s)
+    overrides = tuple(size.get("overrides", ())) + tuple(overrides)
+    jobs = plan_jobs(study, trials, duration_s, seed0, overrides)
+    t0 = time.perf_counter()
+    results = run_jobs(jobs, workers)
+    wall = time.perf_counter() - t0
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    md = {}
+    for s in STUDIES:
+        rs = [r for r in results if r.job.study == s]
+        if not rs:
+            continue
+        rows, text = st.STUDY_TABLES[s](rs)
+        stem = s.replace("-", "_")
+        st.write_csv(out / f"{stem}.csv", rows)
+        (out / f"{stem}.md").write_text(text)
+        md[s] = text
+    info = {"study": study, "trials": trials, "duration_s": duration_s, "seeds": list(range(seed0, seed0 + trials)),
+            "overrides": list(overrides), "workers": workers, "wall_s": round(wall, 2),
+            "jobs": [{"study": r.job.study, "preset": r.job.preset, "seed": r.job.seed, "epochs": r.n_epochs,
+                      "wall_s": round(r.wall_s, 2)} for r in results]}
+    # wall times vary run to run: kept out of the tables so those are byte-identical for the same seeds
+    (out / "sweep_run.json").write_text(json.dumps(info, indent=1) + "\n")
+    return md
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser("sweep", help="the paper's sensitivity studies (Tables 4-7) on simulated drives")
+    p.add_argument("study", choices=[*STUDIES, "all"], help="which table(s)")
+    p.add_argument("--trials", type=int, default=None,
+                   help=f"seeds per canyon (default {DEFAULTS['trials']}, --quick {QUICK['trials']})")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    p.add_argument("--out", default="runs/sweep", help="output folder (default runs/sweep)")
+    p.add_argument("--quick", action="store_true", help="tiny drives and a coarse LiDAR (seconds; for tests)")
+    p.add_argument("--duration-s", type=float, default=None,
+                   help=f"drive length [s] (default {DEFAULTS['duration_s']:g}, --quick {QUICK['duration_s']:g})")
+    p.add_argument("--seed", type=int, default=1, help="first seed (trials use seed, seed+1, ...)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="config override for every drive, e.g. sim.nav=a.19n,b.19b")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    if args.seed < 0:
+        raise ConfigError("--seed", f"must be >= 0, got {args.seed}")
+    if args.duration_s is not None and not 2.0 <= args.duration_s <= 7200.0:
+        raise ConfigError("--duration-s", f"must be in [2, 7200] s, got {args.duration_s:g}")
+    md = run_sweep(args.study, args.out, args.trials, args.workers, args.quick, args.duration_s, args.seed,
+                   tuple(args.set))
+    for text in md.values():
+        print(text)
+    print(f"outputs in {args.out}/ (*.csv, *.md, sweep_run.json)")
+    return 0
