@@ -2,7 +2,10 @@
 
 Run: .venv/bin/python benchmarks/bench_sim.py
 Baselines in the same process: propagation vs a LOS-only ray test of the same
-epoch; the HDL-32E 0.16 deg scan vs a 0.4 deg scan.
+epoch; the HDL-32E 0.16 deg scan vs a 0.4 deg scan. Then the presets' per-epoch
+statistics over seeds 1-5 (built-in sky, and the real 2019-04-28 sky when the
+shared nav files exist) against the paper's section 5.2-5.3 counts, and one
+`fgnlos sweep` job per study (perception dominates: about 0.1 s per epoch and level).
 """
 
 from __future__ import annotations
@@ -90,5 +93,53 @@ def main():
     print(f"  ratio 0.16 deg / 0.4 deg: {t_fine / t:.2f}")
 
 
+PAPER_COUNTS = {"canyon1": "5-13 (mean 10), NLOS 2-6", "canyon2": "8-15 (mean 11), NLOS 3-7, WLS 100 %"}
+
+
+def preset_stats(seeds=range(1, 6)):
+    from fgnlos.config import load_config
+    from fgnlos.datasets import TST_2019, shared_data_dir
+    from fgnlos.gnss.wls import WlsParams, solve_wls
+    from fgnlos.pipeline_sim import _weighted
+    from fgnlos.sim.sweep import CONFIG_DIR
+
+    d = shared_data_dir() / TST_2019
+    skies = {"built-in": []}
+    if (d / "hksc1180.19n").exists():
+        skies["real 2019-04-28"] = [f"sim.nav={d / 'hksc1180.19n'},{d / 'hksc1180.19b'}"]
+    for preset in ("canyon1", "canyon2"):
+        for sky, over in skies.items():
+            rx, nl, av = [], [], []
+            for s in seeds:
+                cfg = load_config(CONFIG_DIR / f"sim_{preset}.yaml", [f"sim.seed={s}", *over])
+                sim = simulate_drive(cfg["sim"])
+                m = sim.ranges.elev_rad >= np.deg2rad(20.0)
+                ep = sim.ranges.epoch_idx[m]
+                rx.append(np.bincount(ep, minlength=sim.n_epochs))
+                nl.append(np.bincount(ep, weights=sim.labels.kind[m] != 0, minlength=sim.n_epochs))
+                w = solve_wls(_weighted(sim.ranges, cfg), WlsParams(max_gdop=float(cfg["gnss"]["max_gdop"])),
+                              x0_ecef_m=sim.origin_ecef_m)
+                av.append(w.solved.mean())
+            rx, nl = np.concatenate(rx), np.concatenate(nl)
+            print(f"{preset} {sky} sky, seeds {seeds.start}-{seeds.stop - 1}: received {rx.min()}-{rx.max()} "
+                  f"(2.5-97.5 %: {np.percentile(rx, 2.5):.0f}-{np.percentile(rx, 97.5):.0f}) mean {rx.mean():.1f}; "
+                  f"NLOS {nl.min():.0f}-{nl.max():.0f} (2.5-97.5 %: {np.percentile(nl, 2.5):.0f}-"
+                  f"{np.percentile(nl, 97.5):.0f}) mean {nl.mean():.1f}; WLS availability {100 * np.mean(av):.1f} %"
+                  f"  | paper {PAPER_COUNTS[preset]}")
+
+
+def sweep_jobs():
+    from fgnlos.sim.sweep import HEIGHT_NOISE_M, YAW_NOISE_DEG, SweepJob, run_job
+
+    for job in (SweepJob("tables-4-5", "canyon1", 1, 60.0), SweepJob("table-6", "canyon1", 1, 60.0, HEIGHT_NOISE_M),
+                SweepJob("table-7", "canyon2", 1, 60.0, YAW_NOISE_DEG)):
+        r = run_job(job)
+        n_lv = len(r.levels)
+        print(f"sweep job {job.study} {job.preset} 60 s: {r.wall_s:.1f} s for {n_lv} level(s) "
+              f"({r.wall_s / (r.n_epochs * n_lv) * 1e3:.0f} ms per epoch and level)")
+
+
 if __name__ == "__main__":
     main()
+    preset_stats()
+    sweep_jobs()

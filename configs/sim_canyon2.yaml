@@ -1,4 +1,4 @@
-# Simulated drive modelled on the paper's urban canyon 2 (street 16 m wide, buildings 60-200 m).
+# Simulated drive modelled on the paper's urban canyon 2 (street 18 m wide, buildings 50-180 m, podiums + towers).
 # Every sim.* key can be overridden with --set (sim.seed, sim.duration_s, sim.city.street_width_m, ...).
 dataset: sim-canyon2
 kind: sim

@@ -96,7 +96,11 @@ def _parse_header(lines: list[str], path) -> tuple[int, dict, dict, np.ndarray |
                 obs_types[pending_sys] = []
             if pending_sys is None:
                 raise InputError(path, "continuation of 'SYS / # / OBS TYPES' without a system", i + 1)
-            obs_types[pending_sys].extend(line[7:60].split())
+            types = line[7:60].split()
+            bad = next((t for t in types if len(t) != 3), None)
+            if bad is not None:  # RINEX 3 observation codes are 3 characters, e.g. C1C
+                raise InputError(path, f"garbled observation code {bad!r} in 'SYS / # / OBS TYPES'", i + 1)
+            obs_types[pending_sys].extend(types)
         elif label == "APPROX POSITION XYZ":
             try:
                 approx = np.array([float(line[0:14]), float(line[14:28]), float(line[28:42])])

@@ -17,6 +17,7 @@ from .params import GraphParams
 from .sources import DopplerSource, EpochContext, EpochKeys, MotionSource, PseudorangeSource, clock_key, drift_key, linear_factor, pos_key, vel_key
 
 C = SPEED_OF_LIGHT_MPS
+BRIDGED = "bridged: no usable satellites"  # status of an epoch solved by the motion model alone (position kept)
 
 
 @dataclass
@@ -257,7 +258,9 @@ class Output:
         for s, b in state.clocks.items():
             self.clocks.setdefault(s, np.full(len(self.pos), np.nan))[k] = b * C
         self.n_used[k] = ctx.n_used
-        self.status[k] = ""
+        # Contract: '' = solved from measurements; a position kept from the
+        # motion model alone is solved too, but says so.
+        self.status[k] = "" if ctx.n_used else BRIDGED
         n_down = 0
         for rec in ctx.records:
             if rec.kind == "pseudorange":

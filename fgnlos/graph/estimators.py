@@ -28,6 +28,12 @@ class GraphResult:
     params: GraphParams
 
 
+def _first_line(e: Exception) -> str:
+    """First non-empty line of a GTSAM exception (its messages start with a newline), at most 80 characters."""
+    lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
+    return (lines[0] if lines else type(e).__name__)[:80]
+
+
 def lm_params(max_iterations: int = 50) -> gtsam.LevenbergMarquardtParams:
     """LM settings for graphs whose clock states are in seconds.
 
@@ -63,7 +69,7 @@ def _snapshot(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             opt = gtsam.LevenbergMarquardtOptimizer(ctx.graph, ctx.values, lm)
             res = opt.optimize()
         except RuntimeError as e:  # indeterminant system (degenerate geometry)
-            out.fail(k, f"graph solve failed: {str(e).splitlines()[0][:80]}")
+            out.fail(k, f"graph solve failed: {_first_line(e)}")
             continue
         out.record(ctx, read_state(res, ctx.keys), res)
 
@@ -100,7 +106,7 @@ def _snapshot_one(prep, p, k, out, sources):
         res = gtsam.LevenbergMarquardtOptimizer(ctx.graph, ctx.values, lm_params()).optimize()
         out.record(ctx, read_state(res, ctx.keys), res)
     except RuntimeError as e:
-        out.fail(k, f"graph solve failed: {str(e).splitlines()[0][:80]}")
+        out.fail(k, f"graph solve failed: {_first_line(e)}")
 
 
 def _new_smoother(p: GraphParams):
@@ -114,8 +120,12 @@ def _new_smoother(p: GraphParams):
     # update: a pseudorange is linear to 1e-6 m over 10 m of position error
     # (second-order term dx^2/2R), so what relinearising changes is only the
     # robust weights, and on the simulated drives skip 10 vs 1 moved the RMS
-    # by < 2 cm (benchmarks/bench_graph.py) at a third less iSAM2 time.
-    isam.relinearizeSkip = 10
+    # by < 2 cm (benchmarks/bench_graph.py) at a third less iSAM2 time, and
+    # on the real TST drive Huber/Cauchy got 0.3-0.5 m better. Redescending
+    # kernels (weight -> 0) need their weights refreshed every update: Tukey
+    # went from 8.4 to 19.0 m 2D RMSE on the real drive with skip 10.
+    auto = 1 if p.kernel in ("tukey", "gemanmcclure", "dcs") else 10
+    isam.relinearizeSkip = p.relinearize_skip or auto
     isam.findUnusedFactorSlots = True  # the fixed-lag smoother removes factors: reuse their slots
     return gtsam.IncrementalFixedLagSmoother(p.lag_s, isam)
 
@@ -165,7 +175,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             values = smoother.calculateEstimate()
         except RuntimeError as e:
             # The smoother is unusable: lose the un-reported epochs of this chain, restart.
-            msg = f"graph solve failed: {str(e).splitlines()[0][:80]}"
+            msg = f"graph solve failed: {_first_line(e)}"
             for c in list(chain.window) + [ctx]:
                 out.fail(c.k, msg)
             chain = None
@@ -247,7 +257,7 @@ def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             res = gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(100)).optimize()
             weights = None
     except RuntimeError as e:
-        msg = f"graph solve failed: {str(e).splitlines()[0][:80]}"
+        msg = f"graph solve failed: {_first_line(e)}"
         for ctx in ctxs:
             out.fail(ctx.k, msg)
         return

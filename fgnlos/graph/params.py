@@ -61,6 +61,7 @@ class GraphParams:
     # window / batch
     lag_s: float = 10.0
     smoother: str = "incremental"  # 'incremental' (iSAM2) or 'batch' fixed-lag smoother
+    relinearize_skip: int = 0  # iSAM2 relinearisation check every N updates; 0 = auto (10, or 1 for the redescending tukey/gemanmcclure/dcs)
     relin_iterations: int = 0  # extra smoother updates per epoch (measured: no gain on the simulated drive)
     max_gap_s: float | None = None  # time gap that restarts the chain; None = lag_s (window), 10 s (batch)
     max_bridge_s: float = 10.0  # longest span without measurements bridged by the motion model

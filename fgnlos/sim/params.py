@@ -16,18 +16,26 @@ from dataclasses import asdict, dataclass, field, fields
 
 from fgnlos.errors import ConfigError
 
-# Presets modelled on the paper's two Hong Kong canyons (section 5, Fig. 7).
-# Only city geometry differs between them; sky, receiver and noise are shared. Street
-# directions and block lengths were chosen (by the received/NLOS counts only) so the
-# counts come near the paper's section 5.2/5.3 numbers.
+# Presets modelled on the paper's two Hong Kong canyons (section 5, Fig. 7). Sky, receiver
+# and noise are shared; only the city differs. The paper gives no street widths or heights,
+# so the city was tuned by the per-epoch counts alone (GPS+BeiDou, 20 deg mask, built-in sky,
+# seeds 1-5 x 240 s), never by an estimator's error:
+#   paper  canyon1 5-13 received (mean 10), 2-6 NLOS; canyon2 8-15 (mean 11), 3-7 NLOS, WLS 100 %.
+#   before canyon1 5-17 (mean 11.2), NLOS mean 5.7; canyon2 2-14 (mean 8.0), NLOS 4.7, WLS 86.8 %.
+#   now    see `benchmarks/bench_sim.py` (canyon1 mean ~10.2, NLOS ~4.7; canyon2 ~10.0, ~5.4, WLS ~98 %).
+# canyon1: facades reflect less (8-18 dB loss, concrete rather than glass), so fewer NLOS
+# signals survive tracking. canyon2: 18 m street, 50-180 m buildings, mostly podium + set-back
+# towers (6-15 m), wider gaps: more sky above the podiums, as the paper's canyon2 counts need.
 PRESETS: dict[str, dict] = {
     "canyon1": {
         "city": {"street_width_m": 22.0, "height_range_m": [30.0, 120.0], "sidewalk_m": 3.5,
                  "street_heading_deg": 10.0},
+        "propagation": {"reflection_loss_range_db": [8.0, 18.0]},
     },
     "canyon2": {
-        "city": {"street_width_m": 16.0, "height_range_m": [60.0, 200.0], "sidewalk_m": 2.5,
-                 "street_heading_deg": 355.0, "block_length_range_m": [60.0, 110.0]},
+        "city": {"street_width_m": 18.0, "height_range_m": [50.0, 180.0], "sidewalk_m": 2.5,
+                 "street_heading_deg": 355.0, "block_length_range_m": [60.0, 110.0],
+                 "podium_prob": 0.8, "setback_range_m": [6.0, 15.0], "gap_range_m": [2.0, 14.0]},
     },
 }
 

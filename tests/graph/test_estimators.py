@@ -93,8 +93,12 @@ def test_gap_longer_than_lag_restarts_and_outage_is_bridged():
     out = (t.epoch_idx >= 20) & (t.epoch_idx <= 22)  # three epochs without usable satellites
     t.usable[out] = False
     s = run_graph(t, "fgo_window")
-    assert s.solved.all() and np.all(s.status == "")
+    assert s.solved.all()
+    assert np.all(s.status[20:23] == "bridged: no usable satellites")  # solved, marked as bridged
+    assert np.all(np.delete(s.status, [20, 21, 22]) == "")
     assert np.all(s.n_used[20:23] == 0)
+    b = run_graph(t, "fgo_batch")
+    assert b.solved.all() and np.all(b.status[20:23] == "bridged: no usable satellites")
     assert _err(s, d)[20:23].max() < 4.0  # bridged by the motion model
     assert _err(s, d)[40:].max() < 6.0  # restarted cleanly after the 31 s gap
     snap = run_graph(t, "fgo_snapshot")

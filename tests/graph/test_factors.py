@@ -52,3 +52,43 @@ def test_linear_container_factor_is_exact_away_from_its_linearisation_point():
     assert abs(f.error(v)) < 1e-12  # x1 - x0 - 2 v1 = 0
     v.update(V1, np.zeros(3))
     assert abs(f.error(v) - 0.5 * 3 * (2 / 0.1) ** 2) < 1e-9
+
+
+def test_vectorised_doppler_rows_equal_gtsam_doppler_factor():
+    # sources.doppler_rows hand-writes DopplerFactor's (linear) model for many rows at once.
+    from fgnlos.graph.sources import doppler_rows
+
+    rng = np.random.default_rng(0)
+    sats = SAT + rng.normal(0, 3e6, (5, 3))
+    vels = SAT_VEL + rng.normal(0, 800, (5, 3))
+    lam_d = rng.normal(0, 800, 5)  # lambda * D [m/s]
+    drift = rng.normal(0, 1e-9, 5)
+    dt = 1.5
+    A_v, a, rhs = doppler_rows(sats, vels, RX, lam_d, drift, dt)
+    for v_rx, b0, b1 in ((np.array([3.0, -4.0, 1.0]), 1e-4, 1e-4 + 3e-8), (np.array([-12.0, 0.5, 7.0]), -2e-3, -2e-3 - 1e-7)):
+        for i in range(5):
+            f = gtsam.DopplerFactor(1, 2, 3, lam_d[i] / 0.19, 0.19, sats[i], vels[i], RX, dt, drift[i], UNIT)
+            lin = A_v[i] @ v_rx + a[i] * (b1 - b0) - rhs[i]
+            assert abs(f.evaluateError(v_rx, b0, b1)[0] - lin) < 1e-6  # m/s, residual sizes ~1e3
+    assert np.allclose(a, C / dt)
+
+
+def test_linear_factor_stacks_models_with_clock_sized_sigmas():
+    # Several LinearRows in one factor, one with a 1 m clock sigma in seconds (3.3e-9 s): error = sum of the parts.
+    from fgnlos.graph.sources import LinearRows, linear_factor
+
+    B0, B1, D1 = gtsam.symbol("G", 0), gtsam.symbol("G", 1), gtsam.symbol("d", 1)
+    one = np.ones((1, 1))
+    lin = gtsam.Values()
+    lin.insert(B0, 1e-4)
+    lin.insert(B1, 2e-4)
+    lin.insert(D1, np.array([5e-5]))
+    x0 = {B0: 1e-4, B1: 2e-4, D1: 5e-5}
+    s_clk = 1.0 / C
+    items = [LinearRows([(B0, -one), (B1, one), (D1, -2 * one)], np.zeros(1), s_clk), LinearRows([(D1, one)], np.array([4e-5]), 1e-6)]
+    f = linear_factor(items, lin, x0)
+    v = gtsam.Values()
+    v.insert(B0, 1e-4)
+    v.insert(B1, 1e-4 + 2 * 4e-5 + 3.0 / C)  # clock 3 m off the model
+    v.insert(D1, np.array([4e-5]))
+    assert abs(f.error(v) - 0.5 * 3.0**2) < 1e-6

@@ -17,7 +17,12 @@ def test_twenty_drives_same_table_everywhere():
     two = table_csv(comparison_rows(jobs, run_jobs(jobs, workers=2, progress=False)))
     assert one == two
     assert one.count("\n") == 1 + 20 * 3
-    assert len({line.split(",")[2] for line in one.splitlines()[1:]}) == 20  # 20 distinct seeded drives
+    import csv
+    import io
+
+    rows = list(csv.DictReader(io.StringIO(one)))
+    assert len({r["dataset"] for r in rows}) == 20  # 20 distinct seeded drives
+    assert all(r["epochs_truth"] == "10" for r in rows)
     pytest.importorskip("dask.distributed")
     dsk = table_csv(comparison_rows(jobs, run_jobs(jobs, workers=2, dask="local", progress=False)))
     assert dsk == one

@@ -19,7 +19,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from fgnlos.datasets import shared_data_dir  # noqa: E402
@@ -42,11 +42,12 @@ def main(argv=None) -> int:
     deadline = time.monotonic() + args.seconds
     crash_dir = Path("/tmp/fgnlos_fuzz_crashes")
 
-    @settings(max_examples=10**9, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+    # batches of generated inputs (no shrinking, no database) until the time budget is spent
+    @settings(max_examples=2000, deadline=None, database=None, phases=[Phase.generate], suppress_health_check=list(HealthCheck))
     @given(st.sampled_from(range(len(corpora))), OPS)
     def one(k, ops):
         if time.monotonic() > deadline:
-            raise TimeoutError
+            return
         name, reader, check, data = corpora[k]
         stats["inputs"] += 1
         blob = mutate(data, ops)
@@ -60,10 +61,8 @@ def main(argv=None) -> int:
                 print("CRASH", name, "".join(traceback.format_exception_only(type(err), err)).strip())
 
     t0 = time.monotonic()
-    try:
+    while time.monotonic() < deadline:
         one()
-    except TimeoutError:
-        pass
     wall = time.monotonic() - t0
     print(f"fuzz_rinex: {stats['inputs']} inputs in {wall:.0f} s ({stats['inputs'] / wall:.0f}/s), {stats['crashes']} crashes")
     return 1 if stats["crashes"] else 0

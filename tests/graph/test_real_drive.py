@@ -1,0 +1,62 @@
+"""The graph estimators on the real UrbanNav TST 2019-04-28 drive (TOW 46701-47185).
+
+Needs ../shared/data (the ``tst_dir`` fixture fails under CI=true, skips elsewhere).
+About 4 s: reading the drive 2 s, snapshot 0.5 s, one robust window 1 s.
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fgnlos.config import load_config
+from fgnlos.evaluation.metrics import errors_against_truth
+from fgnlos.graph import run_graph_detailed
+from fgnlos.pipeline import load_rinex_drive
+
+CONFIG = Path(__file__).resolve().parents[2] / "configs" / "urbannav_tst_20190428.yaml"
+
+
+_CACHE: dict = {}
+
+
+@pytest.fixture
+def drive(tst_dir):
+    """(table, wls, truth) of the drive, read once per module; tst_dir fails under CI / skips when missing."""
+    if "drive" not in _CACHE:
+        _, _, table, wls, truth = load_rinex_drive(load_config(CONFIG))
+        _CACHE["drive"] = (table, wls, truth)
+    return _CACHE["drive"]
+
+
+def test_snapshot_reproduces_wls_on_every_epoch(drive):
+    table, wls, _ = drive
+    assert table.n_epochs == 485  # TOW 46701..47185, one epoch per second
+    assert wls.solved.all()
+    for init in (wls, None):  # from the WLS fixes (as the pipeline runs it) and from table.ref_pos_ecef_m
+        r = run_graph_detailed(table, "fgo_snapshot", init=init)
+        s = r.solution
+        assert np.array_equal(s.solved, wls.solved)
+        assert np.max(np.abs(s.pos_ecef_m - wls.pos_ecef_m)) < 1e-3  # 1 mm on EVERY epoch
+        for sys in ("G", "C"):
+            both = np.isfinite(wls.clock_m[sys])
+            assert np.array_equal(np.isfinite(s.clock_m[sys]), both)
+            assert np.max(np.abs(s.clock_m[sys][both] - wls.clock_m[sys][both])) < 1e-3
+        assert np.array_equal(s.n_used, wls.n_used)
+        assert np.all(s.status == "")
+
+
+def test_robust_window_beats_wls_by_40_percent(drive):
+    # Cauchy at its default 2.3849 sigma (eq. 12 sigmas), 10 s lag: measured
+    # 2D RMSE 7.80 m against WLS 24.07 m (fgnlos run, 2026 second pass).
+    table, wls, truth = drive
+    r = run_graph_detailed(table, "fgo_window_cauchy", init=wls)
+    s = r.solution
+    assert s.solved.all()
+    rms = lambda sol: float(np.sqrt(np.nanmean(errors_against_truth(sol, truth, 0.1).err_h_m ** 2)))
+    assert abs(rms(wls) - 24.07) < 0.05
+    assert rms(s) < 0.6 * rms(wls)
+    # n_downweighted is the per-epoch count of pseudorange weights < 0.5 at the final estimate
+    low = r.row_weight < 0.5
+    assert low.sum() > 0
+    assert np.array_equal(np.bincount(table.epoch_idx[low], minlength=table.n_epochs), s.n_downweighted)
