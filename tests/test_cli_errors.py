@@ -50,6 +50,10 @@ def test_run_on_small_real_subset_writes_outputs(tst_dir, tmp_path, capsys):
     assert header[:14] == ["method", "gps_week", "gps_tow_s", "x_m", "y_m", "z_m", "lat_deg", "lon_deg", "height_m",
                            "n_used", "n_nlos", "n_corrected", "err_h_m", "err_3d_m"]
     assert (out / "errors.png").exists() and (out / "track.png").exists()
+    # G04 (tracked, no broadcast record) must not poison the DOP of its epochs
+    rows = [r.split(",") for r in (out / "solution.csv").read_text().splitlines()[1:]]
+    hdop = [float(r[header.index("hdop")]) for r in rows]
+    assert all(0.3 < h < 10 for h in hdop)
 
 
 def test_unknown_config_key(capsys, tmp_path):

@@ -189,7 +189,7 @@ def dops(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, used, sys_list
     sys_idx = _system_index(system, sys_list)
     onehot = np.zeros((n, S))
     onehot[np.arange(n), sys_idx] = 1.0
-    H = np.concatenate([-np.stack([e, nn, u], axis=1), onehot], axis=1) * ok[:, None]
+    H = np.where(ok[:, None], np.concatenate([-np.stack([e, nn, u], axis=1), onehot], axis=1), 0.0)  # NaN-safe
     N = sum_by_epoch(H[:, :, None] * H[:, None, :], epoch_idx, n_epochs)
     present = sum_by_epoch(onehot * ok[:, None], epoch_idx, n_epochs)
     for s in range(S):
@@ -200,7 +200,8 @@ def dops(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, used, sys_list
             Q = np.linalg.inv(N[solved])
         except np.linalg.LinAlgError:
             Q = np.stack([np.linalg.pinv(N[k]) for k in solved])
-        d = np.diagonal(Q, axis1=1, axis2=2)
+        # an ill-conditioned inverse can give tiny negative variances: NaN DOP, not a warning
+        d = np.where(np.diagonal(Q, axis1=1, axis2=2) >= 0, np.diagonal(Q, axis1=1, axis2=2), np.nan)
         hdop[solved] = np.sqrt(d[:, 0] + d[:, 1])
         pdop[solved] = np.sqrt(d[:, 0] + d[:, 1] + d[:, 2])
         gdop[solved] = np.sqrt(d[:, :3].sum(axis=1) + (d[:, 3:] * (present[solved] > 0)).sum(axis=1))
@@ -240,9 +241,10 @@ def solve_wls(table: RangeTable, params: WlsParams | None = None, method: str = 
 def _solution(method, epoch_time_s, t, pos, clocks, status, used, sys_list, params, wall_s) -> Solution:
     n_epochs = len(epoch_time_s)
     hdop, pdop, gdop = dops(t.epoch_idx, n_epochs, t.system, t.sat_pos_ecef_m, pos, used, sys_list)
-    bad_dop = np.isfinite(gdop) & (gdop > params.max_gdop)
+    solved = np.all(np.isfinite(pos), axis=1)
+    bad_dop = solved & ~(np.isfinite(gdop) & (gdop <= params.max_gdop))
     for e in np.nonzero(bad_dop)[0]:
-        status[e] = f"GDOP {gdop[e]:.1f} above limit {params.max_gdop:g}"
+        status[e] = f"GDOP {gdop[e]:.1f} above limit {params.max_gdop:g}" if np.isfinite(gdop[e]) else "ill-conditioned geometry (DOP undefined)"
     pos = pos.copy()
     pos[bad_dop] = np.nan
     n_used = np.bincount(t.epoch_idx[used], minlength=n_epochs)

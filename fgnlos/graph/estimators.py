@@ -26,6 +26,8 @@ class GraphResult:
     vel_ecef_mps: np.ndarray  # (E,3) NaN where not estimated
     drift_sps: np.ndarray  # (E,)
     params: GraphParams
+    tdcp: object = None  # fgnlos.gnss.cycle_slip.TdcpPairs of a '_tdcp' method (slip causes, weights)
+    tdcp_rows: np.ndarray | None = None  # (E,) TDCP rows put into the graph per epoch
 
 
 def _first_line(e: Exception) -> str:
@@ -281,9 +283,17 @@ def run_graph_detailed(
     t0 = time.perf_counter()
     prep = prepare(table, p, init)
     out = Output(prep)
-    _RUNNERS[p.mode](prep, p, out, list(extra_sources))
+    sources = list(extra_sources)
+    tdcp = None
+    if p.use_tdcp:
+        from .tdcp import TdcpSource
+
+        tdcp = TdcpSource(table, p)
+        sources.append(tdcp)
+    _RUNNERS[p.mode](prep, p, out, sources)
     sol = out.solution(p.method, time.perf_counter() - t0, p.max_gdop if p.mode == "snapshot" else None)
-    return GraphResult(sol, out.row_used, out.row_weight, out.doppler_weight, out.vel, out.drift / 1.0, p)
+    return GraphResult(sol, out.row_used, out.row_weight, out.doppler_weight, out.vel, out.drift / 1.0, p,
+                       tdcp.pairs if tdcp else None, tdcp.n_rows if tdcp else None)
 
 
 def run_graph(table: RangeTable, method: str, params: dict | None = None, init: Solution | None = None) -> Solution:

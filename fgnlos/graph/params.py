@@ -10,8 +10,13 @@ Grammar (``parse_method``)::
     fgo_window[_nc][_<kernel>]
     fgo_batch[_nc][_<kernel>|_gnc]
 
+and, in any position after the mode, ``_tdcp`` (window and batch only):
+time-differenced carrier-phase factors between consecutive epochs
+(:mod:`fgnlos.graph.tdcp`), e.g. ``fgo_window_tdcp_cauchy``, ``fgo_batch_tdcp``.
+
 ``<kernel>`` is one of :data:`KERNELS`; it applies to the pseudorange
-factors (the Doppler factors keep ``doppler_kernel``, Gaussian by default).
+factors (the Doppler factors keep ``doppler_kernel``, Gaussian by default)
+and, unless ``tdcp_kernel`` says otherwise, to the TDCP rows.
 ``_nc`` only sets ``nlos_correction=True``: the NLOS engineer's factor
 source reads it (see :mod:`fgnlos.graph.sources`).
 """
@@ -76,6 +81,18 @@ class GraphParams:
     clock_jump_m: float = 1000.0  # clock prediction error taken as a receiver clock jump [m]
     use_doppler: bool = True
     doppler_sigma_mps: float = 0.5  # Doppler range-rate sigma [m/s]
+    # carrier phase (issue 10, '_tdcp'; see fgnlos.gnss.cycle_slip and fgnlos.graph.tdcp)
+    use_tdcp: bool = False
+    tdcp_sigma_m: float = 0.03  # TDCP sigma at zenith [m], / sin(elev)
+    tdcp_kernel: str = "auto"  # 'auto' = the method's kernel
+    tdcp_max_dt_s: float = 1.5  # longest epoch pair [s]
+    tdcp_doppler_tol_cyc: float = 2.0  # Doppler slip test tolerance [cycles]
+    tdcp_reject_sigma: float = 4.0  # residual (w-)test threshold [sigma]
+    tdcp_use_half_cycle: bool = True  # keep pairs with the half-cycle flag at both epochs
+    tdcp_nlos: str = "exclude"  # rows flagged NLOS: 'exclude' | 'keep' | 'correct' (subtract the delay change)
+    tdcp_slip_tests: bool = True  # Doppler and residual tests (False only to show what they prevent)
+    tdcp_clock_tie: bool = True  # tie the TDCP clock change to the clock states
+    tdcp_clock_tie_sigma_m: float = 0.01
     # snapshot (mirrors fgnlos.gnss.wls so that fgo_snapshot == wls)
     max_gdop: float = 30.0
     max_iterations: int = 50
@@ -99,11 +116,14 @@ _CHOICES = {
     "gnc_loss": ("gm", "tls"),
     "smoother": ("incremental", "batch"),
     "motion": ("cv", "rw"),
+    "tdcp_kernel": ("auto",) + tuple(KERNELS),
+    "tdcp_nlos": ("exclude", "keep", "correct"),
 }
 _POSITIVE = {
     "lag_s", "accel_sigma_mps2", "pos_sigma_floor_m", "rw_sigma_mps", "vel_prior_sigma_mps",
     "clock_sigma_m", "drift_sigma_mps", "drift_prior_sigma_mps", "clock_jump_m",
     "doppler_sigma_mps", "max_gdop", "max_bridge_s",
+    "tdcp_sigma_m", "tdcp_max_dt_s", "tdcp_doppler_tol_cyc", "tdcp_reject_sigma", "tdcp_clock_tie_sigma_m",
 }
 
 
@@ -121,6 +141,10 @@ def parse_method(name: str) -> GraphParams:
     for tok in parts[2:]:
         if tok == "nc":
             kw["nlos_correction"] = True
+        elif tok == "tdcp":
+            if mode == "snapshot":
+                raise ConfigError("methods", f"'{name}': carrier-phase (tdcp) factors link epochs; use fgo_window_tdcp or fgo_batch_tdcp")
+            kw["use_tdcp"] = True
         elif tok == "gnc" and mode == "batch":
             kw["gnc"] = True
         elif tok in KERNELS:
@@ -128,7 +152,7 @@ def parse_method(name: str) -> GraphParams:
                 raise ConfigError("methods", f"'{name}' names two robust kernels")
             kw["kernel"] = tok
         else:
-            raise ConfigError("methods", f"unknown suffix '{tok}' in method '{name}' (kernels: {', '.join(KERNELS)}; also 'nc', and 'gnc' for fgo_batch)")
+            raise ConfigError("methods", f"unknown suffix '{tok}' in method '{name}' (kernels: {', '.join(KERNELS)}; also 'nc', 'tdcp', and 'gnc' for fgo_batch)")
     return GraphParams(**kw)
 
 

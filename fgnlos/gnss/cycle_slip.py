@@ -1,0 +1,349 @@
+"""Cycle-slip detection and time-differenced carrier phase (TDCP) pairs (issue 10).
+
+For every row of a :class:`~fgnlos.gnss.types.RangeTable` (satellite ``s``
+at epoch ``k``) this module decides whether the pair (k-1, k) of that
+satellite gives a usable TDCP measurement, and says why not when it does not.
+The TDCP of one satellite, corrected with the broadcast satellite clock and
+the (tiny) change of the modelled atmosphere, is::
+
+    y = lambda*(phi_k - phi_{k-1}) + c*(dts_k - dts_{k-1}) + (I_k - I_{k-1}) - (T_k - T_{k-1})
+      = rho_k(x_k) - rho_{k-1}(x_{k-1}) + delta_s + noise                       (1)
+
+with ``rho`` the geometric range of :func:`fgnlos.gnss.geometry.geometric_range`
+(Sagnac included, as the pseudorange factors) and ``delta_s`` the change of
+the receiver clock of constellation ``s`` over the pair [m]. The integer
+ambiguity (and a constant unresolved half cycle) cancels in the difference;
+a cycle slip does not. Phase advance: the ionosphere enters phase with the
+opposite sign of code.
+
+Tests, in this order (the first that fails is the row's ``cause``):
+
+1. bookkeeping: a row of the same satellite at epoch k-1, at most
+   ``max_dt_s`` earlier (``no_previous``); finite phase at both epochs
+   (``no_phase``); finite code at both, since the satellite position comes
+   from the code's transmit time (``no_code``: phase without code gives no
+   factor); a valid ephemeris and above the mask at both (``unusable``);
+2. RINEX 3 LLI bit 0 (loss of lock) at epoch k (``lli``);
+3. half-cycle flag (LLI bit 1): a pair whose flag changes is excluded
+   (``half_cycle``: u-blox shifts the phase by half a cycle when it resolves
+   it); flagged at both epochs the unresolved half cycle is constant and
+   cancels, so the pair is kept unless ``use_half_cycle`` is False;
+4. NLOS (``nlos``, only with ``nlos='exclude'``): the table flags the row
+   NLOS at either epoch;
+5. Doppler (``doppler``): measured phase change against ``-(D_{k-1}+D_k)/2*dt``
+   (RINEX sign: positive Doppler for an approaching satellite), after removing
+   the per-constellation median, so that a receiver clock step common to all
+   satellites (a jump of millions of cycles) is not a slip;
+6. residual test (``residual``): single frequency, so no geometry-free
+   combination; instead the per-pair least squares of (1) for the position
+   change and one ``delta_s`` per constellation (linearised at
+   ``ref_pos_ecef_m``) and Baarda's w-test, removing the worst row while a
+   standardised residual exceeds ``reject_sigma``; a pair that cannot be
+   made consistent is dropped whole, and one without redundancy (fewer rows
+   than ``3 + n_systems + min_redundancy``) is not used (``no_redundancy``).
+
+The survivors get robust weights (``kernel``) from the same least squares.
+
+NLOS and phase: the NLOS corrections of the NLOS issue subtract the reflection
+delay from the pseudorange. A reflected carrier is reflected too, but TDCP
+sees only the *change* of that delay between epochs (for a fixed reflector,
+cm to dm per second at urban speeds), not the delay itself. The phase is
+therefore not corrected by default; ``nlos='exclude'`` drops TDCP of rows
+flagged NLOS and ``nlos='correct'`` subtracts the change of the table's
+``nlos_delay_m`` (only meaningful when the correction models the geometry).
+
+Hand-written in numpy: no library offers single-receiver TDCP screening; the
+per-pair systems are tiny (5-20 rows, 4-5 unknowns).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fgnlos.errors import ConfigError
+
+from .constants import OMEGA_EARTH_RADPS, SPEED_OF_LIGHT_MPS
+from .geometry import geometric_range
+from .types import RangeTable
+
+CAUSES = ("ok", "no_previous", "no_phase", "no_code", "unusable", "lli", "half_cycle", "nlos", "doppler", "residual", "no_redundancy")
+_C = {name: i for i, name in enumerate(CAUSES)}
+LLI_LOSS_OF_LOCK = 1  # RINEX 3 LLI bit 0
+LLI_HALF_CYCLE = 2  # RINEX 3 LLI bit 1: half-cycle ambiguity unresolved
+_KERNEL_THRESHOLD = {"huber": 1.345, "cauchy": 2.3849, "gemanmcclure": 2.0, "dcs": 1.0, "tukey": 4.6851}
+
+
+@dataclass(frozen=True)
+class SlipParams:
+    """Thresholds of the cycle-slip tests (SI; residual thresholds in sigmas)."""
+
+    sigma_m: float = 0.03  # TDCP sigma at zenith [m] (both epochs' noise); sigma_m / sin(elev)
+    min_elev_rad: float = np.deg2rad(10.0)  # floor of the elevation in the sigma
+    max_dt_s: float = 1.5  # longest pair [s]
+    doppler_tol_cyc: float = 2.0  # Doppler test tolerance [cycles], after median removal
+    reject_sigma: float = 4.0  # w-test threshold [sigma]
+    min_redundancy: int = 1  # rows beyond the unknowns needed to test a pair
+    use_half_cycle: bool = True  # keep pairs flagged half-cycle at both epochs
+    nlos: str = "exclude"  # 'exclude' | 'keep' | 'correct'
+    kernel: str = "none"  # robust weights of the survivors: none, huber, cauchy, gemanmcclure, dcs, tukey
+    kernel_threshold: float | None = None  # [sigma]; None = the kernel's default
+    clock_jump_m: float = 1000.0  # phase vs code clock change disagreeing by more: clocks not tied
+    doppler_test: bool = True
+    residual_test: bool = True
+
+    def __post_init__(self):
+        if self.nlos not in ("exclude", "keep", "correct"):
+            raise ConfigError("graph.tdcp_nlos", f"'{self.nlos}' is not one of exclude, keep, correct")
+        if self.kernel != "none" and self.kernel not in _KERNEL_THRESHOLD:
+            raise ConfigError("graph.tdcp_kernel", f"unknown kernel '{self.kernel}'")
+
+
+@dataclass
+class TdcpPairs:
+    """TDCP pairs of a table: row k pairs with ``prev_row[k]`` (same satellite, epoch k-1)."""
+
+    prev_row: np.ndarray  # (n,) int, -1 when no previous row
+    cause: np.ndarray  # (n,) int8 index into CAUSES; 0 = valid TDCP
+    y_m: np.ndarray  # (n,) corrected TDCP of eq. (1) [m] (NaN when not computable)
+    sigma_m: np.ndarray  # (n,) sigma including the robust weight, sigma/sqrt(w) [m]
+    weight: np.ndarray  # (n,) robust weight of valid rows (1 Gaussian), NaN otherwise
+    dpos_ecef_m: np.ndarray  # (E,3) TDCP-only position change of pair (k-1, k) [m], NaN when unsolved
+    dclock_m: dict  # system -> (E,) TDCP clock change delta_s [m]
+    code_dclock_m: dict  # system -> (E,) clock change from the pseudoranges (median) [m]
+    epoch_time_s: np.ndarray = field(default=None)
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self.cause == 0
+
+    def clock_consistent(self, system: str, k: int, tol_m: float) -> bool:
+        """Phase and code clock changes of pair (k-1, k) agree within ``tol_m`` (no one-sided clock step)."""
+        a, b = self.dclock_m.get(system), self.code_dclock_m.get(system)
+        if a is None or b is None or not (np.isfinite(a[k]) and np.isfinite(b[k])):
+            return False
+        return abs(a[k] - b[k]) < tol_m
+
+    def summary(self, table: RangeTable) -> dict:
+        """Counts for reports: pairs/satellites with a valid TDCP and slips by cause."""
+        E = table.n_epochs
+        has_prev = self.prev_row >= 0
+        ep_valid = np.zeros(E, bool)
+        ep_valid[table.epoch_idx[self.valid]] = True
+        ep_pair = np.zeros(E, bool)
+        ep_pair[table.epoch_idx[has_prev]] = True
+        both_phase = has_prev & (self.cause != _C["no_phase"]) & (self.cause != _C["no_previous"])
+        counts = {name: int(np.sum(self.cause == i)) for i, name in enumerate(CAUSES)}
+        return {
+            "epoch_pairs": max(E - 1, 0),
+            "epoch_pairs_with_tdcp": int(ep_valid.sum()),
+            "fraction_epoch_pairs_with_tdcp": float(ep_valid.sum() / max(E - 1, 1)),
+            "sat_pairs": int(has_prev.sum()),
+            "sat_pairs_with_phase": int(both_phase.sum()),
+            "sat_pairs_with_tdcp": int(self.valid.sum()),
+            "fraction_sat_pairs_with_tdcp": float(self.valid.sum() / max(has_prev.sum(), 1)),
+            "mean_tdcp_per_pair": float(self.valid.sum() / max(ep_valid.sum(), 1)),
+            "causes": counts,
+        }
+
+
+def _prev_rows(table: RangeTable, max_dt_s: float) -> np.ndarray:
+    """Row of the same satellite at epoch k-1 (within ``max_dt_s``), vectorised by sorting."""
+    n = len(table.epoch_idx)
+    prev = np.full(n, -1)
+    if n == 0:
+        return prev
+    ep = np.asarray(table.epoch_idx)
+    order = np.lexsort((ep, table.sat))
+    s, e = table.sat[order], ep[order]
+    t = np.asarray(table.epoch_time_s, float)
+    ok = (s[1:] == s[:-1]) & (e[1:] == e[:-1] + 1)
+    ok &= (t[e[1:]] - t[e[:-1]]) <= max_dt_s
+    prev[order[1:][ok]] = order[:-1][ok]
+    return prev
+
+
+def range_jacobian(sat_pos_ecef_m: np.ndarray, los: np.ndarray) -> np.ndarray:
+    """d rho / d x of the geometric range with Sagnac term [-], (m,3)."""
+    k = OMEGA_EARTH_RADPS / SPEED_OF_LIGHT_MPS
+    s = sat_pos_ecef_m
+    return -los + k * np.stack([-s[:, 1], s[:, 0], np.zeros(len(s))], axis=1)
+
+
+def _weights(kernel: str, thr: float, r: np.ndarray) -> np.ndarray:
+    """IRLS weights of the GTSAM m-estimators (same formulas) at whitened residuals ``r``."""
+    a = np.abs(r)
+    if kernel == "huber":
+        return np.where(a <= thr, 1.0, thr / np.maximum(a, 1e-300))
+    if kernel == "cauchy":
+        return 1.0 / (1.0 + (r / thr) ** 2)
+    if kernel == "gemanmcclure":
+        return thr**4 / (thr**2 + r**2) ** 2
+    if kernel == "dcs":
+        e2 = r**2
+        return np.where(e2 > thr, (2 * thr / (thr + e2)) ** 2, 1.0)
+    if kernel == "tukey":
+        return np.where(a <= thr, (1 - (r / thr) ** 2) ** 2, 0.0)
+    return np.ones_like(r)
+
+
+def _solve(J, sys_idx, n_sys, y, sigma, w=None):
+    """Weighted LS of y = J dx + delta[sys]; returns (dx, delta, residual, standardised residual)."""
+    m = len(y)
+    A = np.zeros((m, 3 + n_sys))
+    A[:, :3] = J
+    A[np.arange(m), 3 + sys_idx] = 1.0
+    sw = 1.0 / sigma if w is None else np.sqrt(w) / sigma
+    Aw = A * sw[:, None]
+    bw = y * sw
+    sol, *_ = np.linalg.lstsq(Aw, bw, rcond=None)
+    res = y - A @ sol
+    # Baarda's w-test: residual over its own sigma sqrt(1 - h_ii)
+    N_inv = np.linalg.pinv(Aw.T @ Aw)
+    h = np.einsum("ij,jk,ik->i", Aw, N_inv, Aw)
+    wt = res * sw / np.sqrt(np.maximum(1.0 - h, 1e-12))
+    return sol[:3], sol[3:], res, wt
+
+
+def detect_slips(table: RangeTable, params: SlipParams | None = None) -> TdcpPairs:
+    """Pair every row with its satellite's previous epoch and run the tests of the module docstring."""
+    p = params or SlipParams()
+    t = table
+    n, E = len(t.epoch_idx), t.n_epochs
+    prev = _prev_rows(t, p.max_dt_s)
+    cause = np.full(n, _C["no_previous"], dtype=np.int8)
+    y = np.full(n, np.nan)
+    sigma = np.full(n, np.nan)
+    weight = np.full(n, np.nan)
+    dpos = np.full((E, 3), np.nan)
+    systems = sorted(set(t.system.tolist())) if n else []
+    dclk = {s: np.full(E, np.nan) for s in systems}
+    code_dclk = {s: np.full(E, np.nan) for s in systems}
+    out = TdcpPairs(prev, cause, y, sigma, weight, dpos, dclk, code_dclk, np.asarray(t.epoch_time_s, float))
+    if t.phase_cyc is None or n == 0:
+        return out
+    k = np.nonzero(prev >= 0)[0]  # later rows of the pairs
+    j = prev[k]
+    c = np.zeros(len(k), dtype=np.int8)
+
+    def mark(bad, name):
+        c[(c == 0) & bad] = _C[name]
+
+    phase = np.asarray(t.phase_cyc, float)
+    code = np.asarray(t.raw_code_m, float) if t.raw_code_m is not None else np.asarray(t.pseudorange_m, float)
+    lli = np.asarray(t.lli, int) if t.lli is not None else np.zeros(n, int)
+    pos_ok = np.all(np.isfinite(t.sat_pos_ecef_m), axis=1) & np.isfinite(np.asarray(t.sat_clock_s, float))
+    usable = np.asarray(t.usable, bool) & pos_ok & np.isfinite(t.wavelength_m)
+    mark(~(np.isfinite(phase[k]) & np.isfinite(phase[j])), "no_phase")
+    mark(~(np.isfinite(code[k]) & np.isfinite(code[j])), "no_code")
+    mark(~(usable[k] & usable[j]), "unusable")
+    mark((lli[k] & LLI_LOSS_OF_LOCK) > 0, "lli")
+    hk, hj = (lli[k] & LLI_HALF_CYCLE) > 0, (lli[j] & LLI_HALF_CYCLE) > 0
+    mark(hk != hj, "half_cycle")
+    if not p.use_half_cycle:
+        mark(hk & hj, "half_cycle")
+    if p.nlos == "exclude" and t.nlos_flag is not None:
+        mark(t.nlos_flag[k] | t.nlos_flag[j], "nlos")
+    lam = np.asarray(t.wavelength_m, float)[k]
+    ek = t.epoch_idx[k]
+    dt = np.asarray(t.epoch_time_s, float)[ek] - np.asarray(t.epoch_time_s, float)[t.epoch_idx[j]]
+    with np.errstate(invalid="ignore"):
+        dphi = phase[k] - phase[j]
+        zero = lambda a: np.where(np.isfinite(a), a, 0.0) if a is not None else np.zeros(n)
+        iono, tropo, sclk = zero(t.iono_m), zero(t.tropo_m), np.asarray(t.sat_clock_s, float)
+        yy = lam * dphi + SPEED_OF_LIGHT_MPS * (sclk[k] - sclk[j]) + (iono[k] - iono[j]) - (tropo[k] - tropo[j])
+        if p.nlos == "correct" and t.nlos_delay_m is not None:
+            yy = yy - (zero(t.nlos_delay_m)[k] - zero(t.nlos_delay_m)[j])
+    sysk = t.system[k]
+    # Doppler test, per epoch pair and constellation after removing the median (common clock steps)
+    if p.doppler_test and t.doppler_hz is not None:
+        dop = np.asarray(t.doppler_hz, float)
+        have = (c == 0) & np.isfinite(dop[k]) & np.isfinite(dop[j])
+        diff = dphi + 0.5 * (dop[k] + dop[j]) * dt
+        idx = np.nonzero(have)[0]
+        if len(idx):
+            key = ek[idx].astype(np.int64) * 64 + np.searchsorted(systems, sysk[idx])
+            order = np.argsort(key, kind="stable")
+            ks, inv = np.unique(key[order], return_inverse=True)
+            med = np.array([np.median(diff[idx[order]][inv == g]) for g in range(len(ks))])
+            dev = np.empty(len(idx))
+            dev[order] = diff[idx[order]] - med[inv]
+            bad = np.zeros(len(k), bool)
+            bad[idx] = np.abs(dev) > p.doppler_tol_cyc
+            mark(bad, "doppler")
+    # geometry at the reference positions (per-epoch WLS fixes)
+    ref = np.asarray(t.ref_pos_ecef_m, float) if t.ref_pos_ecef_m is not None else np.full((E, 3), np.nan)
+    el = np.asarray(t.elev_rad, float)[k] if t.elev_rad is not None else np.full(len(k), np.pi / 2)
+    sig = p.sigma_m / np.sin(np.clip(np.where(np.isfinite(el), el, np.pi / 2), p.min_elev_rad, np.pi / 2))
+    y[k] = yy
+    thr = p.kernel_threshold if p.kernel_threshold is not None else _KERNEL_THRESHOLD.get(p.kernel, 1.0)
+    pr = np.asarray(t.pseudorange_m, float)
+    cand_all = np.nonzero(c == 0)[0]
+    cand_all = cand_all[np.argsort(ek[cand_all], kind="stable")]
+    bounds = np.searchsorted(ek[cand_all], np.arange(E + 1))
+    groups = [cand_all[bounds[e] : bounds[e + 1]] for e in range(E)]
+    for e, g in enumerate(groups):
+        if len(g) == 0 or not (np.all(np.isfinite(ref[e])) and np.all(np.isfinite(ref[e - 1]))):
+            if len(g):
+                c[g] = _C["no_redundancy"]
+            continue
+        rk, rj = k[g], j[g]
+        rng_k, los_k = geometric_range(t.sat_pos_ecef_m[rk], ref[e])
+        rng_j, los_j = geometric_range(t.sat_pos_ecef_m[rj], ref[e - 1])
+        # linearised (1) with x_k = ref_k + dx_k, x_{k-1} = ref_{k-1}; J_k ~ J_{k-1} to 1e-4 in the unknown dx
+        Jk = range_jacobian(t.sat_pos_ecef_m[rk], los_k)
+        yl = y[rk] - (rng_k - rng_j)
+        s_g = sysk[g]
+        # a constellation with one satellite only feeds its own delta: no information, not testable
+        uniq, cnt = np.unique(s_g, return_counts=True)
+        lone = np.isin(s_g, uniq[cnt < 2])
+        c[g[lone]] = _C["no_redundancy"]
+        for s in uniq:
+            m = s_g == s
+            code_dclk[s][e] = float(np.median((pr[rk[m]] - rng_k[m]) - (pr[rj[m]] - rng_j[m])))
+        keep = ~lone
+        sg = sig[g]
+        while True:
+            idx = np.nonzero(keep)[0]
+            su = sorted(set(s_g[idx].tolist()))
+            if len(idx) < 3 + len(su) + p.min_redundancy:
+                c[g[idx]] = _C["no_redundancy"]
+                break
+            sys_idx = np.searchsorted(su, s_g[idx])
+            dx, dl, res, wt = _solve(Jk[idx], sys_idx, len(su), yl[idx], sg[idx])
+            worst = int(np.argmax(np.abs(wt)))
+            if p.residual_test and abs(wt[worst]) > p.reject_sigma:
+                if len(idx) - 1 < 3 + len(su) + p.min_redundancy:
+                    c[g[idx]] = _C["residual"]  # inconsistent and no row to spare: drop the pair
+                    break
+                c[g[idx[worst]]] = _C["residual"]
+                keep[idx[worst]] = False
+                # a constellation left with one row can no longer be checked
+                left = s_g[keep]
+                u2, n2 = np.unique(left, return_counts=True)
+                for s in u2[n2 < 2]:
+                    lone_rows = keep & (s_g == s)
+                    c[g[lone_rows]] = _C["no_redundancy"]
+                    keep &= ~lone_rows
+                continue
+            w = np.ones(len(idx))
+            if p.kernel != "none":
+                for _ in range(10):  # IRLS with the kernel's weights
+                    dx, dl, res, _ = _solve(Jk[idx], sys_idx, len(su), yl[idx], sg[idx], w)
+                    w_new = np.maximum(_weights(p.kernel, thr, res / sg[idx]), 1e-6)
+                    if np.max(np.abs(w_new - w)) < 1e-4:
+                        w = w_new
+                        break
+                    w = w_new
+            weight[rk[idx]] = w
+            sigma[rk[idx]] = sg[idx] / np.sqrt(w)
+            dpos[e] = ref[e] - ref[e - 1] + dx
+            for s, d in zip(su, dl):
+                dclk[s][e] = float(d)
+            break
+    cause[k] = c
+    # rows that are valid must have a sigma (defensive: a pair dropped above keeps its cause)
+    bad = (cause == 0) & ~np.isfinite(sigma)
+    cause[bad] = _C["no_redundancy"]
+    return out

@@ -1,0 +1,150 @@
+"""Configuration of the GNSS/INS smoother (the YAML ``ins:`` section) and its method names.
+
+Grammar: ``fgo_window_ins[_nc][_<kernel>]`` with ``<kernel>`` one of
+:data:`fgnlos.graph.params.KERNELS` (robust kernel of the pseudorange
+factors). ``_nc`` means "run on the NLOS-corrected table"; the pipeline
+picks the table, the estimator only records the flag. No GTSAM import.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields, replace
+
+import numpy as np
+
+from fgnlos.errors import ConfigError
+from fgnlos.graph.params import KERNELS
+
+from .imu import ImuNoise
+
+PREFIX = "fgo_window_ins"
+
+
+@dataclass(frozen=True)
+class InsParams:
+    """All knobs of ``fgo_window_ins`` (SI units; robust thresholds in sigmas).
+
+    ``imu_T_antenna`` (4x4, maps antenna-frame points into the IMU/body
+    frame; its translation is the lever arm) has no default: a run without
+    it is refused (:func:`ins_params`), because a silently zero lever arm
+    biases the position by the lever's length.
+    """
+
+    method: str = PREFIX
+    kernel: str = "none"
+    nlos_correction: bool = False
+    thresholds: dict = field(default_factory=dict)  # kernel -> threshold [sigma]
+    imu_T_antenna: np.ndarray | None = None  # (4,4)
+    imu_rate_hz: float | None = None  # expected IMU rate; checked against the data when given
+    noise: ImuNoise = field(default_factory=ImuNoise)
+    lag_s: float = 10.0  # fixed-lag smoother window
+    earth_rotation: bool = True  # compensate the ENU frame's rotation (GTSAM omegaCoriolis)
+    gravity_mps2: float | None = None  # None: WGS-84 normal gravity at the nav origin
+    integration_sigma: float = 1e-4  # GTSAM preintegration integration noise [m/s^2 sqrt(s)]
+    init_pos_sigma_m: float = 3.0
+    init_vel_sigma_mps: float = 0.5
+    init_tilt_sigma_rad: float = 0.03  # roll/pitch prior about a level car
+    init_yaw_sigma_rad: float = 0.1
+    align_speed_mps: float = 2.0  # GNSS speed above which its velocity gives the heading
+    clock_sigma_m: float = 1.0  # clock bias process noise per step [m]
+    drift_sigma_mps: float = 1.0  # clock drift random walk [m/s per sqrt(s)]
+    clock_prior_sigma_m: float = 1.0e6
+    drift_prior_sigma_mps: float = 3000.0
+    use_doppler: bool = True
+    doppler_sigma_mps: float = 0.5
+    max_bridge_s: float = 60.0  # longest span without any pseudorange bridged by the IMU
+    relinearize_skip: int = 1  # iSAM2 relinearisation check every N updates (attitude is nonlinear)
+    relinearize_threshold: float = 0.01
+
+    def threshold(self) -> float | None:
+        return None if self.kernel == "none" else float(self.thresholds.get(self.kernel, KERNELS[self.kernel]))
+
+    @property
+    def lever_arm_m(self) -> np.ndarray:
+        return np.asarray(self.imu_T_antenna, float)[:3, 3]
+
+
+def parse_ins_method(name: str) -> InsParams:
+    """``fgo_window_ins[_nc][_<kernel>]`` -> default :class:`InsParams` (ConfigError key ``methods`` otherwise)."""
+    name = str(name)
+    if not (name == PREFIX or name.startswith(PREFIX + "_")):
+        raise ConfigError("methods", f"'{name}' is not an INS method (expected {PREFIX}[_nc][_<kernel>])")
+    kw: dict = {"method": name}
+    for tok in name[len(PREFIX):].split("_")[1:]:
+        if tok == "nc":
+            kw["nlos_correction"] = True
+        elif tok in KERNELS and "kernel" not in kw:
+            kw["kernel"] = tok
+        else:
+            raise ConfigError("methods", f"unknown or repeated suffix '{tok}' in '{name}' (kernels: {', '.join(KERNELS)}; also 'nc')")
+    return InsParams(**kw)
+
+
+def _matrix4(value, key: str) -> np.ndarray:
+    try:
+        m = np.asarray(value, float)
+    except (TypeError, ValueError):
+        raise ConfigError(key, "expected a 4x4 matrix (list of 4 rows)") from None
+    if m.shape == (16,):
+        m = m.reshape(4, 4)
+    if m.shape != (4, 4) or not np.all(np.isfinite(m)):
+        raise ConfigError(key, f"expected a finite 4x4 matrix, got shape {m.shape}")
+    if not np.allclose(m[3], [0, 0, 0, 1]) or not np.allclose(m[:3, :3] @ m[:3, :3].T, np.eye(3), atol=1e-6):
+        raise ConfigError(key, "not a rigid transform (rotation not orthonormal or last row not 0 0 0 1)")
+    return m
+
+
+def ins_params(method: str, section: dict | None = None, prefix: str = "ins") -> InsParams:
+    """Method name plus the ``ins:`` config section -> validated :class:`InsParams`.
+
+    Unknown keys and bad values raise :class:`ConfigError` naming
+    ``ins.<key>``; a missing ``imu_T_antenna`` raises one naming it.
+    """
+    from fgnlos.config import dataclass_from_dict
+
+    p = parse_ins_method(method)
+    section = section or {}
+    if not isinstance(section, dict):
+        raise ConfigError(prefix, f"expected a mapping, got {type(section).__name__}")
+    known = {f.name: f for f in fields(InsParams)}
+    kw = {}
+    for key, value in section.items():
+        full = f"{prefix}.{key}"
+        if key not in known or key in ("method", "kernel", "nlos_correction"):
+            raise ConfigError(full, f"unknown key (known: {', '.join(sorted(k for k in known if k not in ('method', 'kernel', 'nlos_correction')))})")
+        default = getattr(p, key)
+        if key == "imu_T_antenna":
+            kw[key] = _matrix4(value, full)
+        elif key == "noise":
+            kw[key] = dataclass_from_dict(ImuNoise, value, full)
+            for f in fields(ImuNoise):
+                v = getattr(kw[key], f.name)
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0:
+                    raise ConfigError(f"{full}.{f.name}", f"must be a non-negative number, got {v!r}")
+        elif key == "thresholds":
+            if not isinstance(value, dict) or any(k not in KERNELS or k == "none" for k in value):
+                raise ConfigError(full, f"expected a mapping kernel -> threshold (kernels: {', '.join(k for k in KERNELS if k != 'none')})")
+            kw[key] = {k: float(v) for k, v in value.items()}
+        elif isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(full, f"expected true/false, got {value!r}")
+            kw[key] = value
+        elif isinstance(default, int):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(full, f"expected a positive integer, got {value!r}")
+            kw[key] = value
+        else:  # float or optional float
+            if value is None and default is None:
+                kw[key] = None
+                continue
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise ConfigError(full, f"expected a number, got {value!r}") from None
+            if not v > 0:
+                raise ConfigError(full, f"must be positive, got {value!r}")
+            kw[key] = v
+    p = replace(p, **kw)
+    if p.imu_T_antenna is None:
+        raise ConfigError(f"{prefix}.imu_T_antenna", "missing extrinsic: the 4x4 antenna-to-IMU transform (lever arm) is required")
+    return p
