@@ -200,6 +200,7 @@ def build_range_table(
         usable=usable & np.isfinite(pr),
         nlos_delay_m=np.zeros(n),
         nlos_flag=np.zeros(n, bool),
+        epoch_flag=obs.epoch_flag[keep_ep].astype(np.int8),
     )
     unsolved = ~np.all(np.isfinite(pos), axis=1) & (status == "")
     status[unsolved] = "unsolved"

@@ -133,6 +133,7 @@ class RangeTable:
     nlos_flag: np.ndarray = None  # (n,) bool, detected NLOS
     truth_nlos: np.ndarray | None = None  # (n,) bool truth label (simulated drives only)
     truth_delay_m: np.ndarray | None = None  # (n,) true extra path (simulated drives only)
+    epoch_flag: np.ndarray | None = _per_epoch()  # (n_epochs,) RINEX epoch flag (1 = power failure before this epoch)
 
     @property
     def n_epochs(self) -> int:
