@@ -134,6 +134,12 @@ def run_sim_config(cfg: dict, progress: bool = True):
             if m == "wls_ne":
                 # exclusion: an epoch left with too few satellites is unavailable (paper Tables 2-3)
                 sol.pos_ecef_m[~a.available] = np.nan
+        elif m.startswith("fgo_window_ins"):
+            from fgnlos.ins.pipeline import run_ins_sim
+
+            base, corr = _split_nlos_suffix(m)
+            sol = run_ins_sim(sim, table if corr is None else nlos_table(corr).table, base, cfg, wls)
+            sol.method = m
         elif m.startswith("fgo_"):
             from fgnlos.graph import run_graph
 

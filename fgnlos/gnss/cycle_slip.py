@@ -188,6 +188,13 @@ def _weights(kernel: str, thr: float, r: np.ndarray) -> np.ndarray:
     return np.ones_like(r)
 
 
+def _median(a: np.ndarray) -> float:
+    """Median of a few values (np.median costs 25 us per call on these)."""
+    r = np.sort(a)
+    m = len(r) // 2
+    return float(r[m] if len(r) % 2 else 0.5 * (r[m - 1] + r[m]))
+
+
 def _solve(J, sys_idx, n_sys, y, sigma, w=None):
     """Weighted LS of y = J dx + delta[sys]; returns (dx, delta, residual, standardised residual)."""
     m = len(y)
@@ -197,17 +204,22 @@ def _solve(J, sys_idx, n_sys, y, sigma, w=None):
     sw = 1.0 / sigma if w is None else np.sqrt(w) / sigma
     Aw = A * sw[:, None]
     bw = y * sw
-    sol, *_ = np.linalg.lstsq(Aw, bw, rcond=None)
+    N_inv = np.linalg.pinv(Aw.T @ Aw)  # 4-5 unknowns: one small inverse serves the solve and the hat matrix
+    sol = N_inv @ (Aw.T @ bw)
     res = y - A @ sol
     # Baarda's w-test: residual over its own sigma sqrt(1 - h_ii)
-    N_inv = np.linalg.pinv(Aw.T @ Aw)
     h = np.einsum("ij,jk,ik->i", Aw, N_inv, Aw)
     wt = res * sw / np.sqrt(np.maximum(1.0 - h, 1e-12))
     return sol[:3], sol[3:], res, wt
 
 
-def detect_slips(table: RangeTable, params: SlipParams | None = None) -> TdcpPairs:
-    """Pair every row with its satellite's previous epoch and run the tests of the module docstring."""
+def detect_slips(table: RangeTable, params: SlipParams | None = None, ref_pos_ecef_m: np.ndarray | None = None) -> TdcpPairs:
+    """Pair every row with its satellite's previous epoch and run the tests of the module docstring.
+
+    ``ref_pos_ecef_m`` (E,3): where to linearise the residual test (default
+    ``table.ref_pos_ecef_m``); a pair with a NaN there is not tested and not
+    used (``no_redundancy``). Metres of error there change the test by mm.
+    """
     p = params or SlipParams()
     t = table
     n, E = len(t.epoch_idx), t.n_epochs
@@ -265,15 +277,18 @@ def detect_slips(table: RangeTable, params: SlipParams | None = None) -> TdcpPai
         if len(idx):
             key = ek[idx].astype(np.int64) * 64 + np.searchsorted(systems, sysk[idx])
             order = np.argsort(key, kind="stable")
-            ks, inv = np.unique(key[order], return_inverse=True)
-            med = np.array([np.median(diff[idx[order]][inv == g]) for g in range(len(ks))])
+            ks, start, inv = np.unique(key[order], return_index=True, return_inverse=True)
+            vals = diff[idx[order]]
+            ends = np.append(start[1:], len(vals))
+            med = np.array([_median(vals[a:b]) for a, b in zip(start, ends)])
             dev = np.empty(len(idx))
-            dev[order] = diff[idx[order]] - med[inv]
+            dev[order] = vals - med[inv]
             bad = np.zeros(len(k), bool)
             bad[idx] = np.abs(dev) > p.doppler_tol_cyc
             mark(bad, "doppler")
     # geometry at the reference positions (per-epoch WLS fixes)
-    ref = np.asarray(t.ref_pos_ecef_m, float) if t.ref_pos_ecef_m is not None else np.full((E, 3), np.nan)
+    ref = ref_pos_ecef_m if ref_pos_ecef_m is not None else t.ref_pos_ecef_m
+    ref = np.asarray(ref, float) if ref is not None else np.full((E, 3), np.nan)
     el = np.asarray(t.elev_rad, float)[k] if t.elev_rad is not None else np.full(len(k), np.pi / 2)
     sig = p.sigma_m / np.sin(np.clip(np.where(np.isfinite(el), el, np.pi / 2), p.min_elev_rad, np.pi / 2))
     y[k] = yy
@@ -301,7 +316,7 @@ def detect_slips(table: RangeTable, params: SlipParams | None = None) -> TdcpPai
         c[g[lone]] = _C["no_redundancy"]
         for s in uniq:
             m = s_g == s
-            code_dclk[s][e] = float(np.median((pr[rk[m]] - rng_k[m]) - (pr[rj[m]] - rng_j[m])))
+            code_dclk[s][e] = _median((pr[rk[m]] - rng_k[m]) - (pr[rj[m]] - rng_j[m]))
         keep = ~lone
         sg = sig[g]
         while True:

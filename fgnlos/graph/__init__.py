@@ -7,6 +7,10 @@ Configurations, selected by method name (:func:`parse_method`):
 * ``fgo_window[_<kernel>]``: fixed-lag smoother (iSAM2) over ``lag_s``
   seconds with constant-velocity, clock and Doppler between-epoch factors.
 * ``fgo_batch[_<kernel>|_gnc]``: the whole drive in one graph (LM or GNC).
+* ``_tdcp`` in a window or batch name (``fgo_window_tdcp_cauchy``,
+  ``fgo_batch_tdcp``): time-differenced carrier-phase rows between consecutive
+  epochs after cycle-slip screening (:mod:`fgnlos.graph.tdcp`,
+  :mod:`fgnlos.gnss.cycle_slip`).
 
 Entry point: :func:`run_graph`. A new factor type is a
 :class:`~fgnlos.graph.sources.FactorSource` (see that module's docstring)

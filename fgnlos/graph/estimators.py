@@ -288,7 +288,12 @@ def run_graph_detailed(
     if p.use_tdcp:
         from .tdcp import TdcpSource
 
-        tdcp = TdcpSource(table, p)
+        ref = prep.init_pos
+        if not np.all(np.isfinite(ref)):
+            # the slip tests linearise at per-epoch fixes: take the snapshot graph's where none was given
+            snap = run_graph_detailed(table, "fgo_snapshot", GraphParams(mode="snapshot"), init).solution.pos_ecef_m
+            ref = np.where(np.isfinite(ref), ref, snap)
+        tdcp = TdcpSource(table, p, ref_pos_ecef_m=ref)
         sources.append(tdcp)
     _RUNNERS[p.mode](prep, p, out, sources)
     sol = out.solution(p.method, time.perf_counter() - t0, p.max_gdop if p.mode == "snapshot" else None)
@@ -302,7 +307,7 @@ def run_graph(table: RangeTable, method: str, params: dict | None = None, init: 
     Parameters
     ----------
     table : the estimator input (pseudoranges corrected, sigma_m, usable).
-    method : ``fgo_snapshot``, ``fgo_window[_<kernel>]``, ``fgo_batch[_<kernel>|_gnc]``.
+    method : ``fgo_snapshot``, ``fgo_window[_tdcp][_<kernel>]``, ``fgo_batch[_tdcp][_<kernel>|_gnc]``.
     params : overrides of :class:`GraphParams` fields (the YAML ``graph:``
         section); an unknown key or value raises ConfigError naming it.
     init : per-epoch fixes (e.g. ``wls``) used as initial values; default

@@ -91,6 +91,8 @@ def simulate_drive(
     biases: list[tuple[str, int, int, float]] | None = None,
     clock_jump_epoch: int | None = None,
     elev_mask_rad: float = np.deg2rad(15.0),
+    phase_sigma_m: float | None = None,
+    slips: list[tuple[str, int, float]] | None = None,
 ) -> SimDrive:
     """Simulate a drive.
 
@@ -101,6 +103,12 @@ def simulate_drive(
     clock_jump_epoch : from this epoch on every receiver clock is 1 ms later
         (the u-blox whole-millisecond clock step).
     sigma_m is ``sigma0_m / sin(elev)``; the noise drawn has exactly that sigma.
+    phase_sigma_m : when given, carrier phase [cycles] with the same range
+        model, ``lambda*phi = rho + c*dt_rx + lambda*N + bias + noise`` (a random
+        integer ambiguity N per satellite, white noise of this sigma [m]; the
+        multipath/NLOS ``biases`` lengthen the carrier path too); else NaN.
+    slips : (sat, epoch, cycles) cycle slips added to the phase from that epoch on
+        (LLI not set: the receiver did not notice).
     """
     rng = np.random.default_rng(seed)
     times = np.asarray(times_s, dtype=float) if times_s is not None else t0_s + dt_s * np.arange(n_epochs)
@@ -147,6 +155,12 @@ def simulate_drive(
     ) / SPEED_OF_LIGHT_MPS
     rr = np.einsum("ij,ij->i", los, sat_vel - vr) + sag_rate + SPEED_OF_LIGHT_MPS * drift[ep]
     doppler = -(rr + doppler_sigma_mps * rng.standard_normal(len(ep))) / lam
+    phase = np.full(len(ep), np.nan)
+    if phase_sigma_m is not None:
+        amb = rng.integers(-10**7, 10**7, size=n_sat).astype(float)
+        phase = (rng_m + SPEED_OF_LIGHT_MPS * clk_rows + bias + phase_sigma_m * rng.standard_normal(len(ep))) / lam + amb[js]
+        for sat, a, cyc in slips or []:
+            phase[(sat_arr == sat) & (ep >= a)] += cyc
     keep = el > elev_mask_rad
     n = int(keep.sum())
     table = RangeTable(
@@ -166,7 +180,7 @@ def simulate_drive(
         azim_rad=az[keep],
         cn0_dbhz=np.full(n, 42.0),
         doppler_hz=doppler[keep],
-        phase_cyc=np.full(n, np.nan),
+        phase_cyc=phase[keep],
         lli=np.zeros(n, dtype=int),
         wavelength_m=lam[keep],
         sigma_m=sigma[keep],

@@ -73,9 +73,9 @@ class TdcpSource:
 
     name = "tdcp"
 
-    def __init__(self, table: RangeTable, params: GraphParams, pairs: TdcpPairs | None = None):
+    def __init__(self, table: RangeTable, params: GraphParams, pairs: TdcpPairs | None = None, ref_pos_ecef_m: np.ndarray | None = None):
         self.p = params
-        self.pairs = pairs if pairs is not None else detect_slips(table, slip_params(params))
+        self.pairs = pairs if pairs is not None else detect_slips(table, slip_params(params), ref_pos_ecef_m)
         rows = np.nonzero(self.pairs.valid)[0]
         rows = rows[np.argsort(table.epoch_idx[rows], kind="stable")]
         bounds = np.searchsorted(table.epoch_idx[rows], np.arange(table.n_epochs + 1))
@@ -105,7 +105,7 @@ class TdcpSource:
             if m.sum() < 2 or s not in ctx.keys.clocks:
                 continue
             key = tdcp_clock_key(s, ctx.k)
-            d0 = float(np.median(pr.y_m[rows[m]] - (rng_k[m] - rng_j[m])))
+            d0 = float(np.mean(pr.y_m[rows[m]] - (rng_k[m] - rng_j[m])))  # any value: the rows are linear
             ctx.values.insert(key, np.array([d0]))
             ctx.x0[key] = d0
             ctx.stamps[key] = ctx.t_s

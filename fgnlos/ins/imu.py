@@ -112,8 +112,8 @@ def check_imu(imu: ImuData, rate_hz: float | None = None, rate_tol: float = 0.05
     d = np.diff(t)
     if np.any(d <= 0):
         i = int(np.flatnonzero(d <= 0)[0])
-        what = "repeats" if d[i] == 0 else "goes back in"
-        raise InputError(where, f"IMU time {what} time at sample {i + 1} ({t[i]:.4f} -> {t[i + 1]:.4f} s): timestamps must increase",
+        what = "repeats" if d[i] == 0 else "goes back"
+        raise InputError(where, f"IMU time {what} at sample {i + 1} ({t[i]:.4f} -> {t[i + 1]:.4f} s): timestamps must increase",
                          _line(path, i + 1))
     nominal = 1.0 / rate_hz if rate_hz else float(np.median(d))
     if rate_hz:

@@ -169,12 +169,12 @@ def _viewpoint(hdr, path) -> np.ndarray:
         return T
     try:
         v = [float(s) for s in hdr["VIEWPOINT"]]
-        if len(v) != 7:
+        if len(v) != 7 or not all(np.isfinite(v)):
             raise ValueError
         T[:3, :3] = _quat_wxyz_to_R(v[3:])
         T[:3, 3] = v[:3]
     except ValueError:
-        raise InputError(path, "VIEWPOINT must be 'tx ty tz qw qx qy qz' with a non-zero quaternion",
+        raise InputError(path, "VIEWPOINT must be 'tx ty tz qw qx qy qz' (finite, with a non-zero quaternion)",
                          hdr["_lines"]["VIEWPOINT"]) from None
     return T
 

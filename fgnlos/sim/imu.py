@@ -100,7 +100,8 @@ def simulate_imu(trajectory, origin_llh: tuple, imu_T_antenna=None, rate_hz: flo
     if flat_gravity:
         g_n = np.tile([0.0, 0.0, -float(normal_gravity_mps2(np.deg2rad(lat0), h0))], (n, 1))
     else:
-        lat, lon, h = pymap3d.enu2geodetic(pos[:, 0], pos[:, 1], pos[:, 2], lat0, lon0, h0, deg=False)
+        lat, lon, h = pymap3d.enu2geodetic(pos[:, 0], pos[:, 1], pos[:, 2], lat0, lon0, h0)  # degrees in and out
+        lat, lon = np.deg2rad(lat), np.deg2rad(lon)
         up_ecef = np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], -1)
         up_n = up_ecef @ ecef_R_enu(np.deg2rad(lat0), np.deg2rad(lon0))  # rows: local up in origin ENU
         g_n = -normal_gravity_mps2(lat, h)[:, None] * up_n

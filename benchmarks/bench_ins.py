@@ -1,0 +1,129 @@
+"""GNSS/INS (issue 7): speed of fgo_window_ins and the comparison on both simulated canyons.
+
+    .venv/bin/python benchmarks/bench_ins.py [--duration 240] [--seeds 1] [--repeats 3]
+
+Per canyon preset: a simulated drive (NLOS, multipath, noise) whose
+RangeTable keeps only the 2 highest satellites from t = 100 s for
+``--outage`` seconds (a stretch with < 4 satellites), a noisy MEMS IMU at
+100 Hz from the drive's trajectory (lever arm 0.8, -0.4, 1.2 m), and
+``fgo_window`` vs ``fgo_window_ins`` vs ``fgo_window_ins_nc_huber`` (NLOS
+correction of the paper, Algorithm 3 with the city's true facades, so that
+perception errors are not mixed in). Prints horizontal/3D RMSE, the error
+during the outage and epochs solved, then the speed (median of repeats,
+epochs/s, lag 10 s) with fgo_window measured in the same process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+LEVER = np.array([0.8, -0.4, 1.2])
+
+
+def outage_table(table, t0_s: float, dur_s: float, keep: int = 2):
+    """Copy of ``table`` with only the ``keep`` highest usable satellites per epoch in [t0, t0+dur)."""
+    t = table.take(np.arange(len(table.epoch_idx)))
+    rel = t.epoch_time_s - t.epoch_time_s[0]
+    for k in np.flatnonzero((rel >= t0_s) & (rel < t0_s + dur_s)):
+        rows = np.flatnonzero((t.epoch_idx == k) & t.usable)
+        drop = rows[np.argsort(-t.elev_rad[rows])][keep:]
+        t.usable[drop] = False
+    return t, (rel >= t0_s) & (rel < t0_s + dur_s)
+
+
+def errors(sol, sim):
+    from fgnlos.gnss.geometry import ecef_to_enu
+
+    d = np.full((sim.n_epochs, 3), np.nan)
+    for k in range(sim.n_epochs):
+        if np.all(np.isfinite(sol.pos_ecef_m[k])):
+            d[k] = ecef_to_enu(sol.pos_ecef_m[k], sim.pos_ecef_m[k])
+    return np.hypot(d[:, 0], d[:, 1]), np.linalg.norm(d, axis=1)
+
+
+def rms(x):
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x**2))) if len(x) else float("nan")
+
+
+def canyon(preset: str, seed: int, duration: float, outage: float):
+    from fgnlos.graph import run_graph
+    from fgnlos.gnss.wls import WlsParams, solve_wls
+    from fgnlos.ins import run_ins
+    from fgnlos.nlos import NlosParams, apply_nlos
+    from fgnlos.pipeline_sim import _weighted
+    from fgnlos.sim.drive import simulate_drive
+    from fgnlos.sim.imu import simulate_imu
+
+    cfg = {"gnss": {"systems": ["G", "C"], "elev_mask_deg": 20.0, "max_gdop": 30.0,
+                    "weights": {"model": "eq12", "a": 30.0, "A": 32.0, "F": 10.0, "T": 45.0, "sigma_code_m": 0.3}}}
+    sim = simulate_drive({"preset": preset, "seed": seed, "duration_s": duration})
+    base = _weighted(sim.ranges, cfg)
+    table, in_out = outage_table(base, 100.0, outage)
+    wls = solve_wls(table, WlsParams(max_gdop=30.0), method="wls", x0_ecef_m=sim.origin_ecef_m)
+    facades = [sim.truth_facades(k) for k in range(sim.n_epochs)]
+    nc = apply_nlos(table, facades, "paper", NlosParams()).table
+    T = np.eye(4)
+    T[:3, 3] = LEVER
+    sp = sim.params
+    imu, _ = simulate_imu(sim.trajectory, (sp.origin_lat_deg, sp.origin_lon_deg, sp.origin_height_m), T, 100.0, seed=seed)
+    ins = {"imu_T_antenna": T, "imu_rate_hz": 100.0}
+    rows = []
+    for name, fn in [
+        ("fgo_window", lambda: run_graph(table, "fgo_window", {}, init=wls)),
+        ("fgo_window_ins", lambda: run_ins(table, "fgo_window_ins", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
+        ("fgo_window_ins_nc_huber", lambda: run_ins(nc, "fgo_window_ins_huber", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
+        ("fgo_window_ins (no Earth rate)", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, "earth_rotation": False}, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
+    ]:
+        t0 = time.perf_counter()
+        sol = fn()
+        wall = time.perf_counter() - t0
+        eh, e3 = errors(sol, sim)
+        rows.append((name, int(sol.solved.sum()), sim.n_epochs, rms(eh), rms(e3), rms(eh[in_out]), float(np.nanmax(eh[in_out])) if np.isfinite(eh[in_out]).any() else np.nan, wall))
+    n_sat = np.bincount(table.epoch_idx[table.usable], minlength=sim.n_epochs)
+    print(f"\n{preset} seed {seed}: {duration:g} s, outage {outage:g} s with {int(n_sat[in_out].max())} satellites (elsewhere median {np.median(n_sat[~in_out]):.0f})")
+    print(f"{'method':32s} {'solved':>9s} {'h_rmse':>8s} {'3d_rmse':>8s} {'h_rmse_out':>10s} {'h_max_out':>9s} {'wall_s':>7s}")
+    for name, ns, ne, h, d3, ho, hm, w in rows:
+        print(f"{name:32s} {ns:4d}/{ne:<4d} {h:8.2f} {d3:8.2f} {ho:10.2f} {hm:9.2f} {w:7.2f}")
+    return sim, table, imu, ins, wls
+
+
+def speed(sim, table, imu, ins, wls, repeats: int):
+    from fgnlos.graph import run_graph
+    from fgnlos.ins import run_ins
+
+    res = {}
+    for name, fn in [("fgo_window", lambda: run_graph(table, "fgo_window", {"lag_s": 10.0}, init=wls)),
+                     ("fgo_window_ins", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, "lag_s": 10.0}, init=wls, nav_origin_ecef_m=sim.origin_ecef_m))]:
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t0)
+        res[name] = float(np.median(ts))
+    E = sim.n_epochs
+    print(f"\nspeed, lag 10 s, {E} epochs, IMU {imu.rate_hz:.0f} Hz (median of {repeats}):")
+    for name, t in res.items():
+        print(f"  {name:16s} {t:6.2f} s  {E / t:7.1f} epochs/s")
+    print(f"  ratio fgo_window_ins / fgo_window: {res['fgo_window_ins'] / res['fgo_window']:.1f}x (fgo_window_ins includes its GNSS-only fgo_window pre-pass)")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--duration", type=float, default=240.0)
+    ap.add_argument("--outage", type=float, default=25.0)
+    ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--repeats", type=int, default=3)
+    a = ap.parse_args()
+    last = None
+    for preset in ("canyon1", "canyon2"):
+        for seed in range(1, a.seeds + 1):
+            last = canyon(preset, seed, a.duration, a.outage)
+    speed(*last, a.repeats)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,289 @@
+"""A short local facade map: facades seen in the last T seconds, moved by dead reckoning.
+
+The paper's Algorithm 3 uses only the facades of the current LiDAR frame. In a
+canyon the frame misses facades that are occluded now (a bus, a podium) or
+out of the top beam, although the same vehicle saw them a few seconds ago.
+This module keeps those facades in a local, level dead-reckoning (DR) frame
+and hands NLOS detection the union "current frame + remembered facades",
+expressed in the current antenna ENU frame.
+
+Dead reckoning: the measured INS heading (clockwise from north, with its yaw
+noise) and a wheel-speed odometer, integrated with the trapezoid rule,
+
+    p_k = p_{k-1} + 0.5 (v_{k-1} + v_k) dt_k * u(h_{k-1}, h_k),
+
+u the mean unit direction (east = sin h, north = cos h) of the two headings.
+The odometer is modelled by ``noisy_odometer``: a constant scale error
+N(0, scale_sigma^2) per drive plus white N(0, white_sigma_mps^2) per sample
+(defaults 1 % and 0.05 m/s, typical of a production wheel-speed sensor;
+the simulation has no odometer, so its noise is made here from its own seed
+stream). The DR frame's axes are the antenna ENU axes: over the few hundred
+metres of a 20 s horizon the ENU frames of two antenna positions differ by
+< 1e-4 rad (Earth curvature), far below the yaw noise, so facades move by
+translation only. Up coordinates are kept relative to the antenna (a street
+is level within a horizon of 20 s; the DR frame has no height). Hand-written
+with numpy: a few tens of rectangles per epoch, no library does this
+bookkeeping.
+
+Merging: a new facade and a map facade are the same plane when their normals
+are within ``merge_angle_deg``, the new facade's midpoint lies within
+``merge_dist_m`` of the map plane, and their horizontal extents overlap by at
+least ``min_overlap`` of the shorter one (coplanar neighbouring buildings of
+one street front touch but do not overlap, so they stay separate facades
+with their own heights). The merged facade has the union of the extents, and
+the observation-count-weighted mean of normal, plane offset and tops.
+
+Public API:
+  FacadeMapParams, noisy_odometer(speed_mps, seed, ...), dead_reckon(t_s, speed_mps, heading_rad),
+  FacadeMap(params).update(t_s, pos_m, facades) -> Facades, map_facades(...) (whole drive)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fgnlos.errors import ConfigError
+from fgnlos.lidar.types import Facades
+
+MAP_ID_OFFSET = 100_000  # ids of remembered facades: offset + map slot (frame facades keep their ids)
+
+
+@dataclass(frozen=True)
+class FacadeMapParams:
+    """Local facade map settings (config ``lidar.map``; ``lidar.map_s`` is ``horizon_s``).
+
+    horizon_s : a facade not seen for longer than this is forgotten [s]
+    merge_angle_deg, merge_dist_m, min_overlap : same-plane test (module doc)
+    max_range_m : remembered facades farther than this horizontally are not output [m]
+        (the truth facade set of the simulation uses 100 m)
+    min_distance_m : remembered facades whose plane is closer to the antenna than this
+        (the vehicle is on or behind the plane: a DR error) are not output [m]
+    odo_scale_sigma, odo_white_sigma_mps : odometer noise (``noisy_odometer``)
+    odo_seed : extra seed of the odometer noise stream (combined with the drive seed)
+    """
+
+    horizon_s: float = 20.0
+    merge_angle_deg: float = 5.0
+    merge_dist_m: float = 1.0
+    min_overlap: float = 0.5
+    max_range_m: float = 100.0
+    min_distance_m: float = 1.0
+    odo_scale_sigma: float = 0.01
+    odo_white_sigma_mps: float = 0.05
+    odo_seed: int = 0
+
+    def __post_init__(self):
+        for k in ("horizon_s", "merge_angle_deg", "merge_dist_m", "min_overlap", "max_range_m",
+                  "min_distance_m", "odo_scale_sigma", "odo_white_sigma_mps"):
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0):
+                raise ConfigError(f"lidar.map.{k}", f"must be a finite number >= 0, got {v!r}")
+        if self.min_overlap > 1:
+            raise ConfigError("lidar.map.min_overlap", f"must be in [0, 1], got {self.min_overlap!r}")
+
+
+def noisy_odometer(speed_mps, seed: int, scale_sigma: float = 0.01, white_sigma_mps: float = 0.05,
+                   odo_seed: int = 0) -> np.ndarray:
+    """Wheel-speed odometer [m/s]: v (1 + s) + w, s ~ N(0, scale_sigma^2) once, w ~ N(0, white^2) per sample."""
+    v = np.asarray(speed_mps, float)
+    rng = np.random.default_rng([int(seed), 9001, int(odo_seed)])  # own stream, not one of the simulation's
+    s = rng.standard_normal() * scale_sigma
+    return v * (1.0 + s) + rng.standard_normal(v.shape) * white_sigma_mps
+
+
+def dead_reckon(t_s, speed_mps, heading_rad) -> np.ndarray:
+    """(n,2) east/north position [m] of the vehicle in the DR frame (0 at the first epoch).
+
+    t_s : (n,) epoch times [s]; speed_mps : (n,) forward speed; heading_rad : (n,)
+    clockwise from north. Trapezoid rule with the mean direction of the two headings.
+    """
+    t = np.asarray(t_s, float)
+    v = np.asarray(speed_mps, float)
+    h = np.asarray(heading_rad, float)
+    u = np.stack([np.sin(h), np.cos(h)], axis=-1)  # heading clockwise from north -> (east, north)
+    if len(t) < 2:
+        return np.zeros((len(t), 2))
+    um = u[1:] + u[:-1]
+    um /= np.maximum(np.linalg.norm(um, axis=1, keepdims=True), 1e-12)
+    step = (0.5 * (v[1:] + v[:-1]) * np.diff(t))[:, None] * um
+    return np.vstack([np.zeros((1, 2)), np.cumsum(step, axis=0)])
+
+
+class FacadeMap:
+    """Facades remembered in the DR frame; ``update`` adds one frame and returns the union."""
+
+    def __init__(self, params: FacadeMapParams | None = None):
+        self.p = params or FacadeMapParams()
+        self._cos_tol = np.cos(np.radians(self.p.merge_angle_deg))
+        z2, z = np.zeros((0, 2)), np.zeros(0)
+        # per map facade: top-corner horizontal positions (DR frame), their up coordinates
+        # (antenna-relative), bottom and squared box-centre heights, unit normal, observation count, last seen
+        self.e_xy, self.f_xy, self.normal = z2, z2.copy(), z2.copy()
+        self.e_z, self.f_z, self.bottom_z, self.centre_z2 = z, z.copy(), z.copy(), z.copy()
+        self.n_obs, self.last_s = z.copy(), z.copy()
+        self.truncated = np.zeros(0, bool)
+
+    @property
+    def n(self) -> int:
+        return len(self.n_obs)
+
+    def update(self, t_s: float, pos_m, facades: Facades) -> Facades:
+        """Add the frame's facades (antenna ENU at DR position ``pos_m`` (2,)), forget old ones,
+        and return the frame's facades followed by the remembered ones not seen in this frame,
+        all in the antenna ENU frame at ``pos_m``."""
+        pos = np.asarray(pos_m, float).reshape(2)
+        keep = self.last_s >= t_s - self.p.horizon_s
+        self._select(keep)
+        seen = np.zeros(self.n, bool)
+        new_rows = []
+        for i in range(facades.n):
+            j = self._match(facades, i, pos)
+            if j < 0:
+                new_rows.append(i)
+            else:
+                self._merge(j, facades, i, pos, t_s)
+                seen[j] = True
+        out_idx = np.flatnonzero(~seen)  # remembered, not in this frame (computed before appending)
+        self._append(facades, np.asarray(new_rows, int), pos, t_s)
+        return _concat(facades, self._facades_at(pos, out_idx))
+
+    # ----- internals ------------------------------------------------------------------
+    def _select(self, m):
+        for name in ("e_xy", "f_xy", "normal", "e_z", "f_z", "bottom_z", "centre_z2", "n_obs", "last_s", "truncated"):
+            setattr(self, name, getattr(self, name)[m])
+
+    def _match(self, fac: Facades, i: int, pos) -> int:
+        if self.n == 0:
+            return -1
+        n_i = np.asarray(fac.normal_enu[i, :2], float)
+        e_i, f_i = fac.e_enu_m[i, :2] + pos, fac.f_enu_m[i, :2] + pos
+        same_dir = self.normal @ n_i >= self._cos_tol
+        mid = 0.5 * (e_i + f_i)
+        off = np.abs(np.einsum("ij,ij->i", mid[None] - self.e_xy, self.normal))
+        along, lo, hi = self._axis()
+        s0 = np.einsum("ij,ij->i", e_i[None] - self.e_xy, along)
+        s1 = np.einsum("ij,ij->i", f_i[None] - self.e_xy, along)
+        nlo, nhi = np.minimum(s0, s1), np.maximum(s0, s1)
+        overlap = np.minimum(hi, nhi) - np.maximum(lo, nlo)
+        shorter = np.maximum(np.minimum(hi - lo, nhi - nlo), 1e-6)
+        ok = same_dir & (off <= self.p.merge_dist_m) & (overlap >= self.p.min_overlap * shorter)
+        if not ok.any():
+            return -1
+        return int(np.flatnonzero(ok)[np.argmin(off[ok])])
+
+    def _axis(self):
+        d = self.f_xy - self.e_xy
+        length = np.linalg.norm(d, axis=1)
+        along = d / np.maximum(length, 1e-12)[:, None]
+        return along, np.zeros(self.n), length
+
+    def _merge(self, j: int, fac: Facades, i: int, pos, t_s: float):
+        w0 = self.n_obs[j]
+        w = w0 + 1.0
+        n = self.normal[j] * w0 + np.asarray(fac.normal_enu[i, :2], float)
+        n /= np.linalg.norm(n)
+        e_i, f_i = fac.e_enu_m[i, :2] + pos, fac.f_enu_m[i, :2] + pos
+        # plane offset: weighted mean of the map's and the new facade's (n . p = c)
+        c = (w0 * (n @ (0.5 * (self.e_xy[j] + self.f_xy[j]))) + n @ (0.5 * (e_i + f_i))) / w
+        along = np.array([-n[1], n[0]])
+        if along @ (self.f_xy[j] - self.e_xy[j]) < 0:
+            along = -along  # keep E -> F direction of the map facade
+        s = np.array([self.e_xy[j] @ along, self.f_xy[j] @ along, e_i @ along, f_i @ along])
+        zs = np.array([self.e_z[j], self.f_z[j], fac.e_enu_m[i, 2], fac.f_enu_m[i, 2]])
+        # the map's E/F tops and the new one's, as weighted means at the union's ends
+        sa, sb = s[:2], s[2:]
+        sign = 1.0 if (sb[1] - sb[0]) >= 0 else -1.0
+        if sign < 0:
+            sb, zs[2:] = sb[::-1], zs[2:][::-1]
+        lo, hi = min(sa[0], sb[0]), max(sa[1], sb[1])
+        top_lo = (w0 * zs[0] + zs[2]) / w
+        top_hi = (w0 * zs[1] + zs[3]) / w
+        base = c * n
+        self.e_xy[j] = base + lo * along
+        self.f_xy[j] = base + hi * along
+        self.normal[j] = n
+        self.e_z[j], self.f_z[j] = top_lo, top_hi
+        self.bottom_z[j] = (w0 * self.bottom_z[j] + fac.bottom_z_m[i]) / w
+        cz = _centre_z2(fac, i)
+        self.centre_z2[j] = (w0 * self.centre_z2[j] + cz) / w
+        self.n_obs[j] = w
+        self.last_s[j] = t_s
+        self.truncated[j] = bool(fac.truncated[i])
+
+    def _append(self, fac: Facades, rows, pos, t_s: float):
+        if len(rows) == 0:
+            return
+        self.e_xy = np.vstack([self.e_xy, fac.e_enu_m[rows, :2] + pos])
+        self.f_xy = np.vstack([self.f_xy, fac.f_enu_m[rows, :2] + pos])
+        nrm = np.asarray(fac.normal_enu[rows, :2], float)
+        self.normal = np.vstack([self.normal, nrm / np.linalg.norm(nrm, axis=1, keepdims=True)])
+        self.e_z = np.r_[self.e_z, fac.e_enu_m[rows, 2]]
+        self.f_z = np.r_[self.f_z, fac.f_enu_m[rows, 2]]
+        self.bottom_z = np.r_[self.bottom_z, fac.bottom_z_m[rows]]
+        self.centre_z2 = np.r_[self.centre_z2, [_centre_z2(fac, i) for i in rows]]
+        self.n_obs = np.r_[self.n_obs, np.ones(len(rows))]
+        self.last_s = np.r_[self.last_s, np.full(len(rows), float(t_s))]
+        self.truncated = np.r_[self.truncated, np.asarray(fac.truncated[rows], bool)]
+
+    def _facades_at(self, pos, idx) -> Facades:
+        """Map facades ``idx`` in the antenna ENU frame at DR position ``pos``, range-filtered."""
+        if len(idx) == 0:
+            return Facades.empty()
+        e = self.e_xy[idx] - pos
+        f = self.f_xy[idx] - pos
+        n = self.normal[idx].copy()
+        flip = np.einsum("ij,ij->i", e, n) > 0  # normal toward the antenna (the origin), as perception does
+        n[flip] *= -1
+        dist = -np.einsum("ij,ij->i", e, n)
+        # horizontal distance antenna -> segment EF
+        d = f - e
+        L2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-12)
+        s = np.clip(-np.einsum("ij,ij->i", e, d) / L2, 0.0, 1.0)
+        hd = np.linalg.norm(e + s[:, None] * d, axis=1)
+        ok = (hd <= self.p.max_range_m) & (dist >= self.p.min_distance_m)
+        if not ok.any():
+            return Facades.empty()
+        e, f, n, dist, idx = e[ok], f[ok], n[ok], dist[ok], np.asarray(idx)[ok]
+        e3 = np.c_[e, self.e_z[idx]]
+        f3 = np.c_[f, self.f_z[idx]]
+        mid = 0.5 * (e + f)
+        alpha = np.sqrt(np.einsum("ij,ij->i", mid, mid) + self.centre_z2[idx])
+        return Facades(e3, f3, self.bottom_z[idx].copy(), np.c_[n, np.zeros(len(n))], dist, alpha, self.truncated[idx].copy(), MAP_ID_OFFSET + idx)
+
+
+def _centre_z2(fac: Facades, i: int) -> float:
+    """Squared up offset [m^2] of the facade's box centre from the antenna, from alpha (eq. 2).
+
+    alpha is the distance to the scanned box's centre, whose horizontal position is the
+    top-edge midpoint; the remainder is vertical and does not change when the vehicle moves.
+    """
+    mid = 0.5 * (fac.e_enu_m[i, :2] + fac.f_enu_m[i, :2])
+    return max(float(fac.alpha_m[i]) ** 2 - float(mid @ mid), 0.0)
+
+
+def _concat(a: Facades, b: Facades) -> Facades:
+    if b.n == 0:
+        return a
+    if a.n == 0:
+        return b
+    return Facades(np.vstack([a.e_enu_m, b.e_enu_m]), np.vstack([a.f_enu_m, b.f_enu_m]),
+                   np.r_[a.bottom_z_m, b.bottom_z_m], np.vstack([a.normal_enu, b.normal_enu]),
+                   np.r_[a.normal_distance_m, b.normal_distance_m], np.r_[a.alpha_m, b.alpha_m],
+                   np.r_[a.truncated, b.truncated], np.r_[a.ids, b.ids])
+
+
+def map_facades(frames: list, t_s, speed_mps, heading_rad, params: FacadeMapParams, seed: int) -> list:
+    """Whole drive: per-epoch frame facades -> per-epoch union with the map (``FacadeMap.update``).
+
+    ``speed_mps`` is the true speed: the odometer noise is applied here (``noisy_odometer``);
+    ``heading_rad`` is the measured heading. Epochs with ``None`` frames stay ``None``.
+    """
+    v = noisy_odometer(speed_mps, seed, params.odo_scale_sigma, params.odo_white_sigma_mps, params.odo_seed)
+    pos = dead_reckon(t_s, v, heading_rad)
+    m = FacadeMap(params)
+    out = []
+    for k, fac in enumerate(frames):
+        out.append(None if fac is None else m.update(float(t_s[k]), pos[k], fac))
+    return out

@@ -1,0 +1,84 @@
+"""fgo_window_ins: exact data -> truth, the lever arm is used, outages are bridged, bad input is refused."""
+
+import numpy as np
+import pytest
+
+from fgnlos.errors import ConfigError, InputError
+from fgnlos.ins import ImuData, run_ins
+
+from .helpers import LEVER, exact_drive, imu_T_antenna, sim_imu
+
+
+@pytest.fixture(scope="module")
+def exact():
+    sim, table = exact_drive(45.0)
+    imu, _ = sim_imu(sim, imu_T_antenna(), noise=None, flat_gravity=True)
+    return sim, table, imu
+
+
+def _imu_err(res, sim):
+    from fgnlos.sim.imu import body_pose_at
+
+    pb, _ = body_pose_at(sim.trajectory, sim.epoch_time_s, imu_T_antenna())
+    return np.linalg.norm(res.imu_pos_enu_m - pb, axis=1)
+
+
+def test_perfect_imu_exact_gnss_gives_truth(exact):
+    sim, table, imu = exact
+    r = run_ins(table, "fgo_window_ins", imu, {"imu_T_antenna": imu_T_antenna(), "use_doppler": False}, nav_origin_ecef_m=sim.origin_ecef_m)
+    assert r.solution.solved.all()
+    e = np.linalg.norm(r.solution.pos_ecef_m - sim.pos_ecef_m, axis=1)
+    # start-up from rest: tilt/yaw unobservable until the car moves (first ~10 s: < 0.3 m)
+    assert np.max(e[:10]) < 0.3 and np.max(e[11:]) < 0.03 and np.median(e) < 0.02
+    assert np.median(_imu_err(r, sim)) < 0.05
+
+
+def test_wrong_lever_arm_sign_is_worse(exact):
+    sim, table, imu = exact
+    wrong = imu_T_antenna(-LEVER)
+    good = run_ins(table, "fgo_window_ins", imu, {"imu_T_antenna": imu_T_antenna(), "use_doppler": False}, nav_origin_ecef_m=sim.origin_ecef_m)
+    bad = run_ins(table, "fgo_window_ins", imu, {"imu_T_antenna": wrong, "use_doppler": False}, nav_origin_ecef_m=sim.origin_ecef_m)
+    # the IMU state is off by twice the lever arm (2 * 1.5 m) with the wrong sign
+    assert np.median(_imu_err(bad, sim)) == pytest.approx(2 * np.linalg.norm(LEVER), abs=0.1)
+    assert np.median(_imu_err(good, sim)) < 0.05
+
+
+def test_outage_with_two_satellites_is_bridged():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from bench_ins import outage_table
+
+    from fgnlos.ins import ImuNoise
+
+    sim, table = exact_drive(60.0, seed=2)
+    table.pseudorange_m = table.pseudorange_m + sim.labels.noise_m  # noisy but unbiased GNSS
+    t, out = outage_table(table, 20.0, 25.0, keep=2)
+    imu, _ = sim_imu(sim, imu_T_antenna(), noise=ImuNoise(), seed=2)
+    r = run_ins(t, "fgo_window_ins", imu, {"imu_T_antenna": imu_T_antenna()}, nav_origin_ecef_m=sim.origin_ecef_m)
+    assert r.solution.solved.all()  # no missing epochs
+    e = np.linalg.norm(r.solution.pos_ecef_m - sim.pos_ecef_m, axis=1)
+    assert np.max(e[out]) < 15.0  # measured 11.5 m: 25 s on 2 satellites with a MEMS IMU a few tens of s after start-up
+    assert np.max(e[~out][2:]) < 1.0
+
+
+def test_bad_inputs(exact):
+    sim, table, imu = exact
+    with pytest.raises(ConfigError, match=r"config key 'ins.imu_T_antenna': missing extrinsic"):
+        run_ins(table, "fgo_window_ins", imu, {})
+    with pytest.raises(ConfigError, match=r"'ins.imu_T_antenna': not a rigid transform"):
+        run_ins(table, "fgo_window_ins", imu, {"imu_T_antenna": np.ones((4, 4))})
+    with pytest.raises(ConfigError, match=r"'ins.lag_sec': unknown key"):
+        run_ins(table, "fgo_window_ins", imu, {"imu_T_antenna": np.eye(4), "lag_sec": 5})
+    with pytest.raises(ConfigError, match=r"unknown or repeated suffix 'foo'"):
+        run_ins(table, "fgo_window_ins_foo", imu, {"imu_T_antenna": np.eye(4)})
+    with pytest.raises(InputError, match=r"IMU rate is 100.0 Hz but the config says ins.imu_rate_hz = 200"):
+        run_ins(table, "fgo_window_ins", imu, {"imu_T_antenna": np.eye(4), "imu_rate_hz": 200})
+    t = imu.time_s.copy()
+    t[50], t[51] = t[51], t[50]
+    with pytest.raises(InputError, match=r"IMU time goes back at sample 51"):
+        run_ins(table, "fgo_window_ins", ImuData(t, imu.accel_mps2, imu.gyro_radps), {"imu_T_antenna": np.eye(4)})
+    late = ImuData(imu.time_s + 1e4, imu.accel_mps2, imu.gyro_radps)
+    with pytest.raises(InputError, match=r"does not overlap the GNSS epochs"):
+        run_ins(table, "fgo_window_ins", late, {"imu_T_antenna": np.eye(4)})
