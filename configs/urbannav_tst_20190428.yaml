@@ -22,7 +22,7 @@ gnss:
 # wls: the paper's snapshot (eq. 11-12); fgo_snapshot reproduces it to 1 mm in GTSAM;
 # the sliding window (10 s lag, constant-velocity + clock + Doppler factors) with robust kernels
 # at textbook 95%-efficiency thresholds in measurement sigmas (not tuned on this drive);
-# fgo_batch_gnc: the whole drive, graduated non-convexity.
-methods: [wls, fgo_snapshot, fgo_window, fgo_window_huber, fgo_window_cauchy, fgo_batch_gnc]
+# fgo_batch_gnc: the whole drive, graduated non-convexity; _tdcp: time-differenced carrier phase added.
+methods: [wls, fgo_snapshot, fgo_window, fgo_window_huber, fgo_window_cauchy, fgo_batch_gnc, fgo_window_tdcp_cauchy, fgo_batch_tdcp_gnc]
 graph:
   lag_s: 10.0

@@ -51,11 +51,12 @@ DEFAULTS: dict[str, Any] = {
     "nlos": {},
     "lidar": {},
     "sim": {},
+    "ins": {},
     "output": {"figures": True},
 }
 
 # sections whose inner keys are validated by their own stage
-OPEN_SECTIONS = ("graph", "nlos", "lidar", "sim")
+OPEN_SECTIONS = ("graph", "nlos", "lidar", "sim", "ins")
 
 
 def _merge(base: dict, over: dict, prefix: str, source: str) -> dict:

@@ -23,7 +23,11 @@ from fgnlos.errors import ConfigError
 from fgnlos.gnss.types import RangeTable, Solution
 
 NLOS_METHOD_CORRECTION = {"wls_ne": "exclude", "wls_nc": "paper", "wls_nc_reflector": "reflector"}
-PERCEPTION_KEYS = ("source", "mode", "params")
+PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map")
+PRIORS = ("wls", "window")
+# Evaluation only (``python -m fgnlos.nlos.map_eval``): when a dict, perceive_drive keeps the
+# per-frame facades of each (drive, prior, params) so that runs differing only in the map reuse them.
+FRAME_CACHE: dict | None = None
 
 
 def _weighted(table: RangeTable, cfg: dict) -> RangeTable:
@@ -46,43 +50,117 @@ def _weighted(table: RangeTable, cfg: dict) -> RangeTable:
 
 
 def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
-    """Facades (antenna ENU) per GNSS epoch from the simulated scans, and the time spent [s]."""
-    from tqdm import tqdm
+    """Facades (antenna ENU) per GNSS epoch from the simulated scans, and the time spent [s].
+
+    ``lidar.prior``: receiver position at which Algorithm 2 looks facade heights up:
+    'wls' (the paper: the epoch's WLS fix) or 'window' (the previous epoch's
+    ``fgo_window_huber`` fix on the uncorrected table, moved to this epoch by the
+    odometer dead reckoning of ``fgnlos.nlos.facade_map``). Note that the window's
+    fix of epoch k-1 is the one it reports when k-1 leaves the 10 s lag, so it has
+    seen pseudoranges up to k-1+lag: a post-processing prior, not a real-time one.
+    ``lidar.map_s`` > 0: feed detection the union of the frame's facades and those
+    remembered over the last map_s seconds (``fgnlos.nlos.facade_map``,
+    settings ``lidar.map``). Both apply to ``lidar.source: scan`` only.
+    """
+    from fgnlos.config import dataclass_from_dict
+    from fgnlos.lidar.perception import PerceptionParams
+    from fgnlos.nlos.facade_map import FacadeMapParams, map_facades
 
     lcfg = cfg.get("lidar") or {}
     unknown = set(lcfg) - set(PERCEPTION_KEYS)
     if unknown:
         raise ConfigError(f"lidar.{sorted(unknown)[0]}", f"no such config key (known: {', '.join(PERCEPTION_KEYS)})")
     source = lcfg.get("source", "scan")
+    prior = lcfg.get("prior", "wls")
+    if prior not in PRIORS:
+        raise ConfigError("lidar.prior", f"must be one of {', '.join(PRIORS)}, got {prior!r}")
+    try:
+        map_s = float(lcfg.get("map_s", 0.0))
+    except (TypeError, ValueError):
+        raise ConfigError("lidar.map_s", f"must be a number of seconds >= 0, got {lcfg.get('map_s')!r}") from None
+    if not (np.isfinite(map_s) and map_s >= 0):
+        raise ConfigError("lidar.map_s", f"must be a number of seconds >= 0, got {lcfg.get('map_s')!r}")
+    mcfg = lcfg.get("map") or {}
+    if not isinstance(mcfg, dict):
+        raise ConfigError("lidar.map", f"must be a mapping of facade map settings, got {mcfg!r}")
+    if "horizon_s" in mcfg:
+        raise ConfigError("lidar.map.horizon_s", "set the horizon with lidar.map_s")
+    mparams = dataclass_from_dict(FacadeMapParams, {**mcfg, "horizon_s": map_s}, "lidar.map")
     n = sim.n_epochs
     t0 = time.perf_counter()
     if source == "truth":
         return [sim.truth_facades(k) for k in range(n)], time.perf_counter() - t0
     if source != "scan":
         raise ConfigError("lidar.source", f"must be 'scan' or 'truth', got {source!r}")
-    from fgnlos.config import dataclass_from_dict
+    params = dataclass_from_dict(PerceptionParams, lcfg.get("params") or {}, "lidar.params")
+    key = None
+    if FRAME_CACHE is not None:
+        import json
+
+        key = (json.dumps(sim.params.to_dict(), sort_keys=True, default=str), prior, repr(params),
+               json.dumps(cfg.get("graph") or {}, sort_keys=True, default=str), repr(mparams) if prior == "window" else "")
+    if key is not None and key in FRAME_CACHE:
+        frames = FRAME_CACHE[key]
+    else:
+        priors = _height_priors(sim, wls, cfg, prior, mparams)
+        frames = _perceive_frames(sim, params, priors, progress)
+        if key is not None:
+            FRAME_CACHE[key] = frames
+    if map_s > 0:
+        frames = map_facades(frames, sim.epoch_time_s, sim.speed_mps, sim.heading_meas_rad, mparams, sim.params.seed)
+    return frames, time.perf_counter() - t0
+
+
+def _height_priors(sim, wls: Solution, cfg: dict, prior: str, mparams) -> np.ndarray:
+    """(n,3) ECEF receiver prior per epoch for the height lookup (``perceive_drive`` doc)."""
+    n = sim.n_epochs
+    out = np.empty((n, 3))
+    last_fix = None
+    for k in range(n):
+        if wls.solved[k]:
+            last_fix = wls.pos_ecef_m[k]
+        out[k] = last_fix if last_fix is not None else sim.origin_ecef_m  # prior: previous fix (Algorithm 2)
+    if prior == "wls":
+        return out
+    from fgnlos.frames import ecef_R_enu
+    from fgnlos.gnss.geometry import ecef_to_geodetic_rad
+    from fgnlos.graph import run_graph
+    from fgnlos.nlos.facade_map import dead_reckon, noisy_odometer
+
+    win = run_graph(_weighted(sim.ranges, cfg), "fgo_window_huber", cfg.get("graph") or {}, init=wls)
+    v = noisy_odometer(sim.speed_mps, sim.params.seed, mparams.odo_scale_sigma, mparams.odo_white_sigma_mps,
+                       mparams.odo_seed)
+    dr = dead_reckon(sim.epoch_time_s, v, sim.heading_meas_rad)
+    ok = win.solved
+    for k in range(1, n):
+        if ok[k - 1]:
+            la, lo, _ = ecef_to_geodetic_rad(win.pos_ecef_m[k - 1])
+            step = np.r_[dr[k] - dr[k - 1], 0.0]
+            out[k] = win.pos_ecef_m[k - 1] + ecef_R_enu(float(la), float(lo)) @ step
+    return out
+
+
+def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, progress: bool) -> list:
+    """Algorithms 1-2 on the scan nearest each GNSS epoch, heights looked up at ``priors_ecef_m``."""
+    from tqdm import tqdm
+
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad
     from fgnlos.lidar.heights import PointHeightList
-    from fgnlos.lidar.perception import PerceptionParams, detect_facades
+    from fgnlos.lidar.perception import detect_facades
     from fgnlos.lidar.transform import SensorPose
 
-    params = dataclass_from_dict(PerceptionParams, lcfg.get("params") or {}, "lidar.params")
     ids, lat, lon, h = sim.height_list
     heights = PointHeightList(np.asarray(lat), np.asarray(lon), np.asarray(h))
     # the LiDAR frame closest to each GNSS epoch (simulated scans are taken at GNSS epochs by default)
     k_scan = np.clip(np.searchsorted(sim.lidar_times_s, sim.epoch_time_s), 0, len(sim.lidar_times_s) - 1)
     out = []
-    last_fix = None
-    for k in tqdm(range(n), desc="perception", disable=not progress, leave=False):
-        if wls.solved[k]:
-            last_fix = wls.pos_ecef_m[k]
-        fix = last_fix if last_fix is not None else sim.origin_ecef_m  # prior: previous fix (Algorithm 2)
-        la, lo, hh = ecef_to_geodetic_rad(fix)
+    for k in tqdm(range(sim.n_epochs), desc="perception", disable=not progress, leave=False):
+        la, lo, hh = ecef_to_geodetic_rad(priors_ecef_m[k])
         pose = SensorPose(heading_rad=float(sim.heading_meas_rad[k]), body_T_lidar=sim.body_T_lidar)
         fac, _, _ = detect_facades(sim.lidar_scan(int(k_scan[k])), params, pose=pose, height_list=heights,
                                    receiver_llh=(float(np.degrees(la)), float(np.degrees(lo)), float(hh)))
         out.append(fac)
-    return out, time.perf_counter() - t0
+    return out
 
 
 def run_sim_config(cfg: dict, progress: bool = True):

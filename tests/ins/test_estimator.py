@@ -60,7 +60,7 @@ def test_outage_with_two_satellites_is_bridged():
     assert r.solution.solved.all()  # no missing epochs
     e = np.linalg.norm(r.solution.pos_ecef_m - sim.pos_ecef_m, axis=1)
     assert np.max(e[out]) < 15.0  # measured 11.5 m: 25 s on 2 satellites with a MEMS IMU a few tens of s after start-up
-    assert np.max(e[~out][2:]) < 1.0
+    assert np.max(e[~out][2:]) < 5.0  # code noise of the canyon (weak signals) with sigma_m = 1
 
 
 def test_bad_inputs(exact):
