@@ -21,6 +21,10 @@ import time
 import numpy as np
 
 LEVER = np.array([0.8, -0.4, 1.2])
+# the settings of the first INS pass (independent clocks, no ZUPT, no levelling, Doppler 0.5 m/s), for comparison
+FIRST_PASS = {"zupt": False, "level": False, "isb_sigma_m": None, "doppler_sigma_mps": 0.5}
+METHODS = ("fgo_window", "fgo_window_ins", "fgo_window_ins_huber", "fgo_window_ins_nc_huber", "fgo_window_ins (first pass)",
+           "fgo_window_ins (no Earth rate)")
 
 
 def outage_table(table, t0_s: float, dur_s: float, keep: int = 2):
@@ -75,7 +79,9 @@ def canyon(preset: str, seed: int, duration: float, outage: float):
     for name, fn in [
         ("fgo_window", lambda: run_graph(table, "fgo_window", {}, init=wls)),
         ("fgo_window_ins", lambda: run_ins(table, "fgo_window_ins", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
+        ("fgo_window_ins_huber", lambda: run_ins(table, "fgo_window_ins_huber", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
         ("fgo_window_ins_nc_huber", lambda: run_ins(nc, "fgo_window_ins_huber", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
+        ("fgo_window_ins (first pass)", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, **FIRST_PASS}, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
         ("fgo_window_ins (no Earth rate)", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, "earth_rotation": False}, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
     ]:
         t0 = time.perf_counter()
@@ -88,7 +94,7 @@ def canyon(preset: str, seed: int, duration: float, outage: float):
     print(f"{'method':32s} {'solved':>9s} {'h_rmse':>8s} {'3d_rmse':>8s} {'h_rmse_out':>10s} {'h_max_out':>9s} {'wall_s':>7s}")
     for name, ns, ne, h, d3, ho, hm, w in rows:
         print(f"{name:32s} {ns:4d}/{ne:<4d} {h:8.2f} {d3:8.2f} {ho:10.2f} {hm:9.2f} {w:7.2f}")
-    return sim, table, imu, ins, wls
+    return (sim, table, imu, ins, wls), rows
 
 
 def speed(sim, table, imu, ins, wls, repeats: int):
@@ -118,10 +124,17 @@ def main():
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--repeats", type=int, default=3)
     a = ap.parse_args()
-    last = None
+    last, allrows = None, {}
     for preset in ("canyon1", "canyon2"):
         for seed in range(1, a.seeds + 1):
-            last = canyon(preset, seed, a.duration, a.outage)
+            last, rows = canyon(preset, seed, a.duration, a.outage)
+            for r in rows:
+                allrows.setdefault((preset, r[0]), []).append(r)
+    print(f"\nmean over seeds 1-{a.seeds} (RMSE per drive, then averaged) [m]")
+    print(f"{'preset':8s} {'method':32s} {'h_rmse':>7s} {'3d_rmse':>7s} {'h_rmse_out':>10s} {'h_max_out':>9s} {'solved':>7s}")
+    for (preset, name), rs in allrows.items():
+        m = np.array([[r[3], r[4], r[5], r[6], r[1] / r[2]] for r in rs])
+        print(f"{preset:8s} {name:32s} {m[:, 0].mean():7.2f} {m[:, 1].mean():7.2f} {m[:, 2].mean():10.2f} {m[:, 3].mean():9.2f} {m[:, 4].mean():7.1%}")
     speed(*last, a.repeats)
 
 

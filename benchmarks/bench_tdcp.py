@@ -22,11 +22,12 @@ from fgnlos.graph.synthetic import simulate_drive
 
 
 def _median_time(fn, repeat):
+    """Median process CPU time [s] (one core; less disturbed by the shared machine's load than wall time)."""
     ts = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         fn()
-        ts.append(time.perf_counter() - t0)
+        ts.append(time.process_time() - t0)
     return float(np.median(ts))
 
 

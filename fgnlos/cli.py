@@ -1,4 +1,4 @@
-"""Command line: ``fgnlos run | demo | lidar``.
+"""Command line: ``fgnlos run | demo | lidar | sweep | batch | bag2drive``.
 
 Errors a user can cause print one line ``fgnlos: error: ...`` naming the
 file/line/key and exit 2; they never show a traceback. Ctrl-C exits 130 and
@@ -35,7 +35,8 @@ def _cmd_demo(args) -> int:
 
 # Subcommands living in their stage packages; imported only when used, so that
 # `fgnlos run` does not pay for open3d or the simulator at start-up.
-_STAGE_COMMANDS = {"lidar": "fgnlos.lidar.command", "sweep": "fgnlos.sim.sweep", "batch": "fgnlos.batch"}
+_STAGE_COMMANDS = {"lidar": "fgnlos.lidar.command", "sweep": "fgnlos.sim.sweep", "batch": "fgnlos.batch",
+                   "bag2drive": "fgnlos.io.bag_drive"}
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
@@ -71,12 +72,24 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return p
 
 
+def setup_logging(verbose: int) -> None:
+    """Default quiet (warnings), ``-v`` INFO, ``-vv`` DEBUG of fgnlos' own loggers.
+
+    The level is set on the ``fgnlos`` logger, not on the root, so that
+    ``-vv`` does not turn on the DEBUG chatter of matplotlib and friends, and
+    so that it also applies when a handler already exists (pytest, notebooks).
+    """
+    level = [logging.WARNING, logging.INFO, logging.DEBUG][min(int(verbose), 2)]
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("fgnlos").setLevel(level)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(command if command in ("run", "demo", *_STAGE_COMMANDS) else None)
     args = parser.parse_args(argv)
-    logging.basicConfig(level=[logging.WARNING, logging.INFO, logging.DEBUG][min(args.verbose, 2)], format="%(levelname)s %(name)s: %(message)s")
+    setup_logging(args.verbose)
     try:
         if getattr(args, "func", None) is None and hasattr(args, "run"):
             return int(args.run(args) or 0)

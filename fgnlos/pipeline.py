@@ -10,6 +10,7 @@ them; it holds no algorithm.
 from __future__ import annotations
 
 import json
+import logging
 import platform
 import time
 from dataclasses import dataclass, field
@@ -23,6 +24,8 @@ from fgnlos.evaluation.metrics import ErrorSeries, error_stats, errors_against_t
 from fgnlos.evaluation.outputs import write_json, write_solution_csv
 from fgnlos.gnss.gpstime import gps_s_to_week_tow
 from fgnlos.gnss.types import RangeTable, Solution, Truth
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -74,10 +77,14 @@ def load_rinex_drive(cfg: dict):
         raise ConfigError("data.nav", "at least one navigation file is required")
     nav_paths = [_check_file(p, "data.nav") for p in d["nav"]]
     params = measurement_params(cfg)
+    t0 = time.perf_counter()
     obs = read_obs(obs_path, systems=params.systems)
     if obs.n_epochs == 0:
         raise InputError(obs_path, "no observation epochs")
+    log.info("reading: %s, %d epochs (systems %s) in %.2f s", obs_path.name, obs.n_epochs, ",".join(params.systems), time.perf_counter() - t0)
+    t0 = time.perf_counter()
     nav = read_nav(nav_paths)
+    log.info("reading: navigation %s in %.2f s", ", ".join(p.name for p in nav_paths), time.perf_counter() - t0)
     week, tow = gps_s_to_week_tow(obs.epoch_time_s)
     keep = np.ones(obs.n_epochs, bool)
     if d["tow_start"] is not None:
@@ -90,8 +97,12 @@ def load_rinex_drive(cfg: dict):
     truth = None
     if d["truth"]:
         truth = read_truth(_check_file(d["truth"], "data.truth"), d["truth_format"])
+        log.info("reading: truth %s, %d records", Path(d["truth"]).name, len(truth.time_s))
     wls_params = WlsParams(max_gdop=float(cfg["gnss"]["max_gdop"]))
+    t0 = time.perf_counter()
     table, wls = build_range_table(obs, nav, params, wls_params, epoch_mask=keep)
+    log.info("orbits, corrections and WLS: %d epochs, %d satellite rows (%d usable), %d epochs solved in %.2f s",
+             int(keep.sum()), len(table.epoch_idx), int(np.sum(table.usable)), int(wls.solution.solved.sum()), time.perf_counter() - t0)
     return obs, nav, table, wls.solution, truth
 
 
@@ -137,6 +148,7 @@ def solve_methods(cfg: dict, table: RangeTable, wls: Solution, extras: dict | No
             raise ConfigError("methods", f"unknown method '{m}'")
         if not sol.wall_s:
             sol.wall_s = time.perf_counter() - t0
+        log.info("method %s: %d/%d epochs solved in %.3f s", m, int(sol.solved.sum()), len(sol.solved), sol.wall_s)
         out.append(sol)
     return out
 
@@ -163,6 +175,7 @@ def evaluate(dataset: str, solutions: list[Solution], truth: Truth | None, toler
         if epochs_truth == 0:
             raise InputError(truth.source, f"no truth record within {tolerance_s} s of any solved epoch (no time overlap)")
         metrics["epochs_truth"] = epochs_truth
+        log.info("evaluation: %d solved epochs within %.3f s of a truth record", epochs_truth, tolerance_s)
         for sol in solutions:
             errors[sol.method] = errors_against_truth(sol, truth, tolerance_s)
             metrics["methods"][sol.method] = error_stats(errors[sol.method], epochs_truth, sol.wall_s)
@@ -201,6 +214,8 @@ def write_outputs(out_dir: Path, cfg: dict, result: RunResult, figures: bool = T
     # metrics.json last: its presence means the run completed
     write_json(out_dir / "metrics.json", result.metrics)
     written.append(out_dir / "metrics.json")
+    log.info("outputs: %d files in %s", len(written), out_dir)
+    log.debug("outputs: %s", ", ".join(p.name for p in written))
     return written
 
 
@@ -218,6 +233,7 @@ def software_versions() -> dict:
 
 def run_config(cfg: dict, out_dir: Path | None, progress: bool = True) -> RunResult:
     kind = cfg.get("kind", "rinex")
+    log.info("job: dataset %s, kind %s, methods %s", cfg.get("dataset") or "-", kind, ", ".join(cfg.get("methods") or []))
     if kind == "rinex":
         obs, nav, table, wls, truth = load_rinex_drive(cfg)
         extras: dict = {}

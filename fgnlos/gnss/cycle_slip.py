@@ -188,29 +188,130 @@ def _weights(kernel: str, thr: float, r: np.ndarray) -> np.ndarray:
     return np.ones_like(r)
 
 
-def _median(a: np.ndarray) -> float:
-    """Median of a few values (np.median costs 25 us per call on these)."""
-    r = np.sort(a)
-    m = len(r) // 2
-    return float(r[m] if len(r) % 2 else 0.5 * (r[m - 1] + r[m]))
+def group_median(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Median of ``values`` per distinct integer ``keys``, vectorised (one sort instead of a loop of np.median).
+
+    Returns (inverse, medians): ``medians[inverse]`` is each element's group median.
+    """
+    order = np.lexsort((values, keys))
+    ks = keys[order]
+    start = np.flatnonzero(np.r_[True, ks[1:] != ks[:-1]])
+    cnt = np.diff(np.r_[start, len(ks)])
+    v = values[order]
+    med = 0.5 * (v[start + (cnt - 1) // 2] + v[start + cnt // 2])
+    inv = np.empty(len(keys), dtype=np.intp)
+    inv[order] = np.repeat(np.arange(len(start)), cnt)
+    return inv, med
 
 
-def _solve(J, sys_idx, n_sys, y, sigma, w=None):
-    """Weighted LS of y = J dx + delta[sys]; returns (dx, delta, residual, standardised residual)."""
-    m = len(y)
-    A = np.zeros((m, 3 + n_sys))
-    A[:, :3] = J
-    A[np.arange(m), 3 + sys_idx] = 1.0
-    sw = 1.0 / sigma if w is None else np.sqrt(w) / sigma
-    Aw = A * sw[:, None]
+def _solve_batch(A, y, sw):
+    """Weighted LS of y = A sol for a stack of small systems (P, M, U), rows weighted ``sw`` = sqrt(w)/sigma.
+
+    Rows with ``sw`` = 0 (padding, rejected rows) do not count; a constellation
+    column without rows is all zero, and the pseudo-inverse of the block
+    matrix then equals that of the reduced system, so each pair is solved
+    exactly as on its own. Returns (sol (P,U), residual (P,M), Baarda
+    w-test statistic (P,M), 0 on unused rows).
+    """
+    Aw = A * sw[..., None]
     bw = y * sw
-    N_inv = np.linalg.pinv(Aw.T @ Aw)  # 4-5 unknowns: one small inverse serves the solve and the hat matrix
-    sol = N_inv @ (Aw.T @ bw)
-    res = y - A @ sol
+    N_inv = np.linalg.pinv(np.einsum("pmi,pmj->pij", Aw, Aw))  # 4-6 unknowns: one inverse serves the solve and the hat matrix
+    sol = np.einsum("pij,pj->pi", N_inv, np.einsum("pmi,pm->pi", Aw, bw))
+    res = y - np.einsum("pmi,pi->pm", A, sol)
     # Baarda's w-test: residual over its own sigma sqrt(1 - h_ii)
-    h = np.einsum("ij,jk,ik->i", Aw, N_inv, Aw)
-    wt = res * sw / np.sqrt(np.maximum(1.0 - h, 1e-12))
-    return sol[:3], sol[3:], res, wt
+    h = np.einsum("pmi,pij,pmj->pm", Aw, N_inv, Aw)
+    wt = np.where(sw > 0, res * sw / np.sqrt(np.maximum(1.0 - h, 1e-12)), 0.0)
+    return sol, res, wt
+
+
+def _residual_tests(p: SlipParams, ep: np.ndarray, J: np.ndarray, sys_i: np.ndarray, n_sys: int, yl: np.ndarray, sg: np.ndarray, thr: float):
+    """Residual test and robust weights of every epoch pair at once (step 6 of the module docstring).
+
+    ``ep`` (N,) epoch of each candidate row, sorted; ``J`` (N,3) range
+    Jacobian; ``sys_i`` (N,) constellation index; ``yl`` (N,) linearised
+    TDCP; ``sg`` (N,) sigma. The pairs are padded into a (P, M, 3+S) stack
+    and the w-test rejection (worst row first, while above
+    ``reject_sigma``) runs in rounds over all pairs still rejecting.
+    Returns (cause (N,) int8, weight (N,), sol (P, 3+S), present (P, S), pair
+    epochs (P,)).
+    """
+    N = len(ep)
+    pe, start, cnt = np.unique(ep, return_index=True, return_counts=True)
+    P, M, U = len(pe), int(cnt.max()) if N else 0, 3 + n_sys
+    pi = np.repeat(np.arange(P), cnt)
+    mi = np.arange(N) - start[pi]
+    A = np.zeros((P, M, U))
+    A[pi, mi, :3] = J
+    A[pi, mi, 3 + sys_i] = 1.0
+    y = np.zeros((P, M))
+    y[pi, mi] = yl
+    sig = np.ones((P, M))
+    sig[pi, mi] = sg
+    S = np.full((P, M), -1)
+    S[pi, mi] = sys_i
+    onehot = S[..., None] == np.arange(n_sys)  # (P, M, S)
+    keep = S >= 0
+    cause = np.zeros((P, M), dtype=np.int8)
+
+    def drop_lone(active):
+        # a constellation with one satellite only feeds its own clock change: no information, not testable
+        per = np.sum(onehot & keep[..., None], axis=1)  # (P, S)
+        lone = keep & np.take_along_axis(per == 1, np.maximum(S, 0), axis=1) & active[:, None]
+        cause[lone] = _C["no_redundancy"]
+        keep[lone] = False
+
+    sol = np.zeros((P, U))
+    testing = np.ones(P, bool)
+    accepted = np.zeros(P, bool)
+    drop_lone(testing)
+    while testing.any():
+        a = np.nonzero(testing)[0]
+        ka = keep[a]
+        n_rows = ka.sum(axis=1)
+        n_su = np.sum(np.any(onehot[a] & ka[..., None], axis=1), axis=1)
+        need = 3 + n_su + p.min_redundancy
+        short = n_rows < need
+        cause[a[short]] = np.where(ka[short], _C["no_redundancy"], cause[a[short]])
+        keep[a[short]] = False
+        testing[a[short]] = False
+        a, ka, n_rows, need = a[~short], ka[~short], n_rows[~short], need[~short]
+        if len(a) == 0:
+            break
+        s_a, _, wt = _solve_batch(A[a], y[a], np.where(ka, 1.0 / sig[a], 0.0))
+        sol[a] = s_a
+        worst = np.argmax(np.abs(wt), axis=1)
+        big = np.abs(wt[np.arange(len(a)), worst]) > p.reject_sigma if p.residual_test else np.zeros(len(a), bool)
+        done = ~big
+        accepted[a[done]] = True
+        testing[a[done]] = False
+        whole = big & (n_rows - 1 < need)  # inconsistent and no row to spare: drop the pair
+        cause[a[whole]] = np.where(ka[whole], _C["residual"], cause[a[whole]])
+        keep[a[whole]] = False
+        testing[a[whole]] = False
+        one = np.nonzero(big & ~whole)[0]
+        cause[a[one], worst[one]] = _C["residual"]
+        keep[a[one], worst[one]] = False
+        # a constellation left with one row can no longer be checked
+        act = np.zeros(P, bool)
+        act[a[one]] = True
+        drop_lone(act)
+    w = np.where(keep, 1.0, 0.0)
+    if p.kernel != "none" and accepted.any():
+        todo = accepted.copy()
+        for _ in range(10):  # IRLS with the kernel's weights
+            a = np.nonzero(todo)[0]
+            if len(a) == 0:
+                break
+            ka = keep[a]
+            s_a, res, _ = _solve_batch(A[a], y[a], np.where(ka, np.sqrt(w[a]) / sig[a], 0.0))
+            sol[a] = s_a
+            w_new = np.where(ka, np.maximum(_weights(p.kernel, thr, res / sig[a]), 1e-6), 0.0)
+            conv = np.max(np.abs(w_new - w[a]), axis=1) < 1e-4
+            w[a] = w_new
+            todo[a[conv]] = False
+    keep &= accepted[:, None]
+    present = np.any(onehot & keep[..., None], axis=1)
+    return cause[pi, mi], np.where(keep, w, np.nan)[pi, mi], np.where(accepted[:, None], sol, np.nan), present & accepted[:, None], pe
 
 
 def detect_slips(table: RangeTable, params: SlipParams | None = None, ref_pos_ecef_m: np.ndarray | None = None) -> TdcpPairs:
@@ -276,15 +377,9 @@ def detect_slips(table: RangeTable, params: SlipParams | None = None, ref_pos_ec
         idx = np.nonzero(have)[0]
         if len(idx):
             key = ek[idx].astype(np.int64) * 64 + np.searchsorted(systems, sysk[idx])
-            order = np.argsort(key, kind="stable")
-            ks, start, inv = np.unique(key[order], return_index=True, return_inverse=True)
-            vals = diff[idx[order]]
-            ends = np.append(start[1:], len(vals))
-            med = np.array([_median(vals[a:b]) for a, b in zip(start, ends)])
-            dev = np.empty(len(idx))
-            dev[order] = vals - med[inv]
+            inv, med = group_median(key, diff[idx])
             bad = np.zeros(len(k), bool)
-            bad[idx] = np.abs(dev) > p.doppler_tol_cyc
+            bad[idx] = np.abs(diff[idx] - med[inv]) > p.doppler_tol_cyc
             mark(bad, "doppler")
     # geometry at the reference positions (per-epoch WLS fixes)
     ref = ref_pos_ecef_m if ref_pos_ecef_m is not None else t.ref_pos_ecef_m
@@ -294,69 +389,39 @@ def detect_slips(table: RangeTable, params: SlipParams | None = None, ref_pos_ec
     y[k] = yy
     thr = p.kernel_threshold if p.kernel_threshold is not None else _KERNEL_THRESHOLD.get(p.kernel, 1.0)
     pr = np.asarray(t.pseudorange_m, float)
-    cand_all = np.nonzero(c == 0)[0]
-    cand_all = cand_all[np.argsort(ek[cand_all], kind="stable")]
-    bounds = np.searchsorted(ek[cand_all], np.arange(E + 1))
-    groups = [cand_all[bounds[e] : bounds[e + 1]] for e in range(E)]
-    for e, g in enumerate(groups):
-        if len(g) == 0 or not (np.all(np.isfinite(ref[e])) and np.all(np.isfinite(ref[e - 1]))):
-            if len(g):
-                c[g] = _C["no_redundancy"]
-            continue
-        rk, rj = k[g], j[g]
-        rng_k, los_k = geometric_range(t.sat_pos_ecef_m[rk], ref[e])
-        rng_j, los_j = geometric_range(t.sat_pos_ecef_m[rj], ref[e - 1])
+    # residual test (6), all epoch pairs at once; geometry at the reference positions
+    cand = np.nonzero(c == 0)[0]
+    cand = cand[np.argsort(ek[cand], kind="stable")]
+    e_c = ek[cand]
+    ref_ok = np.all(np.isfinite(ref), axis=1)
+    ok = ref_ok[e_c] & ref_ok[e_c - 1]
+    c[cand[~ok]] = _C["no_redundancy"]
+    cand, e_c = cand[ok], e_c[ok]
+    if len(cand):
+        rk, rj = k[cand], j[cand]
+        rng_k, los_k = geometric_range(t.sat_pos_ecef_m[rk], ref[e_c])
+        rng_j, _ = geometric_range(t.sat_pos_ecef_m[rj], ref[e_c - 1])
         # linearised (1) with x_k = ref_k + dx_k, x_{k-1} = ref_{k-1}; J_k ~ J_{k-1} to 1e-4 in the unknown dx
         Jk = range_jacobian(t.sat_pos_ecef_m[rk], los_k)
         yl = y[rk] - (rng_k - rng_j)
-        s_g = sysk[g]
-        # a constellation with one satellite only feeds its own delta: no information, not testable
-        uniq, cnt = np.unique(s_g, return_counts=True)
-        lone = np.isin(s_g, uniq[cnt < 2])
-        c[g[lone]] = _C["no_redundancy"]
-        for s in uniq:
-            m = s_g == s
-            code_dclk[s][e] = _median((pr[rk[m]] - rng_k[m]) - (pr[rj[m]] - rng_j[m]))
-        keep = ~lone
-        sg = sig[g]
-        while True:
-            idx = np.nonzero(keep)[0]
-            su = sorted(set(s_g[idx].tolist()))
-            if len(idx) < 3 + len(su) + p.min_redundancy:
-                c[g[idx]] = _C["no_redundancy"]
-                break
-            sys_idx = np.searchsorted(su, s_g[idx])
-            dx, dl, res, wt = _solve(Jk[idx], sys_idx, len(su), yl[idx], sg[idx])
-            worst = int(np.argmax(np.abs(wt)))
-            if p.residual_test and abs(wt[worst]) > p.reject_sigma:
-                if len(idx) - 1 < 3 + len(su) + p.min_redundancy:
-                    c[g[idx]] = _C["residual"]  # inconsistent and no row to spare: drop the pair
-                    break
-                c[g[idx[worst]]] = _C["residual"]
-                keep[idx[worst]] = False
-                # a constellation left with one row can no longer be checked
-                left = s_g[keep]
-                u2, n2 = np.unique(left, return_counts=True)
-                for s in u2[n2 < 2]:
-                    lone_rows = keep & (s_g == s)
-                    c[g[lone_rows]] = _C["no_redundancy"]
-                    keep &= ~lone_rows
-                continue
-            w = np.ones(len(idx))
-            if p.kernel != "none":
-                for _ in range(10):  # IRLS with the kernel's weights
-                    dx, dl, res, _ = _solve(Jk[idx], sys_idx, len(su), yl[idx], sg[idx], w)
-                    w_new = np.maximum(_weights(p.kernel, thr, res / sg[idx]), 1e-6)
-                    if np.max(np.abs(w_new - w)) < 1e-4:
-                        w = w_new
-                        break
-                    w = w_new
-            weight[rk[idx]] = w
-            sigma[rk[idx]] = sg[idx] / np.sqrt(w)
-            dpos[e] = ref[e] - ref[e - 1] + dx
-            for s, d in zip(su, dl):
-                dclk[s][e] = float(d)
-            break
+        s_i = np.searchsorted(systems, sysk[cand])
+        # clock change seen by the code (median per pair and constellation), for the clock tie
+        gk = e_c.astype(np.int64) * 64 + s_i
+        inv, med = group_median(gk, (pr[rk] - rng_k) - (pr[rj] - rng_j))
+        first = np.unique(inv, return_index=True)[1]
+        for si, sname in enumerate(systems):
+            f = first[s_i[first] == si]
+            code_dclk[sname][e_c[f]] = med[inv[f]]
+        cc, ww, sol, present, pe = _residual_tests(p, e_c, Jk, s_i, len(systems), yl, sig[cand], thr)
+        c[cand] = cc
+        good = np.isfinite(ww)
+        weight[rk[good]] = ww[good]
+        sigma[rk[good]] = sig[cand][good] / np.sqrt(ww[good])
+        acc = np.all(np.isfinite(sol), axis=1)
+        dpos[pe[acc]] = ref[pe[acc]] - ref[pe[acc] - 1] + sol[acc, :3]
+        for si, sname in enumerate(systems):
+            m = present[:, si]
+            dclk[sname][pe[m]] = sol[m, 3 + si]
     cause[k] = c
     # rows that are valid must have a sigma (defensive: a pair dropped above keeps its cause)
     bad = (cause == 0) & ~np.isfinite(sigma)

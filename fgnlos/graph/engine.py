@@ -20,21 +20,64 @@ C = SPEED_OF_LIGHT_MPS
 BRIDGED = "bridged: no usable satellites"  # status of an epoch solved by the motion model alone (position kept)
 
 
+class EpochRows:
+    """The valid row indices of each epoch, computed when asked (``rows[k]``).
+
+    A list of one array per epoch cost about 230 bytes per epoch for the
+    whole drive (1.7 MB for 2 hours); this keeps the epoch bounds only (and
+    the row order when the table is not sorted by epoch), so the estimator's
+    memory does not grow with the drive beyond its inputs and outputs.
+    """
+
+    def __init__(self, epoch_idx: np.ndarray, valid: np.ndarray, n_epochs: int):
+        ep = np.asarray(epoch_idx)
+        self._order = None if len(ep) < 2 or bool(np.all(ep[1:] >= ep[:-1])) else np.argsort(ep, kind="stable")
+        self._bounds = np.searchsorted(ep if self._order is None else ep[self._order], np.arange(n_epochs + 1))
+        self._valid = valid
+        self._n = n_epochs
+        self._last = (-1, None)  # an epoch's rows are asked for several times in a row
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __getitem__(self, k: int) -> np.ndarray:
+        k = int(k)
+        if self._last[0] == k:
+            return self._last[1]
+        if not 0 <= k < self._n:
+            raise IndexError(k)
+        a, b = self._bounds[k], self._bounds[k + 1]
+        if self._order is None:
+            r = a + np.flatnonzero(self._valid[a:b])  # sorted table: rows in table order
+        else:
+            r = self._order[a:b]
+            r = r[self._valid[r]]
+        self._last = (k, r)
+        return r
+
+
 @dataclass
 class Prepared:
-    """Validated, per-epoch view of a RangeTable."""
+    """Validated, per-epoch view of a RangeTable (per-row masks, no per-epoch lists)."""
 
     table: RangeTable
     t_s: np.ndarray  # (E,) seconds since the first epoch
     pr_m: np.ndarray  # (n,) pseudorange as the estimator uses it (NLOS delay already subtracted)
     valid: np.ndarray  # (n,) bool usable pseudorange rows
     doppler_ok: np.ndarray  # (n,) bool
-    rows: list  # per epoch: valid row indices
-    system: np.ndarray  # (n,) '<U1'
+    rows: EpochRows  # rows[k]: valid row indices of epoch k
     init_pos: np.ndarray  # (E,3) initial fixes (init Solution, else table.ref_pos_ecef_m), NaN when none
 
+    @property
+    def system(self) -> np.ndarray:
+        """(n,) '<U1' constellation letter of every row (made on request; per epoch use :meth:`system_of`)."""
+        return self.table.sat.astype("<U1")
+
+    def system_of(self, rows: np.ndarray) -> np.ndarray:
+        return self.table.sat[rows].astype("<U1")
+
     def systems_at(self, k: int) -> list[str]:
-        return sorted(set(self.system[self.rows[k]].tolist()))
+        return sorted(set(self.system_of(self.rows[k]).tolist()))
 
     def enough(self, k: int) -> str:
         """'' when epoch k alone determines position and its clocks, else why not."""
@@ -89,8 +132,6 @@ def prepare(table: RangeTable, params: GraphParams, init: Solution | None) -> Pr
             dop = np.zeros(n, dtype=bool)
     if not params.use_doppler or params.motion != "cv":
         dop[:] = False
-    all_rows = t.epoch_rows()
-    rows = [r[valid[r]] for r in all_rows]
     init_pos = np.full((E, 3), np.nan)
     if t.ref_pos_ecef_m is not None and len(t.ref_pos_ecef_m) == E:
         init_pos[:] = t.ref_pos_ecef_m
@@ -99,7 +140,7 @@ def prepare(table: RangeTable, params: GraphParams, init: Solution | None) -> Pr
             raise InputError(None, f"init solution '{init.method}' has {len(init.epoch_time_s)} epochs not matching the table's {E}")
         ok = np.all(np.isfinite(init.pos_ecef_m), axis=1)
         init_pos[ok] = init.pos_ecef_m[ok]
-    return Prepared(t, times - times[0] if E else times, pr, valid, dop, rows, t.sat.astype("<U1"), init_pos)
+    return Prepared(t, times - times[0] if E else times, pr, valid, dop, EpochRows(t.epoch_idx, valid, E), init_pos)
 
 
 @dataclass
@@ -125,7 +166,7 @@ def median_clocks(prep: Prepared, k: int, pos: np.ndarray, geometry=None) -> dic
         return {}
     rng, _ = geometry if geometry is not None else geometric_range(prep.table.sat_pos_ecef_m[rows], pos)
     res = prep.pr_m[rows] - rng
-    sys = prep.system[rows]
+    sys = prep.system_of(rows)
     out = {}
     for s in sorted(set(sys.tolist())):
         r = np.sort(res[sys == s])  # np.median costs 25 us per call on these few values
@@ -182,7 +223,7 @@ class Builder:
             claimed=self.claimed, prev_state=prev_state, prev_values=prev_values,
         )
         if geom is not None:
-            ctx.los_rows, ctx.los = rows_k, geom[1]  # rows_k is sorted (epoch_rows keeps table order)
+            ctx.los_rows, ctx.rng, ctx.los = rows_k, geom[0], geom[1]  # rows_k is sorted (epoch_rows keeps table order)
         init = State(np.asarray(guess.pos, dtype=float), clocks, np.asarray(guess.vel, dtype=float), float(guess.drift))
         ctx.init_state = init
         v = ctx.values
@@ -215,7 +256,7 @@ class Builder:
             lin = gtsam.Values(ctx.values)
             if prev_values is not None:
                 lin.insert(prev_values)
-            ctx.graph.add(linear_factor(ctx.linear, lin, x0))
+            ctx.graph.add(linear_factor(ctx.linear, lin, x0, ctx.eliminate))
         return ctx, init
 
 
@@ -229,9 +270,14 @@ def read_state(values, keys: EpochKeys) -> State:
 
 
 class Output:
-    """Per-epoch and per-row results being filled in by an estimator."""
+    """Per-epoch and per-row results being filled in by an estimator.
 
-    def __init__(self, prep: Prepared):
+    ``per_row=False`` (what :func:`run_graph` needs) keeps no per-row robust
+    weights (``row_weight``/``doppler_weight`` are None): they are outputs
+    of ``run_graph_detailed`` only, 16 bytes per table row.
+    """
+
+    def __init__(self, prep: Prepared, per_row: bool = True):
         E, n = prep.table.n_epochs, len(prep.pr_m)
         self.prep = prep
         self.pos = np.full((E, 3), np.nan)
@@ -242,8 +288,8 @@ class Output:
         self.n_used = np.zeros(E, dtype=int)
         self.n_down = np.zeros(E, dtype=int)
         self.row_used = np.zeros(n, dtype=bool)
-        self.row_weight = np.full(n, np.nan)
-        self.doppler_weight = np.full(n, np.nan)
+        self.row_weight = np.full(n, np.nan) if per_row else None
+        self.doppler_weight = np.full(n, np.nan) if per_row else None
 
     def record(self, ctx: EpochContext, state: State, values=None, weights=None) -> None:
         """Store epoch ``ctx.k`` at its final estimate; robust weights from ``values``.
@@ -274,25 +320,53 @@ class Output:
             elif rec.estimator is None:
                 w = 1.0
             if rec.kind == "doppler":
-                self.doppler_weight[rec.row] = w
+                if self.doppler_weight is not None:
+                    self.doppler_weight[rec.row] = w
             else:
-                self.row_weight[rec.row] = w
+                if self.row_weight is not None:
+                    self.row_weight[rec.row] = w
                 n_down += bool(w < 0.5)
         self.n_down[k] = n_down
+
+    def _dops(self, pos: np.ndarray, chunk: int = 256):
+        """HDOP/PDOP/GDOP per epoch of the used rows, ``chunk`` epochs at a time.
+
+        :func:`fgnlos.gnss.wls.dops` builds (rows, 3+S, 3+S) arrays: over a
+        2-hour drive at once that was a 20 MB transient, the largest
+        allocation of the whole window run; in chunks it stays bounded.
+        """
+        from fgnlos.gnss.wls import dops
+
+        t, rows = self.prep.table, self.prep.rows
+        E = t.n_epochs
+        out = tuple(np.full(E, np.nan) for _ in range(3))
+        if len(t.epoch_idx) == 0:
+            return out
+        def chunk_rows(a, b):
+            lo, hi = rows._bounds[a], rows._bounds[b]
+            return np.arange(lo, hi) if rows._order is None else rows._order[lo:hi]
+
+        starts = range(0, E, chunk)
+        sys_list = sorted(set().union(*(np.unique(t.sat[chunk_rows(a, min(a + chunk, E))].astype("<U1")).tolist() for a in starts)))
+        for a in starts:
+            b = min(a + chunk, E)
+            r = chunk_rows(a, b)
+            if len(r) == 0:
+                continue
+            res = dops(t.epoch_idx[r] - a, b - a, self.prep.system_of(r), t.sat_pos_ecef_m[r], pos[a:b], self.row_used[r], sys_list)
+            for o, v in zip(out, res):
+                o[a:b] = v
+        return out
 
     def fail(self, k: int, reason: str) -> None:
         self.pos[k] = np.nan
         self.status[k] = reason
 
     def solution(self, method: str, wall_s: float, max_gdop: float | None = None) -> Solution:
-        from fgnlos.gnss.wls import dops
-
         prep = self.prep
         t = prep.table
-        order = np.argsort(t.epoch_idx, kind="stable")
-        sys_list = sorted(set(prep.system.tolist()))
         pos = self.pos.copy()
-        hdop, pdop, gdop = dops(t.epoch_idx[order], t.n_epochs, prep.system[order], t.sat_pos_ecef_m[order], np.where(np.isfinite(pos), pos, np.nan), self.row_used[order], sys_list) if len(order) else (np.full(len(pos), np.nan),) * 3
+        hdop, pdop, gdop = self._dops(pos)
         status = self.status.copy()
         if max_gdop is not None:
             bad = np.isfinite(gdop) & (gdop > max_gdop)

@@ -94,21 +94,21 @@ def _chain_start(prep: Prepared, p: GraphParams, k: int, sources) -> tuple[State
         return None, reason
     x0 = prep.init_pos[k]
     if not np.all(np.isfinite(x0)):
-        tmp = Output(prep)
-        _snapshot_one(prep, p, k, tmp, sources)
-        if not np.all(np.isfinite(tmp.pos[k])):
-            return None, tmp.status[k] or "no initial fix"
-        x0 = tmp.pos[k]
+        x0, reason = _snapshot_one(prep, k)
+        if x0 is None:
+            return None, reason
     return State(np.asarray(x0, float), median_clocks(prep, k, x0)), ""
 
 
-def _snapshot_one(prep, p, k, out, sources):
+def _snapshot_one(prep, k):
+    """Position of epoch k from the snapshot graph (no Output: that is two arrays per table row), or (None, why)."""
     ctx, _ = Builder(prep, GraphParams(mode="snapshot"), ()).epoch(k, State(np.zeros(3), {}))
     try:
         res = gtsam.LevenbergMarquardtOptimizer(ctx.graph, ctx.values, lm_params()).optimize()
-        out.record(ctx, read_state(res, ctx.keys), res)
     except RuntimeError as e:
-        out.fail(k, f"graph solve failed: {_first_line(e)}")
+        return None, f"graph solve failed: {_first_line(e)}"
+    pos = read_state(res, ctx.keys).pos
+    return (pos, "") if np.all(np.isfinite(pos)) else (None, "no initial fix")
 
 
 def _new_smoother(p: GraphParams):
@@ -272,17 +272,20 @@ _RUNNERS = {"snapshot": _snapshot, "window": _window, "batch": _batch}
 
 
 def run_graph_detailed(
-    table: RangeTable, method: str, params: dict | GraphParams | None = None, init: Solution | None = None, extra_sources=()
+    table: RangeTable, method: str, params: dict | GraphParams | None = None, init: Solution | None = None, extra_sources=(),
+    per_row: bool = True,
 ) -> GraphResult:
     """Like :func:`run_graph`, also returning per-row weights and the velocity/drift states.
 
     ``extra_sources`` are :class:`fgnlos.graph.sources.FactorSource` objects
-    run before the built-in ones at every epoch.
+    run before the built-in ones at every epoch. ``per_row=False`` leaves
+    ``row_weight``/``doppler_weight`` None (:func:`run_graph` does not need
+    them: 16 bytes per table row less).
     """
     p = resolve_params(method, params)
     t0 = time.perf_counter()
     prep = prepare(table, p, init)
-    out = Output(prep)
+    out = Output(prep, per_row)
     sources = list(extra_sources)
     tdcp = None
     if p.use_tdcp:
@@ -291,7 +294,7 @@ def run_graph_detailed(
         ref = prep.init_pos
         if not np.all(np.isfinite(ref)):
             # the slip tests linearise at per-epoch fixes: take the snapshot graph's where none was given
-            snap = run_graph_detailed(table, "fgo_snapshot", GraphParams(mode="snapshot"), init).solution.pos_ecef_m
+            snap = run_graph_detailed(table, "fgo_snapshot", GraphParams(mode="snapshot"), init, per_row=False).solution.pos_ecef_m
             ref = np.where(np.isfinite(ref), ref, snap)
         tdcp = TdcpSource(table, p, ref_pos_ecef_m=ref)
         sources.append(tdcp)
@@ -317,4 +320,4 @@ def run_graph(table: RangeTable, method: str, params: dict | None = None, init: 
     n_used, n_downweighted (robust weight < 0.5 at the final estimate),
     HDOP/PDOP of the used rows, and a status string for unsolved epochs.
     """
-    return run_graph_detailed(table, method, params, init).solution
+    return run_graph_detailed(table, method, params, init, per_row=False).solution

@@ -111,6 +111,8 @@ class EpochContext:
     linear: list = field(default_factory=list)  # LinearRows; the engine adds them as ONE factor after all sources
     los_rows: np.ndarray | None = None  # rows of ``los`` (this epoch's valid rows)
     los: np.ndarray | None = None  # (len(rows),3) unit line of sight at lin_pos_ecef_m (Sagnac-rotated satellite)
+    rng: np.ndarray | None = None  # (len(rows),) geometric range (Sagnac included) at lin_pos_ecef_m [m]
+    eliminate: list = field(default_factory=list)  # keys of ``linear`` eliminated before the smoother (see linear_factor)
     x0: dict = field(default_factory=dict)  # key -> array: values of this and the previous epoch's states in ``values``/``prev_values``
 
     @property
@@ -145,7 +147,7 @@ class LinearRows:
     sigma: float  # same for every row
 
 
-def linear_factor(items, lin, x0: dict):
+def linear_factor(items, lin, x0: dict, eliminate=()):
     """One native factor for all linear rows of an epoch (see :class:`LinearRows`).
 
     Each item is whitened by hand (A/sigma, b/sigma, unit noise) rather than
@@ -159,20 +161,47 @@ def linear_factor(items, lin, x0: dict):
     epoch instead of one per model/Doppler row is what halves iSAM2's update
     (benchmarks/bench_graph.py). ``lin`` is a gtsam.Values holding the keys,
     ``x0`` their values there as arrays.
+
+    ``eliminate``: auxiliary keys that appear in these rows only (e.g. the
+    TDCP clock changes, :mod:`fgnlos.graph.tdcp`); GTSAM eliminates them
+    from the epoch's rows (exact marginalisation of a linear system, 5 us),
+    so they never become smoother states, and the remaining factor may then
+    touch more than the three keys a wrapper-built JacobianFactor can. Their
+    ``x0`` must be given (any value: they are not in ``lin``).
     """
-    unit = gtsam.noiseModel.Unit.Create
     gfg = gtsam.GaussianFactorGraph()
+    sub = gtsam.GaussianFactorGraph() if eliminate else None  # the rows touching ``eliminate``
     for it in items:
         w = 1.0 / float(it.sigma)
         b = it.rhs
         args = []
+        aux = False
         for key, A in it.blocks:
             x = x0[key]
             b = b - (A @ x if A.shape[1] > 1 else A[:, 0] * x)
             args += [key, A * w]
-        gfg.add(gtsam.JacobianFactor(*args, b * w, unit(len(b))))
+            aux = aux or (sub is not None and key in eliminate)
+        (sub if aux else gfg).add(gtsam.JacobianFactor(*args, b * w, _unit(len(b))))
+    if sub is not None and sub.size():
+        order = gtsam.Ordering()
+        for key in eliminate:
+            order.push_back(key)
+        # QR, not GTSAM's default Cholesky: the clock columns are c = 3e8 times the position columns.
+        # Only the few rows with these keys go in: the elimination's cost grows with the graph it is given.
+        gfg.push_back(sub.eliminatePartialSequential(order, gtsam.EliminateQR)[1])
     jf = gtsam.JacobianFactor(gfg) if gfg.size() > 1 else gfg.at(0)
     return gtsam.LinearContainerFactor(jf, lin)
+
+
+_UNIT: dict = {}
+
+
+def _unit(m: int):
+    """Cached unit noise model of dimension m (creating one per item cost 1-2 us each)."""
+    u = _UNIT.get(m)
+    if u is None:
+        u = _UNIT[m] = gtsam.noiseModel.Unit.Create(m)
+    return u
 
 
 def _linear(keys_blocks, sigma: float, lin, x0):

@@ -7,8 +7,8 @@ the pair.
 
 Formulation, and why: one TDCP row touches four states (x_{k-1}, x_k,
 b_{k-1}, b_k), but GTSAM's Python wrapper builds JacobianFactors of at most
-three keys. So each pair gets one extra 1-vector state per constellation,
-``delta_s`` [m] (key :func:`tdcp_clock_key`), and the rows
+three keys. So each pair's rows are written with one 1-D clock change
+``delta_s`` [m] per constellation (key :func:`tdcp_clock_key`):
 
 * ``J_k x_k - J_{k-1} x_{k-1} + delta_s = y - (rho_k - J_k x0_k) + (rho_{k-1} - J_{k-1} x0_{k-1})``
   (J = d rho / d x with the Sagnac term, linearised at the engine's initial
@@ -19,12 +19,24 @@ three keys. So each pair gets one extra 1-vector state per constellation,
   changes agree (a receiver clock step seen by code but not by phase leaves
   ``delta_s`` free),
 
-all whitened into the epoch's single native linear factor, as the Doppler
-rows (:func:`fgnlos.graph.sources.linear_factor`). Linear is exact enough:
+and ``delta_s`` is then eliminated at once (GTSAM's own partial elimination
+of the epoch's linear factor graph, :func:`fgnlos.graph.sources.linear_factor`
+with ``eliminate``): it appears in no other factor, so marginalising it
+is exact, and the result is one native factor on
+(x_{k-1}, x_k, b_{k-1}, b_k) -- the four-key factor the wrapper cannot build
+directly. Without the tie that is the time-differenced rows with the clock
+change projected out (the "between-satellite difference" of the rows, with
+the correct correlations). Keeping ``delta_s`` as smoother states instead
+cost iSAM2 an extra variable per constellation and epoch, 30% of its update
+time (benchmarks/bench_tdcp.py). Linear is exact enough:
 the range's second-order term is ``|x - x0|^2 / (2 rho)`` = 2e-5 m for a 30 m
 linearisation error. No Python CustomFactor: its 0.1-0.5 ms per factor
 (docs/facts.md) would be 10 TDCP rows x 0.3 ms = 3 ms per epoch, three
 times the whole budget of 1,000 epochs/s.
+
+The geometry of epoch k (range and line of sight at its initial position)
+is the engine's (``ctx.rng``/``ctx.los``, computed once per epoch for the
+pseudoranges); that of epoch k-1 is kept from the previous call.
 
 Robust kernels: a linear factor carries no m-estimator, so the kernel is
 applied by iteratively reweighted least squares on each epoch pair's TDCP
@@ -76,47 +88,92 @@ class TdcpSource:
     def __init__(self, table: RangeTable, params: GraphParams, pairs: TdcpPairs | None = None, ref_pos_ecef_m: np.ndarray | None = None):
         self.p = params
         self.pairs = pairs if pairs is not None else detect_slips(table, slip_params(params), ref_pos_ecef_m)
-        rows = np.nonzero(self.pairs.valid)[0]
-        rows = rows[np.argsort(table.epoch_idx[rows], kind="stable")]
-        bounds = np.searchsorted(table.epoch_idx[rows], np.arange(table.n_epochs + 1))
-        self._rows = [rows[bounds[e] : bounds[e + 1]] for e in range(table.n_epochs)]
-        self.n_rows = np.zeros(table.n_epochs, dtype=int)  # TDCP rows put into the graph per epoch
+        pr = self.pairs
+        E = table.n_epochs
+        rows = np.nonzero(pr.valid)[0]
+        sys = table.sat[rows].astype("<U1")
+        s_idx = np.array([_SYSTEMS.index(x) for x in "".join(sys.tolist())], dtype=np.int64) if len(rows) else np.zeros(0, np.int64)
+        ep = table.epoch_idx[rows].astype(np.int64)
+        # valid rows sorted by (epoch, constellation): each pair's constellation is one slice
+        o = np.lexsort((rows, s_idx, ep))
+        rows, s_idx, ep, sys = rows[o], s_idx[o], ep[o], sys[o]
+        self._rows = rows
+        self._prev_rows = pr.prev_row[rows]
+        self._y = pr.y_m[rows]
+        self._w = 1.0 / pr.sigma_m[rows]
+        sat = table.sat_pos_ecef_m
+        self._sag_k = range_jacobian(sat[rows], np.zeros((len(rows), 3)))  # Sagnac part of d rho/dx (satellite only)
+        self._sag_j = range_jacobian(sat[self._prev_rows], np.zeros((len(rows), 3)))
+        # groups (epoch, constellation) of two rows or more (one row only feeds its own delta_s: no information)
+        g_start = np.flatnonzero(np.r_[True, (ep[1:] != ep[:-1]) | (s_idx[1:] != s_idx[:-1])]) if len(rows) else np.zeros(0, np.int64)
+        g_end = np.r_[g_start[1:], len(rows)].astype(np.int64)
+        big = g_end - g_start >= 2
+        g_start, g_end = g_start[big], g_end[big]
+        g_ep, g_sys = ep[g_start], sys[g_start]
+        self._g = (g_start, g_end, g_sys, (ord("t") << 56) | (8 * g_ep + s_idx[g_start]))  # keys as gtsam.symbol('t', 8k + s)
+        # phase and code clock changes agree (no one-sided clock step): the tie may be used
+        tol = params.clock_jump_m
+        cons = np.zeros(len(g_start), bool)
+        for sname in set(g_sys.tolist()):
+            m = g_sys == sname
+            a_, b_ = pr.dclock_m.get(sname), pr.code_dclock_m.get(sname)
+            if a_ is not None and b_ is not None:
+                with np.errstate(invalid="ignore"):
+                    cons[m] = np.abs(a_[g_ep[m]] - b_[g_ep[m]]) < tol
+        self._g_tie = cons
+        self._row_bounds = np.searchsorted(ep, np.arange(E + 1))
+        self._g_bounds = np.searchsorted(g_ep, np.arange(E + 1))
+        self._last = None  # (k, rows, range, los) of the previous epoch's context
+        self.n_rows = np.zeros(E, dtype=int)  # TDCP rows put into the graph per epoch
+
+    def _geometry(self, rows, cached, sat_pos, x0):
+        """(range, los) of ``rows`` at ``x0`` from ``cached`` = (rows, range, los) when they are all in it."""
+        if cached is not None and cached[1] is not None and len(cached[0]):
+            crows = cached[0]
+            i = np.minimum(np.searchsorted(crows, rows), len(crows) - 1)
+            if np.array_equal(crows[i], rows):
+                return cached[1][i], cached[2][i]
+        return geometric_range(sat_pos[rows], x0)
 
     def add(self, ctx: EpochContext) -> None:
-        if ctx.prev is None or ctx.prev.k != ctx.k - 1 or ctx.prev_state is None:
+        last, here = self._last, (ctx.k, ctx.los_rows, ctx.rng, ctx.los)
+        self._last = here
+        k = ctx.k
+        if ctx.prev is None or ctx.prev.k != k - 1 or ctx.prev_state is None:
             return
-        rows = self._rows[ctx.k]
-        if len(rows) == 0:
+        ga, gb = self._g_bounds[k], self._g_bounds[k + 1]
+        if ga == gb:
             return
-        t, pr, c = ctx.table, self.pairs, SPEED_OF_LIGHT_MPS
-        prev_rows = pr.prev_row[rows]
+        a, b = self._row_bounds[k], self._row_bounds[k + 1]
+        sat = ctx.table.sat_pos_ecef_m
         x0k = ctx.lin_pos_ecef_m
         x0j = np.asarray(ctx.prev_state.pos, dtype=float)
-        rng_k, los_k = geometric_range(t.sat_pos_ecef_m[rows], x0k)
-        rng_j, los_j = geometric_range(t.sat_pos_ecef_m[prev_rows], x0j)
-        Jk = range_jacobian(t.sat_pos_ecef_m[rows], los_k)
-        Jj = range_jacobian(t.sat_pos_ecef_m[prev_rows], los_j)
-        rhs = pr.y_m[rows] - (rng_k - Jk @ x0k) + (rng_j - Jj @ x0j)
-        w = 1.0 / pr.sigma_m[rows]
-        sys = t.system[rows]
-        one = np.ones((1, 1))
-        for s in sorted(set(sys.tolist())):
-            m = sys == s
-            if m.sum() < 2 or s not in ctx.keys.clocks:
+        rng_k, los_k = self._geometry(self._rows[a:b], here[1:], sat, x0k)
+        prev_cache = last[1:] if last is not None and last[0] == k - 1 else None
+        rng_j, los_j = self._geometry(self._prev_rows[a:b], prev_cache, sat, x0j)
+        w = self._w[a:b]
+        Jk = (self._sag_k[a:b] - los_k) * w[:, None]  # pre-whitened rows (sigma 1): each row has its own elevation sigma
+        Jj = (self._sag_j[a:b] - los_j) * w[:, None]
+        rhs = (self._y[a:b] - rng_k + rng_j) * w + Jk @ x0k - Jj @ x0j
+        g_start, g_end, g_sys, g_key = self._g
+        tie_sigma = self.p.tdcp_clock_tie_sigma_m
+        tie = self.p.tdcp_clock_tie
+        n = 0
+        for g in range(ga, gb):
+            s = g_sys[g]
+            if s not in ctx.keys.clocks:
                 continue
-            key = tdcp_clock_key(s, ctx.k)
-            d0 = float(np.mean(pr.y_m[rows[m]] - (rng_k[m] - rng_j[m])))  # any value: the rows are linear
-            ctx.values.insert(key, np.array([d0]))
-            ctx.x0[key] = d0
-            ctx.stamps[key] = ctx.t_s
-            wm = w[m][:, None]
-            # pre-whitened rows (sigma 1): each row has its own elevation sigma
-            ctx.linear.append(LinearRows([(ctx.keys.x, Jk[m] * wm), (ctx.prev.x, -Jj[m] * wm), (key, wm)], rhs[m] * w[m], 1.0))
-            if (
-                self.p.tdcp_clock_tie
-                and ctx.linked.get(s, False)
-                and s in ctx.prev.clocks
-                and pr.clock_consistent(s, ctx.k, self.p.clock_jump_m)
-            ):
-                ctx.linear.append(LinearRows([(key, one), (ctx.keys.clocks[s], -c * one), (ctx.prev.clocks[s], c * one)], np.zeros(1), self.p.tdcp_clock_tie_sigma_m))
-            self.n_rows[ctx.k] += int(m.sum())
+            lo, hi, key = g_start[g] - a, g_end[g] - a, int(g_key[g])
+            ctx.x0[key] = 0.0  # eliminated before the smoother sees it (linear rows: any value)
+            ctx.eliminate.append(key)
+            ctx.linear.append(LinearRows([(ctx.keys.x, Jk[lo:hi]), (ctx.prev.x, -Jj[lo:hi]), (key, w[lo:hi, None])], rhs[lo:hi], 1.0))
+            if tie and self._g_tie[g] and ctx.linked.get(s, False) and s in ctx.prev.clocks:
+                ctx.linear.append(LinearRows([(key, _ONE), (ctx.keys.clocks[s], _MINUS_C), (ctx.prev.clocks[s], _PLUS_C)], _Z1, tie_sigma))
+            n += hi - lo
+        self.n_rows[k] += n
+
+
+_ONE = np.ones((1, 1))
+_MINUS_C = np.full((1, 1), -SPEED_OF_LIGHT_MPS)
+_PLUS_C = np.full((1, 1), SPEED_OF_LIGHT_MPS)
+_Z1 = np.zeros(1)

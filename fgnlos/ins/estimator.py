@@ -24,14 +24,24 @@ Frames and models:
 * initial alignment: position and velocity from a GNSS-only ``fgo_window``
   pre-pass; heading from the GNSS velocity at the first epoch faster than
   ``align_speed_mps``, carried back to the chain start by the integrated
-  gyro; roll/pitch zero (a level car) with ``init_tilt_sigma_rad``.
+  gyro; roll/pitch from the accelerometers (:meth:`_Align.level`, with the
+  pre-pass's Doppler velocities removing the car's own acceleration) with
+  ``level_sigma_rad``, else zero (a level car) with ``init_tilt_sigma_rad``.
+* standstills: ZUPT/ZARU factors (:class:`fgnlos.ins.sources.StandstillSource`).
+* clocks: one drift, one clock per constellation tied by a constant
+  inter-system bias (:class:`fgnlos.ins.sources.ClockSource`), so that the
+  two satellites of an outage (often one GPS, one BeiDou) still constrain
+  the position.
+* noise: :class:`fgnlos.ins.imu.ImuNoise` is both what fgnlos.sim.imu
+  simulates and what the preintegration assumes (continuous-time
+  densities, GTSAM's convention).
 """
 
 from __future__ import annotations
 
 import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import gtsam
 import numpy as np
@@ -57,6 +67,8 @@ class InsResult:
     imu_pos_enu_m: np.ndarray  # (E,3) IMU position in the nav frame
     vel_enu_mps: np.ndarray  # (E,3) IMU velocity in the nav frame
     yaw_enu_rad: np.ndarray  # (E,) counter-clockwise from east
+    roll_rad: np.ndarray  # (E,) GTSAM Rot3 roll/pitch of nav_R_imu (Ypr convention)
+    pitch_rad: np.ndarray  # (E,)
     accel_bias_mps2: np.ndarray  # (E,3)
     gyro_bias_radps: np.ndarray  # (E,3)
     nav_origin_ecef_m: np.ndarray
@@ -88,12 +100,13 @@ def _yaw_of(v_nav: np.ndarray) -> float:
 class _Align:
     """Initial states from the GNSS-only pre-pass (see module docstring)."""
 
-    def __init__(self, pre, R_ne: np.ndarray, origin: np.ndarray, imu: ImuData, p: InsParams):
+    def __init__(self, pre, R_ne: np.ndarray, origin: np.ndarray, imu: ImuData, p: InsParams, doppler: np.ndarray):
         self.pos = (pre.solution.pos_ecef_m - origin) @ R_ne  # antenna, nav frame
         self.vel = pre.vel_ecef_mps @ R_ne
         self.drift = pre.drift_sps
         self.t = pre.solution.epoch_time_s
         self.imu, self.p = imu, p
+        self.doppler = doppler  # (E,) bool: the epoch has Doppler rows (velocity measured, not only differenced)
         speed = np.hypot(self.vel[:, 0], self.vel[:, 1])
         self.fast = np.flatnonzero(np.isfinite(speed) & (speed >= p.align_speed_mps))
 
@@ -108,6 +121,41 @@ class _Align:
             return yaw1, self.p.init_yaw_sigma_rad
         _, gyr, dt = self.imu.between(self.t[k], self.t[k1])
         return yaw1 - float(gyr[:, 2] @ dt), self.p.init_yaw_sigma_rad
+
+    def level(self, k: int, yaw: float, pparams) -> tuple[float, float] | None:
+        """(roll, pitch) [rad] at epoch k from the accelerometers over ``level_window_s``, None without data.
+
+        Coarse alignment that works while the car moves: over [t_k, t_j] the
+        preintegrated velocity change (bias zero, in the body frame at t_k,
+        gyro-compensated by GTSAM) obeys ``R ΔV = v_j - v_k + (0, 0, g) T``
+        with the GNSS velocities of the pre-pass, so a forward acceleration
+        is not mistaken for pitch (naive levelling ``atan2(f_x, f_z)`` errs
+        by a/g: 0.1 rad at 1 m/s^2). The yaw is fixed to ``yaw``; the
+        turn-on accelerometer bias still errs by b/g (5 mrad at 0.05 m/s^2).
+        """
+        from scipy.spatial.transform import Rotation
+
+        # start one epoch later: the chain-start velocity of the pre-pass is its least determined (1 m/s off at a
+        # standing start); the tilt change over that second (gyro x/y) is neglected
+        good = self.doppler & np.all(np.isfinite(self.vel), 1)
+        i = k + 1
+        if i >= len(self.t) or not good[i]:
+            return None
+        t0 = self.t[i]
+        ok = np.flatnonzero((self.t > t0) & (self.t <= t0 + self.p.level_window_s + 1e-6) & good)
+        if len(ok) == 0 or self.imu.time_s[-1] < self.t[ok[-1]]:
+            return None
+        j = int(ok[-1])
+        pim = preintegrate(self.imu, float(t0), float(self.t[j]), pparams, gtsam.imuBias.ConstantBias())
+        T = float(self.t[j] - t0)
+        u = self.vel[j] - self.vel[i] - np.asarray(pparams.n_gravity).ravel() * T
+        c, s = np.cos(yaw), np.sin(yaw)
+        u_h = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ u  # heading frame (yaw removed)
+        dv = np.asarray(pim.deltaVij(), float)
+        # primary vector exactly aligned, the forward axis only fixes the free rotation about it (yaw ~ 0)
+        rot, _ = Rotation.align_vectors([u_h, [1.0, 0.0, 0.0]], [dv, [1.0, 0.0, 0.0]], weights=[np.inf, 1.0])
+        _, pitch, roll = rot.as_euler("ZYX")
+        return float(roll), float(pitch)
 
 
 def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsParams | None = None,
@@ -135,7 +183,7 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     pre = run_graph_detailed(table, "fgo_window" + ("" if p.kernel == "none" else "_" + p.kernel), gp, init)
     ok = pre.solution.solved
     out = Output(prep)
-    res = dict(pos=np.full((E, 3), np.nan), vel=np.full((E, 3), np.nan), yaw=np.full(E, np.nan), ba=np.full((E, 3), np.nan), bg=np.full((E, 3), np.nan))
+    res = dict(pos=np.full((E, 3), np.nan), vel=np.full((E, 3), np.nan), yaw=np.full(E, np.nan), roll=np.full(E, np.nan), pitch=np.full(E, np.nan), ba=np.full((E, 3), np.nan), bg=np.full((E, 3), np.nan))
     if not ok.any():
         for k in range(E):
             out.fail(k, pre.solution.status[k] or "no GNSS fix to start the INS")
@@ -145,7 +193,8 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     R_ne = ecef_R_enu(float(lat), float(lon))
     ecef_T_nav = gtsam.Pose3(gtsam.Rot3(R_ne), origin)
     pparams = combined_params(p, origin)
-    align = _Align(pre, R_ne, origin, imu, p)
+    n_dop = np.bincount(table.epoch_idx[prep.doppler_ok], minlength=E) if E else np.zeros(0, int)
+    align = _Align(pre, R_ne, origin, imu, p, n_dop >= 4)
     systems = sorted(set(prep.system[prep.valid].tolist()))
     sources = list(extra_sources) + builtin_sources(p)
     claimed = np.zeros(len(prep.pr_m), bool)
@@ -157,7 +206,8 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
 
     def read(values, keys) -> NavGuess:
         return NavGuess(values.atPose3(keys.x), np.asarray(values.atVector(keys.v)), values.atConstantBias(keys.b),
-                        {s: values.atDouble(key) for s, key in keys.clocks.items()}, float(values.atVector(keys.d)[0]))
+                        {s: values.atDouble(key) for s, key in keys.clocks.items()}, float(values.atVector(keys.d)[0]),
+                        {s: float(values.atVector(key)[0]) for s, key in keys.isb.items()})
 
     def record(ctx, values):
         g = read(values, ctx.keys)
@@ -166,7 +216,8 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
         k = ctx.k
         res["pos"][k] = g.pose.translation()
         res["vel"][k] = g.vel
-        res["yaw"][k] = g.pose.rotation().yaw()
+        ypr = g.pose.rotation().ypr()
+        res["yaw"][k], res["pitch"][k], res["roll"][k] = ypr
         res["ba"][k] = g.bias.accelerometer()
         res["bg"][k] = g.bias.gyroscope()
 
@@ -194,7 +245,7 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
             flush()
             out.fail(k, f"no usable satellites for more than {p.max_bridge_s:g} s")
             continue
-        keys = ins_keys(k, systems)
+        keys = ins_keys(k, systems, p.isb_sigma_m is not None)
         if last is None:
             if not ok[k] or len(rows) == 0:
                 out.fail(k, pre.solution.status[k] or "no GNSS fix to start the INS")
@@ -204,19 +255,29 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
             pose = gtsam.Pose3(R, align.pos[k] - R.matrix() @ lever)
             clocks = median_clocks(prep, k, pre.solution.pos_ecef_m[k])
             clocks = {s: clocks.get(s, 0.0) for s in systems}
-            guess = NavGuess(pose, align.vel[k].copy(), gtsam.imuBias.ConstantBias(), clocks, float(np.nan_to_num(align.drift[k])))
-            p0 = p if yaw_sigma == p.init_yaw_sigma_rad else _with_yaw_sigma(p, yaw_sigma)
+            guess = NavGuess(pose, align.vel[k].copy(), gtsam.imuBias.ConstantBias(), clocks, float(np.nan_to_num(align.drift[k])),
+                             {s: clocks[s] - clocks[systems[0]] for s in keys.isb})
+            tilt_sigma = p.init_tilt_sigma_rad
+            if p.level:
+                rp = align.level(k, yaw, pparams)
+                if rp is not None:
+                    R = gtsam.Rot3.Ypr(yaw, rp[1], rp[0])
+                    pose = gtsam.Pose3(R, align.pos[k] - R.matrix() @ lever)
+                    tilt_sigma = p.level_sigma_rad
+            guess.pose = pose
+            p0 = replace(p, init_yaw_sigma_rad=float(yaw_sigma), init_tilt_sigma_rad=float(tilt_sigma))
             ctx = InsContext(table, p0, k, float(prep.t_s[k]), None, rows, prep.pr_m, prep.doppler_ok, keys, None, guess, None,
                              ecef_T_nav, imu, float(times[k]), None, pparams, claimed)
             smoother = gtsam.IncrementalFixedLagSmoother(p.lag_s, isam)
         else:
             pctx, pest = last
             dt = float(times[k] - times[pctx.k])
-            pim = preintegrate(imu, float(times[pctx.k]), float(times[k]), pparams, pest.bias)
+            pim = preintegrate(imu, float(times[pctx.k]), float(times[k]), pparams, pest.bias)  # once: prediction and factor
             nav = pim.predict(gtsam.NavState(pest.pose, pest.vel), pest.bias)
-            guess = NavGuess(nav.pose(), np.asarray(nav.velocity()), pest.bias, {s: b + pest.drift * dt for s, b in pest.clocks.items()}, pest.drift)
+            guess = NavGuess(nav.pose(), np.asarray(nav.velocity()), pest.bias, {s: b + pest.drift * dt for s, b in pest.clocks.items()}, pest.drift,
+                             dict(pest.isb))
             ctx = InsContext(table, p, k, float(prep.t_s[k]), dt, rows, prep.pr_m, prep.doppler_ok, keys, pctx.keys, guess, pest,
-                             ecef_T_nav, imu, float(times[k]), float(times[pctx.k]), pparams, claimed)
+                             ecef_T_nav, imu, float(times[k]), float(times[pctx.k]), pparams, claimed, pim)
         v = ctx.values
         v.insert(keys.x, guess.pose)
         v.insert(keys.v, np.asarray(guess.vel, float))
@@ -226,10 +287,14 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
         for s, key in keys.clocks.items():
             v.insert(key, float(guess.clocks[s]))
             ctx.x0[key] = guess.clocks[s]
+        for s, key in keys.isb.items():
+            v.insert(key, np.array([guess.isb[s]]))
+            ctx.x0[key] = np.array([guess.isb[s]])
         if ctx.prev is not None:
             ctx.x0.update({ctx.prev.d: ctx.prev_guess.drift, ctx.prev.v: ctx.prev_guess.vel})
             ctx.x0.update({ctx.prev.clocks[s]: ctx.prev_guess.clocks[s] for s in systems})
-        ctx.stamps.update({key: ctx.t_s for key in [keys.x, keys.v, keys.b, keys.d, *keys.clocks.values()]})
+            ctx.x0.update({key: np.array([ctx.prev_guess.isb[s]]) for s, key in ctx.prev.isb.items()})
+        ctx.stamps.update({key: ctx.t_s for key in [keys.x, keys.v, keys.b, keys.d, *keys.clocks.values(), *keys.isb.values()]})
         for src in sources:
             src.add(ctx)
         if ctx.linear:
@@ -240,6 +305,8 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
                 prev_vals.insert(ctx.prev.v, np.asarray(ctx.prev_guess.vel, float))
                 for s in systems:
                     prev_vals.insert(ctx.prev.clocks[s], float(ctx.prev_guess.clocks[s]))
+                for s, key in ctx.prev.isb.items():
+                    prev_vals.insert(key, np.array([ctx.prev_guess.isb[s]]))
                 lin.insert(prev_vals)
             ctx.graph.add(linear_factor(ctx.linear, lin, ctx.x0))
         try:
@@ -263,15 +330,9 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     return _result(out, res, p, t_wall, origin)
 
 
-def _with_yaw_sigma(p: InsParams, sigma: float) -> InsParams:
-    from dataclasses import replace
-
-    return replace(p, init_yaw_sigma_rad=float(sigma))
-
-
 def _result(out: Output, res: dict, p: InsParams, t_wall: float, origin) -> InsResult:
     sol = out.solution(p.method, time.perf_counter() - t_wall)
-    return InsResult(sol, res["pos"], res["vel"], res["yaw"], res["ba"], res["bg"], np.asarray(origin), p)
+    return InsResult(sol, res["pos"], res["vel"], res["yaw"], res["roll"], res["pitch"], res["ba"], res["bg"], np.asarray(origin), p)
 
 
 __all__ = ["BRIDGED", "InsResult", "run_ins", "combined_params"]

@@ -48,10 +48,20 @@ class InsParams:
     align_speed_mps: float = 2.0  # GNSS speed above which its velocity gives the heading
     clock_sigma_m: float = 1.0  # clock bias process noise per step [m]
     drift_sigma_mps: float = 1.0  # clock drift random walk [m/s per sqrt(s)]
+    isb_sigma_m: float | None = 0.01  # None: independent clocks; inter-system bias change per step [m] (a constant hardware delay; see sources.ClockSource)
+    zupt: bool = True  # zero-velocity/zero-rotation updates at detected standstills (sources.StandstillSource)
+    zupt_speed_mps: float = 1.0  # INS speed below which a quiet IMU may be standing still
+    zupt_dv_mps: float = 0.1  # ... and INS velocity change over the step below which it is
+    zupt_noise_factor: float = 2.0  # quiet IMU: std of each axis below this times the white-noise sigma per sample
+    zupt_sigma_mps: float = 0.01
+    zaru_sigma_rad: float = 1.0e-4
+    level: bool = True  # roll/pitch at a chain start from the accelerometers (estimator._level)
+    level_window_s: float = 5.0  # IMU span used by the levelling
+    level_sigma_rad: float = 0.01  # roll/pitch prior after levelling
     clock_prior_sigma_m: float = 1.0e6
     drift_prior_sigma_mps: float = 3000.0
     use_doppler: bool = True
-    doppler_sigma_mps: float = 0.5
+    doppler_sigma_mps: float = 0.2  # u-blox M8 class Doppler (spec 0.05 m/s open sky); 0.5 let NLOS pseudoranges pull the velocity
     max_bridge_s: float = 60.0  # longest span without any pseudorange bridged by the IMU
     relinearize_skip: int = 1  # iSAM2 relinearisation check every N updates (attitude is nonlinear)
     relinearize_threshold: float = 0.01
@@ -134,7 +144,7 @@ def ins_params(method: str, section: dict | None = None, prefix: str = "ins") ->
                 raise ConfigError(full, f"expected a positive integer, got {value!r}")
             kw[key] = value
         else:  # float or optional float
-            if value is None and default is None:
+            if value is None and (default is None or key == "isb_sigma_m"):  # optional floats (None: off / automatic)
                 kw[key] = None
                 continue
             try:

@@ -44,11 +44,15 @@ class InsKeys:
     b: int  # imuBias.ConstantBias
     d: int  # clock drift (1-vector) [s/s]
     clocks: dict  # system -> key of the clock [s]
+    isb: dict = field(default_factory=dict)  # system (all but the first) -> inter-system bias [s] (1-vector)
 
 
-def ins_keys(k: int, systems) -> InsKeys:
+def ins_keys(k: int, systems, isb: bool = True) -> InsKeys:
+    """Keys of epoch k; ``isb``: one inter-system-bias state per system after the first (sorted)."""
+    systems = sorted(systems)
     return InsKeys(k, gtsam.symbol("x", k), gtsam.symbol("v", k), gtsam.symbol("b", k), drift_key(k),
-                   {s: clock_key(s, k) for s in systems})
+                   {s: clock_key(s, k) for s in systems},
+                   {s: gtsam.symbol(s.lower(), k) for s in systems[1:]} if isb else {})
 
 
 @dataclass
@@ -60,6 +64,7 @@ class NavGuess:
     bias: object  # gtsam.imuBias.ConstantBias
     clocks: dict  # system -> [s]
     drift: float  # [s/s]
+    isb: dict = field(default_factory=dict)  # system -> clock minus the first system's clock [s]
 
 
 @dataclass
@@ -84,11 +89,13 @@ class InsContext:
     t_prev_gps_s: float | None
     preintegration: object  # gtsam.PreintegrationCombinedParams
     claimed: np.ndarray
+    pim: object = None  # gtsam.PreintegratedCombinedMeasurements over [t_prev, t] (the estimator's, reused)
     graph: object = field(default_factory=lambda: gtsam.NonlinearFactorGraph())
     values: object = field(default_factory=lambda: gtsam.Values())
     stamps: dict = field(default_factory=dict)
     records: list = field(default_factory=list)
     n_used: int = 0
+    standstill: bool = False  # set by StandstillSource
     linear: list = field(default_factory=list)
     x0: dict = field(default_factory=dict)  # key -> array: linearisation point of ctx.linear
 
@@ -139,8 +146,8 @@ class ImuSource:
     def add(self, ctx: InsContext) -> None:
         if ctx.start:
             return
-        ctx.graph.add(gtsam.CombinedImuFactor(ctx.prev.x, ctx.prev.v, ctx.keys.x, ctx.keys.v, ctx.prev.b, ctx.keys.b,
-                                              preintegrate(ctx.imu, ctx.t_prev_gps_s, ctx.t_gps_s, ctx.preintegration, ctx.prev_guess.bias)))
+        pim = ctx.pim if ctx.pim is not None else preintegrate(ctx.imu, ctx.t_prev_gps_s, ctx.t_gps_s, ctx.preintegration, ctx.prev_guess.bias)
+        ctx.graph.add(gtsam.CombinedImuFactor(ctx.prev.x, ctx.prev.v, ctx.keys.x, ctx.keys.v, ctx.prev.b, ctx.keys.b, pim))
 
 
 def preintegrate(imu: ImuData, t0_s: float, t1_s: float, pparams, bias):
@@ -153,19 +160,81 @@ def preintegrate(imu: ImuData, t0_s: float, t1_s: float, pparams, bias):
 
 
 class ClockSource:
-    """Clock bias/drift between epochs, the linear model of fgnlos.graph (stated in its GraphParams)."""
+    """Receiver clocks between epochs: the linear model of fgnlos.graph plus an inter-system bias tie.
+
+    Per constellation ``b_k - b_{k-1} - dt d_k = 0`` (sigma ``clock_sigma_m``,
+    one drift ``d`` shared by the constellations: one oscillator) and
+    ``d_k - d_{k-1} = 0`` (``drift_sigma_mps sqrt(dt)``). The inter-system
+    bias (BeiDou clock minus GPS clock) is a receiver hardware delay, constant
+    over a drive: a state ``isb^s = b^s - b^r`` per epoch (r = the first
+    system, sorted) with ``isb^s_k - isb^s_{k-1} = 0``, sigma
+    ``isb_sigma_m`` (a state because a 4-key row does not fit GTSAM's
+    wrapped JacobianFactor). Without this tie the two
+    clocks random-walk independently and a GPS + a BeiDou satellite (the
+    typical "2 satellites left" of an urban outage) carry no position
+    information at all: each pseudorange is absorbed by its own clock.
+    """
 
     name = "clock"
 
     def add(self, ctx: InsContext) -> None:
+        p, one = ctx.params, np.ones((1, 1))
+        keys, prev = ctx.keys, ctx.prev
+        ref = sorted(keys.clocks)[0] if keys.clocks else None
+        # definition b^s - b^r - isb^s = 0 (3 keys, as the wrapped JacobianFactor allows); 5 cm, not tighter:
+        # a 1 mm row next to the 1 m clock rows made iSAM2's factorisation fail as indeterminate
+        for s, key in keys.isb.items():
+            ctx.linear.append(LinearRows([(keys.clocks[s], one), (keys.clocks[ref], -one), (key, -one)], np.zeros(1), 0.05 / C))
         if ctx.start:
             return
-        p, dt = ctx.params, float(ctx.dt_s)
-        for s, key in ctx.keys.clocks.items():
-            ctx.linear.append(LinearRows([(key, np.ones((1, 1))), (ctx.prev.clocks[s], -np.ones((1, 1))), (ctx.keys.d, -dt * np.ones((1, 1)))],
-                                         np.zeros(1), p.clock_sigma_m / C))
-        ctx.linear.append(LinearRows([(ctx.keys.d, np.ones((1, 1))), (ctx.prev.d, -np.ones((1, 1)))], np.zeros(1),
-                                     p.drift_sigma_mps * np.sqrt(dt) / C))
+        dt = float(ctx.dt_s)
+        for s, key in keys.clocks.items():
+            ctx.linear.append(LinearRows([(key, one), (prev.clocks[s], -one), (keys.d, -dt * one)], np.zeros(1), p.clock_sigma_m / C))
+        ctx.linear.append(LinearRows([(keys.d, one), (prev.d, -one)], np.zeros(1), p.drift_sigma_mps * np.sqrt(dt) / C))
+        for s, key in keys.isb.items():
+            ctx.linear.append(LinearRows([(key, one), (prev.isb[s], -one)], np.zeros(1), p.isb_sigma_m / C))
+
+
+class StandstillSource:
+    """Zero-velocity and zero-rotation update (ZUPT/ZARU) while the car stands still.
+
+    Detected per epoch from the IMU samples since the previous epoch: the
+    standard deviation of every accelerometer and gyro axis below
+    ``zupt_noise_factor`` times the white-noise sigma per sample of the
+    noise model, the INS speed (estimate at k-1, prediction at k) below
+    ``zupt_speed_mps`` and the INS velocity change over the step below
+    ``zupt_dv_mps`` (a steady braking to a stop is as quiet as a stop). The
+    speed gates are needed because an IMU on a perfectly smooth road (the
+    simulation) is as quiet at constant speed as at rest; a real car's
+    vibration makes the variance test alone decisive.
+    Factors: ``V(k) = 0`` and ``X(k-1)^-1 X(k) = identity`` (the nav frame
+    is Earth-fixed) with sigmas ``zupt_sigma_mps`` and ``zupt_sigma_mps * dt``
+    / ``zaru_sigma_rad``. At rest this observes the gyro biases directly and
+    the accelerometer bias + tilt combination that drives an INS's drift.
+    """
+
+    name = "standstill"
+
+    def add(self, ctx: InsContext) -> None:
+        p = ctx.params
+        if ctx.start or not p.zupt:
+            return
+        if (max(np.linalg.norm(ctx.prev_guess.vel), np.linalg.norm(ctx.guess.vel)) > p.zupt_speed_mps
+                or np.linalg.norm(ctx.guess.vel - ctx.prev_guess.vel) > p.zupt_dv_mps):
+            return
+        acc, gyr, _ = ctx.imu.between(ctx.t_prev_gps_s, ctx.t_gps_s)
+        if len(acc) < 5:
+            return
+        rate = ctx.imu.rate_hz
+        n = p.noise
+        if (np.max(np.std(acc, axis=0)) > p.zupt_noise_factor * max(n.accel_noise_mps2_rthz, 1e-4) * np.sqrt(rate)
+                or np.max(np.std(gyr, axis=0)) > p.zupt_noise_factor * max(n.gyro_noise_radps_rthz, 1e-5) * np.sqrt(rate)):
+            return
+        dt = float(ctx.dt_s)
+        ctx.graph.add(gtsam.PriorFactorVector(ctx.keys.v, np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, p.zupt_sigma_mps)))
+        sig = np.r_[np.full(3, p.zaru_sigma_rad), np.full(3, p.zupt_sigma_mps * dt)]
+        ctx.graph.add(gtsam.BetweenFactorPose3(ctx.prev.x, ctx.keys.x, gtsam.Pose3(), gtsam.noiseModel.Diagonal.Sigmas(sig)))
+        ctx.standstill = True
 
 
 class ArmPseudorangeSource:
@@ -241,7 +310,7 @@ class InsDopplerSource:
 
 def builtin_sources(params: InsParams, override=None) -> list:
     """The sources every ``fgo_window_ins`` epoch runs after the user's."""
-    out = [PriorSource(), ImuSource(), ClockSource(), ArmPseudorangeSource(params, override)]
+    out = [PriorSource(), ImuSource(), ClockSource(), StandstillSource(), ArmPseudorangeSource(params, override)]
     if params.use_doppler:
         out.append(InsDopplerSource())
     return out

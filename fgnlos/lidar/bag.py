@@ -72,28 +72,30 @@ def read_bag_clouds(path, topic: str = "/velodyne_points", start: int = 0,
     Raises InputError when the bag cannot be opened, or has no such topic
     (the message lists the PointCloud2 topics it has).
     """
-    from rosbags.highlevel import AnyReader
+    # fgnlos.io.rosbag instead of rosbags' AnyReader: AnyReader refuses a whole bag when one
+    # connection's definition does not parse (UrbanNav's novatel_msgs/INSPVAX does not), even
+    # though the PointCloud2 topic itself is fine.
+    from fgnlos.io.rosbag import open_bag
 
     path = Path(path)
     if not path.exists():
         raise InputError(path, "no such bag file or folder")
     try:
-        reader = AnyReader([path])
-        reader.open()
-    except Exception as exc:  # rosbags raises its own types per format
-        raise InputError(path, f"cannot open as a ROS1/ROS2 bag: {exc}") from None
+        bag = open_bag(path)
+    except InputError as exc:
+        raise InputError(path, f"cannot open as a ROS1/ROS2 bag: {exc.message}") from None
     try:
-        conns = [c for c in reader.connections if c.topic == topic]
-        if not conns:
-            clouds = sorted({c.topic for c in reader.connections if c.msgtype.endswith("PointCloud2")})
+        topics = bag.topics()
+        if topic not in topics:
+            clouds = sorted(t for t, m in topics.items() if m.endswith("PointCloud2"))
             raise InputError(path, f"no topic '{topic}' (PointCloud2 topics: {', '.join(clouds) or 'none'})")
-        if not conns[0].msgtype.endswith("PointCloud2"):
-            raise InputError(path, f"topic '{topic}' holds {conns[0].msgtype}, not sensor_msgs/PointCloud2")
-        for i, (conn, _t, raw) in enumerate(reader.messages(connections=conns)):
+        if not topics[topic].endswith("PointCloud2"):
+            raise InputError(path, f"topic '{topic}' holds {topics[topic]}, not sensor_msgs/PointCloud2")
+        for i, (conn, _t, raw) in enumerate(bag.raw_messages(topic, topics[topic])):
             if i < start:
                 continue
             if stop is not None and i >= stop:
                 break
-            yield pointcloud2_to_cloud(reader.deserialize(raw, conn.msgtype), path)
+            yield pointcloud2_to_cloud(bag.deserialize(raw, conn.msgtype), path)
     finally:
-        reader.close()
+        bag.close()

@@ -12,6 +12,9 @@ Public API:
          fgnlos.nlos.graph_source.MirroredNlosSource (FactorSource, imports GTSAM on use)
   diagnosis: fgnlos.nlos.diagnosis (label_stats, missed_causes, correction_errors)
   figures: fgnlos.nlos.figures (matplotlib, imported on demand)
+  facade map: fgnlos.nlos.facade_map (FacadeMap, dead_reckon, noisy_odometer, map_facades:
+         facades of the last lidar.map_s seconds moved by dead reckoning);
+         evaluation of the perception switches: python -m fgnlos.nlos.map_eval
 """
 
 from .correction import (

@@ -48,19 +48,38 @@ def test_outage_with_two_satellites_is_bridged():
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-    from bench_ins import outage_table
+    from bench_ins import FIRST_PASS, outage_table
 
     from fgnlos.ins import ImuNoise
 
     sim, table = exact_drive(60.0, seed=2)
-    table.pseudorange_m = table.pseudorange_m + sim.labels.noise_m  # noisy but unbiased GNSS
-    t, out = outage_table(table, 20.0, 25.0, keep=2)
+    table.pseudorange_m = table.pseudorange_m + sim.labels.noise_m  # noisy (2 m, heavy-tailed) but unbiased GNSS
+    table.doppler_hz = sim.ranges.doppler_hz.copy()  # the simulation's Doppler (0.1 Hz noise)
+    t, out = outage_table(table, 20.0, 25.0, keep=2)  # a GPS and a BeiDou satellite left
     imu, _ = sim_imu(sim, imu_T_antenna(), noise=ImuNoise(), seed=2)
     r = run_ins(t, "fgo_window_ins", imu, {"imu_T_antenna": imu_T_antenna()}, nav_origin_ecef_m=sim.origin_ecef_m)
     assert r.solution.solved.all()  # no missing epochs
     e = np.linalg.norm(r.solution.pos_ecef_m - sim.pos_ecef_m, axis=1)
-    assert np.max(e[out]) < 15.0  # measured 11.5 m: 25 s on 2 satellites with a MEMS IMU a few tens of s after start-up
+    # measured 3.78 m max (seeds 1-3: 4.71 / 3.78 / 1.47 m); the first pass's settings drift 10.67 m here
+    assert np.max(e[out]) < 5.0
     assert np.max(e[~out][2:]) < 5.0  # code noise of the canyon (weak signals) with sigma_m = 1
+    old = run_ins(t, "fgo_window_ins", imu, {"imu_T_antenna": imu_T_antenna(), **FIRST_PASS}, nav_origin_ecef_m=sim.origin_ecef_m)
+    e_old = np.linalg.norm(old.solution.pos_ecef_m - sim.pos_ecef_m, axis=1)
+    assert np.max(e_old[out]) > 2.0 * np.max(e[out])
+
+
+def test_standstill_and_levelling():
+    """At a stop the ZUPT pins the velocity; at a moving start the levelling finds roll/pitch (truth 0) to mrad."""
+    sim, table = exact_drive(45.0)
+    table.doppler_hz = sim.ranges.doppler_hz.copy()
+    imu, tr = sim_imu(sim, imu_T_antenna(), noise=None, flat_gravity=True)
+    r = run_ins(table, "fgo_window_ins", imu, {"imu_T_antenna": imu_T_antenna()}, nav_origin_ecef_m=sim.origin_ecef_m)
+    _, _, speed = sim.trajectory.at(sim.epoch_time_s)
+    stop = np.flatnonzero(speed < 1e-6)[2:-2]
+    assert len(stop) > 10
+    assert np.max(np.linalg.norm(r.vel_enu_mps[stop], axis=1)) < 0.02
+    # the car accelerates at 1 m/s^2 from the first epoch: a naive atan2 levelling would be 0.1 rad off in pitch
+    assert abs(r.roll_rad[0]) < 5e-3 and abs(r.pitch_rad[0]) < 5e-3
 
 
 def test_bad_inputs(exact):
