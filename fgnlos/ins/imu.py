@@ -172,31 +172,20 @@ def write_imu_csv(path, imu: ImuData) -> None:
 
 
 def read_imu_rosbag(path, topic: str, rate_hz: float | None = None, time_offset_s: float = 0.0) -> ImuData:
-    """Read ``sensor_msgs/Imu`` messages of ``topic`` from a ROS1 bag through rosbags.
+    """Read ``sensor_msgs/Imu`` messages of ``topic`` from a ROS1 bag / ROS2 folder.
 
-    Header stamps (ROS time, seconds) plus ``time_offset_s`` give GPS
-    seconds; UrbanNav bags are stamped in UTC, so pass the GPS-UTC offset
-    there (18 s in 2019) *and* the GPS-epoch offset. Orientation fields
-    are ignored.
+    The bag is opened with :func:`fgnlos.io.rosbag.open_bag` (one-line errors,
+    UrbanNav's custom message definitions registered) and header stamps go to
+    GPS time through :class:`fgnlos.io.bag_time.BagClock`: the recording PC's
+    clock plus ``time_offset_s`` is taken as UTC, and GPS - UTC comes from the
+    leap-second table. Orientation fields are ignored.
     """
-    from rosbags.highlevel import AnyReader
+    from fgnlos.io.bag_drive import read_imu
+    from fgnlos.io.bag_time import BagClock
+    from fgnlos.io.rosbag import open_bag
 
     p = Path(path)
-    if not p.exists():
-        raise InputError(p, "bag file not found")
-    t, acc, gyr = [], [], []
-    with AnyReader([p]) as reader:
-        conns = [c for c in reader.connections if c.topic == topic]
-        if not conns:
-            raise InputError(p, f"no topic {topic!r} (topics: {', '.join(sorted({c.topic for c in reader.connections}))})")
-        if conns[0].msgtype != "sensor_msgs/msg/Imu":
-            raise InputError(p, f"topic {topic!r} is {conns[0].msgtype}, not sensor_msgs/msg/Imu")
-        for conn, _, raw in reader.messages(connections=conns):
-            m = reader.deserialize(raw, conn.msgtype)
-            t.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec + time_offset_s)
-            a, w = m.linear_acceleration, m.angular_velocity
-            acc.append((a.x, a.y, a.z))
-            gyr.append((w.x, w.y, w.z))
-    imu = ImuData(np.array(t, float), np.array(acc, float).reshape(-1, 3), np.array(gyr, float).reshape(-1, 3), f"{p}:{topic}")
+    with open_bag(p) as bag:
+        imu = read_imu(bag, topic, BagClock(pc_offset_s=float(time_offset_s), source="bag clock + time_offset_s as UTC"))
     check_imu(imu, rate_hz, path=str(p))
     return imu

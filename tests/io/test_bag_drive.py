@@ -225,3 +225,21 @@ def test_real_slice_end_to_end_same_as_rinex_path(tmp_path, tst_dir, caplog):
         for k in ("h_mean_m", "h_rmse_m", "d3_rmse_m"):
             assert got["methods"][m][k] == pytest.approx(ref["methods"][m][k], abs=1e-3), (m, k)
     assert 2.0 < got["methods"]["wls"]["h_mean_m"] < 60.0  # a real urban-canyon error, not a zero
+
+
+def test_ins_imu_reader_on_urbannav_like_bag(tmp_path):
+    """fgnlos.ins.imu.read_imu_rosbag opens a bag holding INSPVAX and returns GPS time."""
+    from fgnlos.errors import InputError
+    from fgnlos.ins.imu import read_imu_rosbag
+
+    d = straight_drive(pc_error_s=0.35)
+    bag = write_bag(tmp_path / "d.bag", d)
+    imu = read_imu_rosbag(bag, "/imu/data", time_offset_s=0.35)
+    assert np.max(np.abs(imu.time_s - d.imu_gps_s)) < 2e-6
+    assert np.allclose(imu.accel_mps2, d.accel)
+    not_a_bag = tmp_path / "x.bag"
+    not_a_bag.write_text("hello\n")
+    with pytest.raises(InputError, match="not a readable ROS1 bag"):
+        read_imu_rosbag(not_a_bag, "/imu/data")
+    with pytest.raises(InputError, match="holds"):
+        read_imu_rosbag(bag, "/novatel_data/inspvax")
