@@ -71,7 +71,7 @@ cur, peak = tracemalloc.get_traced_memory()
 if top:
     snap = tracemalloc.take_snapshot()
     for st in snap.statistics("traceback")[:top]:
-        print(f"# {st.size / 1e6:7.3f} MB  {st.count:7d} blocks  " + " <- ".join(f"{Path(fr.filename).name}:{fr.lineno}" for fr in list(st.traceback)[:4]), file=sys.stderr)
+        print(f"# {st.size / 1e6:7.3f} MB  {st.count:7d} blocks  " + " <- ".join(f"{Path(fr.filename).name}:{fr.lineno}" for fr in list(st.traceback)[-4:][::-1]), file=sys.stderr)
 tracemalloc.stop()
 out_mb = sum(v.nbytes for v in vars(sol).values() if isinstance(v, np.ndarray)) / 1e6
 out_mb += sum(v.nbytes for v in sol.clock_m.values()) / 1e6

@@ -132,14 +132,21 @@ def prepare(table: RangeTable, params: GraphParams, init: Solution | None) -> Pr
             dop = np.zeros(n, dtype=bool)
     if not params.use_doppler or params.motion != "cv":
         dop[:] = False
-    init_pos = np.full((E, 3), np.nan)
-    if t.ref_pos_ecef_m is not None and len(t.ref_pos_ecef_m) == E:
-        init_pos[:] = t.ref_pos_ecef_m
+    # the initial fixes: a view of the given ones when complete (E x 3 floats less), else a merged copy
+    ref = t.ref_pos_ecef_m if t.ref_pos_ecef_m is not None and len(t.ref_pos_ecef_m) == E else None
     if init is not None:
         if len(init.epoch_time_s) != E or not np.allclose(init.epoch_time_s, times, atol=1e-3, equal_nan=True):
             raise InputError(None, f"init solution '{init.method}' has {len(init.epoch_time_s)} epochs not matching the table's {E}")
         ok = np.all(np.isfinite(init.pos_ecef_m), axis=1)
-        init_pos[ok] = init.pos_ecef_m[ok]
+    if (init is not None and ok.all()) or (init is None and ref is not None):
+        init_pos = np.asarray(init.pos_ecef_m if init is not None else ref, dtype=float).view()
+        init_pos.flags.writeable = False  # the caller's array: read only
+    else:
+        init_pos = np.full((E, 3), np.nan)
+        if ref is not None:
+            init_pos[:] = ref
+        if init is not None:
+            init_pos[ok] = init.pos_ecef_m[ok]
     return Prepared(t, times - times[0] if E else times, pr, valid, dop, EpochRows(t.epoch_idx, valid, E), init_pos)
 
 
@@ -272,17 +279,20 @@ def read_state(values, keys: EpochKeys) -> State:
 class Output:
     """Per-epoch and per-row results being filled in by an estimator.
 
-    ``per_row=False`` (what :func:`run_graph` needs) keeps no per-row robust
-    weights (``row_weight``/``doppler_weight`` are None): they are outputs
-    of ``run_graph_detailed`` only, 16 bytes per table row.
+    ``per_row=False`` (what :func:`run_graph` needs) keeps only what the
+    Solution needs: no per-row robust weights (``row_weight`` /
+    ``doppler_weight`` None, 16 bytes per table row) and no velocity/drift
+    arrays (``vel``/``drift`` None); those are outputs of
+    ``run_graph_detailed`` only. :meth:`solution` hands its arrays over to
+    the Solution without copies (call it once, at the end).
     """
 
     def __init__(self, prep: Prepared, per_row: bool = True):
         E, n = prep.table.n_epochs, len(prep.pr_m)
         self.prep = prep
         self.pos = np.full((E, 3), np.nan)
-        self.vel = np.full((E, 3), np.nan)
-        self.drift = np.full(E, np.nan)
+        self.vel = np.full((E, 3), np.nan) if per_row else None
+        self.drift = np.full(E, np.nan) if per_row else None
         self.clocks: dict = {}
         self.status = np.array([""] * E, dtype=object)
         self.n_used = np.zeros(E, dtype=int)
@@ -299,8 +309,9 @@ class Output:
         """
         k = ctx.k
         self.pos[k] = state.pos
-        self.vel[k] = state.vel if ctx.keys.v is not None else np.nan
-        self.drift[k] = state.drift
+        if self.vel is not None:
+            self.vel[k] = state.vel if ctx.keys.v is not None else np.nan
+            self.drift[k] = state.drift
         for s, b in state.clocks.items():
             self.clocks.setdefault(s, np.full(len(self.pos), np.nan))[k] = b * C
         self.n_used[k] = ctx.n_used
@@ -365,15 +376,16 @@ class Output:
     def solution(self, method: str, wall_s: float, max_gdop: float | None = None) -> Solution:
         prep = self.prep
         t = prep.table
-        pos = self.pos.copy()
+        pos = self.pos  # handed over, not copied (the Output is finished)
         hdop, pdop, gdop = self._dops(pos)
-        status = self.status.copy()
+        status = self.status
         if max_gdop is not None:
             bad = np.isfinite(gdop) & (gdop > max_gdop)
             for k in np.nonzero(bad)[0]:
                 status[k] = f"GDOP {gdop[k]:.1f} above limit {max_gdop:g}"
             pos[bad] = np.nan
-        for k in np.nonzero(~np.all(np.isfinite(pos), axis=1) & (status == ""))[0]:
+        solved = np.all(np.isfinite(pos), axis=1)
+        for k in np.nonzero(~solved & (status == ""))[0]:
             status[k] = "unsolved"
         used = self.row_used
         E = t.n_epochs
@@ -383,10 +395,13 @@ class Output:
             if t.nlos_flag is not None and t.nlos_delay_m is not None
             else None
         )
-        solved = np.all(np.isfinite(pos), axis=1)
-        clocks = {s: np.where(solved, v, np.nan) for s, v in self.clocks.items()}
+        clocks = self.clocks
+        for v in clocks.values():
+            v[~solved] = np.nan
+        self.n_used[~solved] = 0
+        self.n_down[~solved] = 0
         return Solution(
             method=method, epoch_time_s=np.asarray(t.epoch_time_s, dtype=float), pos_ecef_m=pos, clock_m=clocks,
-            n_used=np.where(solved, self.n_used, 0), n_nlos=n_nlos, n_corrected=n_corr,
-            n_downweighted=np.where(solved, self.n_down, 0), hdop=hdop, pdop=pdop, status=status, wall_s=wall_s,
+            n_used=self.n_used, n_nlos=n_nlos, n_corrected=n_corr,
+            n_downweighted=self.n_down, hdop=hdop, pdop=pdop, status=status, wall_s=wall_s,
         )

@@ -300,7 +300,7 @@ def run_graph_detailed(
         sources.append(tdcp)
     _RUNNERS[p.mode](prep, p, out, sources)
     sol = out.solution(p.method, time.perf_counter() - t0, p.max_gdop if p.mode == "snapshot" else None)
-    return GraphResult(sol, out.row_used, out.row_weight, out.doppler_weight, out.vel, out.drift / 1.0, p,
+    return GraphResult(sol, out.row_used, out.row_weight, out.doppler_weight, out.vel, out.drift, p,
                        tdcp.pairs if tdcp else None, tdcp.n_rows if tdcp else None)
 
 
