@@ -2,8 +2,8 @@
 
     .venv/bin/python benchmarks/bench_tdcp.py [--real] [--repeat 3]
 
-Simulated drive: 600 epochs, 15 satellites, phase 2 mm. Prints median wall
-time and epochs/s per method (target of the graph issue: 1,000 epochs/s),
+Simulated drive: 600 epochs, 15 satellites, phase 2 mm. Prints median (and
+minimum) process CPU time and epochs/s per method (target of the graph issue: 1,000 epochs/s),
 the TDCP share of it (slip detection), and with ``--real`` the TST 2019
 table (2D/3D mean, RMSE, p95) with the TDCP coverage and slip causes.
 """
@@ -36,14 +36,20 @@ def speed(repeat: int) -> None:
     t = sim.table
     wls = run_graph_detailed(t, "fgo_snapshot").solution
     E = t.n_epochs
-    base = {}
-    print(f"simulated drive: {E} epochs, {len(t.epoch_idx)} rows")
-    for m in ("fgo_window", "fgo_window_tdcp", "fgo_window_cauchy", "fgo_window_tdcp_cauchy", "fgo_batch", "fgo_batch_tdcp"):
-        w = _median_time(lambda: run_graph_detailed(t, m, init=wls), repeat)
+    methods = ("fgo_window", "fgo_window_tdcp", "fgo_window_cauchy", "fgo_window_tdcp_cauchy", "fgo_batch", "fgo_batch_tdcp")
+    # interleaved rounds, so that a burst of load on the shared machine hits every method alike
+    times = {m: [] for m in methods}
+    for _ in range(repeat):
+        for m in methods:
+            t0 = time.process_time()
+            run_graph_detailed(t, m, init=wls)
+            times[m].append(time.process_time() - t0)
+    print(f"simulated drive: {E} epochs, {len(t.epoch_idx)} rows; process CPU time, median (min) of {repeat} interleaved rounds")
+    for m in methods:
+        w, lo = float(np.median(times[m])), float(np.min(times[m]))
         plain = m.replace("_tdcp", "")
-        base[m] = w
-        ratio = f"  x{w / base[plain]:.2f} of {plain}" if plain != m else ""
-        print(f"  {m:24s} {w * 1e3:8.1f} ms  {E / w:7.0f} epochs/s{ratio}")
+        ratio = f"  x{w / np.median(times[plain]):.2f} of {plain}" if plain != m else ""
+        print(f"  {m:24s} {w * 1e3:8.1f} ms ({lo * 1e3:6.1f})  {E / w:7.0f} epochs/s ({E / lo:5.0f}){ratio}")
     d = _median_time(lambda: detect_slips(t, ref_pos_ecef_m=wls.pos_ecef_m), repeat)
     print(f"  detect_slips             {d * 1e3:8.1f} ms  ({d / E * 1e6:.0f} us/epoch)")
 

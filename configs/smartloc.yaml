@@ -14,3 +14,8 @@ gnss:
   elev_mask_deg: 0.0     # the published results use every given pseudorange
   cn0_mask_dbhz: 0.0
 methods: [wls, fgo_window, fgo_batch]
+graph:
+  # odom3 lines (forward speed, yaw rate) as between-epoch factors of fgo_window / fgo_batch,
+  # as the published results on these datasets use them (fgnlos/io/odometry.py);
+  # --set graph.odometry=false for GNSS only. Tuning keys: graph.odometry_<name> (OdometryParams).
+  odometry: true

@@ -254,7 +254,7 @@ def run_config(cfg: dict, out_dir: Path | None, progress: bool = True) -> RunRes
         from fgnlos.io.smartloc import load_smartloc_drive
 
         table, wls, truth = load_smartloc_drive(cfg)
-        sols = solve_methods(cfg, table, wls, {}, progress)
+        sols = _solve_smartloc(cfg, table, wls, progress)
         errors, metrics = evaluate(cfg["dataset"] or Path(cfg["data"]["input"]).name, sols, truth, float(cfg["data"]["truth_tolerance_s"]), table)
         result = RunResult(cfg["dataset"], sols, errors, metrics, table, truth)
     else:
@@ -262,6 +262,43 @@ def run_config(cfg: dict, out_dir: Path | None, progress: bool = True) -> RunRes
     if out_dir is not None:
         write_outputs(Path(out_dir), cfg, result)
     return result
+
+
+def _solve_smartloc(cfg: dict, table: RangeTable, wls: Solution, progress: bool) -> list[Solution]:
+    """The smartloc job's methods: ``graph.odometry`` adds the odom3 rows to fgo_window*/fgo_batch*.
+
+    The ``odometry*`` keys are taken out of the ``graph`` section before it
+    reaches GraphParams (see :func:`fgnlos.io.odometry.split_graph_config`);
+    every other method runs through :func:`solve_methods` unchanged.
+    """
+    from fgnlos.io.odometry import split_graph_config
+
+    graph, odo_params = split_graph_config(cfg.get("graph"))
+    cfg = {**cfg, "graph": graph}
+    if odo_params is None:
+        return solve_methods(cfg, table, wls, {}, progress)
+    from fgnlos.io.odometry import OdometrySource, read_odometry
+
+    odometry = read_odometry(cfg["data"]["input"])
+    if odometry.n < 2:
+        print(f"warning: {cfg['data']['input']}: graph.odometry is true but the file has {odometry.n} odom3 lines; graphs run without odometry")
+        return solve_methods(cfg, table, wls, {}, progress)
+    sols = []
+    for m in cfg["methods"]:
+        if not (m.startswith("fgo_window") or m.startswith("fgo_batch")):
+            sols += solve_methods({**cfg, "methods": [m]}, table, wls, {}, False)
+            continue
+        from fgnlos.graph import run_graph_detailed
+
+        t0 = time.perf_counter()
+        src = OdometrySource(odometry, table.epoch_time_s, wls.pos_ecef_m, odo_params)
+        sol = run_graph_detailed(table, m, graph, init=wls, extra_sources=[src]).solution
+        sol.wall_s = time.perf_counter() - t0
+        n = src.n_rows.sum(axis=0)
+        log.info("method %s: odometry rows: %d speed/standstill, %d turn, %d vertical; %d/%d epochs solved in %.3f s",
+                 m, n[0], n[1], n[2], int(sol.solved.sum()), len(sol.solved), sol.wall_s)
+        sols.append(sol)
+    return sols
 
 
 def format_table(metrics: dict) -> str:

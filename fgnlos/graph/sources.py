@@ -164,7 +164,7 @@ def linear_factor(items, lin, x0: dict, eliminate=()):
 
     ``eliminate``: auxiliary keys that appear in these rows only (e.g. the
     TDCP clock changes, :mod:`fgnlos.graph.tdcp`); GTSAM eliminates them
-    from the epoch's rows (exact marginalisation of a linear system, 5 us),
+    from the epoch's rows (exact marginalisation of a linear system, about 10 us),
     so they never become smoother states, and the remaining factor may then
     touch more than the three keys a wrapper-built JacobianFactor can. Their
     ``x0`` must be given (any value: they are not in ``lin``).
