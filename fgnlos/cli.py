@@ -21,7 +21,14 @@ def _cmd_run(args) -> int:
 
     cfg = load_config(args.config, args.set)
     out = Path(args.out) if args.out else Path("runs") / (Path(args.config).stem)
-    result = run_config(cfg, out, progress=not args.quiet)
+    written: list = []
+    try:
+        result = run_config(cfg, out, progress=not args.quiet, written=written)
+    except KeyboardInterrupt:
+        names = ", ".join(p.name for p in written) or "no file"
+        print(f"fgnlos: interrupted; {out}/ holds {names}; metrics.json was not written, so the run is incomplete",
+              file=sys.stderr)
+        return 130
     print(format_table(result.metrics))
     print(f"outputs in {out}/ (solution.csv, metrics.json, figures)")
     return 0

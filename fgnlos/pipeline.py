@@ -187,10 +187,11 @@ def evaluate(dataset: str, solutions: list[Solution], truth: Truth | None, toler
     return errors, metrics
 
 
-def write_outputs(out_dir: Path, cfg: dict, result: RunResult, figures: bool = True) -> list[Path]:
+def write_outputs(out_dir: Path, cfg: dict, result: RunResult, figures: bool = True, written: list | None = None) -> list[Path]:
+    """Write the run's files, metrics.json last; ``written`` (if given) is filled as files land."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    written = []
+    written = [] if written is None else written
     write_solution_csv(out_dir / "solution.csv", result.solutions, result.errors)
     written.append(out_dir / "solution.csv")
     write_json(out_dir / "config_used.json", {"config": cfg, "software": software_versions()})
@@ -231,7 +232,7 @@ def software_versions() -> dict:
     return out
 
 
-def run_config(cfg: dict, out_dir: Path | None, progress: bool = True) -> RunResult:
+def run_config(cfg: dict, out_dir: Path | None, progress: bool = True, written: list | None = None) -> RunResult:
     kind = cfg.get("kind", "rinex")
     log.info("job: dataset %s, kind %s, methods %s", cfg.get("dataset") or "-", kind, ", ".join(cfg.get("methods") or []))
     if kind == "rinex":
@@ -260,7 +261,7 @@ def run_config(cfg: dict, out_dir: Path | None, progress: bool = True) -> RunRes
     else:
         raise ConfigError("kind", f"unknown job kind '{kind}' (rinex, sim, smartloc)")
     if out_dir is not None:
-        write_outputs(Path(out_dir), cfg, result)
+        write_outputs(Path(out_dir), cfg, result, written=written)
     return result
 
 

@@ -23,7 +23,8 @@ from fgnlos.errors import ConfigError
 from fgnlos.gnss.types import RangeTable, Solution
 
 NLOS_METHOD_CORRECTION = {"wls_ne": "exclude", "wls_nc": "paper", "wls_nc_reflector": "reflector"}
-PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map")
+PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s")
+NO_FRAME_STATUS = "degraded: no LiDAR frame within lidar.max_age_s, NLOS not checked"
 PRIORS = ("wls", "window")
 # Evaluation only (``python -m fgnlos.nlos.map_eval``): when a dict, perceive_drive keeps the
 # per-frame facades of each (drive, prior, params) so that runs differing only in the map reuse them.
@@ -93,6 +94,12 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
     if source != "scan":
         raise ConfigError("lidar.source", f"must be 'scan' or 'truth', got {source!r}")
     params = dataclass_from_dict(PerceptionParams, lcfg.get("params") or {}, "lidar.params")
+    try:
+        max_age_s = float(lcfg.get("max_age_s", 0.15))
+    except (TypeError, ValueError):
+        max_age_s = float("nan")
+    if not (np.isfinite(max_age_s) and max_age_s >= 0):
+        raise ConfigError("lidar.max_age_s", f"must be a number of seconds >= 0, got {lcfg.get('max_age_s')!r}")
     key = None
     if FRAME_CACHE is not None:
         import json
@@ -103,10 +110,14 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
         frames = FRAME_CACHE[key]
     else:
         priors = _height_priors(sim, wls, cfg, prior, mparams)
-        frames = _perceive_frames(sim, params, priors, progress)
+        frames = _perceive_frames(sim, params, priors, progress, max_age_s)
         if key is not None:
             FRAME_CACHE[key] = frames
     if map_s > 0:
+        # a missing frame contributes nothing new, but the map still carries the remembered facades
+        from fgnlos.lidar.types import Facades
+
+        frames = [Facades.empty() if f is None else f for f in frames]
         frames = map_facades(frames, sim.epoch_time_s, sim.speed_mps, sim.heading_meas_rad, mparams, sim.params.seed)
     return frames, time.perf_counter() - t0
 
@@ -140,8 +151,23 @@ def _height_priors(sim, wls: Solution, cfg: dict, prior: str, mparams) -> np.nda
     return out
 
 
-def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, progress: bool) -> list:
-    """Algorithms 1-2 on the scan nearest each GNSS epoch, heights looked up at ``priors_ecef_m``."""
+def nearest_frames(frame_times_s, epoch_times_s, max_age_s: float):
+    """Index of the frame nearest each epoch and whether it is within ``max_age_s``."""
+    ft = np.asarray(frame_times_s, dtype=float)
+    et = np.asarray(epoch_times_s, dtype=float)
+    if len(ft) == 0:
+        return np.zeros(len(et), int), np.zeros(len(et), bool)
+    k = np.clip(np.searchsorted(ft, et), 1, max(len(ft) - 1, 1)) if len(ft) > 1 else np.zeros(len(et), int)
+    if len(ft) > 1:
+        k = np.where(np.abs(ft[k - 1] - et) <= np.abs(ft[k] - et), k - 1, k)
+    return k, np.abs(ft[k] - et) <= max_age_s
+
+
+def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, progress: bool, max_age_s: float = 0.15) -> list:
+    """Algorithms 1-2 on the scan nearest each GNSS epoch, heights looked up at ``priors_ecef_m``.
+
+    An epoch without a scan within ``max_age_s`` gets None (no detection there;
+    the NLOS methods flag it in solution.csv's status)."""
     from tqdm import tqdm
 
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad
@@ -151,10 +177,13 @@ def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, progress: bool) -> 
 
     ids, lat, lon, h = sim.height_list
     heights = PointHeightList(np.asarray(lat), np.asarray(lon), np.asarray(h))
-    # the LiDAR frame closest to each GNSS epoch (simulated scans are taken at GNSS epochs by default)
-    k_scan = np.clip(np.searchsorted(sim.lidar_times_s, sim.epoch_time_s), 0, len(sim.lidar_times_s) - 1)
+    # the LiDAR frame nearest each GNSS epoch; none within max_age_s -> None (a missing frame)
+    k_scan, has_frame = nearest_frames(sim.lidar_times_s, sim.epoch_time_s, max_age_s)
     out = []
     for k in tqdm(range(sim.n_epochs), desc="perception", disable=not progress, leave=False):
+        if not has_frame[k]:
+            out.append(None)
+            continue
         la, lo, hh = ecef_to_geodetic_rad(priors_ecef_m[k])
         pose = SensorPose(heading_rad=float(sim.heading_meas_rad[k]), body_T_lidar=sim.body_T_lidar)
         fac, _, _ = detect_facades(sim.lidar_scan(int(k_scan[k])), params, pose=pose, height_list=heights,
@@ -237,6 +266,13 @@ def run_sim_config(cfg: dict, progress: bool = True):
             a = nlos_table(corr)
             sol.n_nlos = a.n_nlos.astype(int)
             sol.n_corrected = a.n_corrected.astype(int)
+            if facades is not None:
+                # nothing silently wrong: an epoch whose NLOS could not be checked says so
+                missing = np.array([f is None for f in facades])
+                status = np.asarray(sol.status, dtype=object)
+                for k in np.nonzero(missing & (status == ""))[0]:
+                    status[k] = NO_FRAME_STATUS
+                sol.status = status
         sols.append(sol)
 
     from fgnlos.nlos.diagnosis import label_stats

@@ -42,9 +42,13 @@ a nonlinear Ceres residual) has no direct counterpart. Choice and why:
   *reference heading*: the dead-reckoned track rotated onto the initial
   fixes (``init`` positions, e.g. WLS), a 2-D least-squares rotation
   (closed-form, Kabsch) over a sliding window of ``+-heading_window_s``
-  (:func:`reference_yaw_offset`). The window absorbs a gyro bias; epochs
-  whose window moved less than ``min_spread_m`` take the nearest fitted
-  offset. The reference does not depend on the graph's state, so the same
+  (:func:`reference_yaw_offset`). The window absorbs a gyro bias; where the
+  track moved less than ``min_spread_m`` in it the window is widened up to
+  8 times, else the nearest fitted offset is used. Known weakness: NLOS
+  biases of the fixes that persist over the window rotate the fit (on the
+  simulated canyon drive the offsets spread over tens of degrees around the
+  truth); a second pass fitted to the graph's own solution was 0.5 m better
+  in batch and is not done (it would use future data in the window). The reference does not depend on the graph's state, so the same
   rows serve the window (built once when the epoch enters, never
   relinearised: GTSAM's ``LinearContainerFactor`` is fixed) and the batch
   (initial values from per-epoch fixes, far noisier than the reference
@@ -346,7 +350,11 @@ class OdometrySource:
         R0 = ecef_R_enu(float(lat0), float(lon0))
         en = np.full((E, 2), np.nan)
         en[ok] = ((fix[ok] - o) @ R0)[:, :2]
-        D, _, _, _ = self.track.at(t)
+        D, _, Sv, _ = self.track.at(t)
+        # consecutive-epoch values, vectorised (add() falls back to track.at for a skipped epoch)
+        self._D_ep, self._Sv_ep = D, Sv
+        self._Sw_mid = self.track.at(0.5 * (t[1:] + t[:-1]))[3] if E > 1 else np.zeros(0)
+        self._covered = np.array([self.track.covers(a, b) for a, b in zip(t[:-1], t[1:])], dtype=bool)
         inside = (t >= self.track.t[0] - 1e-6) & (t <= self.track.t[-1] + 1e-6)
         dr = np.where(inside[:, None], D[:, :2], np.nan)
         self.offset = reference_yaw_offset(t, dr, en, self.p.heading_window_s, self.p.min_spread_m)
@@ -368,9 +376,15 @@ class OdometrySource:
             return
         j, p = ctx.prev.k, self.p
         ta, tb = self.epoch_time_s[j], self.epoch_time_s[k]
-        if not self.track.covers(ta, tb):
-            return
-        D, _, Sv, _ = self.track.at(np.array([ta, tb]))
+        if j == k - 1:
+            if not self._covered[j]:
+                return
+            D, Sv, S_w_mid = self._D_ep[j : k + 1], self._Sv_ep[j : k + 1], float(self._Sw_mid[j])
+        else:
+            if not self.track.covers(ta, tb):
+                return
+            D, _, Sv, _ = self.track.at(np.array([ta, tb]))
+            S_w_mid = float(self.track.at(0.5 * (ta + tb))[3])
         dD, sv = D[1] - D[0], Sv[1] - Sv[0]  # dead-reckoned chord [m]; integrated sigmas along, lateral, up [m]
         R = self._R[j]  # local ENU axes at the chord's start
         L = float(np.hypot(dD[0], dD[1]))
@@ -402,7 +416,6 @@ class OdometrySource:
             self.n_rows[k, 2] += 1
         x0a = np.asarray(ctx.x0.get(xa, last.x0 if last is not None else here.x0), dtype=float)
         g = R[:, :2] @ (np.array([-u_en[1], u_en[0]]) / L)  # d yaw(c) / d c in ECEF: perp(u)/L
-        _, _, _, S_w_mid = self.track.at(0.5 * (ta + tb))
         here.start, here.g_ecef, here.yaw_ref, here.yaw_dr = (xa, x0a), g, yaw, yaw_dr
         here.lat_sigma_rad, here.S_w_mid = float(sv[1]) / L, float(S_w_mid)
         if not p.turn or last is None or last.k != j or last.g_ecef is None:

@@ -78,9 +78,12 @@ def test_failure_before_metrics_leaves_no_metrics_json(tmp_path, monkeypatch, ex
 
 
 def test_ctrl_c_returns_130_and_says_what_was_written(tmp_path, monkeypatch, capsys):
+    """Ctrl-C while the outputs are written: exit 130, one line naming the files already written."""
     import fgnlos.pipeline as pipeline
 
-    def interrupted(cfg, out_dir, progress=True):
+    def interrupted(cfg, out_dir, progress=True, written=None):
+        # the run gets as far as solution.csv, then the user presses Ctrl-C
+        written.append(Path(out_dir) / "solution.csv")
         raise KeyboardInterrupt
 
     monkeypatch.setattr(pipeline, "run_config", interrupted)
@@ -88,7 +91,8 @@ def test_ctrl_c_returns_130_and_says_what_was_written(tmp_path, monkeypatch, cap
     cfg.write_text("methods: [wls]\n")
     code = main(["run", str(cfg), "-q", "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err
-    assert code == 130 and err.count("\n") == 1 and "interrupted" in err and "metrics.json is written last" in err
+    assert code == 130 and err.count("\n") == 1 and "interrupted" in err
+    assert "holds solution.csv" in err and "metrics.json was not written" in err
     assert "Traceback" not in err and not (tmp_path / "o" / "metrics.json").exists()
 
 
