@@ -238,7 +238,9 @@ class Builder:
         x0 = ctx.x0
         x0[keys.x] = init.pos
         for s, key in keys.clocks.items():
-            v.insert(key, float(clocks[s]))
+            # the keyword picks the double overload by name: 8 us instead of 22 us of pybind11 trying
+            # the 45 typed overloads before it (a clock must be a double: PseudorangeFactor's key)
+            v.insert(key, c=float(clocks[s]))
             x0[key] = clocks[s]
         stamps = [keys.x] + list(keys.clocks.values())
         if p.mode != "snapshot":
@@ -318,8 +320,30 @@ class Output:
         # Contract: '' = solved from measurements; a position kept from the
         # motion model alone is solved too, but says so.
         self.status[k] = "" if ctx.n_used else BRIDGED
+        recs = ctx.records
+        plain = ctx.plain
+        lo = hi = 0  # the PseudorangeSource's records: weights vectorised below
+        if plain is not None and weights is None and len(plain.rows):
+            lo, hi = plain.start, plain.start + len(plain.rows)
         n_down = 0
-        for rec in ctx.records:
+        if hi > lo:
+            rows = plain.rows
+            self.row_used[rows] = True
+            if plain.weight is None:
+                w = np.ones(len(rows))
+            elif values is not None:
+                # GTSAM PseudorangeFactor's residual (Sagnac inside, satellite clock 0) at the
+                # state read from ``values``: range + c*b - pr, whitened by sigma
+                rng, _ = geometric_range(self.prep.table.sat_pos_ecef_m[rows], np.asarray(state.pos, dtype=float))
+                b = np.array([state.clocks[s] for s in plain.system])
+                w = plain.weight((rng + C * b - self.prep.pr_m[rows]) / plain.sigma_m)
+            else:
+                w = np.full(len(rows), np.nan)
+            if self.row_weight is not None:
+                self.row_weight[rows] = w
+            n_down = int(np.count_nonzero(w < 0.5))
+        for i in [*range(lo), *range(hi, len(recs))] if hi > lo else range(len(recs)):
+            rec = recs[i]
             if rec.kind == "pseudorange":
                 self.row_used[rec.row] = True
             w = np.nan

@@ -36,7 +36,7 @@ from fgnlos.gnss.geometry import geometric_range
 from fgnlos.gnss.types import RangeTable
 
 from .params import GraphParams
-from .robust import m_estimator, noise
+from .robust import m_estimator, noise, weight_fn
 
 
 def pos_key(k: int) -> int:
@@ -114,6 +114,7 @@ class EpochContext:
     rng: np.ndarray | None = None  # (len(rows),) geometric range (Sagnac included) at lin_pos_ecef_m [m]
     eliminate: list = field(default_factory=list)  # keys of ``linear`` eliminated before the smoother (see linear_factor)
     x0: dict = field(default_factory=dict)  # key -> array: values of this and the previous epoch's states in ``values``/``prev_values``
+    plain: "PlainPseudoranges | None" = None  # the PseudorangeSource's rows (their weights computed in numpy)
 
     @property
     def start(self) -> bool:
@@ -124,6 +125,24 @@ class EpochContext:
         if self.los is None:
             return None
         return self.los[np.searchsorted(self.los_rows, rows)]
+
+
+@dataclass
+class PlainPseudoranges:
+    """The rows :class:`PseudorangeSource` put into an epoch, for vectorised robust weights.
+
+    Their FactorRecords are ``ctx.records[start:start + len(rows)]``, in
+    ``rows`` order; each factor is GTSAM's ``PseudorangeFactor`` on
+    (``keys.x``, ``keys.clocks[system]``) with satellite clock 0, so its
+    residual at a state is ``range + Sagnac + c*b - pr`` (computed with
+    numpy in :meth:`fgnlos.graph.engine.Output.record`).
+    """
+
+    rows: np.ndarray  # (m,) table rows
+    system: list  # (m,) constellation letter of each row
+    start: int  # index of the first of their records in ctx.records
+    sigma_m: np.ndarray  # (m,)
+    weight: object  # vectorised weight function of the whitened residual (robust.weight_fn), None for Gaussian
 
 
 class FactorSource(Protocol):
@@ -225,17 +244,22 @@ class PseudorangeSource:
 
     def __init__(self, params: GraphParams):
         self.estimator = m_estimator(params.kernel, params.threshold(params.kernel))
+        self.weight = weight_fn(params.kernel, params.threshold(params.kernel))
 
     def add(self, ctx: EpochContext) -> None:
         t = ctx.table
         rows = ctx.rows[~ctx.claimed[ctx.rows]]
-        sys = t.sat[rows].astype("<U1")
-        xk = ctx.keys.x
-        for r, s in zip(rows.tolist(), sys.tolist()):
-            sigma = float(t.sigma_m[r])
-            f = gtsam.PseudorangeFactor(xk, ctx.keys.clocks[s], float(ctx.pr_m[r]), t.sat_pos_ecef_m[r], 0.0, noise(sigma, self.estimator))
-            ctx.records.append(FactorRecord(r, f, sigma, self.estimator, index=ctx.graph.size()))
-            ctx.graph.add(f)
+        sys = t.sat[rows].astype("<U1").tolist()
+        xk, clocks, est = ctx.keys.x, ctx.keys.clocks, self.estimator
+        sigma = t.sigma_m[rows]
+        sat = t.sat_pos_ecef_m[rows]  # one gather, not a view per row
+        graph, records = ctx.graph, ctx.records
+        ctx.plain = PlainPseudoranges(rows, sys, len(records), sigma, self.weight)
+        i = graph.size()
+        for j, (r, s, sg, pr) in enumerate(zip(rows.tolist(), sys, sigma.tolist(), ctx.pr_m[rows].tolist())):
+            f = gtsam.PseudorangeFactor(xk, clocks[s], pr, sat[j], 0.0, noise(sg, est))
+            records.append(FactorRecord(r, f, sg, est, "pseudorange", i + j))
+            graph.add(f)
         ctx.claimed[rows] = True
         ctx.n_used += len(rows)
 

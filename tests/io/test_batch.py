@@ -28,11 +28,11 @@ def test_twenty_drives_same_table_everywhere():
     assert dsk == one
 
 
-def test_dask_address_that_does_not_answer_is_one_line(capsys):
+def test_dask_address_that_does_not_answer_is_one_line(capsys, tmp_path):
     pytest.importorskip("dask.distributed")
     from fgnlos.cli import main
 
-    rc = main(["batch", "configs/sim_canyon1.yaml", "--dask", "tcp://127.0.0.1:9", "-q", "--out", "/tmp/fgnlos_batch_unused"])
+    rc = main(["batch", "configs/sim_canyon1.yaml", "--dask", "tcp://127.0.0.1:9", "-q", "--out", str(tmp_path / "unused")])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "no Dask scheduler answers at tcp://127.0.0.1:9" in err[0]
 
