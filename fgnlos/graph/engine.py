@@ -321,7 +321,7 @@ class Output:
         # motion model alone is solved too, but says so.
         self.status[k] = "" if ctx.n_used else BRIDGED
         recs = ctx.records
-        plain = ctx.plain
+        plain = getattr(ctx, "plain", None)  # other contexts (fgnlos.ins InsContext) have no such fields
         lo = hi = 0  # the PseudorangeSource's records: weights vectorised below
         if plain is not None and weights is None and len(plain.rows):
             lo, hi = plain.start, plain.start + len(plain.rows)
@@ -342,7 +342,19 @@ class Output:
             if self.row_weight is not None:
                 self.row_weight[rows] = w
             n_down = int(np.count_nonzero(w < 0.5))
-        for i in [*range(lo), *range(hi, len(recs))] if hi > lo else range(len(recs)):
+        skip = [(lo, hi)] if hi > lo else []
+        lin_dop = getattr(ctx, "linear_doppler", None)
+        if lin_dop is not None and weights is None:
+            a, rows = lin_dop  # linear Gaussian rows: weight 1
+            if self.doppler_weight is not None:
+                self.doppler_weight[rows] = 1.0
+            skip.append((a, a + len(rows)))
+        todo, i = [], 0  # the other records, one by one
+        for a, b in sorted(skip):
+            todo.extend(range(i, a))
+            i = b
+        todo.extend(range(i, len(recs)))
+        for i in todo:
             rec = recs[i]
             if rec.kind == "pseudorange":
                 self.row_used[rec.row] = True

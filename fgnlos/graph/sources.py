@@ -115,6 +115,7 @@ class EpochContext:
     eliminate: list = field(default_factory=list)  # keys of ``linear`` eliminated before the smoother (see linear_factor)
     x0: dict = field(default_factory=dict)  # key -> array: values of this and the previous epoch's states in ``values``/``prev_values``
     plain: "PlainPseudoranges | None" = None  # the PseudorangeSource's rows (their weights computed in numpy)
+    linear_doppler: tuple | None = None  # (start in records, rows) of the Gaussian Doppler rows in ``linear`` (weight 1)
 
     @property
     def start(self) -> bool:
@@ -190,17 +191,17 @@ def linear_factor(items, lin, x0: dict, eliminate=()):
     """
     gfg = gtsam.GaussianFactorGraph()
     sub = gtsam.GaussianFactorGraph() if eliminate else None  # the rows touching ``eliminate``
+    elim = set(eliminate)
     for it in items:
         w = 1.0 / float(it.sigma)
         b = it.rhs
         args = []
-        aux = False
         for key, A in it.blocks:
             x = x0[key]
             b = b - (A @ x if A.shape[1] > 1 else A[:, 0] * x)
-            args += [key, A * w]
-            aux = aux or (sub is not None and key in eliminate)
-        (sub if aux else gfg).add(gtsam.JacobianFactor(*args, b * w, _unit(len(b))))
+            args += (key, A * w if w != 1.0 else A)  # TDCP rows come whitened already (sigma 1)
+        aux = bool(elim) and any(a in elim for a in args[::2])
+        (sub if aux else gfg).add(gtsam.JacobianFactor(*args, b * w if w != 1.0 else b, _unit(len(b))))
     if sub is not None and sub.size():
         order = gtsam.Ordering()
         for key in eliminate:
@@ -322,6 +323,7 @@ class DopplerSource:
             m = sys == s
             ctx.linear.append(LinearRows([(ctx.keys.v, A_v[m]), (ctx.prev.clocks[s], -a_clk[m][:, None]), (ctx.keys.clocks[s], a_clk[m][:, None])], rhs[m], self.sigma))
         idx = ctx.graph.size()  # the linear factor the engine appends after the sources
+        ctx.linear_doppler = (len(ctx.records), rows)
         ctx.records.extend(FactorRecord(r, None, self.sigma, None, kind="doppler", index=idx) for r in rows.tolist())
 
 

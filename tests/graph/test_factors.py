@@ -92,3 +92,51 @@ def test_linear_factor_stacks_models_with_clock_sized_sigmas():
     v.insert(B1, 1e-4 + 2 * 4e-5 + 3.0 / C)  # clock 3 m off the model
     v.insert(D1, np.array([4e-5]))
     assert abs(f.error(v) - 0.5 * 3.0**2) < 1e-6
+
+
+def test_closed_form_kernel_weights_equal_gtsam_mestimators():
+    import pytest
+
+    from fgnlos.graph.robust import m_estimator, weight_fn
+
+    x = np.array([-80.0, -7.3, -3.0, -1.2, -0.3, 0.0, 0.4, 1.0, 1.345, 2.5, 3.0, 4.685, 6.0, 1e3])
+    for kernel in ("huber", "cauchy", "gemanmcclure", "dcs", "tukey"):
+        for thr in (1.0, 1.345, 2.5, 4.685):
+            est = m_estimator(kernel, thr)
+            want = np.array([est.weight(float(v)) for v in x])
+            np.testing.assert_allclose(weight_fn(kernel, thr)(x), want, rtol=1e-12, atol=1e-15, err_msg=kernel)
+    assert weight_fn("none", None) is None
+    assert weight_fn("cauchy", 2.0)(np.array([2.0]))[0] == pytest.approx(0.5)  # w = k^2 / (k^2 + x^2)
+    with pytest.raises(KeyError):
+        weight_fn("welsch", 1.0)
+
+
+def test_recorded_weights_equal_gtsam_at_the_final_estimate():
+    # Output.record computes the PseudorangeSource rows' weights with numpy: they must equal
+    # the factor's own unwhitenedError -> mEstimator.weight at the reported values.
+    import fgnlos.graph.engine as engine
+    from fgnlos.graph.estimators import run_graph_detailed
+    from fgnlos.graph.synthetic import simulate_drive
+
+    sim = simulate_drive(n_epochs=40, seed=5, sigma0_m=3.0)
+    checked = []
+    orig = engine.Output.record
+
+    def spy(self, ctx, state, values=None, weights=None):
+        orig(self, ctx, state, values, weights)
+        if values is not None and ctx.plain is not None and len(checked) < 400:
+            for rec in ctx.records[ctx.plain.start : ctx.plain.start + len(ctx.plain.rows)]:
+                r = float(rec.factor.unwhitenedError(values)[0]) / rec.sigma
+                checked.append((self.row_weight[rec.row], rec.estimator.weight(r), r))
+
+    engine.Output.record = spy
+    try:
+        res = run_graph_detailed(sim.table, "fgo_window_cauchy", {"thresholds": {"cauchy": 0.5}})
+    finally:
+        engine.Output.record = orig
+    got, want, r = np.array(checked).T
+    assert len(got) >= 300 and np.min(want) < 0.5 < np.max(want)  # a threshold low enough for weights on both sides of 0.5
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+    used = res.row_used
+    assert res.solution.n_downweighted.sum() == np.count_nonzero(res.row_weight[used] < 0.5)
+    assert np.all(res.doppler_weight[np.isfinite(res.doppler_weight)] == 1.0)  # Gaussian Doppler rows
