@@ -9,7 +9,6 @@ them; it holds no algorithm.
 
 from __future__ import annotations
 
-import json
 import logging
 import platform
 import time
@@ -19,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from fgnlos.config import dataclass_from_dict
-from fgnlos.errors import ConfigError, FgnlosError, InputError
+from fgnlos.errors import ConfigError, InputError
 from fgnlos.evaluation.metrics import ErrorSeries, error_stats, errors_against_truth, nlos_detection_stats
 from fgnlos.evaluation.outputs import write_json, write_solution_csv
 from fgnlos.gnss.gpstime import gps_s_to_week_tow
@@ -323,4 +322,4 @@ def format_table(metrics: dict) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["run_config", "format_table", "write_outputs", "RunResult", "FgnlosError", "json"]
+__all__ = ["run_config", "format_table", "write_outputs", "RunResult", "load_rinex_drive", "evaluate"]

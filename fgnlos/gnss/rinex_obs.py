@@ -81,16 +81,19 @@ def _parse_header(lines: list[str], path) -> tuple[int, dict, dict, np.ndarray |
     glo_freq: dict[str, int] = {}
     approx = None
     pending_sys = None
-    pending_n = 0
+    declared: dict[str, tuple[int, int]] = {}  # system -> (declared count, line)
     for i, line in enumerate(lines):
         label = line[60:80].strip()
         if label == "END OF HEADER":
+            for sysl, (count, at) in declared.items():
+                if len(obs_types[sysl]) != count:
+                    raise InputError(path, f"'SYS / # / OBS TYPES' of {sysl} declares {count} types but lists {len(obs_types[sysl])}", at)
             return i + 1, obs_types, glo_freq, approx, {"version": version}
         if label == "SYS / # / OBS TYPES":
             if line[0] != " ":
                 pending_sys = line[0]
                 try:
-                    pending_n = int(line[3:6])
+                    declared[line[0]] = (int(line[3:6]), i + 1)
                 except ValueError:
                     raise InputError(path, "garbled 'SYS / # / OBS TYPES' count", i + 1) from None
                 obs_types[pending_sys] = []

@@ -228,7 +228,7 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     covered = (times >= imu.time_s[0]) & (times <= imu.time_s[-1] + 1.0 / max(imu.rate_hz, 1e-9))
 
     def flush(values=None):
-        nonlocal last, window
+        nonlocal last
         if window:
             values = values if values is not None else smoother.calculateEstimate()
             while window:
