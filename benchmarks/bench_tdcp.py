@@ -1,18 +1,26 @@
 """TDCP (issue 10): speed of fgo_window_tdcp_* against fgo_window_* in the same process, and the real-drive table.
 
-    .venv/bin/python benchmarks/bench_tdcp.py [--real] [--repeat 3]
+    .venv/bin/python benchmarks/bench_tdcp.py [--real] [--repeat 3] [--baseline DIR]
 
 Simulated drive: 600 epochs, 15 satellites, phase 2 mm. Prints median (and
 minimum) process CPU time and epochs/s per method (target of the graph issue: 1,000 epochs/s),
 the TDCP share of it (slip detection), and with ``--real`` the TST 2019
 table (2D/3D mean, RMSE, p95) with the TDCP coverage and slip causes.
+
+``--baseline DIR``: a copy of an older ``fgnlos/graph`` folder (e.g.
+``cp -r fgnlos/graph /tmp/graph_before`` before a change), imported as a
+separate package and timed in the same interleaved rounds: prints its
+epochs/s, the speed-up and the largest position difference per method.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -31,25 +39,44 @@ def _median_time(fn, repeat):
     return float(np.median(ts))
 
 
-def speed(repeat: int) -> None:
+def _load_baseline(folder: str):
+    """The ``fgnlos/graph`` copy in ``folder`` as the package ``graph_baseline`` (its imports are relative)."""
+    path = Path(folder).resolve()
+    spec = importlib.util.spec_from_file_location("graph_baseline", path / "__init__.py", submodule_search_locations=[str(path)])
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["graph_baseline"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def speed(repeat: int, baseline: str | None = None) -> None:
     sim = simulate_drive(n_epochs=600, seed=3, sigma0_m=3.0, phase_sigma_m=0.002)
     t = sim.table
     wls = run_graph_detailed(t, "fgo_snapshot").solution
     E = t.n_epochs
     methods = ("fgo_window", "fgo_window_tdcp", "fgo_window_cauchy", "fgo_window_tdcp_cauchy", "fgo_batch", "fgo_batch_tdcp")
+    runners = {"": run_graph_detailed}
+    if baseline:
+        runners["baseline"] = _load_baseline(baseline).run_graph_detailed
     # interleaved rounds, so that a burst of load on the shared machine hits every method alike
-    times = {m: [] for m in methods}
+    times = {(r, m): [] for r in runners for m in methods}
+    pos = {}
     for _ in range(repeat):
         for m in methods:
-            t0 = time.process_time()
-            run_graph_detailed(t, m, init=wls)
-            times[m].append(time.process_time() - t0)
+            for r, run in runners.items():
+                t0 = time.process_time()
+                pos[r, m] = run(t, m, init=wls).solution.pos_ecef_m
+                times[r, m].append(time.process_time() - t0)
     print(f"simulated drive: {E} epochs, {len(t.epoch_idx)} rows; process CPU time, median (min) of {repeat} interleaved rounds")
     for m in methods:
-        w, lo = float(np.median(times[m])), float(np.min(times[m]))
+        w, lo = float(np.median(times["", m])), float(np.min(times["", m]))
         plain = m.replace("_tdcp", "")
-        ratio = f"  x{w / np.median(times[plain]):.2f} of {plain}" if plain != m else ""
+        ratio = f"  x{w / np.median(times['', plain]):.2f} of {plain}" if plain != m else ""
         print(f"  {m:24s} {w * 1e3:8.1f} ms ({lo * 1e3:6.1f})  {E / w:7.0f} epochs/s ({E / lo:5.0f}){ratio}")
+        if baseline:
+            wb = float(np.median(times["baseline", m]))
+            d = float(np.nanmax(np.abs(pos["", m] - pos["baseline", m])))
+            print(f"    baseline {wb * 1e3:8.1f} ms        {E / wb:7.0f} epochs/s  speed-up x{wb / w:.3f}  max |dpos| {d:.1e} m")
     d = _median_time(lambda: detect_slips(t, ref_pos_ecef_m=wls.pos_ecef_m), repeat)
     print(f"  detect_slips             {d * 1e3:8.1f} ms  ({d / E * 1e6:.0f} us/epoch)")
 
@@ -84,7 +111,8 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--real", action="store_true")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--baseline", help="folder with a copy of an older fgnlos/graph, timed in the same rounds")
     a = ap.parse_args()
-    speed(a.repeat)
+    speed(a.repeat, a.baseline)
     if a.real:
         real(a.repeat)

@@ -278,6 +278,18 @@ def read_state(values, keys: EpochKeys) -> State:
     return State(np.asarray(pos, dtype=float), clocks, np.asarray(vel, dtype=float), float(drift))
 
 
+class _FinalState:
+    """Type of :data:`FINAL_STATE`."""
+
+    def __repr__(self) -> str:
+        return "FINAL_STATE"
+
+
+# ``values`` argument of Output.record: the state given is the final estimate, but there is no
+# gtsam.Values of it (the window smoother reads its states key by key: 40 us per epoch less).
+FINAL_STATE = _FinalState()
+
+
 class Output:
     """Per-epoch and per-row results being filled in by an estimator.
 
@@ -307,7 +319,10 @@ class Output:
         """Store epoch ``ctx.k`` at its final estimate; robust weights from ``values``.
 
         ``weights`` (index in the epoch's graph -> weight) overrides the
-        m-estimator weights (GNC).
+        m-estimator weights (GNC). ``values`` may be :data:`FINAL_STATE`
+        (``state`` is the final estimate, no gtsam.Values built) when every
+        record's weight is computed with numpy: the PseudorangeSource's and
+        the linear Doppler rows (see ``estimators._needs_values``).
         """
         k = ctx.k
         self.pos[k] = state.pos

@@ -11,7 +11,7 @@ import numpy as np
 
 from fgnlos.gnss.types import RangeTable, Solution
 
-from .engine import C, Builder, Output, Prepared, State, median_clocks, prepare, read_state
+from .engine import FINAL_STATE, C, Builder, Output, Prepared, State, median_clocks, prepare, read_state
 from .params import GraphParams, resolve_params
 
 
@@ -132,6 +132,32 @@ def _new_smoother(p: GraphParams):
     return gtsam.IncrementalFixedLagSmoother(p.lag_s, isam)
 
 
+def _estimate_state(smoother, keys) -> State:
+    """State of one epoch from the smoother, key by key.
+
+    The same numbers as ``read_state(smoother.calculateEstimate(), keys)``
+    (iSAM2's theta + delta of each key), without building the whole
+    window's Values (about 40 us per epoch for a 10 s lag).
+    """
+    pos = smoother.calculateEstimatePoint3(keys.x)
+    clocks = {s: smoother.calculateEstimateDouble(key) for s, key in keys.clocks.items()}
+    vel = smoother.calculateEstimatePoint3(keys.v) if keys.v is not None else np.zeros(3)
+    drift = float(smoother.calculateEstimateVector(keys.d)[0])
+    return State(np.asarray(pos, dtype=float), clocks, np.asarray(vel, dtype=float), drift)
+
+
+def _needs_values(ctx) -> bool:
+    """True when Output.record must evaluate GTSAM factors of ``ctx`` (records beyond the numpy-weighted ones)."""
+    n = len(ctx.records)
+    plain = getattr(ctx, "plain", None)
+    if plain is not None:
+        n -= len(plain.rows)
+    lin_dop = getattr(ctx, "linear_doppler", None)
+    if lin_dop is not None:
+        n -= len(lin_dop[1])
+    return n > 0
+
+
 def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
     """Fixed-lag smoother; each epoch reports the estimate it has when it leaves the window."""
     E = prep.table.n_epochs
@@ -139,7 +165,6 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
     t = prep.t_s
     chain: _Chain | None = None
     smoother = None
-    values = None  # the smoother's current estimate (linearisation point of new between-factors)
 
     def flush(values=None):
         nonlocal chain
@@ -174,7 +199,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             smoother.update(ctx.graph, ctx.values, ctx.stamps)
             for _ in range(p.relin_iterations):
                 smoother.update()
-            values = smoother.calculateEstimate()
+            state = _estimate_state(smoother, ctx.keys)
         except RuntimeError as e:
             # The smoother is unusable: lose the un-reported epochs of this chain, restart.
             msg = f"graph solve failed: {_first_line(e)}"
@@ -184,16 +209,21 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             continue
         chain.window.append(ctx)
         chain.last_ctx = ctx
-        chain.last_state = read_state(values, ctx.keys)
+        chain.last_state = state
         chain.t_last = t[k]
         if len(rows):
             chain.t_last_meas = t[k]
         # Report the epochs the next update will marginalise, with the value
         # they have now (GTSAM drops keys with stamp < newest - lag).
         t_next = t[k + 1] if k + 1 < E else np.inf
+        values = None
         while chain.window and chain.window[0].t_s < t_next - p.lag_s:
             c = chain.window.popleft()
-            out.record(c, read_state(values, c.keys), values)
+            if _needs_values(c):
+                values = values if values is not None else smoother.calculateEstimate()
+                out.record(c, read_state(values, c.keys), values)
+            else:
+                out.record(c, _estimate_state(smoother, c.keys), FINAL_STATE)
     flush()
 
 

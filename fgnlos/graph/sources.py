@@ -174,7 +174,7 @@ def linear_factor(items, lin, x0: dict, eliminate=()):
     given a Diagonal noise model: Diagonal.Sigmas turns sigmas below about
     1e-8 into hard constraints, and a clock sigma of 1 m is 3.3e-9 s (as a
     constraint the clock chain was solved 0.1-1 m wrong). The items are
-    stacked into a single JacobianFactor (GTSAM combines a
+    combined into a single JacobianFactor (GTSAM combines a
     GaussianFactorGraph natively) wrapped in a LinearContainerFactor, which
     keeps ``A (x - x0) - b`` with ``b = rhs - sum A_i x0_i``: exact for these
     vector-space states at any linearisation point ``x0``. One factor per
@@ -184,14 +184,19 @@ def linear_factor(items, lin, x0: dict, eliminate=()):
 
     ``eliminate``: auxiliary keys that appear in these rows only (e.g. the
     TDCP clock changes, :mod:`fgnlos.graph.tdcp`); GTSAM eliminates them
-    from the epoch's rows (exact marginalisation of a linear system, about 10 us),
-    so they never become smoother states, and the remaining factor may then
+    from the epoch's rows (exact marginalisation of a linear system), so
+    they never become smoother states, and the remaining factor may then
     touch more than the three keys a wrapper-built JacobianFactor can. Their
-    ``x0`` must be given (any value: they are not in ``lin``).
+    ``x0`` must be given (any value: they are not in ``lin``). With them,
+    all rows go through ONE ``gtsam.EliminateQR`` (15 us): the result is
+    triangular, at most (columns + 1) rows (18 instead of about 40 for a
+    TDCP epoch), with the same least-squares error, its constant included
+    (tests/graph/test_performance_paths.py); the partial sequential
+    elimination of the TDCP rows plus a combine it replaces cost 50-60 us
+    an epoch. Without ``eliminate`` the rows are stacked as they are (the
+    same numbers as before the QR path; it measured no faster for them).
     """
     gfg = gtsam.GaussianFactorGraph()
-    sub = gtsam.GaussianFactorGraph() if eliminate else None  # the rows touching ``eliminate``
-    elim = set(eliminate)
     for it in items:
         w = 1.0 / float(it.sigma)
         b = it.rhs
@@ -200,17 +205,18 @@ def linear_factor(items, lin, x0: dict, eliminate=()):
             x = x0[key]
             b = b - (A @ x if A.shape[1] > 1 else A[:, 0] * x)
             args += (key, A * w if w != 1.0 else A)  # TDCP rows come whitened already (sigma 1)
-        aux = bool(elim) and any(a in elim for a in args[::2])
-        (sub if aux else gfg).add(gtsam.JacobianFactor(*args, b * w if w != 1.0 else b, _unit(len(b))))
-    if sub is not None and sub.size():
-        order = gtsam.Ordering()
-        for key in eliminate:
-            order.push_back(key)
-        # QR, not GTSAM's default Cholesky: the clock columns are c = 3e8 times the position columns.
-        # Only the few rows with these keys go in: the elimination's cost grows with the graph it is given.
-        gfg.push_back(sub.eliminatePartialSequential(order, gtsam.EliminateQR)[1])
-    jf = gtsam.JacobianFactor(gfg) if gfg.size() > 1 else gfg.at(0)
-    return gtsam.LinearContainerFactor(jf, lin)
+        gfg.add(gtsam.JacobianFactor(*args, b * w if w != 1.0 else b, _unit(len(b))))
+    if not eliminate:
+        return gtsam.LinearContainerFactor(gtsam.JacobianFactor(gfg) if gfg.size() > 1 else gfg.at(0), lin)
+    order = gtsam.Ordering()
+    for key in eliminate:
+        order.push_back(key)
+    # One dense Householder QR of all the epoch's rows (GTSAM's EliminateQR; QR, not Cholesky: the
+    # clock columns are c = 3e8 times the position columns): the ``eliminate`` columns first, whose
+    # conditional is dropped (exact marginalisation), and the rest triangularised, so the factor has
+    # at most (columns + 1) rows instead of one per row -- the same least-squares system, including
+    # its constant ||residual||^2 (the last row of R of [A | b]).
+    return gtsam.LinearContainerFactor(gtsam.EliminateQR(gfg, order)[1], lin)
 
 
 _UNIT: dict = {}

@@ -124,6 +124,11 @@ def test_recorded_weights_equal_gtsam_at_the_final_estimate():
 
     def spy(self, ctx, state, values=None, weights=None):
         orig(self, ctx, state, values, weights)
+        if values is engine.FINAL_STATE:  # the window smoother's per-key estimate: the same state as a gtsam.Values
+            values = gtsam.Values()
+            values.insertPoint3(ctx.keys.x, state.pos)
+            for s, key in ctx.keys.clocks.items():
+                values.insert(key, c=float(state.clocks[s]))
         if values is not None and ctx.plain is not None and len(checked) < 400:
             for rec in ctx.records[ctx.plain.start : ctx.plain.start + len(ctx.plain.rows)]:
                 r = float(rec.factor.unwhitenedError(values)[0]) / rec.sigma

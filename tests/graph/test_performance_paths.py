@@ -105,3 +105,68 @@ def test_chunked_dops_and_lean_output_give_the_detailed_solution():
     h, p, _ = dops(t.epoch_idx, t.n_epochs, t.system, t.sat_pos_ecef_m, lean.pos_ecef_m, full.row_used, ["C", "G"])
     assert np.allclose(lean.hdop, h, rtol=1e-12) and np.allclose(lean.pdop, p, rtol=1e-12)
     assert 0.5 < np.median(lean.hdop) < 3.0
+
+
+def test_triangularised_linear_factor_keeps_the_whole_least_squares_error():
+    """linear_factor's one QR reduction (EliminateQR) == the stacked rows: same error everywhere, constant included."""
+    rng = np.random.default_rng(4)
+    xk, xj, vk, bk, bj, d = (gtsam.symbol("x", 1), gtsam.symbol("x", 0), gtsam.symbol("v", 1), gtsam.symbol("G", 1),
+                             gtsam.symbol("G", 0), tdcp_clock_key("G", 1))
+    m = 9
+    items = [
+        LinearRows([(xj, -np.eye(3)), (xk, np.eye(3)), (vk, -np.eye(3))], rng.normal(size=3), 0.55),
+        LinearRows([(vk, rng.normal(size=(m, 3))), (bj, np.full((m, 1), -3e8)), (bk, np.full((m, 1), 3e8))], rng.normal(size=m), 0.5),
+        LinearRows([(xk, rng.normal(size=(m, 3))), (xj, rng.normal(size=(m, 3))), (d, rng.uniform(5, 30, (m, 1)))], rng.normal(size=m), 1.0),
+        LinearRows([(d, np.ones((1, 1))), (bk, -3e8 * np.ones((1, 1))), (bj, 3e8 * np.ones((1, 1)))], np.zeros(1), 0.01),
+    ]
+    x0 = {xk: np.array([-2.4e6, 5.4e6, 2.4e6]), xj: np.array([-2.4e6, 5.4e6, 2.4e6]) - 1.0, vk: np.array([1.0, 2.0, 0.0]),
+          bk: 1e-4, bj: 1e-4 - 2e-9, d: 0.0}
+    lin = gtsam.Values()
+    for key in (xk, xj, vk):
+        lin.insert(key, x0[key])
+    lin.insert(bk, c=x0[bk])
+    lin.insert(bj, c=x0[bj])
+    got = linear_factor(items, lin, x0, [d]).linearize(lin)
+    # the reference: every row kept (no triangularisation), delta eliminated the same way
+    stacked = gtsam.GaussianFactorGraph()
+    for it in items:
+        b = it.rhs - sum(A @ np.atleast_1d(x0[key]) for key, A in it.blocks)
+        args = []
+        for key, A in it.blocks:
+            args += (key, A / it.sigma)
+        stacked.add(gtsam.JacobianFactor(*args, b / it.sigma, gtsam.noiseModel.Unit.Create(len(b))))
+    order = gtsam.Ordering()
+    order.push_back(d)
+    want = stacked.eliminatePartialSequential(order, gtsam.EliminateQR)[1]
+    n_cols = 3 + 3 + 3 + 1 + 1
+    assert got.rows() <= n_cols + 1 < 2 * m + 4  # 22 rows reduced to at most 12
+    for _ in range(5):
+        dx = gtsam.VectorValues()
+        for key, dim, scale in ((xk, 3, 5.0), (xj, 3, 5.0), (vk, 3, 1.0), (bk, 1, 1e-8), (bj, 1, 1e-8)):
+            dx.insert(key, rng.normal(size=dim) * scale)
+        e_want = want.error(dx)  # includes the constant ||r||^2 / 2 of the least-squares fit
+        assert e_want > 1.0
+        assert abs(got.error(dx) - e_want) < 1e-9 * e_want
+
+
+def test_window_per_key_estimate_equals_the_full_estimate():
+    from fgnlos.graph.engine import read_state
+    from fgnlos.graph.estimators import _estimate_state, _new_smoother
+    from fgnlos.graph.sources import clock_key, drift_key, pos_key, vel_key, EpochKeys
+
+    p = parse_method("fgo_window_cauchy")
+    sm = _new_smoother(p)
+    keys = EpochKeys(0, pos_key(0), vel_key(0), drift_key(0), {"G": clock_key("G", 0)})
+    g, v = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    v.insert(keys.x, np.array([1.0, 2.0, 3.0]))
+    v.insert(keys.v, np.array([0.5, 0.0, 0.0]))
+    v.insert(keys.d, np.array([1e-9]))
+    v.insert(keys.clocks["G"], c=1e-4)
+    g.add(gtsam.PriorFactorPoint3(keys.x, np.array([1.5, 2.0, 2.0]), gtsam.noiseModel.Isotropic.Sigma(3, 1.0)))
+    g.add(gtsam.PriorFactorPoint3(keys.v, np.array([0.7, 0.1, 0.0]), gtsam.noiseModel.Isotropic.Sigma(3, 1.0)))
+    g.add(gtsam.PriorFactorVector(keys.d, np.array([3e-9]), gtsam.noiseModel.Isotropic.Sigma(1, 1e-9)))
+    g.add(gtsam.PriorFactorDouble(keys.clocks["G"], 2e-4, gtsam.noiseModel.Isotropic.Sigma(1, 1e-5)))
+    sm.update(g, v, {k: 0.0 for k in (keys.x, keys.v, keys.d, keys.clocks["G"])})
+    a, b = _estimate_state(sm, keys), read_state(sm.calculateEstimate(), keys)
+    assert np.array_equal(a.pos, b.pos) and np.array_equal(a.vel, b.vel) and a.drift == b.drift and a.clocks == b.clocks
+    assert abs(a.pos[0] - 1.5) < 1e-9 and abs(a.clocks["G"] - 2e-4) < 1e-12  # the priors' values (one update, linear)
