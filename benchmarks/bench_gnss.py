@@ -63,7 +63,8 @@ def main() -> int:
     except ImportError:
         print("pyrtklib not installed: no in-process RTKLIB baseline")
     cli = [str(ROOT / ".venv" / "bin" / "fgnlos"), "run", str(ROOT / "configs" / "urbannav_tst_20190428.yaml"), "-q",
-           "--out", "/tmp/fgnlos_bench_cli", "--set", "data.tow_start=", "--set", "data.tow_end=", "--set", "output.figures=false"]
+           "--out", "/tmp/fgnlos_bench_cli", "--set", "data.tow_start=", "--set", "data.tow_end=", "--set", "output.figures=false",
+           "--set", "methods=wls"]
     ts = []
     for _ in range(5):
         t0 = time.perf_counter()
