@@ -154,14 +154,14 @@ def test_truth_without_overlap(tst_dir, tmp_path, capsys):
     assert not (tmp_path / "o" / "metrics.json").exists()
 
 
-def test_bad_truth_line(tmp_path, capsys):
+def test_bad_truth_line(tst_dir, tmp_path, capsys):
     truth = tmp_path / "gt.csv"
     truth.write_text("2051,46701,22.3,114.17,5.0\n2051,46702,abc,114.17,5.0\n")
     code, _, err = run_cli(["run", str(CONFIG), "-q", "--out", str(tmp_path / "o"), "--set", f"data.truth={truth}"], capsys)
     assert code == 2 and f"{truth}:2:" in err
 
 
-def test_tow_window_outside_file(capsys, tmp_path):
+def test_tow_window_outside_file(tst_dir, capsys, tmp_path):
     code, _, err = run_cli(["run", str(CONFIG), "-q", "--out", str(tmp_path / "o"), "--set", "data.tow_start=100", "--set", "data.tow_end=200"], capsys)
     assert code == 2 and "data.tow_start" in err
 
@@ -171,7 +171,7 @@ def test_unknown_system_letter(capsys, tmp_path):
     assert code == 2 and "gnss.systems" in err
 
 
-def test_unknown_weight_model(capsys, tmp_path):
+def test_unknown_weight_model(tst_dir, capsys, tmp_path):
     code, _, err = run_cli(["run", str(CONFIG), "-q", "--out", str(tmp_path / "o"), "--set", "gnss.weights.model=magic"], capsys)
     assert code == 2 and "gnss.weights.model" in err
 

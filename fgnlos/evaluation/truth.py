@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from fgnlos.errors import InputError
+from fgnlos.parsing import is_float as _is_number
 from fgnlos.gnss.gpstime import week_tow_to_gps_s
 from fgnlos.gnss.types import Truth
 
@@ -122,13 +123,6 @@ def _dms(d, m, s):
     sign = -1.0 if d < 0 or (d == 0 and str(d).startswith("-")) else 1.0
     return sign * (abs(d) + m / 60.0 + s / 3600.0)
 
-
-def _is_number(s: str) -> bool:
-    try:
-        float(s)
-        return True
-    except ValueError:
-        return False
 
 
 def match_truth(epoch_time_s: np.ndarray, truth: Truth, tolerance_s: float = 0.1) -> np.ndarray:

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from fgnlos.errors import InputError
+from fgnlos.parsing import is_float as _is_float
 
 from .gpstime import calendar_to_gps_s
 from .types import ObsData
@@ -317,13 +318,6 @@ def _time_order(ep_time, ep_line, path, warnings) -> list[int] | None:
         warnings.append(f"{path}:{ep_line[first]}: {int(dup.sum())} repeated epoch record(s) dropped (first record of each time kept)")
     return order[~dup].tolist()
 
-
-def _is_float(s: str) -> bool:
-    try:
-        float(s)
-        return True
-    except ValueError:
-        return False
 
 
 def _field_at(line: str, a: int) -> str:

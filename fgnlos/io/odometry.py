@@ -85,6 +85,7 @@ from pathlib import Path
 import numpy as np
 
 from fgnlos.errors import ConfigError, InputError
+from fgnlos.parsing import is_float as _is_float
 from fgnlos.frames import ecef_R_enu
 from fgnlos.io.smartloc import Odometry
 
@@ -184,13 +185,6 @@ def read_odometry(path) -> Odometry:
     o = np.asarray(rows, dtype=float).reshape(-1, _ODOM_NUMBERS)
     return Odometry(o[:, 0], o[:, 1:4], o[:, 4:7], o[:, 7:10], o[:, 10:13])
 
-
-def _is_float(s: str) -> bool:
-    try:
-        float(s)
-        return True
-    except ValueError:
-        return False
 
 
 class OdometryTrack:

@@ -39,6 +39,7 @@ import numpy as np
 import pymap3d
 
 from fgnlos.errors import InputError
+from fgnlos.parsing import is_float as _is_float
 from fgnlos.gnss.types import RangeTable, Solution, Truth
 
 SYSTEM_BITS = {1: "G", 2: "S", 4: "R", 8: "E", 16: "J", 32: "C"}
@@ -105,13 +106,6 @@ def _floats(path, line_no: int, tokens: list[str], what: str) -> list[float]:
         bad = next(x for x in tokens if not _is_float(x))
         raise InputError(path, f"{what}: '{bad}' is not a number", line_no) from None
 
-
-def _is_float(s: str) -> bool:
-    try:
-        float(s)
-        return True
-    except ValueError:
-        return False
 
 
 def read_smartloc_input(path) -> SmartLocInput:

@@ -4,29 +4,11 @@ Needs ../shared/data (the ``tst_dir`` fixture fails under CI=true, skips elsewhe
 About 4 s: reading the drive 2 s, snapshot 0.5 s, one robust window 1 s.
 """
 
-from pathlib import Path
-
 import numpy as np
-import pytest
 
-from fgnlos.config import load_config
 from fgnlos.evaluation.metrics import errors_against_truth
 from fgnlos.graph import run_graph_detailed
-from fgnlos.pipeline import load_rinex_drive
 
-CONFIG = Path(__file__).resolve().parents[2] / "configs" / "urbannav_tst_20190428.yaml"
-
-
-_CACHE: dict = {}
-
-
-@pytest.fixture
-def drive(tst_dir):
-    """(table, wls, truth) of the drive, read once per module; tst_dir fails under CI / skips when missing."""
-    if "drive" not in _CACHE:
-        _, _, table, wls, truth = load_rinex_drive(load_config(CONFIG))
-        _CACHE["drive"] = (table, wls, truth)
-    return _CACHE["drive"]
 
 
 def test_snapshot_reproduces_wls_on_every_epoch(drive):

@@ -3,27 +3,12 @@
 Needs ../shared/data (``tst_dir`` fails under CI=true, skips elsewhere). About 3 s.
 """
 
-from pathlib import Path
-
 import numpy as np
-import pytest
 
-from fgnlos.config import load_config
 from fgnlos.evaluation.metrics import errors_against_truth
 from fgnlos.gnss.cycle_slip import detect_slips
 from fgnlos.graph import run_graph_detailed
-from fgnlos.pipeline import load_rinex_drive
 
-CONFIG = Path(__file__).resolve().parents[2] / "configs" / "urbannav_tst_20190428.yaml"
-_CACHE: dict = {}
-
-
-@pytest.fixture
-def drive(tst_dir):
-    if "drive" not in _CACHE:
-        _, _, table, wls, truth = load_rinex_drive(load_config(CONFIG))
-        _CACHE["drive"] = (table, wls, truth)
-    return _CACHE["drive"]
 
 
 def _rms_h(sol, truth):
