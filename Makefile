@@ -23,8 +23,10 @@ $(STAMP): pyproject.toml
 demo: install
 	$(BIN)/fgnlos demo --out runs/demo
 
+# two pytest-xdist workers (the 2-core machine), tests handed out as workers free up;
+# the 15 slowest tests are printed at the end (CI log)
 test: install
-	$(BIN)/python -m pytest -p no:cacheprovider tests
+	$(BIN)/python -m pytest -p no:cacheprovider -n 2 --dist worksteal --durations=15 tests
 
 bench: install
 	@for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done

@@ -45,6 +45,59 @@ def _cmd_demo(args) -> int:
 _STAGE_COMMANDS = {"lidar": "fgnlos.lidar.command", "sweep": "fgnlos.sim.sweep", "batch": "fgnlos.batch",
                    "bag2drive": "fgnlos.io.bag_drive"}
 
+# import name -> PyPI distribution, where they differ
+_PIP_NAMES = {"open3d": "open3d-cpu", "yaml": "pyyaml"}
+
+
+class CommandUnavailable(FgnlosError):
+    """A subcommand that cannot import a package it needs; the message names it and how to install it."""
+
+    def __init__(self, command: str, err: ImportError):
+        self.command = command
+        self.package = _top_package(err)
+        super().__init__(_unavailable_line(command, self.package, err))
+
+
+def _top_package(err: ImportError) -> str | None:
+    return (err.name or "").split(".")[0] or None
+
+
+def _pinned_requirement(dist: str) -> str:
+    """``dist==version`` as pinned in fgnlos' own metadata, else ``dist``."""
+    import importlib.metadata
+    import re
+
+    try:
+        reqs = importlib.metadata.requires("fgnlos") or []
+    except importlib.metadata.PackageNotFoundError:  # a checkout on PYTHONPATH, not pip-installed
+        reqs = []
+    for r in reqs:
+        spec = r.split(";")[0].strip()
+        if re.split(r"[=<>!~\[ ]", spec, maxsplit=1)[0].lower() == dist.lower():
+            return spec
+    return dist
+
+
+def _unavailable_line(command: str, package: str | None, err: ImportError) -> str:
+    """One line: the package ``command`` could not import, and the install command that fixes it."""
+    import re
+
+    text = (str(err).splitlines() or [type(err).__name__])[0]
+    where = f"'fgnlos {command}' needs"
+    lib = re.search(r"\b(lib[\w.+-]*?\.so(?:\.\d+)*)", text)
+    if lib is not None:
+        # an installed package whose compiled part needs a system library (open3d: libusb-1.0.so.0);
+        # Debian names the package after the soname: libusb-1.0.so.0 -> libusb-1.0-0
+        soname = lib.group(1)
+        stem, _, ver = soname.partition(".so")
+        deb = stem.lower() + ("-" if stem[-1:].isdigit() else "") + ver.lstrip(".").split(".")[0]
+        return (f"{where} {package or 'a package'}, which needs the system library {soname}: it is missing "
+                f"(Debian/Ubuntu: apt-get install {deb})")
+    req = _pinned_requirement(_PIP_NAMES.get(package, package))
+    if isinstance(err, ModuleNotFoundError):
+        return f"{where} the Python package {package}, which is not installed (pip install '{req}')"
+    return f"{where} {package}, which does not import ({text}); reinstall it: pip install --force-reinstall '{req}'"
+
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fgnlos", description="GNSS positioning in urban canyons with LiDAR-aided NLOS correction in a GTSAM factor graph.")
@@ -71,8 +124,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
             continue
         try:
             mod = importlib.import_module(module)
-        except ImportError:
-            continue
+        except ImportError as err:
+            if _top_package(err) in (None, "fgnlos"):
+                raise  # a bug in fgnlos itself: keep the traceback
+            raise CommandUnavailable(name, err) from None
         sp = mod.add_parser(sub)
         if sp is not None and getattr(mod, "run", None) is not None and sp.get_default("func") is None:
             sp.set_defaults(func=mod.run)
@@ -94,7 +149,11 @@ def setup_logging(verbose: int) -> None:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     command = next((a for a in argv if not a.startswith("-")), None)
-    parser = build_parser(command if command in ("run", "demo", *_STAGE_COMMANDS) else None)
+    try:
+        parser = build_parser(command if command in ("run", "demo", *_STAGE_COMMANDS) else None)
+    except CommandUnavailable as err:
+        print(f"fgnlos: error: {err}", file=sys.stderr)
+        return 2
     args = parser.parse_args(argv)
     setup_logging(args.verbose)
     try:
@@ -103,6 +162,11 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except FgnlosError as err:
         print(f"fgnlos: error: {err}", file=sys.stderr)
+        return 2
+    except ImportError as err:  # a package imported lazily by the command (open3d, rosbags, dask ...)
+        if _top_package(err) in (None, "fgnlos"):
+            raise
+        print(f"fgnlos: error: {CommandUnavailable(args.command, err)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("fgnlos: interrupted; files already written are complete (metrics.json is written last)", file=sys.stderr)

@@ -153,22 +153,3 @@ def run(args) -> int:
     print(f"wrote {out / 'surfaces.json'}, top_view.png, skyplot.png")
     return 0
 
-
-def main(argv=None) -> int:
-    """Stand-alone entry (until fgnlos.cli wires ``add_parser``)."""
-    import sys
-
-    from fgnlos.errors import FgnlosError
-
-    ap = argparse.ArgumentParser(prog="fgnlos")
-    add_parser(ap.add_subparsers(dest="cmd", required=True))
-    args = ap.parse_args(argv)
-    try:
-        return args.func(args)
-    except FgnlosError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

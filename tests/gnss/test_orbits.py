@@ -8,9 +8,8 @@ velocities <= 3e-4 m/s (RTKLIB differences positions 1 ms apart).
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
+import pyrtklib
 import pytest
 
 from fgnlos.gnss.gpstime import week_tow_to_gps_s
@@ -18,19 +17,9 @@ from fgnlos.gnss.orbits import satellite_states
 from fgnlos.gnss.rinex_nav import read_nav
 from tests.gnss.test_rinex_nav import BDS_C03, GAL_FNAV, GAL_INAV, GLO_R05, GPS_G05, MIXED, QZS_J01, QZS_J02, header, write
 
-POS_TOL_M = 1e-3  # brief: < 0.05 m
-CLK_TOL_S = 1e-12  # brief: < 1e-10 s
+POS_TOL_M = 1e-3  # required < 0.05 m; measured <= 0.2 mm (module docstring)
+CLK_TOL_S = 1e-12  # required < 1e-10 s (3 cm of range); measured <= 4e-18 s
 VEL_TOL_MPS = 1e-3  # RTKLIB's 1 ms finite difference vs our analytic derivative
-
-
-def _pyrtklib():
-    try:
-        import pyrtklib
-    except ImportError:  # dev dependency
-        if os.environ.get("CI") == "true":
-            pytest.fail("pyrtklib (dev dependency) is not installed")
-        pytest.skip("pyrtklib not installed")
-    return pyrtklib
 
 
 def _rtklib_states(p, files, sats, week, tows):
@@ -81,7 +70,7 @@ def real_nav(request):
 
 def test_real_gps_bds_every_satellite_vs_rtklib(real_nav):
     """All 59 satellites of both files at 7 epochs of the drive (TOW 46701-47185) and around it."""
-    p = _pyrtklib()
+    p = pyrtklib
     files, nav = real_nav
     sats = np.array(sorted(set(nav.gps.sat) | set(nav.bds.sat)))
     tows = np.array([46701.0, 46900.3, 47000.0, 47185.0, 43200.0, 50000.0, 54000.0])
@@ -115,7 +104,7 @@ def test_real_hand_typed_rtklib_values(real_nav):
 
 
 def test_mixed_fixture_all_systems_vs_rtklib(tmp_path):
-    p = _pyrtklib()
+    p = pyrtklib
     f = write(tmp_path, MIXED + BDS_C03.replace("C03", "C59", 1))
     nav = read_nav(f)
     sats = np.array(["E11", "R05", "J01", "J02", "J03", "C03", "C59", "G05"])

@@ -1,11 +1,9 @@
 """Cross-check of the RINEX observation reader against RTKLIB's readrnx (pyrtklib)."""
 
 import numpy as np
-import pytest
+import pyrtklib
 
 from fgnlos.gnss.rinex_obs import read_obs
-
-pyrtklib = pytest.importorskip("pyrtklib")
 
 _GPS_EPOCH_UNIX_S = 315964800.0
 

@@ -6,14 +6,12 @@ are the iteration path and transmit-time details, at the centimetre level.
 """
 
 import numpy as np
-import pytest
+import pyrtklib  # noqa: F401  (dev dependency: a missing one fails here)
 
 from fgnlos.gnss.measurements import MeasurementParams, build_range_table
 from fgnlos.gnss.rinex_nav import read_nav
 from fgnlos.gnss.rinex_obs import read_obs
 from fgnlos.gnss.weights import WeightParams
-
-pytest.importorskip("pyrtklib")
 
 
 def test_fix_matches_rtklib_pntpos(tst_dir):

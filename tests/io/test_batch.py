@@ -23,13 +23,11 @@ def test_twenty_drives_same_table_everywhere():
     rows = list(csv.DictReader(io.StringIO(one)))
     assert len({r["dataset"] for r in rows}) == 20  # 20 distinct seeded drives
     assert all(r["epochs_truth"] == "10" for r in rows)
-    pytest.importorskip("dask.distributed")
     dsk = table_csv(comparison_rows(jobs, run_jobs(jobs, workers=2, dask="local", progress=False)))
     assert dsk == one
 
 
 def test_dask_address_that_does_not_answer_is_one_line(capsys, tmp_path):
-    pytest.importorskip("dask.distributed")
     from fgnlos.cli import main
 
     rc = main(["batch", "configs/sim_canyon1.yaml", "--dask", "tcp://127.0.0.1:9", "-q", "--out", str(tmp_path / "unused")])

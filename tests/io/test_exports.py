@@ -75,7 +75,6 @@ def test_kml_and_geojson_coordinates(tmp_path):
 
 def _evo_ape_rmse(ref_path, est_path) -> tuple[float, int]:
     """evo's own APE (translation, no alignment), as `evo_ape tum ref est` computes it."""
-    evo = pytest.importorskip("evo")
     from evo.core import metrics, sync
     from evo.tools import file_interface
 
@@ -84,7 +83,6 @@ def _evo_ape_rmse(ref_path, est_path) -> tuple[float, int]:
     ref, est = sync.associate_trajectories(ref, est)
     ape = metrics.APE(metrics.PoseRelation.translation_part)
     ape.process_data((ref, est))
-    assert evo is not None
     return ape.get_statistic(metrics.StatisticsType.rmse), est.num_poses
 
 
@@ -97,7 +95,6 @@ def test_evo_reads_exports(tmp_path):
 
 def test_evo_ape_on_real_tst_exports(tmp_path):
     require_shared("urbannav-hk-tst-20190428")
-    pytest.importorskip("evo")
     from fgnlos.cli import main
 
     out = tmp_path / "tst"

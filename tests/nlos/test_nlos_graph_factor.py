@@ -1,11 +1,10 @@
 """Mirrored-satellite NLOS factor: identity, GTSAM's model, frozen vs position-dependent."""
 
+import gtsam
 import numpy as np
 import pymap3d
 import pytest
 from nlos_scenes import deg, walls
-
-gtsam = pytest.importorskip("gtsam")
 
 from fgnlos.frames import az_el_to_enu, ecef_R_enu
 from fgnlos.gnss.constants import OMEGA_EARTH_RADPS, SPEED_OF_LIGHT_MPS

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 from test_nlos_graph_factor import CLOCK_M, N_LOS, R_TRUE, SAT, measurements, planes_ecef
 
-pytest.importorskip("gtsam")
 
 from fgnlos.gnss.geometry import enu_to_ecef
 from fgnlos.gnss.types import RangeTable
