@@ -135,21 +135,61 @@ def test_bad_switches_name_the_key(lidar, key):
     assert err.value.key == key
 
 
+def _frame_only_facades(sim, wls):
+    """Algorithms 1-2 on each epoch's own scan, heights looked up at the epoch's WLS fix: no map."""
+    from fgnlos.gnss.geometry import ecef_to_geodetic_rad
+    from fgnlos.lidar.heights import PointHeightList
+    from fgnlos.lidar.perception import PerceptionParams, detect_facades
+    from fgnlos.lidar.transform import SensorPose
+
+    _, lat, lon, h = sim.height_list
+    heights = PointHeightList(np.asarray(lat), np.asarray(lon), np.asarray(h))
+    np.testing.assert_array_equal(sim.lidar_times_s, sim.epoch_time_s)  # one scan per epoch, same time
+    assert wls.solved.all()
+    out = []
+    for k in range(sim.n_epochs):
+        la, lo, hh = ecef_to_geodetic_rad(wls.pos_ecef_m[k])
+        pose = SensorPose(heading_rad=float(sim.heading_meas_rad[k]), body_T_lidar=sim.body_T_lidar)
+        fac, _, _ = detect_facades(sim.lidar_scan(k), PerceptionParams(), pose=pose, height_list=heights,
+                                   receiver_llh=(float(np.degrees(la)), float(np.degrees(lo)), float(hh)))
+        out.append(fac)
+    return out
+
+
 def test_map_off_leaves_results_unchanged():
+    """Map off (the default): detection sees exactly each scan's own facades, and wls_nc is the
+    paper's correction on those. Map on (lidar.map_s=10) adds remembered facades and changes
+    wls_nc, so the comparison can tell the two apart."""
     from pathlib import Path
 
     from fgnlos.config import load_config
+    from fgnlos.gnss.wls import WlsParams, solve_wls
+    from fgnlos.nlos import NlosParams, apply_nlos
     from fgnlos.pipeline_sim import run_sim_config
 
     cfg_path = Path(__file__).resolve().parents[2] / "configs" / "sim_canyon1.yaml"
-    runs = []
-    for extra in ([], ["lidar.map_s=0", "lidar.prior=wls"]):
-        cfg = load_config(cfg_path, ["sim.duration_s=6", *extra])
+    runs = {}
+    for name, extra in (("off", []), ("on", ["lidar.map_s=10"])):
+        cfg = load_config(cfg_path, ["sim.duration_s=4", *extra])
         cfg["methods"] = ["wls", "wls_nc"]
-        runs.append(run_sim_config(cfg, progress=False))
-    a, b = runs
-    for fa, fb in zip(a.extras["facades"], b.extras["facades"]):
-        np.testing.assert_array_equal(fa.e_enu_m, fb.e_enu_m)
-        np.testing.assert_array_equal(fa.alpha_m, fb.alpha_m)
-    np.testing.assert_array_equal(a.solutions[1].pos_ecef_m, b.solutions[1].pos_ecef_m)
-    assert a.metrics["nlos"] == b.metrics["nlos"]
+        runs[name] = run_sim_config(cfg, progress=False)
+    off, on = runs["off"], runs["on"]
+    sim, wls = off.extras["sim"], off.solutions[0]
+    ref = _frame_only_facades(sim, wls)
+    for fo, fr in zip(off.extras["facades"], ref):
+        assert fo.n == fr.n
+        np.testing.assert_array_equal(fo.e_enu_m, fr.e_enu_m)
+        np.testing.assert_array_equal(fo.f_enu_m, fr.f_enu_m)
+        np.testing.assert_array_equal(fo.alpha_m, fr.alpha_m)
+    corrected = apply_nlos(off.table, ref, "paper", NlosParams(), mode="skyplot").table
+    nc = solve_wls(corrected, WlsParams(max_gdop=float(cfg["gnss"]["max_gdop"])), method="wls_nc",
+                   x0_ecef_m=sim.origin_ecef_m)
+    np.testing.assert_array_equal(off.solutions[1].pos_ecef_m, nc.pos_ecef_m)
+    # map on: each epoch's own facades first and unchanged, remembered ones after them
+    n_on = np.array([f.n for f in on.extras["facades"]])
+    n_ref = np.array([f.n for f in ref])
+    assert np.all(n_on >= n_ref) and np.any(n_on > n_ref)
+    for fm, fr in zip(on.extras["facades"], ref):
+        np.testing.assert_array_equal(fm.e_enu_m[: fr.n], fr.e_enu_m)
+    np.testing.assert_array_equal(on.solutions[0].pos_ecef_m, wls.pos_ecef_m)  # wls uses no facades
+    assert not np.array_equal(on.solutions[1].pos_ecef_m, off.solutions[1].pos_ecef_m)

@@ -95,20 +95,39 @@ def test_fgo_window_survives_clock_jump_and_gap(case):
 
 
 def test_fgo_window_too_few_satellites_is_flagged():
+    """Epochs 10-14 keep 3 satellites (fewer than the 4 states), 15-19 none.
+
+    WLS refuses all ten. The window smoother solves them from its motion
+    model: with 3 rows it reports n_used 3 (status '' = solved from
+    measurements); with no rows it says so in the status (BRIDGED). Either
+    way the position stays metre-level through the outage."""
     from fgnlos.graph import run_graph
+    from fgnlos.graph.engine import BRIDGED
 
     d = simulate_drive(n_epochs=40, seed=2)
     t = d.table
-    # epochs 10..19: keep only 3 rows each (fewer than states)
     keep_rows = np.ones(len(t.epoch_idx), bool)
     for e in range(10, 20):
         rows = np.nonzero(t.epoch_idx == e)[0]
-        keep_rows[rows[3:]] = False
+        keep_rows[rows[3:] if e < 15 else rows] = False
     table = t.take(keep_rows)
     wls = solve_wls(table)
-    assert not wls.solved[10:20].any() and wls.solved[:10].all()
+    assert wls.solved[:10].all() and wls.solved[20:].all() and not wls.solved[10:20].any()
+    assert list(wls.status[10:20]) == ["too few satellites: 3 usable for 4 states"] * 5 + ["too few satellites: 0 usable for 3 states"] * 5
     sol = run_graph(table, "fgo_window", {}, init=wls)
-    # a smoother may bridge the outage with its motion model, but it must say so
-    bridged = sol.solved[10:20]
-    assert all(s != "" for s in sol.status[10:20][~bridged])
-    assert np.all(_err(sol, d.pos_ecef_m)[:10] < 6.0)
+    assert sol.solved.all()
+    np.testing.assert_array_equal(sol.n_used[10:15], 3)
+    assert list(sol.status[10:15]) == [""] * 5
+    np.testing.assert_array_equal(sol.n_used[15:20], 0)
+    assert list(sol.status[15:20]) == [BRIDGED] * 5
+    assert set(sol.status[:10]) == set(sol.status[20:]) == {""}
+    assert _status_column(sol)[15:20] == [BRIDGED] * 5  # and solution.csv carries it
+    # measured (seed 2): 3-satellite epochs <= 2.40 m, bridged epochs <= 0.97 m, epochs 0-9 <= 2.49 m;
+    # bounds about 10% above
+    e = _err(sol, d.pos_ecef_m)
+    assert np.max(e[10:15]) < 2.7 and np.max(e[15:20]) < 1.1 and np.max(e[:10]) < 2.75
+    # the snapshot graph has no motion model: it refuses the same ten epochs and says why
+    snap = run_graph(table, "fgo_snapshot", {}, init=wls)
+    np.testing.assert_array_equal(snap.solved, wls.solved)
+    assert all(s.startswith("too few satellites: 3 usable") for s in snap.status[10:15])
+    assert all(s != "" for s in snap.status[15:20])
