@@ -61,8 +61,8 @@ class PerceptionParams:
       fov_top_deg 10.67, fov_margin_deg 0.6: top beam; the next beam is at 9.33.
       min_cut_fraction 0.5: a surface counts as cut by the field of view when
         the top beam is its highest return in at least half of its 1 m
-        columns (real frame: the 37 m facade 0.68, a 33 m row of railings and
-        cars beside the road 0.06).
+        columns (real frame 2.pcd: the 37 m facade 0.65; a 33 m row of railings
+        and cars beside the road 0.06, which the planarity tests reject too).
     """
 
     min_range_m: float = 2.5

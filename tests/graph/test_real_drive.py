@@ -28,17 +28,19 @@ def test_snapshot_reproduces_wls_on_every_epoch(drive):
         assert np.all(s.status == "")
 
 
-def test_robust_window_beats_wls_by_40_percent(drive):
-    # Cauchy at its default 2.3849 sigma (eq. 12 sigmas), 10 s lag: measured
-    # 2D RMSE 7.80 m against WLS 24.07 m (fgnlos run, 2026 second pass).
+def test_robust_window_2d_rmse_within_10_percent_of_measured(drive):
+    # Cauchy at its default 2.3849 sigma (eq. 12 sigmas), 10 s lag. Measured 2D RMSE
+    # 7.80 m (WLS 24.07 m) and 2,148 pseudorange weights < 0.5, by
+    #   fgnlos run configs/urbannav_tst_20190428.yaml --set methods=wls,fgo_window_cauchy
+    # (2D RMSE column) and run_graph_detailed(...).row_weight here; bounds 10% above/around.
     table, wls, truth = drive
     r = run_graph_detailed(table, "fgo_window_cauchy", init=wls)
     s = r.solution
     assert s.solved.all()
     rms = lambda sol: float(np.sqrt(np.nanmean(errors_against_truth(sol, truth, 0.1).err_h_m ** 2)))
     assert abs(rms(wls) - 24.07) < 0.05
-    assert rms(s) < 0.6 * rms(wls)
+    assert rms(s) < 8.6
     # n_downweighted is the per-epoch count of pseudorange weights < 0.5 at the final estimate
     low = r.row_weight < 0.5
-    assert low.sum() > 0
+    assert 1930 <= low.sum() <= 2360
     assert np.array_equal(np.bincount(table.epoch_idx[low], minlength=table.n_epochs), s.n_downweighted)

@@ -32,5 +32,7 @@ def test_window_tdcp_cauchy_beats_the_best_window_and_the_10m_target(drive):
     r = run_graph_detailed(table, "fgo_window_tdcp_cauchy", init=wls)
     assert r.solution.solved.all()
     rms = _rms_h(r.solution, truth)
-    assert rms < 7.2  # measured 6.65 m; fgo_window_cauchy 7.80 m, wls 24.07 m
+    # measured 6.65 m (fgo_window_cauchy 7.80 m, wls 24.07 m) by
+    #   fgnlos run configs/urbannav_tst_20190428.yaml --set methods=wls,fgo_window_cauchy,fgo_window_tdcp_cauchy
+    assert rms < 7.2
     assert r.tdcp_rows.sum() == r.tdcp.valid.sum()
