@@ -149,7 +149,9 @@ def test_satellite_without_ephemeris_is_unused(tst_dir, tmp_path, capsys):
 def test_truth_without_overlap(tst_dir, tmp_path, capsys):
     truth = tmp_path / "gt.csv"
     truth.write_text("2051,100.0,22.3,114.17,5.0\n2051,101.0,22.3,114.17,5.0\n")
-    code, _, err = run_cli(["run", str(CONFIG), "-q", "--out", str(tmp_path / "o"), "--set", f"data.truth={truth}"], capsys)
+    # wls only: the overlap is checked once the methods have run, and the graph methods add 10 s
+    code, _, err = run_cli(["run", str(CONFIG), "-q", "--out", str(tmp_path / "o"), "--set", f"data.truth={truth}",
+                            "--set", "methods=wls"], capsys)
     assert code == 2 and str(truth) in err and "no time overlap" in err
     assert not (tmp_path / "o" / "metrics.json").exists()
 

@@ -1,4 +1,4 @@
-"""Cycle-slip detection and time-differenced carrier phase (TDCP) pairs (issue 10).
+"""Cycle-slip detection and time-differenced carrier phase (TDCP) pairs.
 
 For every row of a :class:`~fgnlos.gnss.types.RangeTable` (satellite ``s``
 at epoch ``k``) this module decides whether the pair (k-1, k) of that

@@ -1,4 +1,4 @@
-"""GTSAM factor-graph estimators (issue 3).
+"""GTSAM factor-graph estimators.
 
 Configurations, selected by method name (:func:`parse_method`):
 

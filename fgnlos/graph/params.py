@@ -81,7 +81,7 @@ class GraphParams:
     clock_jump_m: float = 1000.0  # clock prediction error taken as a receiver clock jump [m]
     use_doppler: bool = True
     doppler_sigma_mps: float = 0.5  # Doppler range-rate sigma [m/s]
-    # carrier phase (issue 10, '_tdcp'; see fgnlos.gnss.cycle_slip and fgnlos.graph.tdcp)
+    # carrier phase (the '_tdcp' methods; see fgnlos.gnss.cycle_slip and fgnlos.graph.tdcp)
     use_tdcp: bool = False
     tdcp_sigma_m: float = 0.03  # TDCP sigma at zenith [m], / sin(elev)
     tdcp_kernel: str = "auto"  # 'auto' = the method's kernel

@@ -1,4 +1,4 @@
-"""Time-differenced carrier-phase (TDCP) factors between consecutive epochs (issue 10).
+"""Time-differenced carrier-phase (TDCP) factors between consecutive epochs.
 
 Measurement (eq. 1 of :mod:`fgnlos.gnss.cycle_slip`): the corrected TDCP
 ``y`` of a satellite constrains ``rho_k(x_k) - rho_{k-1}(x_{k-1}) + delta_s``,

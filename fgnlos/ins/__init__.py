@@ -1,4 +1,4 @@
-"""Tightly coupled GNSS/INS for the windowed smoother (issue 7).
+"""Tightly coupled GNSS/INS for the windowed smoother.
 
 * :mod:`fgnlos.ins.imu`: :class:`ImuData`, the MEMS noise model
   :class:`ImuNoise`, input checks, CSV and ROS-bag readers (no GTSAM).

@@ -1,4 +1,4 @@
-"""Inputs and outputs for the tools users already have (issue 8).
+"""Inputs and outputs for the tools users already have.
 
 * :func:`write_exports`: TUM trajectories (evo), KML and GeoJSON tracks.
 * :func:`write_report`: a self-contained ``report.html`` per run.

@@ -47,8 +47,9 @@ a nonlinear Ceres residual) has no direct counterpart. Choice and why:
   8 times, else the nearest fitted offset is used. Known weakness: NLOS
   biases of the fixes that persist over the window rotate the fit (on the
   simulated canyon drive the offsets spread over tens of degrees around the
-  truth); a second pass fitted to the graph's own solution was 0.5 m better
-  in batch and is not done (it would use future data in the window). The reference does not depend on the graph's state, so the same
+  truth). Refitting the reference to the graph's own solution (two passes)
+  is 0.5 m better in batch but would use future data in the window, so it is
+  not done. The reference does not depend on the graph's state, so the same
   rows serve the window (built once when the epoch enters, never
   relinearised: GTSAM's ``LinearContainerFactor`` is fixed) and the batch
   (initial values from per-epoch fixes, far noisier than the reference

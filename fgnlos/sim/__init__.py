@@ -1,4 +1,4 @@
-"""Simulated urban-canyon drives with known NLOS truth (issue 6).
+"""Simulated urban-canyon drives with known NLOS truth.
 
 Public entry: :func:`simulate_drive` (``SimParams`` -> ``SimDrive``). Heavy
 imports (open3d) happen only when a scene is built.

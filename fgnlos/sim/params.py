@@ -20,9 +20,8 @@ from fgnlos.errors import ConfigError
 # and noise are shared; only the city differs. The paper gives no street widths or heights,
 # so the city was tuned by the per-epoch counts alone (GPS+BeiDou, 20 deg mask, built-in sky,
 # seeds 1-5 x 240 s), never by an estimator's error:
-#   paper  canyon1 5-13 received (mean 10), 2-6 NLOS; canyon2 8-15 (mean 11), 3-7 NLOS, WLS 100 %.
-#   before canyon1 5-17 (mean 11.2), NLOS mean 5.7; canyon2 2-14 (mean 8.0), NLOS 4.7, WLS 86.8 %.
-#   now    see `benchmarks/bench_sim.py` (canyon1 mean ~10.2, NLOS ~4.7; canyon2 ~10.0, ~5.4, WLS ~98 %).
+#   paper    canyon1 5-13 received (mean 10), 2-6 NLOS; canyon2 8-15 (mean 11), 3-7 NLOS, WLS 100 %.
+#   presets  canyon1 mean ~10.2 received, NLOS ~4.7; canyon2 ~10.0, ~5.4, WLS ~98 % (`benchmarks/bench_sim.py`).
 # canyon1: facades reflect less (8-18 dB loss, concrete rather than glass), so fewer NLOS
 # signals survive tracking. canyon2: 18 m street, 50-180 m buildings, mostly podium + set-back
 # towers (6-15 m), wider gaps: more sky above the podiums, as the paper's canyon2 counts need.

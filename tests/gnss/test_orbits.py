@@ -1,6 +1,6 @@
 """Broadcast orbits against RTKLIB 2.4.3 (pyrtklib) on the real files and typed fixtures.
 
-Measured agreement (see the report of this module): positions <= 0.2 mm
+Measured agreement (the maxima _compare returns, over the tests below): positions <= 0.2 mm
 (0.0 m at integer seconds; the 0.2 mm is the 0.24 us resolution of one
 float64 of GPS seconds times the satellite speed), clocks <= 4e-18 s,
 velocities <= 3e-4 m/s (RTKLIB differences positions 1 ms apart).

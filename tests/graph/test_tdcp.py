@@ -1,4 +1,4 @@
-"""TDCP factors and cycle-slip detection on simulated drives with exact carrier phase (issue 10)."""
+"""TDCP factors and cycle-slip detection on simulated drives with exact carrier phase."""
 
 import numpy as np
 import pytest

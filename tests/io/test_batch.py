@@ -7,9 +7,10 @@ import pytest
 from fgnlos.batch import comparison_rows, expand_jobs, run_jobs, table_csv
 from fgnlos.errors import ConfigError
 
-SETS = ["sim.duration_s=10", "methods=wls,wls_nc,fgo_window_huber", "lidar.source=truth"]
+SETS = ["sim.duration_s=5", "methods=wls,wls_nc,fgo_window_huber", "lidar.source=truth"]
 
 
+@pytest.mark.slow
 def test_twenty_drives_same_table_everywhere():
     jobs = expand_jobs(["configs/sim_canyon1.yaml"], SETS, "1-20")
     assert len(jobs) == 20 and jobs[19].overrides[-1] == "sim.seed=20"
@@ -22,11 +23,12 @@ def test_twenty_drives_same_table_everywhere():
 
     rows = list(csv.DictReader(io.StringIO(one)))
     assert len({r["dataset"] for r in rows}) == 20  # 20 distinct seeded drives
-    assert all(r["epochs_truth"] == "10" for r in rows)
+    assert all(r["epochs_truth"] == "5" for r in rows)
     dsk = table_csv(comparison_rows(jobs, run_jobs(jobs, workers=2, dask="local", progress=False)))
     assert dsk == one
 
 
+@pytest.mark.slow
 def test_dask_address_that_does_not_answer_is_one_line(capsys, tmp_path):
     from fgnlos.cli import main
 

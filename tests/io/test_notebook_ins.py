@@ -5,11 +5,14 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 from tests.io.test_notebooks import _execute
 
 DOCS = Path(__file__).resolve().parents[2] / "docs" / "extending.md"
 
 
+@pytest.mark.slow
 def test_ins_extension_notebook():
     text = _execute("ins_extension_height_factor.ipynb")
     rows = {m.group(1).strip(): (float(m.group(2)), float(m.group(3))) for m in

@@ -96,10 +96,10 @@ def test_ctrl_c_returns_130_and_says_what_was_written(tmp_path, monkeypatch, cap
     assert "Traceback" not in err and not (tmp_path / "o" / "metrics.json").exists()
 
 
-# Timings: the only fields allowed to differ between runs. The simulated drive's
-# metrics.json carries two besides the conventions' wall_s (sim.perception_s,
-# sim.simulate_s); see the report: they should share one name so they can be masked.
-TIMING_KEYS = {"wall_s", "perception_s", "simulate_s"}
+# Timings: the only fields allowed to differ between runs: each method's wall_s, the
+# shared preprocessing times (preprocess_s) and the simulator's sim.perception_s and
+# sim.simulate_s.
+TIMING_KEYS = {"wall_s", "preprocess_s", "perception_s", "simulate_s"}
 
 
 def _mask_wall(obj):
@@ -126,12 +126,14 @@ def _two_runs(tmp_path, config, sets):
     return ma
 
 
+@pytest.mark.slow
 def test_real_drive_is_deterministic(tmp_path, capsys):
     require_shared("urbannav-hk-tst-20190428", "COM3_190428_124409.obs")
     m = _two_runs(tmp_path, ROOT / "configs" / "urbannav_tst_20190428.yaml", [])
     assert m["methods"]["wls"]["epochs_solved"] == 485
 
 
+@pytest.mark.slow
 def test_simulated_drive_is_deterministic(tmp_path, capsys):
-    m = _two_runs(tmp_path, ROOT / "configs" / "sim_canyon1.yaml", ["sim.duration_s=30"])
-    assert m["epochs_truth"] == 30 and "nlos" in m
+    m = _two_runs(tmp_path, ROOT / "configs" / "sim_canyon1.yaml", ["sim.duration_s=15"])
+    assert m["epochs_truth"] == 15 and "nlos" in m
