@@ -152,7 +152,7 @@ def test_power_failure_lli_and_event_flags(tmp_path):
 
 
 @pytest.mark.parametrize("mutate, needle", [
-    (lambda ep: ep.replace("  0  3", "  0 -1"), "negative satellite count"),   # used to loop forever
+    (lambda ep: ep.replace("  0  3", "  0 -1"), "negative satellite count"),   # a reader that trusts the count loops forever
     (lambda ep: ep.replace("  0  3", "  0 -9"), "negative satellite count"),
     (lambda ep: ep.replace("  0  3", "  0  x"), "garbled epoch record"),
     (lambda ep: ep.replace("2019 04 28", "2019 13 28"), "epoch date out of range"),
