@@ -28,7 +28,7 @@ def _run(argv, capsys):
 def test_missing_system_library_names_package_library_and_apt_package(monkeypatch, capsys):
     # what open3d raises when Debian's libusb-1.0-0 is not installed
     err = ImportError("libusb-1.0.so.0: cannot open shared object file: No such file or directory", name="open3d.pybind")
-    _fail_import_of(monkeypatch, "fgnlos.lidar.command", err)
+    _fail_import_of(monkeypatch, cli._STAGE_COMMANDS["lidar"], err)
     rc, text = _run(["lidar", "frame.pcd"], capsys)
     assert rc == 2 and text.count("\n") == 1, text
     assert text.startswith("fgnlos: error: 'fgnlos lidar' needs open3d")
@@ -37,19 +37,19 @@ def test_missing_system_library_names_package_library_and_apt_package(monkeypatc
 
 
 def test_missing_python_package_names_the_pinned_requirement(monkeypatch, capsys):
-    _fail_import_of(monkeypatch, "fgnlos.io.bag_drive", ModuleNotFoundError("No module named 'rosbags'", name="rosbags"))
+    _fail_import_of(monkeypatch, cli._STAGE_COMMANDS["bag2drive"], ModuleNotFoundError("No module named 'rosbags'", name="rosbags"))
     rc, text = _run(["bag2drive", "x.bag"], capsys)
     assert rc == 2 and text.count("\n") == 1, text
     assert "'fgnlos bag2drive' needs the Python package rosbags, which is not installed" in text
     assert "pip install 'rosbags" in text
     # the import name differs from the PyPI name: the hint installs the right distribution
-    _fail_import_of(monkeypatch, "fgnlos.sim.sweep", ModuleNotFoundError("No module named 'open3d'", name="open3d"))
+    _fail_import_of(monkeypatch, cli._STAGE_COMMANDS["sweep"], ModuleNotFoundError("No module named 'open3d'", name="open3d"))
     rc, text = _run(["sweep", "configs/sim_canyon1.yaml"], capsys)
     assert rc == 2 and "pip install 'open3d-cpu" in text
 
 
 def test_other_commands_still_work_when_one_does_not_import(monkeypatch, capsys):
-    _fail_import_of(monkeypatch, "fgnlos.lidar.command", ModuleNotFoundError("No module named 'open3d'", name="open3d"))
+    _fail_import_of(monkeypatch, cli._STAGE_COMMANDS["lidar"], ModuleNotFoundError("No module named 'open3d'", name="open3d"))
     with pytest.raises(SystemExit) as ex:
         cli.main(["demo", "--help"])
     assert ex.value.code == 0 and "--quick" in capsys.readouterr().out
@@ -76,6 +76,6 @@ def test_package_imported_while_the_command_runs(monkeypatch, capsys):
 
 def test_an_import_error_inside_fgnlos_is_a_bug_and_keeps_its_traceback(monkeypatch):
     err = ImportError("cannot import name 'nothing' from 'fgnlos.lidar.perception'", name="fgnlos.lidar.perception")
-    _fail_import_of(monkeypatch, "fgnlos.lidar.command", err)
+    _fail_import_of(monkeypatch, cli._STAGE_COMMANDS["lidar"], err)
     with pytest.raises(ImportError, match="nothing"):
         cli.main(["lidar", "frame.pcd"])
