@@ -1,7 +1,11 @@
-"""RINEX 3 navigation reader: broadcast ephemerides into per-system numpy tables.
+"""RINEX navigation reader: broadcast ephemerides into per-system numpy tables.
 
-Reads RINEX 3.00-3.05 navigation files (single-system or mixed 'M'), several
-merged into one :class:`NavData`. Records kept: GPS LNAV, QZSS LNAV, Galileo
+Reads RINEX 3.00-3.05 navigation files (single-system or mixed 'M', e.g.
+``BRDC00WRD_R_...MN.rnx``) and RINEX 2.00-2.12 GPS (``.YYn``), GLONASS
+(``.YYg``) and SBAS (``.YYh``, skipped) files, plain or compressed (gzip,
+.Z, bz2, zip), several merged into one :class:`NavData`. RINEX 2 records are
+rewritten into the RINEX 3 layout by :mod:`fgnlos.gnss.rinex2` and decoded
+by the same code. Records kept: GPS LNAV, QZSS LNAV, Galileo
 I/NAV and F/NAV (with their data-source bits), BeiDou D1/D2 and GLONASS;
 SBAS and NavIC records are skipped. The field layout and the time-scale
 handling follow RTKLIB ``rinex.c`` (``decode_eph``/``decode_geph``), so that
@@ -29,6 +33,8 @@ import numpy as np
 
 from fgnlos.errors import InputError
 
+from . import rinex2
+from .compressed import read_rinex_text
 from .constants import BDT_MINUS_GPST_S, SECONDS_PER_WEEK
 from .gpstime import calendar_to_gps_s, leap_seconds_at_utc
 from .nav_tables import GlonassEphemeris, KeplerEphemeris, NavData
@@ -82,12 +88,18 @@ def _parse_header(lines: list[str], path: str, out: dict) -> tuple[int, float, s
     except ValueError:
         raise InputError(path, f"garbled RINEX version {first[:9].strip()!r}", 1) from None
     ftype = first[20:21]
-    if ftype != "N":
-        kind = {"O": "an observation", "M": "a meteorological", "G": "a RINEX 2 GLONASS navigation"}.get(ftype, f"a type '{ftype}'")
-        raise InputError(path, f"{kind} file, not a RINEX 3 navigation file (type 'N')", 1)
-    if not 3.0 <= version < 4.0:
-        raise InputError(path, f"RINEX version {version:.2f} not supported (3.00-3.05)", 1)
-    fsys = first[40:41].strip() or "G"
+    if 2.0 <= version < 3.0:
+        if ftype not in rinex2.NAV_SYSTEM_OF_TYPE:
+            kind = {"O": "an observation", "M": "a meteorological"}.get(ftype, f"a type '{ftype}'")
+            raise InputError(path, f"{kind} file, not a RINEX 2 navigation file (type 'N', 'G' or 'H')", 1)
+        fsys = rinex2.NAV_SYSTEM_OF_TYPE[ftype]
+    else:
+        if ftype != "N":
+            kind = {"O": "an observation", "M": "a meteorological", "G": "a RINEX 2 GLONASS navigation"}.get(ftype, f"a type '{ftype}'")
+            raise InputError(path, f"{kind} file, not a RINEX 3 navigation file (type 'N')", 1)
+        if not 3.0 <= version < 4.0:
+            raise InputError(path, f"RINEX version {version:.2f} not supported (2.00-2.12, 3.00-3.05)", 1)
+        fsys = first[40:41].strip() or "G"
     for i, ln in enumerate(lines[1:], start=1):
         label = ln[60:80].strip()
         if label == "END OF HEADER":
@@ -100,6 +112,9 @@ def _parse_header(lines: list[str], path: str, out: dict) -> tuple[int, float, s
                 out.setdefault(name, vals)
             elif key == "GAL":
                 out.setdefault("iono_gal", vals[:3])
+        elif label in ("ION ALPHA", "ION BETA"):  # RINEX 2 GPS: 2X, 4D12.4
+            vals = np.array([_num(ln[2 + 12 * k : 14 + 12 * k], path, i + 1, label) for k in range(4)])
+            out.setdefault("iono_gps_alpha" if label == "ION ALPHA" else "iono_gps_beta", vals)
         elif label == "LEAP SECONDS":
             ls = _int(ln[0:6], path, i + 1, "LEAP SECONDS")
             # RINEX 3.02 BeiDou-only files (and 3.04's 'BDS' identifier) give BDT-UTC
@@ -196,16 +211,15 @@ def _glonass_row(sat: str, prn: int, ep, d: list[float], line: int, fidx: int) -
     )
 
 
-def _read_one(path: Path, fidx: int, rows: dict, out: dict) -> None:
-    try:
-        text = path.read_text(encoding="ascii", errors="replace")
-    except FileNotFoundError:
-        raise InputError(path, "navigation file not found") from None
-    except OSError as err:
-        raise InputError(path, f"cannot read navigation file: {err.strerror or err}") from None
+def _read_one(path: Path, fidx: int, rows: dict, out: dict, info: dict | None = None) -> None:
+    text, layers = read_rinex_text(path, "navigation file")
     p = str(path)
     lines = text.splitlines()
     i, version, fsys = _parse_header(lines, p, out)
+    if info is not None:
+        info.update(version=version, file_system=fsys, compression=layers)
+    if version < 3.0:
+        lines = rinex2.nav_to_v3_lines(lines, i, fsys, p)
     n_lines = len(lines)
     while i < n_lines:
         ln = lines[i]

@@ -1,4 +1,4 @@
-"""RINEX 3.02-3.04 observation reader.
+"""RINEX observation reader: versions 2.00-2.12 and 3.00-4.02, plain or compressed.
 
 Hand-written because the well-known Python reader (georinex 1.16) needs 37 s
 for the 1.9 MB UrbanNav file (facts.md); this one reads it in well under
@@ -19,6 +19,12 @@ flagged so that estimators can reset what a power failure breaks.
 Epoch records that go back in time are sorted and repeated epochs keep their
 first record, each case reported in ``ObsData.warnings`` (downstream stages
 assume strictly increasing time).
+
+RINEX 2 files are read by :mod:`fgnlos.gnss.rinex2` into the RINEX 3 record
+layout, then decoded here. Compressed files (gzip, .Z, bz2, zip, Hatanaka)
+are unwrapped first (:mod:`fgnlos.gnss.compressed`). Epoch times are
+converted to GPS time from the header's time system (``TIME OF FIRST OBS``;
+by default GPS, GLONASS-only files UTC(SU), BeiDou-only files BDT).
 """
 
 from __future__ import annotations
@@ -30,7 +36,9 @@ import numpy as np
 from fgnlos.errors import InputError
 from fgnlos.parsing import is_float as _is_float
 
-from .gpstime import calendar_to_gps_s
+from . import rinex2
+from .compressed import read_rinex_text
+from .gpstime import LEAP_SECONDS, calendar_to_gps_s
 from .types import ObsData
 
 # Pseudorange code types in order of preference, per system (primary band).
@@ -64,7 +72,8 @@ def _epoch_time(line: str, path, lineno: int) -> tuple[float, int, int]:
     return calendar_to_gps_s(year, month, day, hour, minute, sec), flag, nsat
 
 
-def _parse_header(lines: list[str], path) -> tuple[int, dict, dict, np.ndarray | None, dict]:
+def _version_line(lines: list[str], path) -> tuple[float, str]:
+    """(version, file system letter) from the 'RINEX VERSION / TYPE' line of an observation file."""
     if not lines:
         raise InputError(path, "empty file, expected a RINEX observation header", 1)
     first = lines[0]
@@ -76,20 +85,25 @@ def _parse_header(lines: list[str], path) -> tuple[int, dict, dict, np.ndarray |
         raise InputError(path, f"unreadable RINEX version {first[:9]!r}", 1) from None
     if first[20:21] != "O":
         raise InputError(path, f"RINEX file type {first[20:21]!r} is not 'O' (observation)", 1)
-    if not 3.0 <= version < 4.0:
-        raise InputError(path, f"RINEX version {version} not supported (3.02-3.04 are)", 1)
+    if not (2.0 <= version < 2.2 or 3.0 <= version < 4.1):
+        raise InputError(path, f"RINEX version {version} not supported (2.00-2.12, 3.00-4.02 are)", 1)
+    return version, first[40:41].strip() or "G"
+
+
+def _parse_header(lines: list[str], path, version: float) -> tuple[int, dict, dict, np.ndarray | None, dict]:
     obs_types: dict[str, list[str]] = {}
     glo_freq: dict[str, int] = {}
     approx = None
     pending_sys = None
     declared: dict[str, tuple[int, int]] = {}  # system -> (declared count, line)
+    meta: dict = {"version": version, "file_system": lines[0][40:41].strip() or "G"}
     for i, line in enumerate(lines):
         label = line[60:80].strip()
         if label == "END OF HEADER":
             for sysl, (count, at) in declared.items():
                 if len(obs_types[sysl]) != count:
                     raise InputError(path, f"'SYS / # / OBS TYPES' of {sysl} declares {count} types but lists {len(obs_types[sysl])}", at)
-            return i + 1, obs_types, glo_freq, approx, {"version": version}
+            return i + 1, obs_types, glo_freq, approx, meta
         if label == "SYS / # / OBS TYPES":
             if line[0] != " ":
                 pending_sys = line[0]
@@ -110,6 +124,15 @@ def _parse_header(lines: list[str], path) -> tuple[int, dict, dict, np.ndarray |
                 approx = np.array([float(line[0:14]), float(line[14:28]), float(line[28:42])])
             except ValueError:
                 approx = None
+        elif label == "REC # / TYPE / VERS":
+            meta["receiver"] = " ".join(line[20:60].split())
+        elif label == "TIME OF FIRST OBS":
+            meta["time_system"] = line[48:51].strip()
+        elif label == "INTERVAL":
+            try:
+                meta["interval_s"] = float(line[:10])
+            except ValueError:
+                pass
         elif label == "GLONASS SLOT / FRQ #":
             toks = line[4:60].split()
             for k in range(0, len(toks) - 1, 2):
@@ -120,10 +143,16 @@ def _parse_header(lines: list[str], path) -> tuple[int, dict, dict, np.ndarray |
     raise InputError(path, "truncated header: no 'END OF HEADER'", len(lines))
 
 
-def _choose(types: list[str], sysletter: str) -> dict[str, int | None]:
-    """Column indices of the chosen code/phase/Doppler/C/N0 for one system."""
-    code = next((c for c in SIGNAL_PRIORITY.get(sysletter, ()) if c in types), None)
-    out: dict[str, int | None] = {"code": None, "phase": None, "doppler": None, "cn0": None, "code_type": code}
+def _choose(types: list[str], sysletter: str) -> dict:
+    """Column indices of the chosen code/phase/Doppler/C/N0 for one system.
+
+    ``code_cols``: every present pseudorange code of the priority list, best
+    first (RINEX 2 records fall back to the next one where a value is blank).
+    """
+    present = [c for c in SIGNAL_PRIORITY.get(sysletter, ()) if c in types]
+    code = present[0] if present else None
+    out: dict = {"code": None, "phase": None, "doppler": None, "cn0": None, "code_type": code,
+                 "code_cols": [(types.index(c), c) for c in present]}
     if code is None:
         return out
     band_attr = code[1:]
@@ -138,36 +167,153 @@ def _choose(types: list[str], sysletter: str) -> dict[str, int | None]:
     return out
 
 
+# Time systems of 'TIME OF FIRST OBS' -> offset to GPS time: 'UTC' means GLONASS time (UTC(SU)) minus its 3 h.
+_TIME_SYSTEM_OFFSET_S = {"GPS": 0.0, "GAL": 0.0, "QZS": 0.0, "IRN": 0.0, "BDT": 14.0, "GLO": "UTC", "UTC": "UTC"}
+_DEFAULT_TIME_SYSTEM = {"R": "GLO", "C": "BDT", "E": "GAL", "J": "QZS", "I": "IRN"}
+
+
+def _to_gps_time(ep_time: np.ndarray, time_system: str, path, warnings: list) -> np.ndarray:
+    """Epoch times as written -> GPS time (leap seconds from the table for GLONASS/UTC files)."""
+    off = _TIME_SYSTEM_OFFSET_S.get(time_system)
+    if off is None:
+        warnings.append(f"{path}: unknown time system {time_system!r} in 'TIME OF FIRST OBS'; epochs read as GPS time")
+        return ep_time
+    if off == "UTC":
+        starts = np.array([calendar_to_gps_s(d.year, d.month, d.day) for d, _ in LEAP_SECONDS])
+        values = np.array([0] + [v for _, v in LEAP_SECONDS], dtype=float)
+        return ep_time + values[np.searchsorted(starts, ep_time, side="right")]
+    return ep_time + off
+
+
 def read_obs(path: str | Path, systems: tuple[str, ...] | None = None) -> ObsData:
-    """Read a RINEX 3 observation file.
+    """Read a RINEX observation file (2.00-2.12, 3.00-4.02; gzip/Z/bz2/zip/Hatanaka compressed or plain).
 
     Parameters
     ----------
-    path : RINEX 3.02-3.04 observation file (mixed systems allowed)
+    path : observation file (mixed systems allowed)
     systems : keep only these system letters (e.g. ``('G', 'C')``); None = all known
 
     Returns
     -------
     ObsData with one row per (epoch, satellite) that has a pseudorange of the
-    chosen signal. Raises :class:`InputError` (file and line) for a malformed
-    header, epoch record or observation value. A file that ends inside an
-    epoch keeps the complete epochs and records a warning.
+    chosen signal, epoch times in GPS time. Raises :class:`InputError` (file
+    and line) for a malformed header, epoch record or observation value, or a
+    corrupt compressed stream. A file that ends inside an epoch keeps the
+    complete epochs and records a warning.
     """
     path = Path(path)
-    try:
-        text = path.read_bytes().decode("ascii", errors="replace")
-    except OSError as err:
-        raise InputError(path, f"cannot read observation file ({err.strerror})") from None
+    text, layers = read_rinex_text(path, "observation file")
     lines = text.splitlines()
-    start, obs_types, glo_freq, approx, _ = _parse_header(lines, path)
+    version, file_sys = _version_line(lines, path)
+    if version < 3.0:
+        start, obs_types, glo_freq, approx, meta = rinex2.parse_obs_header(lines, path, version, file_sys)
+    else:
+        start, obs_types, glo_freq, approx, meta = _parse_header(lines, path, version)
+    meta["compression"] = layers
     keep = set(systems) if systems else set(SIGNAL_PRIORITY)
     chosen = {s: _choose(t, s) for s, t in obs_types.items() if s in keep}
     warnings: list[str] = []
     for s in list(chosen):
         if chosen[s]["code"] is None:
-            warnings.append(f"{path}: system {s} has no supported pseudorange type in {obs_types[s]}; skipped")
+            if version >= 3.0 or s == file_sys:
+                warnings.append(f"{path}: system {s} has no supported pseudorange type in {obs_types[s] if version >= 3.0 else meta['obs_types_v2']}; skipped")
             del chosen[s]
 
+    if version < 3.0:
+        n_types = len(meta["obs_types_v2"])
+        ep_cal, ep_flag, ep_line, row_epoch, row_sat, row_line, sat_lines = rinex2.read_records(lines, start, path, n_types, set(chosen), warnings)
+        ep_time = [calendar_to_gps_s(*c) for c in ep_cal]
+    else:
+        ep_time, ep_flag, ep_line, row_epoch, row_sat, row_line, sat_lines = _read_records_v3(lines, start, path, chosen, warnings)
+    time_system = meta.get("time_system") or _DEFAULT_TIME_SYSTEM.get(file_sys, "GPS")
+    meta["time_system"] = time_system
+    if ep_time:
+        ep_time = _to_gps_time(np.asarray(ep_time, dtype=float), time_system, path, warnings).tolist()
+
+    order_ep = _time_order(ep_time, ep_line, path, warnings)
+    if order_ep is not None:
+        new_idx = np.full(len(ep_time), -1, dtype=np.int64)
+        new_idx[order_ep] = np.arange(len(order_ep))
+        ep_time = [ep_time[k] for k in order_ep]
+        ep_flag = [ep_flag[k] for k in order_ep]
+        ep_line = [ep_line[k] for k in order_ep]
+        re = new_idx[np.array(row_epoch, dtype=np.int64)]
+        rows = np.nonzero(re >= 0)[0]
+        rows = rows[np.argsort(re[rows], kind="stable")]  # rows stay grouped by epoch, in time order
+        row_epoch = re[rows].tolist()
+        row_sat = [row_sat[j] for j in rows]
+        row_line = [row_line[j] for j in rows]
+        sat_lines = [sat_lines[j] for j in rows]
+
+    n = len(row_sat)
+    sat = np.array(row_sat, dtype="<U3")
+    sysl = sat.astype("<U1")
+    out = {k: np.full(n, np.nan) for k in ("code", "phase", "doppler", "cn0")}
+    lli = np.zeros(n, dtype=np.int8)
+    code_type = np.empty(n, dtype="<U3")
+    line_no = np.array(row_line, dtype=np.int64)
+    for s, cols in chosen.items():
+        idx = np.nonzero(sysl == s)[0]
+        if idx.size == 0:
+            continue
+        code_type[idx] = cols["code_type"]
+        width = 3 + _FIELD * len(obs_types[s])
+        padded = [sat_lines[j].ljust(width) for j in idx]
+
+        def column(c):
+            a = 3 + _FIELD * c
+            raw = np.array([p[a : a + 14] for p in padded])
+            stripped = np.char.strip(raw)
+            present = stripped != ""
+            vals = np.full(idx.size, np.nan)
+            try:
+                vals[present] = stripped[present].astype(float)
+            except ValueError:
+                bad = next(j for j, v in zip(idx[present], stripped[present]) if not _is_float(v))
+                raise InputError(path, f"garbled {obs_types[s][c]} value {_field_at(sat_lines[bad], a)!r}", int(line_no[bad])) from None
+            return vals, a
+
+        for key in ("code", "phase", "doppler", "cn0"):
+            c = cols[key]
+            if c is None:
+                continue
+            vals, a = column(c)
+            if key == "code" and version < 3.0:
+                for c_alt, name in cols["code_cols"][1:]:  # RINEX 2: next code where this record's is blank
+                    missing = ~(np.isfinite(vals) & (vals > 0))
+                    if not missing.any():
+                        break
+                    alt, _ = column(c_alt)
+                    vals = np.where(missing, alt, vals)
+                    code_type[idx[missing & np.isfinite(alt)]] = name
+            out[key][idx] = vals
+            if key == "phase":
+                lli_chars = np.array([p[a + 14] for p in padded])
+                lli[idx] = np.where(np.char.isdigit(lli_chars), lli_chars, "0").astype(np.int8)
+    has_code = np.isfinite(out["code"]) & (out["code"] > 0)
+    sel = np.nonzero(has_code)[0]
+    return ObsData(
+        path=str(path),
+        epoch_time_s=np.array(ep_time, dtype=float),
+        epoch_flag=np.array(ep_flag, dtype=np.int8),
+        epoch_line=np.array(ep_line, dtype=np.int64),
+        epoch_idx=np.array(row_epoch, dtype=np.int64)[sel],
+        sat=sat[sel],
+        code_m=out["code"][sel],
+        phase_cyc=out["phase"][sel],
+        doppler_hz=out["doppler"][sel],
+        cn0_dbhz=out["cn0"][sel],
+        lli=lli[sel],
+        code_type=code_type[sel],
+        glo_freq_num=glo_freq,
+        approx_pos_ecef_m=approx,
+        warnings=warnings,
+        header=meta,
+    )
+
+
+def _read_records_v3(lines, start, path, chosen, warnings):
+    """RINEX 3 epochs -> (epoch times as written, flags, lines, row epoch, row sat, row line, satellite lines)."""
     ep_time: list[float] = []
     ep_flag: list[int] = []
     ep_line: list[int] = []
@@ -175,7 +321,6 @@ def read_obs(path: str | Path, systems: tuple[str, ...] | None = None) -> ObsDat
     row_sat: list[str] = []
     row_line: list[int] = []
     sat_lines: list[str] = []
-
     i = start
     n_lines = len(lines)
     while i < n_lines:
@@ -186,10 +331,7 @@ def read_obs(path: str | Path, systems: tuple[str, ...] | None = None) -> ObsDat
         if line[0] != ">":
             raise InputError(path, f"expected an epoch record starting with '>', got {line[:20].rstrip()!r}", i + 1)
         t, flag, nsat = _epoch_time(line, path, i + 1)
-        if flag in (2, 3, 4, 5):  # event: nsat header lines follow
-            i += 1 + nsat
-            continue
-        if flag == 6:
+        if flag in (2, 3, 4, 5, 6):  # events: nsat header lines follow; 6: cycle-slip records
             i += 1 + nsat
             continue
         if flag > 6:
@@ -221,73 +363,7 @@ def read_obs(path: str | Path, systems: tuple[str, ...] | None = None) -> ObsDat
             row_line.append(i + k + 1)
             sat_lines.append(sl)
         i += nsat + 1
-
-    order_ep = _time_order(ep_time, ep_line, path, warnings)
-    if order_ep is not None:
-        new_idx = np.full(len(ep_time), -1, dtype=np.int64)
-        new_idx[order_ep] = np.arange(len(order_ep))
-        ep_time = [ep_time[k] for k in order_ep]
-        ep_flag = [ep_flag[k] for k in order_ep]
-        ep_line = [ep_line[k] for k in order_ep]
-        re = new_idx[np.array(row_epoch, dtype=np.int64)]
-        rows = np.nonzero(re >= 0)[0]
-        rows = rows[np.argsort(re[rows], kind="stable")]  # rows stay grouped by epoch, in time order
-        row_epoch = re[rows].tolist()
-        row_sat = [row_sat[j] for j in rows]
-        row_line = [row_line[j] for j in rows]
-        sat_lines = [sat_lines[j] for j in rows]
-
-    n = len(row_sat)
-    sat = np.array(row_sat, dtype="<U3")
-    sysl = sat.astype("<U1")
-    out = {k: np.full(n, np.nan) for k in ("code", "phase", "doppler", "cn0")}
-    lli = np.zeros(n, dtype=np.int8)
-    code_type = np.empty(n, dtype="<U3")
-    line_no = np.array(row_line, dtype=np.int64)
-    for s, cols in chosen.items():
-        idx = np.nonzero(sysl == s)[0]
-        if idx.size == 0:
-            continue
-        code_type[idx] = cols["code_type"]
-        width = 3 + _FIELD * len(obs_types[s])
-        padded = [sat_lines[j].ljust(width) for j in idx]
-        for key in ("code", "phase", "doppler", "cn0"):
-            c = cols[key]
-            if c is None:
-                continue
-            a = 3 + _FIELD * c
-            raw = np.array([p[a : a + 14] for p in padded])
-            stripped = np.char.strip(raw)
-            present = stripped != ""
-            vals = np.full(idx.size, np.nan)
-            try:
-                vals[present] = stripped[present].astype(float)
-            except ValueError:
-                bad = next(j for j, v in zip(idx[present], stripped[present]) if not _is_float(v))
-                raise InputError(path, f"garbled {obs_types[s][c]} value {_field_at(sat_lines[bad], a)!r}", int(line_no[bad])) from None
-            out[key][idx] = vals
-            if key == "phase":
-                lli_chars = np.array([p[a + 14] for p in padded])
-                lli[idx] = np.where(np.char.isdigit(lli_chars), lli_chars, "0").astype(np.int8)
-    has_code = np.isfinite(out["code"]) & (out["code"] > 0)
-    sel = np.nonzero(has_code)[0]
-    return ObsData(
-        path=str(path),
-        epoch_time_s=np.array(ep_time, dtype=float),
-        epoch_flag=np.array(ep_flag, dtype=np.int8),
-        epoch_line=np.array(ep_line, dtype=np.int64),
-        epoch_idx=np.array(row_epoch, dtype=np.int64)[sel],
-        sat=sat[sel],
-        code_m=out["code"][sel],
-        phase_cyc=out["phase"][sel],
-        doppler_hz=out["doppler"][sel],
-        cn0_dbhz=out["cn0"][sel],
-        lli=lli[sel],
-        code_type=code_type[sel],
-        glo_freq_num=glo_freq,
-        approx_pos_ecef_m=approx,
-        warnings=warnings,
-    )
+    return ep_time, ep_flag, ep_line, row_epoch, row_sat, row_line, sat_lines
 
 
 # Two epoch records closer than this are the same epoch written twice [s].

@@ -57,6 +57,7 @@ class ObsData:
     glo_freq_num: dict = field(default_factory=dict)  # GLONASS slot -> frequency number (header)
     approx_pos_ecef_m: np.ndarray | None = None  # header APPROX POSITION XYZ
     warnings: list = field(default_factory=list)  # non-fatal problems, each one line naming file:line
+    header: dict = field(default_factory=dict)  # version, file_system, time_system, receiver, interval_s, compression
 
     @property
     def n_epochs(self) -> int:

@@ -70,7 +70,7 @@ def test_truncated_inside_epoch_keeps_complete_epochs(tmp_path):
         (HEADER + "G 2  21600712.022\n", 7, "expected an epoch record"),
         (HEADER.replace("END OF HEADER", "END OF HEADXX"), 6, "truncated header"),
         (HEADER.replace("G    4 C1C L1C D1C S1C", "G    5 C1C L1C D1C S1C"), 3, "declares 5 types but lists 4"),
-        ("     2.11           OBSERVATION DATA    G                   RINEX VERSION / TYPE\n", 1, "not supported"),
+        ("     1.00           OBSERVATION DATA    G                   RINEX VERSION / TYPE\n", 1, "not supported"),
         ("     3.03           N: GNSS NAV DATA    M                   RINEX VERSION / TYPE\n", 1, "is not 'O'"),
         ("hello\n", 1, "not a RINEX file"),
     ],

@@ -60,8 +60,8 @@ def test_real_file_truncated_at_every_line(tmp_path):
 
 
 @pytest.mark.parametrize("first, needle", [
-    ("     2.11           OBSERVATION DATA    M (MIXED)           RINEX VERSION / TYPE", "version 2.11 not supported"),
-    ("     4.00           OBSERVATION DATA    M: Mixed            RINEX VERSION / TYPE", "version 4.0 not supported"),
+    ("     1.00           OBSERVATION DATA    M (MIXED)           RINEX VERSION / TYPE", "version 1.0 not supported"),
+    ("     5.00           OBSERVATION DATA    M: Mixed            RINEX VERSION / TYPE", "version 5.0 not supported"),
     ("     x.yz           OBSERVATION DATA    M: Mixed            RINEX VERSION / TYPE", "unreadable RINEX version"),
     ("     3.03           N: GNSS NAV DATA    M: Mixed            RINEX VERSION / TYPE", "is not 'O'"),
     ("     3.03           OBSERVATION DATA    M: Mixed", "not a RINEX file"),
