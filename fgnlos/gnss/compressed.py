@@ -70,13 +70,25 @@ def _unwrap(layer: str, data: bytes, path) -> bytes:
 
             return ncompress.decompress(data)
         if layer == "hatanaka":
+            import warnings
+
             import hatanaka
 
-            return hatanaka.crx2rnx(data)
+            # crx2rnx reports a broken arc as a warning and returns the epochs around it: a corrupt stream
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                out = hatanaka.crx2rnx(data)
+            if caught:
+                raise ValueError(str(caught[0].message))
+            return out
     except InputError:
         raise
-    except EOFError:
-        raise InputError(path, f"truncated {layer} stream (the file ends before the end-of-stream marker)") from None
+    except (EOFError, ValueError, OSError) as err:
+        msg = " ".join(str(err).split()) or type(err).__name__
+        if isinstance(err, EOFError) or "ended before the end-of-stream" in msg:
+            raise InputError(path, f"truncated {layer} stream (the file ends before the end-of-stream marker)") from None
+        what = "Hatanaka (Compact RINEX)" if layer == "hatanaka" else layer
+        raise InputError(path, f"corrupt {what} stream: {msg[:160]}") from None
     except Exception as err:  # each library has its own exception types; all mean a bad stream
         msg = " ".join(str(err).split()) or type(err).__name__
         what = "Hatanaka (Compact RINEX)" if layer == "hatanaka" else layer

@@ -26,6 +26,8 @@ versions up to 2.11 (a receiver that logs C1 and P1 may leave either blank).
 
 from __future__ import annotations
 
+import datetime as _dt
+
 import numpy as np
 
 from fgnlos.errors import InputError
@@ -152,8 +154,12 @@ def _epoch_v2(line: str, path, lineno: int):
     except ValueError:
         raise InputError(path, f"garbled epoch record {line.rstrip()!r}", lineno) from None
     year = yy + (2000 if yy < 80 else 1900) if yy < 100 else yy
-    if not (1 <= mo <= 12 and 1 <= dd <= 31 and 0 <= hh < 24 and 0 <= mi < 60 and 0 <= sec < 61):
+    if not (1980 <= year <= 2100 and 1 <= mo <= 12 and 1 <= dd <= 31 and 0 <= hh < 24 and 0 <= mi < 60 and 0 <= sec < 61):
         raise InputError(path, f"epoch date out of range in {line.rstrip()!r}", lineno)
+    try:
+        _dt.date(year, mo, dd)
+    except ValueError:  # e.g. 30 February
+        raise InputError(path, f"invalid epoch date in {line.rstrip()!r}", lineno) from None
     return (year, mo, dd, hh, mi, sec), flag, nsat
 
 

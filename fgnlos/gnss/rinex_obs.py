@@ -69,7 +69,11 @@ def _epoch_time(line: str, path, lineno: int) -> tuple[float, int, int]:
         raise InputError(path, f"negative satellite count {nsat} in epoch record", lineno)
     if not (1980 <= year <= 2100 and 1 <= month <= 12 and 1 <= day <= 31 and 0 <= hour < 24 and 0 <= minute < 60 and 0 <= sec < 61):
         raise InputError(path, f"epoch date out of range in {line.rstrip()!r}", lineno)
-    return calendar_to_gps_s(year, month, day, hour, minute, sec), flag, nsat
+    try:  # seconds added after the calendar: 60.x (a leap second written as such) stays readable
+        t = calendar_to_gps_s(year, month, day, hour, minute, 0.0) + sec
+    except ValueError:  # e.g. 30 February
+        raise InputError(path, f"invalid epoch date in {line.rstrip()!r}", lineno) from None
+    return t, flag, nsat
 
 
 def _version_line(lines: list[str], path) -> tuple[float, str]:
@@ -222,7 +226,7 @@ def read_obs(path: str | Path, systems: tuple[str, ...] | None = None) -> ObsDat
     if version < 3.0:
         n_types = len(meta["obs_types_v2"])
         ep_cal, ep_flag, ep_line, row_epoch, row_sat, row_line, sat_lines = rinex2.read_records(lines, start, path, n_types, set(chosen), warnings)
-        ep_time = [calendar_to_gps_s(*c) for c in ep_cal]
+        ep_time = [calendar_to_gps_s(*c[:5], 0.0) + c[5] for c in ep_cal]
     else:
         ep_time, ep_flag, ep_line, row_epoch, row_sat, row_line, sat_lines = _read_records_v3(lines, start, path, chosen, warnings)
     time_system = meta.get("time_system") or _DEFAULT_TIME_SYSTEM.get(file_sys, "GPS")
