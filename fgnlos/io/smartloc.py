@@ -11,12 +11,17 @@ type (libRSF ``datasets/smartLoc/readme.txt`` and ``datasets/UrbanNav/readme.txt
   clock, and satellite positions are given in ECEF [m], so a line maps
   directly onto a :class:`~fgnlos.gnss.types.RangeTable` row with zero
   corrections; the 4th column is a variance [m^2] (``sigma_m = sqrt(var)``).
-* With 11 columns (libRSF's later files, e.g. its UrbanNav conversion) the
-  9th is RTKLIB's system bit (1 GPS, 2 SBAS, 4 GLONASS, 8 Galileo, 16 QZSS,
-  32 BeiDou) and ``sat_id`` the PRN/slot inside it. The published smartLoc
-  files have 10 columns (no system); their ids are 1-32 for GPS and 600+slot
-  for GLONASS (read from the files: smartLoc ships GLONASS ephemerides and
-  its 6xx ids stay within 601-624), which is the mapping used here.
+* With 11 columns (libRSF's later files, e.g. its smartLoc-RTKLIB and
+  UrbanNav conversions by TUC-ProAut's gnss_converter) the 9th is RTKLIB's
+  system bit (1 GPS, 2 SBAS, 4 GLONASS, 8 Galileo, 16 QZSS, 32 BeiDou) and
+  ``sat_id`` is RTKLIB's *satellite number* ``satno()``, counted over all
+  systems of the converter's RTKLIB build (see :data:`LIBRSF_SATNO_RANGES`):
+  GLONASS R10 is 42, Galileo E01 60, BeiDou C01 106. A plain PRN/slot inside
+  its system (e.g. 10 for R10) and the 10-column 600+slot spelling are read
+  too, since they cannot be confused with a satellite number.
+* The published 10-column smartLoc files (no system column) number GPS 1-32
+  and GLONASS 600+slot (libRSF ``datasets/smartLoc/*_Input.txt``: ids
+  601-624).
 * Time stamps are used as they are, as GPS seconds (conventions.md): the
   published smartLoc files count seconds from the start of the drive, so
   their GPS week comes out as 0 in ``solution.csv``; the estimators only use
@@ -81,6 +86,27 @@ class SmartLocInput:
     warnings: list = field(default_factory=list)
 
 
+# RTKLIB satellite numbers of the build behind libRSF's 11-column files: TUC-ProAut's
+# gnss_converter/GraphGNSSLib RTKLIB (global_fusion/RTKLIB/src/rtklib.h: MAXPRNGPS 32,
+# MAXPRNGLO 27, MAXPRNGAL 36, QZSS PRN 193-202, MAXPRNCMP 63, SBAS PRN 120-158, no IRNSS/LEO)
+# and satno() in rtkcmn.c. Checked on libRSF datasets/smartLoc-RTKLIB/
+# Berlin_Potsdamer_Platz_RTK_Input.txt, whose GLONASS rows (system 4) carry ids 33-56, and
+# the same drive's 10-column file, where that satellite is 600+slot.
+# letter -> (first satno, count); the first satellite of each range is number 01 of its
+# system in RINEX 3, except SBAS, whose first (PRN 120) is S20.
+LIBRSF_SATNO_RANGES = {"G": (1, 32), "R": (33, 27), "E": (60, 36), "J": (96, 10), "C": (106, 63), "S": (169, 39)}
+_FIRST_RINEX_NUMBER = {"S": 20}
+
+
+def librsf_satno(sat: str) -> int:
+    """RTKLIB satellite number of a RINEX 3 id in libRSF's files ('R10' -> 42, 'J01' -> 96, 'S20' -> 169)."""
+    first, count = LIBRSF_SATNO_RANGES[sat[0]]
+    k = int(sat[1:]) - _FIRST_RINEX_NUMBER.get(sat[0], 1)
+    if not 0 <= k < count:
+        raise ValueError(f"{sat}: outside the {count} satellites RTKLIB numbers for system {sat[0]}")
+    return first + k
+
+
 def _sat_id(path, line_no: int, sat_id: float, system: float | None) -> str:
     if not float(sat_id).is_integer():
         raise InputError(path, f"satellite id {sat_id!r} is not an integer", line_no)
@@ -94,9 +120,20 @@ def _sat_id(path, line_no: int, sat_id: float, system: float | None) -> str:
     letter = SYSTEM_BITS.get(int(system)) if float(system).is_integer() else None
     if letter is None:
         raise InputError(path, f"satellite system {system!r} is not one of {sorted(SYSTEM_BITS)} (1 GPS, 2 SBAS, 4 GLONASS, 8 Galileo, 16 QZSS, 32 BeiDou)", line_no)
-    if not 1 <= n <= 99:
-        raise InputError(path, f"satellite id {n} outside 1..99 for system {letter}", line_no)
-    return f"{letter}{n:02d}"
+    first, count = LIBRSF_SATNO_RANGES[letter]
+    first_number = _FIRST_RINEX_NUMBER.get(letter, 1)
+    if first <= n < first + count:  # RTKLIB satellite number (libRSF's converter)
+        return f"{letter}{n - first + first_number:02d}"
+    if first_number <= n < first_number + count and n < first:  # plain RINEX number inside the system
+        return f"{letter}{n:02d}"
+    if letter == "R" and 601 <= n < 601 + count:  # the 10-column smartLoc spelling with a system column
+        return f"R{n - 600:02d}"
+    if letter == "J" and 193 <= n < 193 + count:  # QZSS PRN as broadcast
+        return f"J{n - 192:02d}"
+    if letter == "S" and 120 <= n < 120 + count:  # SBAS PRN as broadcast
+        return f"S{n - 100:02d}"
+    raise InputError(path, f"satellite id {n} for system {letter} is neither a PRN/slot ({first_number}-{first_number + count - 1}) nor an RTKLIB satellite number "
+                           f"of that system ({first}-{first + count - 1}, libRSF's numbering)", line_no)
 
 
 def _floats(path, line_no: int, tokens: list[str], what: str) -> list[float]:
@@ -271,8 +308,8 @@ def smartloc_text(table: RangeTable, rows=None, with_system: bool = True) -> str
     out = []
     for i in rows:
         s = str(table.sat[i])
-        if with_system:
-            sid = f"{int(s[1:])} {_BIT_OF[s[0]]}"
+        if with_system:  # libRSF's numbering: RTKLIB satellite number and system bit
+            sid = f"{librsf_satno(s)} {_BIT_OF[s[0]]}"
         else:
             if s[0] not in "GR":
                 raise ValueError(f"{s}: the 10-column smartLoc form holds only GPS and GLONASS")

@@ -142,3 +142,72 @@ def test_missing_input_key_and_file(tmp_path):
         run_config(load_config("configs/smartloc.yaml"), None, progress=False)
     with pytest.raises(InputError, match="does not exist"):
         run_config(load_config("configs/smartloc.yaml", [f"data.input={tmp_path / 'nope.txt'}"]), None, progress=False)
+
+
+# Lines of libRSF's published files (TUC-ProAut/libRSF, CC BY-SA 4.0):
+# datasets/smartLoc-RTKLIB/Berlin_Potsdamer_Platz_RTK_Input.txt (11 columns, gnss_converter) and
+# datasets/smartLoc/Berlin_Potsdamer_Platz_Input.txt (10 columns), the same drive.
+LIBRSF_RTK_LINES = """\
+pseudorange3 186.19999980927 21339843.022574 25 20673240.280256 12893429.374785 10745623.9358 24 1 49.00839168083 33
+pseudorange3 186.19999980927 21744385.613547 25 10397000.743268 21316444.7279 9354912.6306905 41 4 27.817599516963 29
+pseudorange3 186.19999980927 19098117.013043 25 12038366.021413 6790833.1098595 21393528.095642 42 4 76.268472841037 46
+pseudorange3 186.19999980927 20822888.516262 25 -64001.769512007 10913816.504878 23054547.341076 51 4 39.81452831058 41
+pseudorange3 186.39999985695 22722420.289069 25 9635839.8125688 -19712671.00817 13028567.662379 33 4 17.568768699542 27
+"""
+LIBRSF_10COL_LINES = """\
+pseudorange3 142.59999990463 22702073.531617 100 9586178.7419677 -19651791.798919 13156558.827407 601 17.800309885815 27
+pseudorange3 142.59999990463 19098108.962996 36 11999403.977973 6668375.8558604 21454094.219309 610 76.391719879676 39
+pseudorange3 142.59999990463 20803630.630196 64 68929.6711107 10949765.114086 23037452.972321 619 40.113350860927 42
+pseudorange3 142.59999990463 22211990.380374 64 10796954.73352 -15066837.181473 19026325.41339 32 35.568103748415 44
+"""
+
+
+def test_librsf_numbering_on_published_lines(tmp_path):
+    rtk = tmp_path / "rtk_Input.txt"
+    rtk.write_text(LIBRSF_RTK_LINES)
+    old = tmp_path / "old_Input.txt"
+    old.write_text(LIBRSF_10COL_LINES)
+    a, b = read_smartloc_input(rtk), read_smartloc_input(old)
+    # 11 columns: RTKLIB satellite numbers (GLONASS = 32 + slot); 10 columns: 600 + slot
+    assert list(a.sat) == ["G24", "R09", "R10", "R19", "R01"]
+    assert list(b.sat) == ["R01", "R10", "R19", "G32"]
+    # the two files agree on which satellite is which: same elevation and orbit radius per id
+    for s in ("R01", "R10", "R19"):
+        ea, eb = a.elev_rad[a.sat == s][0], b.elev_rad[b.sat == s][0]
+        ra, rb = (np.linalg.norm(x.sat_pos_ecef_m[x.sat == s][0]) for x in (a, b))
+        assert abs(np.degrees(ea - eb)) < 0.5 and abs(ra - rb) < 5e3, s
+
+
+@pytest.mark.parametrize("sid, system, expect", [
+    (66, 8, "E07"), (60, 8, "E01"), (116, 32, "C11"), (106, 32, "C01"), (168, 32, "C63"), (96, 16, "J01"), (193, 16, "J01"),
+    (169, 2, "S20"), (127, 2, "S27"), (10, 4, "R10"), (610, 4, "R10"), (59, 4, "R27"), (7, 8, "E07"), (32, 1, "G32"),
+])
+def test_librsf_ids_of_every_system(tmp_path, sid, system, expect):
+    p = tmp_path / "x_Input.txt"
+    p.write_text(f"pseudorange3 1.0 2.2e7 4 1e7 2e7 3e7 {sid} {system} 40 40\n")
+    assert list(read_smartloc_input(p).sat) == [expect]
+
+
+@pytest.mark.parametrize("sid, system, needle", [
+    (320, 4, "satellite id 320 for system R is neither a PRN/slot (1-27) nor an RTKLIB satellite number of that system (33-59"),
+    (33, 1, "satellite id 33 for system G"),
+    (40, 8, "satellite id 40 for system E"),
+])
+def test_librsf_ids_outside_every_numbering(tmp_path, sid, system, needle):
+    p = tmp_path / "x_Input.txt"
+    p.write_text(f"pseudorange3 1.0 2.2e7 4 1e7 2e7 3e7 {sid} {system} 40 40\n")
+    with pytest.raises(InputError) as e:
+        read_smartloc_input(p)
+    assert str(e.value).startswith(f"{p}:1: ") and needle in str(e.value)
+
+
+def test_writer_uses_librsf_numbering(tmp_path):
+    from fgnlos.io.smartloc import librsf_satno
+
+    assert [librsf_satno(s) for s in ("G05", "R10", "E01", "J01", "C11", "S20")] == [5, 42, 60, 96, 116, 169]
+    p = tmp_path / "rtk_Input.txt"
+    p.write_text(LIBRSF_RTK_LINES)
+    inp = read_smartloc_input(p)
+    table, _ = smartloc_range_table(inp)
+    text = smartloc_text(table, rows=np.arange(len(table.sat)))
+    assert [ln.split()[7:9] for ln in text.splitlines()] == [ln.split()[7:9] for ln in LIBRSF_RTK_LINES.splitlines()]
