@@ -43,7 +43,7 @@ def _cmd_demo(args) -> int:
 # Subcommands living in their stage packages; imported only when used, so that
 # `fgnlos run` does not pay for open3d or the simulator at start-up.
 _STAGE_COMMANDS = {"lidar": "fgnlos.lidar.command", "sweep": "fgnlos.sim.sweep", "batch": "fgnlos.batch",
-                   "bag2drive": "fgnlos.io.bag_drive"}
+                   "bag2drive": "fgnlos.io.bag_drive", "info": "fgnlos.info"}
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:

@@ -85,8 +85,10 @@ def parse_obs_header(lines: list[str], path, version: float, file_sys: str) -> t
     approx = None
     glo_freq: dict[str, int] = {}
     meta: dict = {"version": version, "file_system": file_sys}
+    from .rinex_obs import header_label
+
     for i, line in enumerate(lines):
-        label = line[60:80].strip()
+        label = header_label(line)
         if label == "END OF HEADER":
             if declared is None:
                 raise InputError(path, "RINEX 2 header has no '# / TYPES OF OBSERV' line", i + 1)
@@ -234,7 +236,8 @@ def read_records(lines: list[str], start: int, path, n_types: int, keep: set, wa
 
 # ------------------------------------------------------------------ navigation
 
-NAV_SYSTEM_OF_TYPE = {"N": "G", "G": "R", "H": "S"}  # RINEX 2 file type -> satellite system
+# RINEX 2 file type -> satellite system ('L' Galileo and 'J' QZSS are RINEX 2.12's, as RTKLIB reads them)
+NAV_SYSTEM_OF_TYPE = {"N": "G", "G": "R", "H": "S", "L": "E", "J": "J"}
 
 
 def nav_to_v3_lines(lines: list[str], start: int, sysl: str, path) -> list[str]:
@@ -246,7 +249,7 @@ def nav_to_v3_lines(lines: list[str], start: int, sysl: str, path) -> list[str]:
     errors found later name the file's own lines. Seconds are kept to the
     integer RINEX 3 carries (broadcast epochs are whole seconds).
     """
-    n_rec = 8 if sysl == "G" else 4
+    n_rec = 4 if sysl in ("R", "S") else 8
     out = list(lines)
     i = start
     n_lines = len(lines)
@@ -265,6 +268,10 @@ def nav_to_v3_lines(lines: list[str], start: int, sysl: str, path) -> list[str]:
         except ValueError:
             raise InputError(path, f"garbled RINEX 2 navigation record start {ln[:22].strip()!r}", i + 1) from None
         year = yy + (2000 if yy < 80 else 1900) if yy < 100 else yy
+        if sysl == "S" and prn >= 100:  # SBAS PRN 120-158 is S20-S58
+            prn -= 100
+        elif sysl == "J" and prn >= 193:  # QZSS PRN 193-202 is J01-J10
+            prn -= 192
         out[i] = f"{sysl}{prn:02d} {year:04d} {mo:02d} {dd:02d} {hh:02d} {mi:02d} {int(round(sec)):02d}{ln[22:]}"
         for j in range(i + 1, min(i + n_rec, n_lines)):
             out[j] = " " + lines[j] if lines[j].strip() else lines[j]

@@ -102,7 +102,7 @@ def _parse_header(lines: list[str], path: str, out: dict) -> tuple[int, float, s
         fsys = first[40:41].strip() or "G"
     for i, ln in enumerate(lines[1:], start=1):
         label = ln[60:80].strip()
-        if label == "END OF HEADER":
+        if label == "END OF HEADER" or (ln.rstrip().endswith("END OF HEADER") and len(ln.rstrip()) < 80):
             return i + 1, version, fsys
         if label == "IONOSPHERIC CORR":
             key = ln[:4].strip()
@@ -263,7 +263,7 @@ def _to_table(cls, recs: list[dict]):
     return cls(**kw)
 
 
-def read_nav(paths: Sequence[str | Path] | str | Path) -> NavData:
+def read_nav(paths: Sequence[str | Path] | str | Path, file_info: dict | None = None) -> NavData:
     """Read and merge RINEX 3 navigation files.
 
     Parameters
@@ -271,6 +271,9 @@ def read_nav(paths: Sequence[str | Path] | str | Path) -> NavData:
     paths : one path or a sequence of paths (GPS, BeiDou, mixed ... files).
         Header values (ionosphere, leap seconds) are taken from the first
         file that has them.
+    file_info : optional dict filled with the version, file system and
+        compression layers of each file (the last one read wins; ``fgnlos
+        info`` passes one file).
 
     Returns
     -------
@@ -291,7 +294,7 @@ def read_nav(paths: Sequence[str | Path] | str | Path) -> NavData:
     rows = {s: [] for s in ("G", "C", "E", "J", "R")}
     header: dict = {}
     for k, path in enumerate(paths):
-        _read_one(path, k, rows, header)
+        _read_one(path, k, rows, header, file_info)
     nav = NavData(paths=[str(x) for x in paths], **header)
     for sysl, name in (("G", "gps"), ("C", "bds"), ("E", "gal"), ("J", "qzs")):
         setattr(nav, name, _dedupe(_to_table(KeplerEphemeris, rows[sysl])))

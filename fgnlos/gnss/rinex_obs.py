@@ -76,6 +76,14 @@ def _epoch_time(line: str, path, lineno: int) -> tuple[float, int, int]:
     return t, flag, nsat
 
 
+def header_label(line: str) -> str:
+    """Header label of a line: columns 61-80, or 'END OF HEADER' wherever a shifted line ends with it."""
+    label = line[60:80].strip()
+    if label != "END OF HEADER" and line.rstrip().endswith("END OF HEADER") and len(line.rstrip()) < 80:
+        return "END OF HEADER"
+    return label
+
+
 def _version_line(lines: list[str], path) -> tuple[float, str]:
     """(version, file system letter) from the 'RINEX VERSION / TYPE' line of an observation file."""
     if not lines:
@@ -102,7 +110,7 @@ def _parse_header(lines: list[str], path, version: float) -> tuple[int, dict, di
     declared: dict[str, tuple[int, int]] = {}  # system -> (declared count, line)
     meta: dict = {"version": version, "file_system": lines[0][40:41].strip() or "G"}
     for i, line in enumerate(lines):
-        label = line[60:80].strip()
+        label = header_label(line)
         if label == "END OF HEADER":
             for sysl, (count, at) in declared.items():
                 if len(obs_types[sysl]) != count:
@@ -214,6 +222,7 @@ def read_obs(path: str | Path, systems: tuple[str, ...] | None = None) -> ObsDat
     else:
         start, obs_types, glo_freq, approx, meta = _parse_header(lines, path, version)
     meta["compression"] = layers
+    meta["obs_types"] = {s: [t for t in types if t.strip()] for s, types in obs_types.items()}
     keep = set(systems) if systems else set(SIGNAL_PRIORITY)
     chosen = {s: _choose(t, s) for s, t in obs_types.items() if s in keep}
     warnings: list[str] = []
@@ -353,7 +362,7 @@ def _read_records_v3(lines, start, path, chosen, warnings):
                 raise InputError(path, f"epoch declares {nsat} satellites but only {k - 1} follow", i + 1)
             if not sl.strip():
                 raise InputError(path, f"blank line where satellite {k} of {nsat} of the epoch at line {i + 1} should be", i + k + 1)
-            s = sl[0]
+            s = sl[0] if sl[0] != " " else "G"  # a blank system letter is GPS (RTKLIB satid2no does the same)
             if s not in chosen:
                 continue
             try:
