@@ -265,24 +265,26 @@ def read_obs(path: str | Path, systems: tuple[str, ...] | None = None) -> ObsDat
     lli = np.zeros(n, dtype=np.int8)
     code_type = np.empty(n, dtype="<U3")
     line_no = np.array(row_line, dtype=np.int64)
+    # all satellite records as one (n, width) byte matrix: fixed-width columns are then numpy slices
+    width = max([3 + _FIELD * len(obs_types[s]) for s in chosen] + [3])
+    buf = "".join([ln[:width].ljust(width) for ln in sat_lines]).encode("ascii", errors="replace")
+    mat = np.frombuffer(buf, dtype="S1").reshape(n, width)
     for s, cols in chosen.items():
         idx = np.nonzero(sysl == s)[0]
         if idx.size == 0:
             continue
         code_type[idx] = cols["code_type"]
-        width = 3 + _FIELD * len(obs_types[s])
-        padded = [sat_lines[j].ljust(width) for j in idx]
+        rows_mat = mat[idx]
 
         def column(c):
             a = 3 + _FIELD * c
-            raw = np.array([p[a : a + 14] for p in padded])
-            stripped = np.char.strip(raw)
-            present = stripped != ""
+            field = np.ascontiguousarray(rows_mat[:, a : a + 14])
+            present = ~(field == b" ").all(axis=1)
             vals = np.full(idx.size, np.nan)
             try:
-                vals[present] = stripped[present].astype(float)
+                vals[present] = field.view("S14").ravel()[present].astype(float)
             except ValueError:
-                bad = next(j for j, v in zip(idx[present], stripped[present]) if not _is_float(v))
+                bad = next(j for j in idx[present] if not _is_float(_field_at(sat_lines[j], a).strip()))
                 raise InputError(path, f"garbled {obs_types[s][c]} value {_field_at(sat_lines[bad], a)!r}", int(line_no[bad])) from None
             return vals, a
 
@@ -301,8 +303,8 @@ def read_obs(path: str | Path, systems: tuple[str, ...] | None = None) -> ObsDat
                     code_type[idx[missing & np.isfinite(alt)]] = name
             out[key][idx] = vals
             if key == "phase":
-                lli_chars = np.array([p[a + 14] for p in padded])
-                lli[idx] = np.where(np.char.isdigit(lli_chars), lli_chars, "0").astype(np.int8)
+                ch = rows_mat[:, a + 14].view(np.uint8).astype(np.int16) - ord("0")
+                lli[idx] = np.where((ch >= 0) & (ch <= 9), ch, 0).astype(np.int8)
     has_code = np.isfinite(out["code"]) & (out["code"] > 0)
     sel = np.nonzero(has_code)[0]
     return ObsData(
@@ -326,22 +328,24 @@ def read_obs(path: str | Path, systems: tuple[str, ...] | None = None) -> ObsDat
 
 
 def _read_records_v3(lines, start, path, chosen, warnings):
-    """RINEX 3 epochs -> (epoch times as written, flags, lines, row epoch, row sat, row line, satellite lines)."""
+    """RINEX 3 epochs -> (epoch times as written, flags, lines, row epoch, row sat, row line, satellite lines).
+
+    The epoch loop checks each record's block of satellite lines; the
+    satellite ids of all blocks are then parsed at once.
+    """
     ep_time: list[float] = []
     ep_flag: list[int] = []
     ep_line: list[int] = []
-    row_epoch: list[int] = []
-    row_sat: list[str] = []
-    row_line: list[int] = []
-    sat_lines: list[str] = []
+    blocks: list[list[str]] = []
+    first_lines: list[int] = []
     i = start
     n_lines = len(lines)
     while i < n_lines:
         line = lines[i]
-        if not line.strip():
-            i += 1
-            continue
-        if line[0] != ">":
+        if line[:1] != ">":
+            if not line.strip():
+                i += 1
+                continue
             raise InputError(path, f"expected an epoch record starting with '>', got {line[:20].rstrip()!r}", i + 1)
         t, flag, nsat = _epoch_time(line, path, i + 1)
         if flag in (2, 3, 4, 5, 6):  # events: nsat header lines follow; 6: cycle-slip records
@@ -352,31 +356,42 @@ def _read_records_v3(lines, start, path, chosen, warnings):
         if i + nsat >= n_lines:
             warnings.append(f"{path}:{i + 1}: file ends inside this epoch ({n_lines - i - 1} of {nsat} satellites); epoch dropped")
             break
-        ep_idx = len(ep_time)
+        block = lines[i + 1 : i + 1 + nsat]
+        for k, sl in enumerate(block):
+            if sl[:1] == ">":
+                raise InputError(path, f"epoch declares {nsat} satellites but only {k} follow", i + 1)
+            if not sl.strip():
+                raise InputError(path, f"blank line where satellite {k + 1} of {nsat} of the epoch at line {i + 1} should be", i + k + 2)
         ep_time.append(t)
         ep_flag.append(flag)
         ep_line.append(i + 1)
-        for k in range(1, nsat + 1):
-            sl = lines[i + k]
-            if sl[:1] == ">":
-                raise InputError(path, f"epoch declares {nsat} satellites but only {k - 1} follow", i + 1)
-            if not sl.strip():
-                raise InputError(path, f"blank line where satellite {k} of {nsat} of the epoch at line {i + 1} should be", i + k + 1)
-            s = sl[0] if sl[0] != " " else "G"  # a blank system letter is GPS (RTKLIB satid2no does the same)
-            if s not in chosen:
-                continue
-            try:
-                prn = int(sl[1:3])
-            except ValueError:
-                prn = -1
-            if not 1 <= prn <= 99:
-                raise InputError(path, f"garbled satellite id {sl[:3]!r}", i + k + 1)
-            row_epoch.append(ep_idx)
-            row_sat.append(f"{s}{prn:02d}")
-            row_line.append(i + k + 1)
-            sat_lines.append(sl)
+        blocks.append(block)
+        first_lines.append(i + 2)
         i += nsat + 1
-    return ep_time, ep_flag, ep_line, row_epoch, row_sat, row_line, sat_lines
+    counts = np.array([len(b) for b in blocks], dtype=np.int64)
+    all_lines = [sl for b in blocks for sl in b]
+    row_epoch = np.repeat(np.arange(len(blocks)), counts)
+    row_line = np.repeat(np.array(first_lines, dtype=np.int64), counts) + (np.arange(len(all_lines)) - np.repeat(np.cumsum(counts) - counts, counts))
+    if not all_lines:
+        return ep_time, ep_flag, ep_line, [], [], [], []
+    ids = np.array([sl[:3] for sl in all_lines], dtype="<U3")
+    letters = ids.astype("<U1")
+    letters = np.where(letters == " ", "G", letters)  # a blank system letter is GPS (RTKLIB satid2no does the same)
+    keep = np.isin(letters, list(chosen))
+    idx = np.nonzero(keep)[0]
+    prn_text = np.array([all_lines[j][1:3] for j in idx])
+    try:
+        prn = prn_text.astype(np.int64) if idx.size else np.zeros(0, np.int64)
+        ok = (prn >= 1) & (prn <= 99)
+    except ValueError:
+        ok = np.array([t.strip().isdigit() for t in prn_text]) if idx.size else np.zeros(0, bool)
+        prn = np.where(ok, np.char.replace(prn_text, " ", "0"), "0").astype(np.int64) if ok.any() else np.zeros(idx.size, np.int64)
+        ok &= (prn >= 1) & (prn <= 99)
+    if not ok.all():
+        j = idx[np.argmin(ok)]
+        raise InputError(path, f"garbled satellite id {all_lines[j][:3]!r}", int(row_line[j]))
+    row_sat = np.char.add(letters[idx], np.char.zfill(prn.astype("<U2"), 2))
+    return ep_time, ep_flag, ep_line, row_epoch[idx], row_sat, row_line[idx], [all_lines[j] for j in idx]
 
 
 # Two epoch records closer than this are the same epoch written twice [s].
