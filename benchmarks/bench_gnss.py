@@ -1,14 +1,28 @@
-"""GNSS core speed: decoding the UrbanNav obs + nav files and WLS over all 1,760 epochs,
-against RTKLIB (pyrtklib: readrnx + pntpos) in the same process, and the CLI end to end.
+"""GNSS core speed against RTKLIB, measured side by side in one run.
 
-Run: .venv/bin/python benchmarks/bench_gnss.py   (medians of N runs; machine is noisy)
+* fgnlos in-process: decoding the UrbanNav obs + nav files, orbits +
+  corrections + WLS over all 1,760 epochs.
+* RTKLIB in-process through pyrtklib: ``postpos`` (the C loop behind
+  ``rnx2rtkp``: RINEX reading, single-point solution of every epoch, writing
+  the .pos file) with the same options as fgnlos' ``wls`` (GPS+BeiDou, 15 deg
+  mask, broadcast ionosphere, Saastamoinen); and RTKLIB's ``readrnx`` +
+  ``pntpos`` loop for the per-epoch comparison.
+* The fgnlos CLI end to end (``fgnlos run ... --set methods=wls``, no
+  figures; Python start-up and imports included) against ``postpos``. The
+  RTKLIB CLI adds only a C program's start-up (a few ms) to ``postpos``.
+
+Targets: obs decode <= 0.15 s; CLI <= 1.5x RTKLIB (aim 1x).
+
+Run: .venv/bin/python benchmarks/bench_gnss.py   (medians; the machine is noisy, quote ratios)
 """
 
 from __future__ import annotations
 
+import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -23,6 +37,7 @@ from fgnlos.gnss.rinex_nav import read_nav  # noqa: E402
 from fgnlos.gnss.rinex_obs import read_obs  # noqa: E402
 
 N = 7
+N_CLI = 5
 
 
 def median_time(fn, n=N):
@@ -33,6 +48,31 @@ def median_time(fn, n=N):
         out = fn()
         ts.append(time.perf_counter() - t0)
     return statistics.median(ts), out
+
+
+def rtklib_postpos_s(obs_p, nav_p, out_dir: Path, elev_mask_deg: float = 15.0) -> tuple[float, int]:
+    """Wall time of RTKLIB's postpos over the whole file (single point, broadcast iono, Saastamoinen), and .pos rows."""
+    import pyrtklib as rk
+
+    opt = rk.prcopt_default
+    opt.mode = rk.PMODE_SINGLE
+    opt.navsys = rk.SYS_GPS | rk.SYS_CMP
+    opt.elmin = float(np.radians(elev_mask_deg))
+    opt.ionoopt = rk.IONOOPT_BRDC
+    opt.tropopt = rk.TROPOPT_SAAS
+    opt.sateph = rk.EPHOPT_BRDC
+    files = [str(obs_p), *map(str, nav_p)]
+    out = str(out_dir / "rtklib.pos")
+    buf = rk.Arr1Dchar(1024)
+    for k, ch in enumerate(out):
+        buf[k] = ch
+    t0 = time.perf_counter()
+    stat = rk.postpos(rk.gtime_t(), rk.gtime_t(), 0.0, 0.0, opt, rk.solopt_default, rk.filopt_t(), files, len(files), buf, "", "")
+    wall = time.perf_counter() - t0
+    if stat != 0:
+        raise RuntimeError(f"RTKLIB postpos returned {stat}")
+    rows = sum(1 for ln in open(out) if ln[:1].isdigit())
+    return wall, rows
 
 
 def main() -> int:
@@ -47,32 +87,52 @@ def main() -> int:
     t_wls, (table, wls) = median_time(lambda: build_range_table(obs, nav, MeasurementParams()))
     n_ep = obs.n_epochs
     ours = t_obs + t_nav + t_wls
-    print(f"decode obs ({obs_p.stat().st_size / 1e6:.1f} MB, {len(obs.sat)} rows): median {t_obs * 1e3:.1f} ms (target <= 300 ms)")
+    print(f"decode obs ({obs_p.stat().st_size / 1e6:.1f} MB, {len(obs.sat)} rows): median {t_obs * 1e3:.1f} ms (target <= 150 ms)")
     print(f"decode nav (2 files): median {t_nav * 1e3:.1f} ms")
     print(f"orbits + corrections + WLS, {n_ep} epochs: median {t_wls * 1e3:.1f} ms = {t_wls / n_ep * 1e6:.1f} us/epoch, "
           f"{int(wls.solution.solved.sum())} solved")
-    try:
-        from fgnlos.evaluation.peers import rtklib_spp
+    print(f"fgnlos in-process total (decode + WLS): {ours * 1e3:.1f} ms")
 
-        rts = [rtklib_spp(obs_p, nav_p) for _ in range(3)]
-        r_read = statistics.median(r.read_s for r in rts)
-        r_spp = statistics.median(r.solve_s for r in rts)
-        print(f"RTKLIB (pyrtklib) readrnx: median {r_read * 1e3:.1f} ms; pntpos loop {r_spp * 1e3:.1f} ms = {r_spp / n_ep * 1e6:.1f} us/epoch")
-        print(f"ratio fgnlos/RTKLIB in-process: decode {(t_obs + t_nav) / r_read:.2f}x, per-epoch solve {t_wls / r_spp:.2f}x, "
-              f"total {ours / (r_read + r_spp):.2f}x (below 1 = fgnlos faster)")
+    tmp = Path(tempfile.mkdtemp(prefix="fgnlos_bench_gnss_"))
+    try:
+        import pyrtklib  # noqa: F401
     except ImportError:
-        print("pyrtklib not installed: no in-process RTKLIB baseline")
-    cli = [str(ROOT / ".venv" / "bin" / "fgnlos"), "run", str(ROOT / "configs" / "urbannav_tst_20190428.yaml"), "-q",
-           "--out", "/tmp/fgnlos_bench_cli", "--set", "data.tow_start=", "--set", "data.tow_end=", "--set", "output.figures=false",
-           "--set", "methods=wls"]
+        print("pyrtklib not installed: no RTKLIB baseline (pip install -e .[dev])")
+        return 1
+    pp = [rtklib_postpos_s(obs_p, nav_p, tmp) for _ in range(N_CLI)]
+    t_pp = statistics.median(p[0] for p in pp)
+    print(f"RTKLIB postpos (read + SPP of every epoch + .pos, {pp[0][1]} rows written): median {t_pp * 1e3:.1f} ms")
+    from fgnlos.evaluation.peers import rtklib_spp
+
+    rts = [rtklib_spp(obs_p, nav_p) for _ in range(3)]
+    r_read = statistics.median(r.read_s for r in rts)
+    r_spp = statistics.median(r.solve_s for r in rts)
+    print(f"RTKLIB readrnx: median {r_read * 1e3:.1f} ms; pntpos loop {r_spp * 1e3:.1f} ms = {r_spp / n_ep * 1e6:.1f} us/epoch")
+    print(f"ratio fgnlos/RTKLIB in-process: decode {(t_obs + t_nav) / r_read:.2f}x, per-epoch solve {t_wls / r_spp:.2f}x, "
+          f"decode + WLS vs postpos {ours / t_pp:.2f}x (below 1 = fgnlos faster)")
+
+    cli = [sys.executable, "-c", "import sys; from fgnlos.cli import main; sys.exit(main())", "run",
+           str(ROOT / "configs" / "urbannav_tst_20190428.yaml"), "-q", "--out", str(tmp / "cli"), "--set", "data.tow_start=",
+           "--set", "data.tow_end=", "--set", "output.figures=false", "--set", "methods=wls"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    subprocess.run(cli, check=True, capture_output=True, env=env)  # warm the bytecode cache
     ts = []
-    for _ in range(5):
+    for _ in range(N_CLI):
         t0 = time.perf_counter()
-        subprocess.run(cli, check=True, capture_output=True)
+        subprocess.run(cli, check=True, capture_output=True, env=env)
         ts.append(time.perf_counter() - t0)
-    print(f"CLI end to end, whole {n_ep}-epoch file, no figures (incl. Python start-up and imports): median {statistics.median(ts):.2f} s "
-          f"(RTKLIB CLI 0.40 s in facts.md; ratio {statistics.median(ts) / 0.40:.2f}x, target <= 2x)")
+    t_cli = statistics.median(ts)
+    t_py = statistics.median(_python_startup(env) for _ in range(N_CLI))
+    print(f"CLI end to end, whole {n_ep}-epoch file, no figures: median {t_cli:.2f} s "
+          f"(bare Python interpreter start {t_py:.2f} s of it)")
+    print(f"ratio fgnlos CLI / RTKLIB postpos: {t_cli / t_pp:.2f}x (target <= 1.5x, aim 1x)")
     return 0
+
+
+def _python_startup(env) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "pass"], check=True, env=env)
+    return time.perf_counter() - t0
 
 
 if __name__ == "__main__":
