@@ -12,6 +12,11 @@
   so compare them with ``evo_ape`` in its default translation-only mode.
 * ``tracks.kml`` and ``tracks.geojson``: one geodetic line per method and the
   truth, WGS-84 longitude/latitude [deg] and ellipsoidal height [m].
+* ``<method>.pos``: RTKLIB's solution format (the ``rnx2rtkp`` output that
+  RTKPLOT opens and RTKLIB's ``readsol`` reads): GPST time, WGS-84 latitude,
+  longitude [deg] and ellipsoidal height [m], quality 5 (single point: every
+  fgnlos estimator is a code solution of one receiver), satellites used;
+  the standard-deviation columns are 0 (not estimated).
 
 Every file is written atomically (temporary name, then rename).
 """
@@ -137,8 +142,47 @@ def geojson_obj(tracks: list[Track]) -> dict:
     return {"type": "FeatureCollection", "features": feats}
 
 
+_POS_HEADER = (
+    "% (lat/lon/height=WGS84/ellipsoidal,Q=1:fix,2:float,3:sbas,4:dgps,5:single,6:ppp,ns=# of satellites)\n"
+    "%  GPST                  latitude(deg) longitude(deg)  height(m)   Q  ns   sdn(m)   sde(m)   sdu(m)  sdne(m)  sdeu(m)  sdun(m) age(s)  ratio\n"
+)
+_GPS_EPOCH = __import__("datetime").datetime(1980, 1, 6)
+
+
+def _gpst_str(t_s: float, decimals: int = 3) -> str:
+    """'yyyy/mm/dd hh:mm:ss.sss' of GPS seconds, rounded as RTKLIB's time2str."""
+    import datetime as dt
+
+    unit = 10**decimals
+    d = _GPS_EPOCH + dt.timedelta(microseconds=int(round(float(t_s) * unit)) * (10**6 // unit))
+    return f"{d:%Y/%m/%d %H:%M:%S}.{d.microsecond // (10**6 // unit):0{decimals}d}"
+
+
+def pos_text(sol: Solution, program: str = "fgnlos", inputs: tuple = ()) -> str:
+    """One method's solved epochs in RTKLIB's .pos solution format (solution.c outpos, LLH, GPST)."""
+    from fgnlos.gnss.gpstime import gps_s_to_week_tow
+
+    ok = sol.solved
+    t = np.asarray(sol.epoch_time_s, float)[ok]
+    head = [f"% program   : {program} ({sol.method})"] + [f"% inp file  : {p}" for p in inputs]
+    if t.size:
+        for label, v in (("obs start", t[0]), ("obs end  ", t[-1])):
+            w, tow = gps_s_to_week_tow(float(v))
+            head.append(f"% {label} : {_gpst_str(v, 1)} GPST (week{w:04d} {tow:8.1f}s)")
+    head += [f"% pos mode  : single ({sol.method})", "%"]
+    lines = ["\n".join(head) + "\n" + _POS_HEADER]
+    if t.size:
+        lat, lon, h = ecef_to_geodetic_rad(np.asarray(sol.pos_ecef_m, float)[ok])
+        lat, lon, h = np.atleast_1d(np.degrees(lat)), np.atleast_1d(np.degrees(lon)), np.atleast_1d(h)
+        ns = np.asarray(sol.n_used)[ok]
+        for k in range(t.size):
+            lines.append(f"{_gpst_str(t[k])} {lat[k]:14.9f} {lon[k]:14.9f} {h[k]:10.4f} {5:3d} {int(ns[k]):3d} "
+                         f"{0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:6.2f} {0.0:6.1f}\n")
+    return "".join(lines)
+
+
 def write_exports(out_dir: Path, solutions: list[Solution], truth: Truth | None, dataset: str = "") -> list[Path]:
-    """Write ``<method>.tum``, ``truth.tum``, ``tum_origin.json``, ``tracks.kml``, ``tracks.geojson``.
+    """Write ``<method>.tum``, ``<method>.pos``, ``truth.tum``, ``tum_origin.json``, ``tracks.kml``, ``tracks.geojson``.
 
     Returns the paths written (nothing when there is no solved epoch and no truth).
     """
@@ -152,6 +196,11 @@ def write_exports(out_dir: Path, solutions: list[Solution], truth: Truth | None,
         p = out_dir / f"{tr.name}.tum"
         atomic_write_text(p, tum_text(tr, origin))
         written.append(p)
+    for sol in solutions:
+        if sol.solved.any():
+            p = out_dir / f"{sol.method}.pos"
+            atomic_write_text(p, pos_text(sol, program=f"fgnlos {dataset}".strip()))
+            written.append(p)
     lat, lon, h = (float(v) for v in ecef_to_geodetic_rad(origin))
     origin_doc = {"frame": "ENU", "origin_ecef_m": [round(float(v), 4) for v in origin],
                   "origin_lat_deg": round(np.degrees(lat), 9), "origin_lon_deg": round(np.degrees(lon), 9),
