@@ -127,40 +127,13 @@ def _dtype(hdr, path):
 
 
 def _lzf_decompress(src: bytes, out_len: int) -> bytes:
-    """LZF decompression (liblzf format, used by PCD binary_compressed).
+    """LZF decompression (liblzf, the PCD binary_compressed codec) through python-lzf's C binding."""
+    import lzf
 
-    Hand-written because no kept Python LZF package is a dependency; it is a
-    byte-serial format, so this is a plain loop (about 0.5 s for a 1 MB
-    frame). binary_compressed is rare in LiDAR logs, so speed is not a goal.
-    """
-    out = bytearray(out_len)
-    ip, op, n = 0, 0, len(src)
-    while ip < n:
-        ctrl = src[ip]
-        ip += 1
-        if ctrl < 32:  # literal run of ctrl+1 bytes
-            ln = ctrl + 1
-            if op + ln > out_len or ip + ln > n:
-                raise ValueError("literal run past the end")
-            out[op:op + ln] = src[ip:ip + ln]
-            ip += ln
-            op += ln
-        else:  # back reference
-            ln = ctrl >> 5
-            if ln == 7:
-                ln += src[ip]
-                ip += 1
-            ref = op - ((ctrl & 0x1F) << 8) - src[ip] - 1
-            ip += 1
-            ln += 2
-            if ref < 0 or op + ln > out_len:
-                raise ValueError("back reference out of range")
-            for k in range(ln):  # may overlap itself: byte by byte
-                out[op + k] = out[ref + k]
-            op += ln
-    if op != out_len:
-        raise ValueError(f"decompressed {op} bytes, header says {out_len}")
-    return bytes(out)
+    out = lzf.decompress(src, out_len) if out_len else b""  # ValueError on a corrupt stream
+    if out is None or len(out) != out_len:
+        raise ValueError(f"decompressed {'more than' if out is None else len(out)} bytes, header says {out_len}")
+    return out
 
 
 def _viewpoint(hdr, path) -> np.ndarray:
@@ -291,8 +264,7 @@ def _to_cloud(arr: np.ndarray, dt: np.dtype, viewpoint_T: np.ndarray, path) -> P
 def write_pcd(path, xyz_m, intensity=None, data: str = "binary", viewpoint=(0, 0, 0, 1, 0, 0, 0)) -> None:
     """Write x y z [intensity] as float32 PCD v0.7 (ascii, binary or binary_compressed).
 
-    binary_compressed is written as LZF literal runs only (valid LZF, no
-    compression): enough for round trips and tests.
+    binary_compressed is LZF (python-lzf), column by column as PCL writes it.
     """
     xyz = np.asarray(xyz_m, dtype=np.float32).reshape(-1, 3)
     cols = [xyz[:, 0], xyz[:, 1], xyz[:, 2]]
@@ -313,9 +285,12 @@ def write_pcd(path, xyz_m, intensity=None, data: str = "binary", viewpoint=(0, 0
     elif data == "binary":
         payload = table.astype("<f4").tobytes()
     elif data == "binary_compressed":
+        import lzf
+
         raw = b"".join(c.astype("<f4").tobytes() for c in cols)
-        chunks = [bytes([len(raw[i:i + 32]) - 1]) + raw[i:i + 32] for i in range(0, len(raw), 32)]
-        comp = b"".join(chunks)
+        # python-lzf returns None when the data does not shrink; literal runs are valid LZF then
+        comp = (lzf.compress(raw, len(raw) + len(raw) // 32 + 16) if raw else b"") or \
+            b"".join(bytes([len(raw[i:i + 32]) - 1]) + raw[i:i + 32] for i in range(0, len(raw), 32))
         payload = struct.pack("<II", len(comp), len(raw)) + comp
     else:
         raise ValueError(f"unknown PCD data kind {data!r}")
