@@ -157,7 +157,7 @@ def test_info_over_the_corpus(tmp_path, capsys):
         assert KEYS <= set(o), name
         assert o["kind"] == expect.get("kind", "rinex_obs"), name
         for k, v in expect.items():
-            assert o[k] == (pytest.approx(v) if isinstance(v, float) else v), (name, k, o[k])
+            assert o[k] == (pytest.approx(v, rel=0, abs=1e-6) if isinstance(v, float) else v), (name, k, o[k])
     errs = err.strip().splitlines()
     assert len(errs) == len(bad)
     for (name, _, needle), line in zip(bad, errs):
