@@ -1,7 +1,9 @@
 """RINEX navigation reader: broadcast ephemerides into per-system numpy tables.
 
 Reads RINEX 3.00-3.05 navigation files (single-system or mixed 'M', e.g.
-``BRDC00WRD_R_...MN.rnx``) and RINEX 2.00-2.12 GPS (``.YYn``), GLONASS
+``BRDC00WRD_R_...MN.rnx``), RINEX 4.00-4.02 files (their LNAV, I/NAV, F/NAV,
+D1/D2 and FDMA frames and Klobuchar ION frames; CNAV and the other new
+messages are skipped) and RINEX 2.00-2.12 GPS (``.YYn``), GLONASS
 (``.YYg``) and SBAS (``.YYh``, skipped) files, plain or compressed (gzip,
 .Z, bz2, zip), several merged into one :class:`NavData`. RINEX 2 records are
 rewritten into the RINEX 3 layout by :mod:`fgnlos.gnss.rinex2` and decoded
@@ -97,8 +99,8 @@ def _parse_header(lines: list[str], path: str, out: dict) -> tuple[int, float, s
         if ftype != "N":
             kind = {"O": "an observation", "M": "a meteorological", "G": "a RINEX 2 GLONASS navigation"}.get(ftype, f"a type '{ftype}'")
             raise InputError(path, f"{kind} file, not a RINEX 3 navigation file (type 'N')", 1)
-        if not 3.0 <= version < 4.0:
-            raise InputError(path, f"RINEX version {version:.2f} not supported (2.00-2.12, 3.00-3.05)", 1)
+        if not 3.0 <= version < 4.1:
+            raise InputError(path, f"RINEX version {version:.2f} not supported (2.00-2.12, 3.00-3.05, 4.00-4.02)", 1)
         fsys = first[40:41].strip() or "G"
     for i, ln in enumerate(lines[1:], start=1):
         label = ln[60:80].strip()
@@ -226,6 +228,9 @@ def _read_one(path: Path, fidx: int, rows: dict, out: dict, info: dict | None = 
         if not ln.strip():
             i += 1
             continue
+        if ln[0] == ">" and version >= 4.0:
+            i = _v4_frame(lines, i, p, out)
+            continue
         sysl = ln[0]
         if sysl == " " or sysl not in _RECORD_LINES:
             if sysl == " " or not sysl.isalpha():
@@ -246,6 +251,46 @@ def _read_one(path: Path, fidx: int, rows: dict, out: dict, info: dict | None = 
         else:
             rows[sysl].append(_kepler_row(sysl, sat, prn, ep, d, i + 1, fidx))
         i += n_rec
+
+
+# RINEX 4 ephemeris frames whose record is the RINEX 3 layout that fgnlos decodes
+# (RINEX 4.00 tables A6-A17: GPS/QZSS LNAV, Galileo I/NAV and F/NAV, BeiDou D1/D2, GLONASS FDMA).
+_V4_EPH = {("G", "LNAV"), ("J", "LNAV"), ("E", "INAV"), ("E", "FNAV"), ("C", "D1"), ("C", "D2"), ("R", "FDMA")}
+# Klobuchar ION frames (RINEX 4.00 table A29): GPS/QZSS LNAV, BeiDou D1/D2
+_V4_KLOBUCHAR = {("G", "LNAV"): "gps", ("J", "LNAV"): "gps", ("C", "D1"): "bds", ("C", "D2"): "bds"}
+
+
+def _v4_frame(lines: list[str], i: int, path: str, out: dict) -> int:
+    """Handle a RINEX 4 '> EPH|STO|EOP|ION SVN MSG' frame line; returns the next line to read.
+
+    A supported EPH frame hands its record to the RINEX 3 decoder (the next
+    line); a Klobuchar ION frame fills the ionosphere coefficients; every
+    other frame (CNAV, CNAV-2, BeiDou CNAV-1/2/3, SBAS, STO, EOP, NeQuick ...)
+    is skipped to the next frame line.
+    """
+    parts = lines[i][1:].split()
+    if len(parts) < 2:
+        raise InputError(path, f"garbled RINEX 4 frame line {lines[i].strip()!r}", i + 1)
+    kind, sat = parts[0], parts[1]
+    msg = parts[2] if len(parts) > 2 else ""
+    key = (sat[:1], msg)
+    if kind == "EPH" and key in _V4_EPH:
+        return i + 1
+    if kind == "ION" and key in _V4_KLOBUCHAR:
+        rec = lines[i + 1 : i + 4]
+        if len(rec) < 3:
+            raise InputError(path, f"truncated ION frame starting at line {i + 1}: expected 3 lines", len(lines))
+        vals = [_num(rec[0][23 + 19 * k : 42 + 19 * k], path, i + 2, "ION frame") for k in range(3)]
+        vals += [_num(rec[1][4 + 19 * k : 23 + 19 * k], path, i + 3, "ION frame") for k in range(4)]
+        vals += [_num(rec[2][4:23], path, i + 4, "ION frame")]
+        name = _V4_KLOBUCHAR[key]
+        out.setdefault(f"iono_{name}_alpha", np.array(vals[:4]))
+        out.setdefault(f"iono_{name}_beta", np.array(vals[4:8]))
+        return i + 4
+    i += 1
+    while i < len(lines) and lines[i][:1] != ">":
+        i += 1
+    return i
 
 
 def _to_table(cls, recs: list[dict]):

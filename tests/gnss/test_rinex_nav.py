@@ -180,8 +180,8 @@ def test_garbled_number(tmp_path):
 
 
 def test_wrong_version_line(tmp_path):
-    e = _err(tmp_path, MIXED.replace("     3.04", "     4.01", 1))
-    assert e.line == 1 and "version 4.01 not supported" in e.message
+    e = _err(tmp_path, MIXED.replace("     3.04", "     5.00", 1))
+    assert e.line == 1 and "version 5.00 not supported" in e.message
     e = _err(tmp_path, MIXED.replace("     3.04", "     x.yz", 1))
     assert e.line == 1 and "garbled RINEX version" in e.message
 

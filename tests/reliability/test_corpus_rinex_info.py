@@ -18,6 +18,7 @@ from fgnlos.cli import main
 from fgnlos.gnss.gpstime import calendar_to_gps_s
 from tests.gnss.rinex2_writer import data_lines_v211, epoch_lines_v211, obs_header_v211
 from tests.gnss.test_rinex2 import _glonass_v2_file, _gps_v2_file
+from tests.gnss.test_rinex4_nav import CNAV, HEAD4, ION
 from tests.gnss.test_rinex_nav import BDS_C03, GAL_INAV, GLO_R05, GPS_G05, QZS_J01, SBAS_S27, header, record
 
 T0 = calendar_to_gps_s(2019, 4, 28, 12, 44, 0.0)
@@ -96,6 +97,8 @@ def _valid_corpus():
          dict(kind="rinex_nav", version=3.04, systems=["G", "R", "E", "C", "J"], n_satellites=5)),
         ("qzss_only.rnx", (header(system="J: QZSS") + QZS_J01).encode(), dict(kind="rinex_nav", systems=["J"])),
         ("galileo_only.rnx.gz", gzip.compress((header(system="E: GALILEO") + GAL_INAV).encode()), dict(kind="rinex_nav", systems=["E"])),
+        ("v400_mixed.rnx", (HEAD4 + ION + CNAV + "> EPH G05 LNAV\n" + GPS_G05 + "> EPH E11 INAV\n" + GAL_INAV).encode(),
+         dict(kind="rinex_nav", version=4.0, systems=["G", "E"], n_satellites=2)),
         ("v305_glonass.rnx", (header("3.05") + GLO_R05.rstrip("\n") + "\n" + "    " + " 0.000000000000D+00" * 4 + "\n").encode(),
          dict(kind="rinex_nav", version=3.05, systems=["R"])),
     ]

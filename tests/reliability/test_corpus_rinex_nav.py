@@ -59,7 +59,7 @@ def test_truncated_at_every_line(tmp_path, which, gps_lines, bds_lines):
 
 @pytest.mark.parametrize("first, needle", [
     ("     1.00           N: GPS NAV DATA                         RINEX VERSION / TYPE", "version 1.00 not supported"),
-    ("     4.00           N: GNSS NAV DATA    M: MIXED            RINEX VERSION / TYPE", "version 4.00 not supported"),
+    ("     5.00           N: GNSS NAV DATA    M: MIXED            RINEX VERSION / TYPE", "version 5.00 not supported"),
     ("     3.0x           N: GPS NAV DATA                         RINEX VERSION / TYPE", "garbled RINEX version"),
     ("     3.02           OBSERVATION DATA    M: Mixed            RINEX VERSION / TYPE", "an observation file"),
     ("     3.02           G: GLONASS NAV DATA                     RINEX VERSION / TYPE", "RINEX 2 GLONASS"),
