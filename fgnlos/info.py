@@ -142,6 +142,8 @@ def _obs(path: Path) -> dict:
         pseudorange_signal={s: sorted(set(o.code_type[o.system == s].tolist())) for s in present},
         n_rows=int(len(o.sat)), warnings=list(o.warnings),
     )
+    if "obs_types_v2" in h:
+        out["rinex2_types"] = list(h["obs_types_v2"])
     if t.size >= 2:
         dt = np.diff(t)
         interval = float(np.median(dt))
@@ -288,6 +290,8 @@ def format_text(info: dict) -> str:
     if k == "rinex_obs":
         comp = f", {'+'.join(info['compression'])} compressed" if info.get("compression") else ""
         lines.append(f"{info['path']}: RINEX {info['version']:.2f} observations{comp}; receiver {info.get('receiver') or '-'}; time system {info.get('time_system')}")
+        if info.get("rinex2_types"):
+            lines.append(f"  RINEX 2 types {' '.join(info['rinex2_types'])} (as RINEX 3 codes below)")
         for s in info["systems"]:
             lines.append(f"  {_SYSTEM_NAMES.get(s, s):8s} signals {' '.join(info['signals'].get(s, []))}; pseudorange {','.join(info['pseudorange_signal'][s])}")
         iv = info.get("interval_s")
