@@ -19,7 +19,7 @@ from fgnlos.gnss.gpstime import calendar_to_gps_s
 from tests.gnss.rinex2_writer import data_lines_v211, epoch_lines_v211, obs_header_v211
 from tests.gnss.test_rinex2 import _glonass_v2_file, _gps_v2_file
 from tests.gnss.test_rinex4_nav import CNAV, HEAD4, ION
-from tests.gnss.test_rinex_nav import BDS_C03, GAL_INAV, GLO_R05, GPS_G05, QZS_J01, SBAS_S27, header, record
+from tests.gnss.test_rinex_nav import BDS_C03, GAL_INAV, GLO_R05, GPS_G05, QZS_J01, SBAS_S27, header
 
 T0 = calendar_to_gps_s(2019, 4, 28, 12, 44, 0.0)
 KEYS = {"path", "kind", "version", "systems", "n_epochs", "n_satellites", "start_gps_s", "end_gps_s", "warnings"}
