@@ -122,4 +122,7 @@ def read_rinex_bytes(path: str | Path, what: str = "RINEX file") -> tuple[bytes,
 def read_rinex_text(path: str | Path, what: str = "RINEX file") -> tuple[str, list[str]]:
     """Text of a plain or compressed RINEX file (ASCII; other bytes become U+FFFD); (text, layers)."""
     data, layers = read_rinex_bytes(path, what)
+    # DOS end-of-file marks (^Z) and NUL padding after the last record: RTKLIB and georinex ignore them
+    if data[-1:] in (b"\x1a", b"\x00"):
+        data = data.rstrip(b"\x1a\x00")
     return data.decode("ascii", errors="replace"), layers

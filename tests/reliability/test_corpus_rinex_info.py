@@ -83,6 +83,8 @@ def _valid_corpus():
          dict(version=3.05, systems=["E"], start_gps_s=T0)),
         ("v305_qzss.obs", _v3_obs("3.05", ("J", "G"), ("J01", "G02")).encode(), dict(systems=["G", "J"])),
         ("v400.obs", _v3_obs("4.00").encode(), dict(version=4.0)),
+        ("v303_dos_eof.obs", _v3_obs().replace("\n", "\r\n").encode() + b"\x1a", dict(n_epochs=3)),
+        ("v211_nul_padded.19o", _v2_obs().encode() + b"\x00" * 64, dict(n_epochs=3)),
         ("v303_odd_time_system.obs", _v3_obs(time_system="XYZ").encode(), dict(start_gps_s=T0)),
         ("v303.obs.gz", gzip.compress(v303), dict(version=3.03, compression=["gzip"])),
         ("v303.obs.Z", ncompress.compress(v303), dict(compression=["Z"])),
