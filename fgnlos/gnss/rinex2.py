@@ -167,8 +167,10 @@ def _epoch_v2(line: str, path, lineno: int):
 
 def _looks_like_epoch(line: str) -> bool:
     """A RINEX 2 epoch line (where a satellite's data line was expected): 5 integers and a decimal in columns 1-26."""
+    if line[18:19] != "." or not line[28:29].isdigit():  # F11.7 seconds put a '.' in column 19; data fields never do
+        return False
     parts = line[:26].split()
-    return len(parts) == 6 and all(p.isdigit() for p in parts[:5]) and "." in parts[5] and line[28:29].isdigit()
+    return len(parts) == 6 and all(p.isdigit() for p in parts[:5])
 
 
 def read_records(lines: list[str], start: int, path, n_types: int, keep: set, warnings: list):
