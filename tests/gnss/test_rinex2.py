@@ -241,3 +241,44 @@ def test_tst_gps_rows_as_rinex211_give_the_same_wls(tst_dir, tmp_path):
     assert s2.solved.sum() > 1000
     d = np.linalg.norm(s2.pos_ecef_m[s2.solved] - s3.pos_ecef_m[keep][s3.solved[keep]], axis=1)
     assert d.max() < 1e-3, d.max()
+
+
+# Four records of the IGS broadcast file brdc1580.16g (RINEX 2.01, CDDIS, 2016-06-06), the
+# GLONASS navigation file shipped with the smartLoc Berlin drives.
+BRDC1580_16G = """\
+     2.01           GLONASS NAV DATA                        RINEX VERSION / TYPE
+CCRINEXG V1.4 UX    CDDIS               07-JUN-16 17:37     PGM / RUN BY / DATE
+  2016     6     6    0.232830643654D-08                    CORR TO SYSTEM TIME
+    17                                                      LEAP SECONDS
+                                                            END OF HEADER
+ 1 16  6  6  0 15  0.0-0.142809003591D-03 0.000000000000D+00 0.300000000000D+02
+   -0.655342626953D+04-0.518354415894D+00-0.931322574616D-09 0.000000000000D+00
+    0.226091289062D+05 0.124916648865D+01-0.279396772385D-08 0.100000000000D+01
+    0.985101660156D+04-0.321309471130D+01 0.000000000000D+00 0.000000000000D+00
+ 2 16  6  6  0 15  0.0 0.194282270968D-03 0.181898940355D-11 0.300000000000D+02
+    0.569544824219D+04-0.138595867157D+01-0.931322574616D-09 0.000000000000D+00
+    0.115003408203D+05 0.267567634582D+01-0.931322574616D-09-0.400000000000D+01
+    0.220791704102D+05-0.104189395905D+01-0.279396772385D-08 0.000000000000D+00
+ 5 16  6  6  0 15  0.0-0.168634578586D-04-0.909494701773D-12 0.171000000000D+04
+    0.598815380859D+04 0.570862770081D+00 0.186264514923D-08 0.000000000000D+00
+   -0.224026816406D+05-0.134281444550D+01 0.279396772385D-08 0.100000000000D+01
+   -0.106233188477D+05 0.315399265289D+01 0.000000000000D+00 0.000000000000D+00
+ 1 16  6  6  0 45  0.0-0.142809003591D-03 0.000000000000D+00 0.183000000000D+04
+   -0.703917919922D+04-0.502405166626D-01-0.186264514923D-08 0.000000000000D+00
+    0.242362656250D+05 0.529045104980D+00-0.279396772385D-08 0.100000000000D+01
+    0.376163720703D+04-0.350899982452D+01 0.000000000000D+00 0.000000000000D+00
+"""
+
+
+def test_real_rinex_201_glonass_records_match_rtklib(tmp_path):
+    p = tmp_path / "brdc1580.16g"
+    p.write_text(BRDC1580_16G)
+    nav = read_nav([p])
+    assert nav.glo_freq_num == {"R01": 1, "R02": -4, "R05": 1} and nav.leap_seconds == 17
+    # 2016-06-06 00:15 UTC = GPS week 1900, TOW 86400 + 900 + 17 (17 leap seconds in 2016)
+    sats = np.repeat(["R01", "R02", "R05"], 4)
+    tows = np.tile([86717.0, 87317.0, 88017.0, 89117.0], 3)
+    st = satellite_states(nav, sats, week_tow_to_gps_s(1900, tows))
+    assert st.valid.all()
+    ok, ref = _rtklib_states(_pyrtklib(), [p], sats, 1900, tows)
+    _compare(st, ok, ref)  # measured: 0.0 m positions, 0.0 s clocks, 3e-4 m/s velocities
