@@ -212,10 +212,14 @@ def read_records(lines: list[str], start: int, path, n_types: int, keep: set, wa
         ep_cal.append(cal)
         ep_flag.append(flag)
         ep_line.append(i + 1)
+        short = next((k for k, sid in enumerate(ids) if not sid.strip()), len(ids))
+        if short < nsat:
+            raise InputError(path, f"epoch declares {nsat} satellites but its record lists {short}", i + 1)
         for k, sid in enumerate(ids):
             j = first_data + k * per_sat
             if _looks_like_epoch(lines[j]):
                 raise InputError(path, f"epoch declares {nsat} satellites but only {k} follow", i + 1)
+            sid = sid.rjust(3)
             s = sid[0] if sid[0] != " " else "G"
             try:
                 prn = int(sid[1:3])

@@ -126,6 +126,7 @@ def _malformed_corpus():
         ("truncated_nav.19n", ("\n".join(_gps_v2_file()[:-3]) + "\n").encode(), "truncated G record"),
         ("empty.obs", b"", "unknown file kind"),
         ("binary.obs", bytes(range(256)) * 4, "unknown file kind"),
+        ("short_sat_list.19o", v2.replace("  3G02G05R07", "  5G02G05R07", 1).encode(), "epoch declares 5 satellites but its record lists 3"),
         ("v5.obs", v3.replace("     3.03", "     5.00", 1).encode(), "version 5.0 not supported"),
     ]
 
