@@ -17,7 +17,8 @@ def test_wls_run_imports_only_what_it_needs(tst_dir, tmp_path):
     code = (
         "import sys, json; from fgnlos.cli import main\n"
         f"rc = main(['run', {str(ROOT / 'configs' / 'urbannav_tst_20190428.yaml')!r}, '-q', '--out', {str(tmp_path / 'o')!r},"
-        f" '--set', 'data.obs={tst_dir / 'COM3_190428_124409.obs'}', '--set', 'output.figures=false', '--set', 'methods=wls'])\n"
+        f" '--set', 'data.obs={tst_dir / 'COM3_190428_124409.obs'}', '--set', 'data.nav={tst_dir / 'hksc1180.19n'},{tst_dir / 'hksc1180.19b'}',"
+        f" '--set', 'data.truth={tst_dir / 'groundTruth_TST.csv'}', '--set', 'output.figures=false', '--set', 'methods=wls'])\n"
         "print(json.dumps({'rc': rc, 'mods': sorted({m.split('.')[0] for m in sys.modules})}))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=dict(os.environ, PYTHONPATH=str(ROOT)), check=True)
