@@ -29,6 +29,7 @@ by default GPS, GLONASS-only files UTC(SU), BeiDou-only files BDT).
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -70,10 +71,16 @@ def _epoch_time(line: str, path, lineno: int) -> tuple[float, int, int]:
     if not (1980 <= year <= 2100 and 1 <= month <= 12 and 1 <= day <= 31 and 0 <= hour < 24 and 0 <= minute < 60 and 0 <= sec < 61):
         raise InputError(path, f"epoch date out of range in {line.rstrip()!r}", lineno)
     try:  # seconds added after the calendar: 60.x (a leap second written as such) stays readable
-        t = calendar_to_gps_s(year, month, day, hour, minute, 0.0) + sec
+        t = _day_start_gps_s(year, month, day) + (hour * 3600 + minute * 60) + sec
     except ValueError:  # e.g. 30 February
         raise InputError(path, f"invalid epoch date in {line.rstrip()!r}", lineno) from None
     return t, flag, nsat
+
+
+@functools.lru_cache(maxsize=64)
+def _day_start_gps_s(year: int, month: int, day: int) -> float:
+    """GPS seconds of 00:00 of a GPS-time calendar day (a drive spans a few days: cached)."""
+    return calendar_to_gps_s(year, month, day)
 
 
 def header_label(line: str) -> str:
@@ -375,22 +382,20 @@ def _read_records_v3(lines, start, path, chosen, warnings):
     if not all_lines:
         return ep_time, ep_flag, ep_line, [], [], [], []
     ids = np.array([sl[:3] for sl in all_lines], dtype="<U3")
-    letters = ids.astype("<U1")
-    letters = np.where(letters == " ", "G", letters)  # a blank system letter is GPS (RTKLIB satid2no does the same)
-    keep = np.isin(letters, list(chosen))
+    codes = ids.view(np.uint32).reshape(-1, 3)  # code points: system letter, two PRN digits
+    letter = np.where(codes[:, 0] == 32, ord("G"), codes[:, 0])  # a blank system letter is GPS (RTKLIB satid2no does the same)
+    keep = np.isin(letter, [ord(c) for c in chosen])
     idx = np.nonzero(keep)[0]
-    prn_text = np.array([all_lines[j][1:3] for j in idx])
-    try:
-        prn = prn_text.astype(np.int64) if idx.size else np.zeros(0, np.int64)
-        ok = (prn >= 1) & (prn <= 99)
-    except ValueError:
-        ok = np.array([t.strip().isdigit() for t in prn_text]) if idx.size else np.zeros(0, bool)
-        prn = np.where(ok, np.char.replace(prn_text, " ", "0"), "0").astype(np.int64) if ok.any() else np.zeros(idx.size, np.int64)
-        ok &= (prn >= 1) & (prn <= 99)
+    c1, c2 = codes[idx, 1].astype(np.int64), codes[idx, 2].astype(np.int64)
+    d1, d2 = (c1 >= 48) & (c1 <= 57), (c2 >= 48) & (c2 <= 57)
+    # 'G05', 'G 5' and (as int() reads it) 'G5 '
+    prn = np.where(d1 & d2, (c1 - 48) * 10 + c2 - 48, np.where((c1 == 32) & d2, c2 - 48, np.where(d1 & (c2 == 32), c1 - 48, -1)))
+    ok = (prn >= 1) & (prn <= 99)
     if not ok.all():
         j = idx[np.argmin(ok)]
         raise InputError(path, f"garbled satellite id {all_lines[j][:3]!r}", int(row_line[j]))
-    row_sat = np.char.add(letters[idx], np.char.zfill(prn.astype("<U2"), 2))
+    sat_codes = np.stack([letter[idx], 48 + prn // 10, 48 + prn % 10], axis=1).astype(np.uint32)
+    row_sat = np.ascontiguousarray(sat_codes).view("<U3").ravel()
     return ep_time, ep_flag, ep_line, row_epoch[idx], row_sat, row_line[idx], [all_lines[j] for j in idx]
 
 
