@@ -1,7 +1,13 @@
-"""RINEX 3 navigation reader: broadcast ephemerides into per-system numpy tables.
+"""RINEX navigation reader: broadcast ephemerides into per-system numpy tables.
 
-Reads RINEX 3.00-3.05 navigation files (single-system or mixed 'M'), several
-merged into one :class:`NavData`. Records kept: GPS LNAV, QZSS LNAV, Galileo
+Reads RINEX 3.00-3.05 navigation files (single-system or mixed 'M', e.g.
+``BRDC00WRD_R_...MN.rnx``), RINEX 4.00-4.02 files (their LNAV, I/NAV, F/NAV,
+D1/D2 and FDMA frames and Klobuchar ION frames; CNAV and the other new
+messages are skipped) and RINEX 2.00-2.12 GPS (``.YYn``), GLONASS
+(``.YYg``) and SBAS (``.YYh``, skipped) files, plain or compressed (gzip,
+.Z, bz2, zip), several merged into one :class:`NavData`. RINEX 2 records are
+rewritten into the RINEX 3 layout by :mod:`fgnlos.gnss.rinex2` and decoded
+by the same code. Records kept: GPS LNAV, QZSS LNAV, Galileo
 I/NAV and F/NAV (with their data-source bits), BeiDou D1/D2 and GLONASS;
 SBAS and NavIC records are skipped. The field layout and the time-scale
 handling follow RTKLIB ``rinex.c`` (``decode_eph``/``decode_geph``), so that
@@ -29,6 +35,8 @@ import numpy as np
 
 from fgnlos.errors import InputError
 
+from . import rinex2
+from .compressed import read_rinex_text
 from .constants import BDT_MINUS_GPST_S, SECONDS_PER_WEEK
 from .gpstime import calendar_to_gps_s, leap_seconds_at_utc
 from .nav_tables import GlonassEphemeris, KeplerEphemeris, NavData
@@ -82,15 +90,21 @@ def _parse_header(lines: list[str], path: str, out: dict) -> tuple[int, float, s
     except ValueError:
         raise InputError(path, f"garbled RINEX version {first[:9].strip()!r}", 1) from None
     ftype = first[20:21]
-    if ftype != "N":
-        kind = {"O": "an observation", "M": "a meteorological", "G": "a RINEX 2 GLONASS navigation"}.get(ftype, f"a type '{ftype}'")
-        raise InputError(path, f"{kind} file, not a RINEX 3 navigation file (type 'N')", 1)
-    if not 3.0 <= version < 4.0:
-        raise InputError(path, f"RINEX version {version:.2f} not supported (3.00-3.05)", 1)
-    fsys = first[40:41].strip() or "G"
+    if 2.0 <= version < 3.0:
+        if ftype not in rinex2.NAV_SYSTEM_OF_TYPE:
+            kind = {"O": "an observation", "M": "a meteorological"}.get(ftype, f"a type '{ftype}'")
+            raise InputError(path, f"{kind} file, not a RINEX 2 navigation file (type 'N', 'G' or 'H')", 1)
+        fsys = rinex2.NAV_SYSTEM_OF_TYPE[ftype]
+    else:
+        if ftype != "N":
+            kind = {"O": "an observation", "M": "a meteorological", "G": "a RINEX 2 GLONASS navigation"}.get(ftype, f"a type '{ftype}'")
+            raise InputError(path, f"{kind} file, not a RINEX 3 navigation file (type 'N')", 1)
+        if not 3.0 <= version < 4.1:
+            raise InputError(path, f"RINEX version {version:.2f} not supported (2.00-2.12, 3.00-3.05, 4.00-4.02)", 1)
+        fsys = first[40:41].strip() or "G"
     for i, ln in enumerate(lines[1:], start=1):
         label = ln[60:80].strip()
-        if label == "END OF HEADER":
+        if label == "END OF HEADER" or (ln.rstrip().endswith("END OF HEADER") and len(ln.rstrip()) < 80):
             return i + 1, version, fsys
         if label == "IONOSPHERIC CORR":
             key = ln[:4].strip()
@@ -100,6 +114,9 @@ def _parse_header(lines: list[str], path: str, out: dict) -> tuple[int, float, s
                 out.setdefault(name, vals)
             elif key == "GAL":
                 out.setdefault("iono_gal", vals[:3])
+        elif label in ("ION ALPHA", "ION BETA"):  # RINEX 2 GPS: 2X, 4D12.4
+            vals = np.array([_num(ln[2 + 12 * k : 14 + 12 * k], path, i + 1, label) for k in range(4)])
+            out.setdefault("iono_gps_alpha" if label == "ION ALPHA" else "iono_gps_beta", vals)
         elif label == "LEAP SECONDS":
             ls = _int(ln[0:6], path, i + 1, "LEAP SECONDS")
             # RINEX 3.02 BeiDou-only files (and 3.04's 'BDS' identifier) give BDT-UTC
@@ -196,21 +213,23 @@ def _glonass_row(sat: str, prn: int, ep, d: list[float], line: int, fidx: int) -
     )
 
 
-def _read_one(path: Path, fidx: int, rows: dict, out: dict) -> None:
-    try:
-        text = path.read_text(encoding="ascii", errors="replace")
-    except FileNotFoundError:
-        raise InputError(path, "navigation file not found") from None
-    except OSError as err:
-        raise InputError(path, f"cannot read navigation file: {err.strerror or err}") from None
+def _read_one(path: Path, fidx: int, rows: dict, out: dict, info: dict | None = None) -> None:
+    text, layers = read_rinex_text(path, "navigation file")
     p = str(path)
     lines = text.splitlines()
     i, version, fsys = _parse_header(lines, p, out)
+    if info is not None:
+        info.update(version=version, file_system=fsys, compression=layers)
+    if version < 3.0:
+        lines = rinex2.nav_to_v3_lines(lines, i, fsys, p)
     n_lines = len(lines)
     while i < n_lines:
         ln = lines[i]
         if not ln.strip():
             i += 1
+            continue
+        if ln[0] == ">" and version >= 4.0:
+            i = _v4_frame(lines, i, p, out)
             continue
         sysl = ln[0]
         if sysl == " " or sysl not in _RECORD_LINES:
@@ -234,6 +253,46 @@ def _read_one(path: Path, fidx: int, rows: dict, out: dict) -> None:
         i += n_rec
 
 
+# RINEX 4 ephemeris frames whose record is the RINEX 3 layout that fgnlos decodes
+# (RINEX 4.00 tables A6-A17: GPS/QZSS LNAV, Galileo I/NAV and F/NAV, BeiDou D1/D2, GLONASS FDMA).
+_V4_EPH = {("G", "LNAV"), ("J", "LNAV"), ("E", "INAV"), ("E", "FNAV"), ("C", "D1"), ("C", "D2"), ("R", "FDMA")}
+# Klobuchar ION frames (RINEX 4.00 table A29): GPS/QZSS LNAV, BeiDou D1/D2
+_V4_KLOBUCHAR = {("G", "LNAV"): "gps", ("J", "LNAV"): "gps", ("C", "D1"): "bds", ("C", "D2"): "bds"}
+
+
+def _v4_frame(lines: list[str], i: int, path: str, out: dict) -> int:
+    """Handle a RINEX 4 '> EPH|STO|EOP|ION SVN MSG' frame line; returns the next line to read.
+
+    A supported EPH frame hands its record to the RINEX 3 decoder (the next
+    line); a Klobuchar ION frame fills the ionosphere coefficients; every
+    other frame (CNAV, CNAV-2, BeiDou CNAV-1/2/3, SBAS, STO, EOP, NeQuick ...)
+    is skipped to the next frame line.
+    """
+    parts = lines[i][1:].split()
+    if len(parts) < 2:
+        raise InputError(path, f"garbled RINEX 4 frame line {lines[i].strip()!r}", i + 1)
+    kind, sat = parts[0], parts[1]
+    msg = parts[2] if len(parts) > 2 else ""
+    key = (sat[:1], msg)
+    if kind == "EPH" and key in _V4_EPH:
+        return i + 1
+    if kind == "ION" and key in _V4_KLOBUCHAR:
+        rec = lines[i + 1 : i + 4]
+        if len(rec) < 3:
+            raise InputError(path, f"truncated ION frame starting at line {i + 1}: expected 3 lines", len(lines))
+        vals = [_num(rec[0][23 + 19 * k : 42 + 19 * k], path, i + 2, "ION frame") for k in range(3)]
+        vals += [_num(rec[1][4 + 19 * k : 23 + 19 * k], path, i + 3, "ION frame") for k in range(4)]
+        vals += [_num(rec[2][4:23], path, i + 4, "ION frame")]
+        name = _V4_KLOBUCHAR[key]
+        out.setdefault(f"iono_{name}_alpha", np.array(vals[:4]))
+        out.setdefault(f"iono_{name}_beta", np.array(vals[4:8]))
+        return i + 4
+    i += 1
+    while i < len(lines) and lines[i][:1] != ">":
+        i += 1
+    return i
+
+
 def _to_table(cls, recs: list[dict]):
     if not recs:
         return None
@@ -249,7 +308,7 @@ def _to_table(cls, recs: list[dict]):
     return cls(**kw)
 
 
-def read_nav(paths: Sequence[str | Path] | str | Path) -> NavData:
+def read_nav(paths: Sequence[str | Path] | str | Path, file_info: dict | None = None) -> NavData:
     """Read and merge RINEX 3 navigation files.
 
     Parameters
@@ -257,6 +316,9 @@ def read_nav(paths: Sequence[str | Path] | str | Path) -> NavData:
     paths : one path or a sequence of paths (GPS, BeiDou, mixed ... files).
         Header values (ionosphere, leap seconds) are taken from the first
         file that has them.
+    file_info : optional dict filled with the version, file system and
+        compression layers of each file (the last one read wins; ``fgnlos
+        info`` passes one file).
 
     Returns
     -------
@@ -277,7 +339,7 @@ def read_nav(paths: Sequence[str | Path] | str | Path) -> NavData:
     rows = {s: [] for s in ("G", "C", "E", "J", "R")}
     header: dict = {}
     for k, path in enumerate(paths):
-        _read_one(path, k, rows, header)
+        _read_one(path, k, rows, header, file_info)
     nav = NavData(paths=[str(x) for x in paths], **header)
     for sysl, name in (("G", "gps"), ("C", "bds"), ("E", "gal"), ("J", "qzs")):
         setattr(nav, name, _dedupe(_to_table(KeplerEphemeris, rows[sysl])))
