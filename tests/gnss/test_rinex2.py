@@ -15,7 +15,9 @@ from fgnlos.gnss.rinex2 import v3_code
 from fgnlos.gnss.rinex_nav import read_nav
 from fgnlos.gnss.rinex_obs import read_obs
 from tests.gnss.rinex2_writer import data_lines_v211, epoch_lines_v211, gps_nav_v211_from_v3, obs_header_v211, v3_epoch_calendar
-from tests.gnss.test_orbits import _compare, _pyrtklib, _rtklib_states
+import pyrtklib
+
+from tests.gnss.test_orbits import _compare, _rtklib_states
 from tests.gnss.test_rinex_nav import GLO_R05, GPS_G05, header
 
 
@@ -181,7 +183,7 @@ def test_v2_gps_and_glonass_nav_equal_the_v3_records_and_rtklib(tmp_path):
     assert st2.valid.all()
     np.testing.assert_array_equal(st2.pos_ecef_m, st3.pos_ecef_m)
     np.testing.assert_array_equal(st2.clock_s, st3.clock_s)
-    ok, ref = _rtklib_states(_pyrtklib(), [n, g], sats, 2051, tows)  # RTKLIB's own RINEX 2 reader
+    ok, ref = _rtklib_states(pyrtklib, [n, g], sats, 2051, tows)  # RTKLIB's own RINEX 2 reader
     _compare(st2, ok, ref)
 
 
@@ -280,7 +282,7 @@ def test_real_rinex_201_glonass_records_match_rtklib(tmp_path):
     tows = np.tile([86717.0, 87317.0, 88017.0, 89117.0], 3)
     st = satellite_states(nav, sats, week_tow_to_gps_s(1900, tows))
     assert st.valid.all()
-    ok, ref = _rtklib_states(_pyrtklib(), [p], sats, 1900, tows)
+    ok, ref = _rtklib_states(pyrtklib, [p], sats, 1900, tows)
     _compare(st, ok, ref)  # measured: 0.0 m positions, 0.0 s clocks, 3e-4 m/s velocities
 
 

@@ -6,14 +6,14 @@ import numpy as np
 
 from fgnlos.gnss.types import Solution
 from fgnlos.io.exports import pos_text, write_exports
-from tests.gnss.test_orbits import _pyrtklib
+import pyrtklib
 from tests.io.test_exports import _case
 
 _GPS_EPOCH_UNIX_S = 315964800.0
 
 
 def test_rtklib_reads_our_pos_files(tmp_path):
-    rk = _pyrtklib()
+    rk = pyrtklib
     sol, truth, _ = _case()
     sol.n_used[:] = [7, 8, 0, 9, 11]
     other = Solution("fgo_window_cauchy", sol.epoch_time_s + 0.997, sol.pos_ecef_m + 1.0)
