@@ -1,0 +1,326 @@
+"""NLOS from a world-fixed building map, kept consistent with the position being estimated.
+
+A map label is a function of the receiver position; computed at a wrong
+position it is a wrong label. Two rules follow, used by every method here:
+
+1. Labels are evaluated where the estimator currently is: in the sliding
+   window at each new epoch's linearisation point (the prediction from the
+   window's latest estimate, :class:`MapNlosSource`); in the snapshot WLS by
+   re-labelling at each new fix until the labels stop changing.
+2. Over the positions that point may stand for, not at the point: a row is
+   NLOS only when its ray is blocked from at least ``nlos_fraction`` of the
+   candidates on a ``step_m`` grid within ``radius_m`` (outside footprints),
+   :func:`fgnlos.maps.candidates.visibility`.
+
+Method names (conventions.md): ``wls_ne`` and any graph method with ``_ne``
+(e.g. ``fgo_window_ne_cauchy``, ``fgo_window_tdcp_ne_cauchy``): rows labelled
+NLOS are left out (``nlos_action: exclude``) or kept with an inflated sigma
+(``inflate``); an epoch never loses its last ``3 + systems + 1`` rows: the
+NLOS rows beyond that are kept inflated, so no epoch is lost to exclusion.
+``_nc``: NLOS rows whose reflection off a map facade is geometrically valid
+at the linearisation point become mirrored-satellite factors
+(:mod:`fgnlos.nlos.graph_factor`), whose delay follows the estimated position;
+the others are treated as in ``_ne``.
+
+The candidates' height is the ground under the antenna plus the antenna
+height (``map.ground_height_m`` + ``map.antenna_height_m``) when the ground is
+given: a GNSS height is 15-50 m wrong in these streets (facts.md), which
+would see over a 20 m roof; otherwise the estimate's own height.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from fgnlos.errors import ConfigError
+from fgnlos.gnss.types import RangeTable, Solution
+from fgnlos.maps.candidates import disc_offsets, visibility
+from fgnlos.maps.model import BuildingMap
+
+log = logging.getLogger(__name__)
+
+NO_MAP_STATUS = "solved without the map: the map does not reach the drive"
+
+
+@dataclass(frozen=True)
+class MapNlosParams:
+    """The ``map:`` config section's NLOS knobs (geometry, not fitted on a drive).
+
+    radius_m / step_m / nlos_fraction: the candidate rule of the module docstring.
+    nlos_action: 'exclude' or 'inflate' (sigma times ``inflate_factor``).
+    antenna_height_m: antenna above the ground [m] (a car roof).
+    reach_elev_deg: lowest elevation the map is queried for (the elevation mask).
+    """
+
+    radius_m: float = 10.0
+    step_m: float = 2.0
+    nlos_fraction: float = 0.9
+    nlos_action: str = "exclude"
+    inflate_factor: float = 10.0
+    antenna_height_m: float = 2.0
+    ground_height_m: float | None = None  # ground, ELLIPSOIDAL [m] (the loader converts the config's datum)
+    reach_elev_deg: float = 15.0
+    wls_iterations: int = 4
+    model: str = "mixture"  # 'fraction' (rule 2 alone) | 'mixture' (rule 2 as the prior of a LOS/NLOS max-mixture)
+    map_error_rate: float = 0.05  # the prior never leaves [e, 1-e]: footprints 1-2 m off, missing buildings
+    max_delay_m: float = 100.0  # NLOS delay bound: eq. 7-9, 2 alpha cos(el) <= 2 x 50 m street-facing facade
+    coverage_radius_m: float = 100.0  # an epoch is near the map when a building lies within this distance
+
+    def __post_init__(self):
+        if self.nlos_action not in ("exclude", "inflate"):
+            raise ConfigError("map.nlos_action", f"'{self.nlos_action}' is not one of exclude, inflate")
+        if not (0.0 < self.nlos_fraction <= 1.0):
+            raise ConfigError("map.nlos_fraction", f"{self.nlos_fraction} is not in (0, 1]")
+        if self.model not in ("fraction", "mixture"):
+            raise ConfigError("map.model", f"'{self.model}' is not one of fraction, mixture")
+        if not (self.step_m > 0 and self.radius_m >= 0):
+            raise ConfigError("map.step_m", "step_m must be positive and radius_m non-negative")
+
+
+def split_method(method: str) -> tuple[str, str]:
+    """'fgo_window_ne_cauchy' -> ('fgo_window_cauchy', 'ne'); 'wls_nc' -> ('wls', 'nc')."""
+    parts = method.split("_")
+    kinds = [p for p in parts if p in ("ne", "nc")]
+    if len(kinds) != 1:
+        raise ConfigError("methods", f"'{method}': a map-aided method carries exactly one of _ne, _nc")
+    return "_".join(p for p in parts if p not in ("ne", "nc")), kinds[0]
+
+
+class MapLabeler:
+    """Blocked fractions of one epoch's rows around a position (map frame, candidate height rule)."""
+
+    def __init__(self, bmap: BuildingMap, params: MapNlosParams):
+        self.map = bmap
+        self.p = params
+        self.offsets = disc_offsets(params.radius_m, params.step_m)
+        self.query_s = 0.0
+        self.n_queries = 0
+
+    def fraction(self, pos_ecef_m, sat_pos_ecef_m) -> np.ndarray:
+        t0 = time.perf_counter()
+        c = self.map.enu(pos_ecef_m)[0]
+        if self.p.ground_height_m is not None:
+            c[2] = self.p.ground_height_m + self.p.antenna_height_m
+        az, el = self.map.direction_enu(sat_pos_ecef_m, pos_ecef_m)
+        f = visibility(self.map, c, az, el, self.offsets).fraction
+        self.query_s += time.perf_counter() - t0
+        self.n_queries += 1
+        return f
+
+    def nlos(self, pos_ecef_m, sat_pos_ecef_m) -> np.ndarray:
+        return self.fraction(pos_ecef_m, sat_pos_ecef_m) >= self.p.nlos_fraction
+
+
+def _keep_minimum(nlos: np.ndarray, frac: np.ndarray, n_systems: int) -> np.ndarray:
+    """Rows to EXCLUDE among ``nlos``, leaving at least 3 + systems + 1 rows (the least blocked NLOS rows stay)."""
+    need = 3 + n_systems + 1
+    room = len(nlos) - need
+    if nlos.sum() <= max(room, 0):
+        return nlos
+    out = np.zeros_like(nlos)
+    if room > 0:
+        idx = np.flatnonzero(nlos)
+        out[idx[np.argsort(-frac[idx], kind="stable")[:room]]] = True
+    return out
+
+
+def mixture_nlos(frac: np.ndarray, residual_m: np.ndarray, sigma_m: np.ndarray, p: MapNlosParams) -> np.ndarray:
+    """Max-mixture decision of each row at a linearisation point: NLOS when that component is the larger.
+
+    LOS: residual ~ N(0, s), s^2 = sigma^2 + (radius/2)^2 (the pseudorange
+    noise and the linearisation point's own error, the candidate disc being
+    about 2 sigma). NLOS: residual = delay + N(0, s), delay uniform on
+    [0, max_delay_m] (delays are positive, conventions.md). Prior P(NLOS) =
+    the blocked fraction clipped to [e, 1 - e].
+    """
+    from scipy.special import ndtr
+
+    s = np.sqrt(sigma_m**2 + (0.5 * p.radius_m) ** 2)
+    z = residual_m / s
+    los = np.exp(-0.5 * z * z) / (np.sqrt(2 * np.pi) * s)
+    nlos = (ndtr(z) - ndtr((residual_m - p.max_delay_m) / s)) / p.max_delay_m
+    prior = np.clip(frac, p.map_error_rate, 1.0 - p.map_error_rate)
+    return prior * nlos > (1.0 - prior) * los
+
+
+class MapNlosSource:
+    """Graph FactorSource: map labels at each epoch's linearisation point (see the module docstring)."""
+
+    name = "map_nlos"
+
+    def __init__(self, labeler: MapLabeler, params, n_rows: int, kind: str = "ne"):
+        from fgnlos.graph.robust import m_estimator
+
+        self.lab = labeler
+        self.kind = kind
+        self.estimator = m_estimator(params.kernel, params.threshold(params.kernel))
+        self.nlos = np.zeros(n_rows, bool)
+        self.excluded = np.zeros(n_rows, bool)
+
+    def add(self, ctx) -> None:
+        import gtsam
+
+        from fgnlos.graph.robust import noise
+        from fgnlos.graph.sources import FactorRecord
+
+        rows = ctx.rows[~ctx.claimed[ctx.rows]]
+        if len(rows) == 0:
+            return
+        t = ctx.table
+        frac = self.lab.fraction(ctx.lin_pos_ecef_m, t.sat_pos_ecef_m[rows])
+        if self.lab.p.model == "mixture":
+            nl = mixture_nlos(frac, self._residual(ctx, rows), t.sigma_m[rows].astype(float), self.lab.p)
+        else:
+            nl = frac >= self.lab.p.nlos_fraction
+        if not nl.any():
+            return
+        self.nlos[rows[nl]] = True
+        sysl = t.sat[rows].astype("<U1")
+        if self.lab.p.nlos_action == "exclude":
+            excl = _keep_minimum(nl, frac, len(set(sysl.tolist())))
+        else:
+            excl = np.zeros_like(nl)
+        self.excluded[rows[excl]] = True
+        ctx.claimed[rows[excl]] = True
+        infl = nl & ~excl
+        k = self.lab.p.inflate_factor
+        for r, s in zip(rows[infl].tolist(), sysl[infl].tolist()):
+            sigma = float(t.sigma_m[r]) * k
+            f = gtsam.PseudorangeFactor(ctx.keys.x, ctx.keys.clocks[s], float(ctx.pr_m[r]), t.sat_pos_ecef_m[r], 0.0, noise(sigma, self.estimator))
+            ctx.records.append(FactorRecord(r, f, sigma, self.estimator, kind="map_nlos", index=ctx.graph.size()))
+            ctx.graph.add(f)
+            ctx.n_used += 1
+        ctx.claimed[rows[infl]] = True
+
+    @staticmethod
+    def _residual(ctx, rows) -> np.ndarray:
+        """Pseudorange minus (range + Sagnac + clock) at the linearisation point.
+
+        The clock is the predicted one (the window's estimate moved by its drift) where the
+        epoch is tied to the previous one, else the median of the epoch's residuals.
+        """
+        from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
+        from fgnlos.gnss.geometry import geometric_range
+
+        t = ctx.table
+        rng, _ = geometric_range(t.sat_pos_ecef_m[rows], np.asarray(ctx.lin_pos_ecef_m, float))
+        res = ctx.pr_m[rows] - rng
+        sysl = t.sat[rows].astype("<U1")
+        out = np.empty(len(rows))
+        clocks = ctx.init_state.clocks
+        for sname in set(sysl.tolist()):
+            m = sysl == sname
+            out[m] = res[m] - (SPEED_OF_LIGHT_MPS * clocks[sname] if sname in clocks else np.median(res[m]))
+        return out
+
+
+def _wls_ne(table: RangeTable, wls: Solution, lab: MapLabeler, max_gdop: float) -> tuple[Solution, np.ndarray]:
+    """Snapshot WLS with map labels re-evaluated at each new fix until they stop changing."""
+    from fgnlos.gnss.wls import WlsParams, solve_wls
+
+    rows_of = table.epoch_rows()
+    pos = wls.pos_ecef_m.copy()
+    sigma0 = table.sigma_m.astype(float)
+    excl_prev = None
+    sol = wls
+    for _ in range(max(1, lab.p.wls_iterations)):
+        excl = np.zeros(len(table.epoch_idx), bool)
+        infl = np.zeros(len(table.epoch_idx), bool)
+        for k, rows in enumerate(rows_of):
+            rows = rows[table.usable[rows]]
+            if len(rows) == 0 or not np.all(np.isfinite(pos[k])):
+                continue
+            frac = lab.fraction(pos[k], table.sat_pos_ecef_m[rows])
+            nl = frac >= lab.p.nlos_fraction
+            if lab.p.nlos_action == "exclude":
+                e = _keep_minimum(nl, frac, len(set(table.sat[rows].astype("<U1").tolist())))
+            else:
+                e = np.zeros_like(nl)
+            excl[rows[e]] = True
+            infl[rows[nl & ~e]] = True
+        if excl_prev is not None and np.array_equal(excl, excl_prev[0]) and np.array_equal(infl, excl_prev[1]):
+            break
+        excl_prev = (excl, infl)
+        t = replace(table, usable=table.usable & ~excl, sigma_m=np.where(infl, sigma0 * lab.p.inflate_factor, sigma0),
+                    nlos_flag=excl | infl)
+        x0 = np.where(np.isfinite(pos), pos, 0.0)
+        sol = solve_wls(t, WlsParams(max_gdop=max_gdop), method="wls_ne", x0_ecef_m=x0)
+        # an epoch the labels made unsolvable keeps the plain fix's labels next round
+        pos = np.where(np.isfinite(sol.pos_ecef_m), sol.pos_ecef_m, pos)
+    return sol, excl_prev[0] | excl_prev[1] if excl_prev is not None else np.zeros(len(table.epoch_idx), bool)
+
+
+def map_params(cfg: dict, bmap: BuildingMap) -> MapNlosParams:
+    """MapNlosParams from the ``map:`` section (ground height converted to ellipsoidal)."""
+    from fgnlos.maps.geoid import undulation_m
+
+    m = cfg.get("map") or {}
+    kw = {k: m[k] for k in ("radius_m", "step_m", "nlos_fraction", "nlos_action", "inflate_factor", "antenna_height_m", "wls_iterations", "coverage_radius_m", "model", "map_error_rate", "max_delay_m") if m.get(k) is not None}
+    ground = m.get("ground_height_m")
+    if ground is not None:
+        n_m = float(undulation_m(bmap.origin_lat_deg, bmap.origin_lon_deg)[0]) if m.get("height_datum", "msl") == "msl" else 0.0
+        kw["ground_height_m"] = float(ground) + n_m
+    kw["reach_elev_deg"] = float(cfg["gnss"]["elev_mask_deg"])
+    return MapNlosParams(**kw)
+
+
+def map_covered_epochs(bmap: BuildingMap, table: RangeTable, truth_pos_ecef_m: np.ndarray, params: MapNlosParams | None = None) -> np.ndarray:
+    """(E,) bool: the map blocks at least one usable satellite at the truth position (``subsets.map_covered``)."""
+    out = np.zeros(table.n_epochs, bool)
+    for k, rows in enumerate(table.epoch_rows()):
+        rows = rows[table.usable[rows]]
+        if len(rows) and np.all(np.isfinite(truth_pos_ecef_m[k])):
+            out[k] = bool(bmap.blocked_rows(truth_pos_ecef_m[k], table.sat_pos_ecef_m[rows]).any())
+    return out
+
+
+def solve_map_method(cfg: dict, table: RangeTable, wls: Solution, method: str, facade_map: BuildingMap | None) -> Solution:
+    """Run one map-aided method (``wls_ne``, ``fgo_window_ne_cauchy``, ...) on a RangeTable.
+
+    When the map does not reach the drive (no building within
+    ``coverage_radius_m`` of any fix), the plain method runs and every
+    epoch's ``status`` says so.
+    """
+    base, kind = split_method(method)
+    t0 = time.perf_counter()
+    if facade_map is None:
+        raise ConfigError("map.buildings", f"method '{method}' needs a building map (map.buildings)")
+    p = map_params(cfg, facade_map)
+    fixes = wls.pos_ecef_m[np.all(np.isfinite(wls.pos_ecef_m), axis=1)]
+    near = facade_map.covers(fixes, p.coverage_radius_m + p.radius_m) if len(fixes) else np.zeros(0, bool)
+    if not near.any():
+        print(f"warning: {', '.join(facade_map.sources)}: the map does not reach the drive (no building within {p.coverage_radius_m:g} m of any fix); '{method}' runs as '{base}' without the map")
+        sol = _plain(cfg, table, wls, base)
+        sol.method = method
+        sol.status = np.array([s if s else NO_MAP_STATUS for s in sol.status], dtype=object)
+        return sol
+    lab = MapLabeler(facade_map, p)
+    if base == "wls":
+        sol, flagged = _wls_ne(table, wls, lab, float(cfg["gnss"]["max_gdop"]))
+        sol.n_nlos = np.bincount(table.epoch_idx[flagged], minlength=table.n_epochs)
+    elif base.startswith("fgo_"):
+        from fgnlos.graph.estimators import run_graph_detailed
+        from fgnlos.graph.params import resolve_params
+
+        gp = resolve_params(base, cfg.get("graph") or {})
+        src = MapNlosSource(lab, gp, len(table.epoch_idx), kind)
+        sol = run_graph_detailed(table, base, cfg.get("graph") or {}, init=wls, extra_sources=[src], per_row=False).solution
+        sol.n_nlos = np.bincount(table.epoch_idx[src.nlos], minlength=table.n_epochs)
+    else:
+        raise ConfigError("methods", f"'{method}': no map-aided form of '{base}'")
+    sol.method = method
+    sol.wall_s = time.perf_counter() - t0
+    log.info("method %s: %d map queries in %.3f s (%.0f us each)", method, lab.n_queries, lab.query_s, 1e6 * lab.query_s / max(lab.n_queries, 1))
+    return sol
+
+
+def _plain(cfg, table, wls, base):
+    if base == "wls":
+        return replace(wls, status=wls.status.copy())
+    from fgnlos.graph import run_graph
+
+    return run_graph(table, base, cfg.get("graph") or {}, init=wls)
