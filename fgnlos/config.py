@@ -52,11 +52,15 @@ DEFAULTS: dict[str, Any] = {
     "lidar": {},
     "sim": {},
     "ins": {},
+    # building map (fgnlos.maps): files (KML, GeoJSON, CSV height list), the datum of their heights
+    # ('msl' | 'ellipsoid') and the ground height in that datum; the NLOS knobs of
+    # fgnlos.nlos.map_methods.MapNlosParams are validated there
+    "map": {"buildings": [], "height_datum": "msl", "ground_height_m": None},
     "output": {"figures": True},
 }
 
 # sections whose inner keys are validated by their own stage
-OPEN_SECTIONS = ("graph", "nlos", "lidar", "sim", "ins")
+OPEN_SECTIONS = ("graph", "nlos", "lidar", "sim", "ins", "map")
 
 
 def _merge(base: dict, over: dict, prefix: str, source: str) -> dict:

@@ -135,7 +135,11 @@ def solve_methods(cfg: dict, table: RangeTable, wls: Solution, extras: dict | No
     for m in bar:
         bar.set_postfix_str(m)
         t0 = time.perf_counter()
-        if m == "wls":
+        if _is_map_method(cfg, m):
+            from fgnlos.nlos.map_methods import facade_map, solve_map_method
+
+            sol = solve_map_method(cfg, table, wls, m, facade_map(cfg, extras))
+        elif m == "wls":
             sol = wls
         elif m.startswith("fgo_"):
             from fgnlos.graph import run_graph
@@ -150,6 +154,12 @@ def solve_methods(cfg: dict, table: RangeTable, wls: Solution, extras: dict | No
         log.info("method %s: %d/%d epochs solved in %.3f s", m, int(sol.solved.sum()), len(sol.solved), sol.wall_s)
         out.append(sol)
     return out
+
+
+def _is_map_method(cfg, method):
+    from fgnlos.nlos.map_methods import is_map_method
+
+    return is_map_method(cfg, method)
 
 
 def _nlos_wls(cfg, table, method, extras):
@@ -241,7 +251,13 @@ def run_config(cfg: dict, out_dir: Path | None, progress: bool = True, written: 
             print(f"warning: {w}")
         sols = solve_methods(cfg, table, wls, extras, progress)
         errors, metrics = evaluate(cfg["dataset"] or Path(cfg["data"]["obs"]).name, sols, truth, float(cfg["data"]["truth_tolerance_s"]), table)
-        result = RunResult(cfg["dataset"], sols, errors, metrics, table, truth)
+        if (cfg.get("map") or {}).get("buildings"):
+            from fgnlos.nlos.map_figures import write_map_figures
+            from fgnlos.nlos.map_methods import map_subsets
+
+            metrics["subsets"] = map_subsets(cfg, table, truth, sols, errors, metrics["epochs_truth"], extras)
+            extras["map_figures"] = write_map_figures
+        result = RunResult(cfg["dataset"], sols, errors, metrics, table, truth, extras)
     elif kind == "sim":
         from fgnlos.pipeline_sim import run_sim_config, write_sim_figures
 
@@ -260,6 +276,9 @@ def run_config(cfg: dict, out_dir: Path | None, progress: bool = True, written: 
     else:
         raise ConfigError("kind", f"unknown job kind '{kind}' (rinex, sim, smartloc)")
     if out_dir is not None:
+        if "map_figures" in result.extras and cfg["output"]["figures"]:
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+            result.extras["map_figures"](Path(out_dir), cfg, result, written)
         write_outputs(Path(out_dir), cfg, result, written=written)
     return result
 

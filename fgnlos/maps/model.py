@@ -259,6 +259,4 @@ def load_building_map(paths, height_datum: str = "msl", ground_height_m: float |
         roof = r.height_m + n_m if r.height_kind == "roof" else ground + r.height_m
         e, nn, _ = pymap3d.geodetic2enu(r.ring_lonlat_deg[:, 1], r.ring_lonlat_deg[:, 0], 0.0, lat0, lon0, 0.0)
         buildings.append(Building(r.name, np.stack([e, nn], axis=1), float(roof), ground, r.source))
-    for w in warnings:
-        log.warning("%s", w)
     return BuildingMap(lat0, lon0, buildings, [str(p) for p in paths], warnings)

@@ -65,6 +65,7 @@ class MapNlosParams:
     ground_height_m: float | None = None  # ground, ELLIPSOIDAL [m] (the loader converts the config's datum)
     reach_elev_deg: float = 15.0
     wls_iterations: int = 4
+    wls_init: str = "shadow"  # 'shadow' (candidate scoring around the fix) | 'relabel' (labels re-evaluated at each fix)
     model: str = "mixture"  # 'fraction' (rule 2 alone) | 'mixture' (rule 2 as the prior of a LOS/NLOS max-mixture)
     map_error_rate: float = 0.05  # the prior never leaves [e, 1-e]: footprints 1-2 m off, missing buildings
     max_delay_m: float = 100.0  # NLOS delay bound: eq. 7-9, 2 alpha cos(el) <= 2 x 50 m street-facing facade
@@ -218,6 +219,94 @@ class MapNlosSource:
         return out
 
 
+def _mixture_loglik(blocked: np.ndarray, res: np.ndarray, sigma: np.ndarray, p: MapNlosParams) -> np.ndarray:
+    """Log-likelihood of residuals (K,R) under the per-candidate map labels (K,R): the mixture of :func:`mixture_nlos`."""
+    from scipy.special import ndtr
+
+    z = res / sigma
+    los = np.exp(-0.5 * z * z) / (np.sqrt(2 * np.pi) * sigma)
+    nlos = (ndtr(z) - ndtr((res - p.max_delay_m) / sigma)) / p.max_delay_m
+    prior = np.where(blocked, 1.0 - p.map_error_rate, p.map_error_rate)
+    return np.log(prior * nlos + (1.0 - prior) * los + 1e-300).sum(axis=1)
+
+
+def shadow_match(lab: MapLabeler, pos_ecef_m, sat_pos_ecef_m, pr_m, sigma_m, systems, radius_m: float, step_m: float):
+    """Candidate scoring for an initial fix (shadow matching with ranging).
+
+    Every candidate c on a ``step_m`` grid within ``radius_m`` of the fix
+    (outside footprints) gets the map's labels AT c, each constellation's clock
+    from the median residual of its rows predicted LOS there, and the
+    log-likelihood of all residuals under those labels (the LOS/NLOS mixture).
+    Returns (best candidate ECEF, its NLOS decisions, its log-likelihood).
+    """
+    from fgnlos.gnss.geometry import geometric_range
+
+    bmap, p = lab.map, lab.p
+    c0 = bmap.enu(pos_ecef_m)[0]
+    if p.ground_height_m is not None:
+        c0[2] = p.ground_height_m + p.antenna_height_m
+    x0 = bmap.ecef(c0)[0]
+    az, el = bmap.direction_enu(sat_pos_ecef_m, x0)
+    vis = visibility(bmap, c0, az, el, disc_offsets(radius_m, step_m))
+    cand = vis.candidates_enu_m
+    rng0, los = geometric_range(sat_pos_ecef_m, x0)
+    d_ecef = bmap.ecef(cand) - x0  # (K,3)
+    # range(c) ~= range(x0) - u.(c - x0) with u the unit vector receiver -> satellite
+    res = pr_m[None, :] - (rng0[None, :] - d_ecef @ los.T)
+    blk = vis.blocked
+    out = np.empty_like(res)
+    for s in set(systems.tolist()):
+        m = systems == s
+        r = np.where(blk[:, m], np.nan, res[:, m])
+        clk = np.nanmedian(np.where(np.all(np.isnan(r), axis=1, keepdims=True), res[:, m], r), axis=1)
+        out[:, m] = res[:, m] - clk[:, None]
+    s_m = np.sqrt(sigma_m**2 + step_m**2 / 12.0)[None, :]
+    ll = _mixture_loglik(blk, out, s_m, p)
+    b = int(np.argmax(ll))
+    dec = mixture_nlos(blk[b].astype(float), out[b], sigma_m, replace(p, radius_m=step_m))
+    return bmap.ecef(cand[b : b + 1])[0], dec, float(ll[b])
+
+
+def _wls_shadow(table: RangeTable, wls: Solution, lab: MapLabeler, max_gdop: float, radius_m: float = 30.0, step_m: float = 2.0):
+    """WLS from the shadow-matching candidate: its NLOS rows left out (or inflated), solved from it."""
+    from fgnlos.gnss.wls import WlsParams, solve_wls
+
+    n = len(table.epoch_idx)
+    excl = np.zeros(n, bool)
+    infl = np.zeros(n, bool)
+    x0 = np.where(np.isfinite(wls.pos_ecef_m), wls.pos_ecef_m, 0.0)
+    for k, rows in enumerate(table.epoch_rows()):
+        rows = rows[table.usable[rows]]
+        if len(rows) < 5 or not np.all(np.isfinite(wls.pos_ecef_m[k])):
+            continue
+        sysl = table.sat[rows].astype("<U1")
+        best, nl, _ = shadow_match(lab, wls.pos_ecef_m[k], table.sat_pos_ecef_m[rows], table.pseudorange_m[rows], table.sigma_m[rows].astype(float), sysl, radius_m, step_m)
+        e = _keep_minimum(nl, nl.astype(float), len(set(sysl.tolist()))) if lab.p.nlos_action == "exclude" else np.zeros_like(nl)
+        excl[rows[e]] = True
+        infl[rows[nl & ~e]] = True
+        x0[k] = best
+    sigma0 = table.sigma_m.astype(float)
+    t = replace(table, usable=table.usable & ~excl, sigma_m=np.where(infl, sigma0 * lab.p.inflate_factor, sigma0), nlos_flag=excl | infl)
+    sol = solve_wls(t, WlsParams(max_gdop=max_gdop), method="wls_ne", x0_ecef_m=x0)
+    lost = wls.solved & ~sol.solved
+    if lost.any():
+        # no epoch lost to the map: where leaving rows out broke the geometry, they are kept inflated
+        back = excl & lost[table.epoch_idx]
+        t2 = replace(t, usable=t.usable | back, sigma_m=np.where(back, sigma0 * lab.p.inflate_factor, t.sigma_m))
+        sol2 = solve_wls(t2, WlsParams(max_gdop=max_gdop), method="wls_ne", x0_ecef_m=x0)
+        for name in ("pos_ecef_m", "n_used", "hdop", "pdop", "status"):
+            getattr(sol, name)[lost] = getattr(sol2, name)[lost]
+        for sname, v in sol2.clock_m.items():
+            sol.clock_m.setdefault(sname, np.full(len(lost), np.nan))[lost] = v[lost]
+        excl &= ~back
+        infl |= back
+        still = wls.solved & ~sol.solved
+        for name in ("pos_ecef_m", "n_used", "hdop", "pdop"):
+            getattr(sol, name)[still] = getattr(wls, name)[still]
+        sol.status[still] = "map labels left no solvable geometry: the plain fix"
+    return sol, excl | infl
+
+
 def _wls_ne(table: RangeTable, wls: Solution, lab: MapLabeler, max_gdop: float) -> tuple[Solution, np.ndarray]:
     """Snapshot WLS with map labels re-evaluated at each new fix until they stop changing."""
     from fgnlos.gnss.wls import WlsParams, solve_wls
@@ -254,18 +343,69 @@ def _wls_ne(table: RangeTable, wls: Solution, lab: MapLabeler, max_gdop: float) 
     return sol, excl_prev[0] | excl_prev[1] if excl_prev is not None else np.zeros(len(table.epoch_idx), bool)
 
 
+MAP_FILE_KEYS = ("buildings", "height_datum", "ground_height_m")
+
+
 def map_params(cfg: dict, bmap: BuildingMap) -> MapNlosParams:
-    """MapNlosParams from the ``map:`` section (ground height converted to ellipsoidal)."""
+    """MapNlosParams from the ``map:`` section (unknown keys rejected by name; ground made ellipsoidal)."""
+    from fgnlos.config import dataclass_from_dict
     from fgnlos.maps.geoid import undulation_m
 
-    m = cfg.get("map") or {}
-    kw = {k: m[k] for k in ("radius_m", "step_m", "nlos_fraction", "nlos_action", "inflate_factor", "antenna_height_m", "wls_iterations", "coverage_radius_m", "model", "map_error_rate", "max_delay_m") if m.get(k) is not None}
+    m = dict(cfg.get("map") or {})
+    knobs = {k: v for k, v in m.items() if k not in MAP_FILE_KEYS}
+    for bad in ("ground_height_m", "reach_elev_deg"):
+        if bad in knobs:
+            raise ConfigError(f"map.{bad}", "no such config key")
+    p = dataclass_from_dict(MapNlosParams, knobs, "map")
     ground = m.get("ground_height_m")
+    kw = {"reach_elev_deg": float(cfg["gnss"]["elev_mask_deg"])}
     if ground is not None:
         n_m = float(undulation_m(bmap.origin_lat_deg, bmap.origin_lon_deg)[0]) if m.get("height_datum", "msl") == "msl" else 0.0
         kw["ground_height_m"] = float(ground) + n_m
-    kw["reach_elev_deg"] = float(cfg["gnss"]["elev_mask_deg"])
-    return MapNlosParams(**kw)
+    return replace(p, **kw)
+
+
+def is_map_method(cfg: dict, method: str) -> bool:
+    """True for an ``_ne``/``_nc`` method when ``map.buildings`` is set (the map is then its facade source)."""
+    return bool((cfg.get("map") or {}).get("buildings")) and any(p in ("ne", "nc") for p in method.split("_"))
+
+
+def facade_map(cfg: dict, cache: dict | None = None) -> BuildingMap:
+    """The run's BuildingMap from ``map.*`` (read once per run when ``cache`` is given)."""
+    from fgnlos.maps import load_building_map
+
+    if cache is not None and "facade_map" in cache:
+        return cache["facade_map"]
+    m = cfg.get("map") or {}
+    ground = m.get("ground_height_m")
+    warnings: list = []
+    bmap = load_building_map(m["buildings"], m.get("height_datum", "msl"), None if ground is None else float(ground), warnings)
+    for w in warnings:
+        print(f"warning: {w}")
+    if cache is not None:
+        cache["facade_map"] = bmap
+    return bmap
+
+
+def map_subsets(cfg: dict, table: RangeTable, truth, solutions: list, errors: dict, epochs_truth: int, cache: dict | None = None) -> dict:
+    """``metrics.json`` ``subsets.map_covered``: the statistics on the epochs where the map blocks a satellite at the truth."""
+    from fgnlos.evaluation.metrics import ErrorSeries, error_stats, truth_ecef
+
+    if truth is None or not errors or not (cfg.get("map") or {}).get("buildings"):
+        return {}
+    bmap = facade_map(cfg, cache)
+    any_err = next(iter(errors.values()))
+    tp = np.full((table.n_epochs, 3), np.nan)
+    has = any_err.truth_idx >= 0
+    tp[has] = truth_ecef(truth)[any_err.truth_idx[has]]
+    cov = map_covered_epochs(bmap, table, tp)
+    out = {"epochs": int(cov.sum()), "methods": {}}
+    for sol in solutions:
+        e = errors[sol.method]
+        keep = cov & (e.truth_idx >= 0)
+        sub = ErrorSeries(e.truth_idx[keep], e.enu_m[keep], e.err_h_m[keep], e.err_3d_m[keep])
+        out["methods"][sol.method] = error_stats(sub, int(cov.sum()), sol.wall_s)
+    return {"map_covered": out}
 
 
 def map_covered_epochs(bmap: BuildingMap, table: RangeTable, truth_pos_ecef_m: np.ndarray, params: MapNlosParams | None = None) -> np.ndarray:
@@ -300,7 +440,7 @@ def solve_map_method(cfg: dict, table: RangeTable, wls: Solution, method: str, f
         return sol
     lab = MapLabeler(facade_map, p)
     if base == "wls":
-        sol, flagged = _wls_ne(table, wls, lab, float(cfg["gnss"]["max_gdop"]))
+        sol, flagged = (_wls_shadow if p.wls_init == "shadow" else _wls_ne)(table, wls, lab, float(cfg["gnss"]["max_gdop"]))
         sol.n_nlos = np.bincount(table.epoch_idx[flagged], minlength=table.n_epochs)
     elif base.startswith("fgo_"):
         from fgnlos.graph.estimators import run_graph_detailed
