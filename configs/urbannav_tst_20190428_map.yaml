@@ -37,3 +37,4 @@ map:
   radius_m: 10.0
   step_m: 2.0
   model: mixture
+  nlos_action: inflate       # NLOS rows kept with sigma x inflate_factor (10) under the kernel

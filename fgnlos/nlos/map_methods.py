@@ -31,6 +31,7 @@ would see over a 20 m roof; otherwise the estimate's own height.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, replace
 
@@ -59,7 +60,7 @@ class MapNlosParams:
     radius_m: float = 10.0
     step_m: float = 2.0
     nlos_fraction: float = 0.9
-    nlos_action: str = "exclude"
+    nlos_action: str = "inflate"
     inflate_factor: float = 10.0
     antenna_height_m: float = 2.0
     ground_height_m: float | None = None  # ground, ELLIPSOIDAL [m] (the loader converts the config's datum)
@@ -129,6 +130,14 @@ def _keep_minimum(nlos: np.ndarray, frac: np.ndarray, n_systems: int) -> np.ndar
     return out
 
 
+_ERF = np.frompyfunc(math.erf, 1, 1)
+
+
+def ndtr(x) -> np.ndarray:
+    """Standard normal CDF (math.erf: scipy.special's import costs 0.4 s, these are a few values per epoch)."""
+    return 0.5 * (1.0 + _ERF(np.asarray(x, float) / math.sqrt(2.0)).astype(float))
+
+
 def mixture_nlos(frac: np.ndarray, residual_m: np.ndarray, sigma_m: np.ndarray, p: MapNlosParams) -> np.ndarray:
     """Max-mixture decision of each row at a linearisation point: NLOS when that component is the larger.
 
@@ -138,8 +147,6 @@ def mixture_nlos(frac: np.ndarray, residual_m: np.ndarray, sigma_m: np.ndarray, 
     [0, max_delay_m] (delays are positive, conventions.md). Prior P(NLOS) =
     the blocked fraction clipped to [e, 1 - e].
     """
-    from scipy.special import ndtr
-
     s = np.sqrt(sigma_m**2 + (0.5 * p.radius_m) ** 2)
     z = residual_m / s
     los = np.exp(-0.5 * z * z) / (np.sqrt(2 * np.pi) * s)
@@ -221,8 +228,6 @@ class MapNlosSource:
 
 def _mixture_loglik(blocked: np.ndarray, res: np.ndarray, sigma: np.ndarray, p: MapNlosParams) -> np.ndarray:
     """Log-likelihood of residuals (K,R) under the per-candidate map labels (K,R): the mixture of :func:`mixture_nlos`."""
-    from scipy.special import ndtr
-
     z = res / sigma
     los = np.exp(-0.5 * z * z) / (np.sqrt(2 * np.pi) * sigma)
     nlos = (ndtr(z) - ndtr((res - p.max_delay_m) / sigma)) / p.max_delay_m
