@@ -1,0 +1,76 @@
+"""Map-aided methods on the real TST drive with the shared building model.
+
+Bounds sit ~10% above the figures measured by
+  fgnlos run configs/urbannav_tst_20190428_map.yaml --out /tmp/map
+(485/485 epochs each; 2D RMSE wls 24.07, wls_ne 12.67, fgo_window_cauchy 7.80,
+fgo_window_ne_cauchy 6.81, fgo_window_tdcp_cauchy 6.65, fgo_window_tdcp_ne_cauchy 5.72;
+on the 290 map-covered epochs fgo_window_tdcp_ne_cauchy 6.44 against 7.55 plain).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fgnlos.config import load_config
+from fgnlos.datasets import TST_2019
+from fgnlos.evaluation.metrics import error_stats, errors_against_truth
+from fgnlos.nlos.map_methods import NO_MAP_STATUS, facade_map, map_subsets, solve_map_method
+from fgnlos.pipeline import load_rinex_drive
+
+from tests.conftest import require_shared
+
+CONFIG = Path(__file__).resolve().parents[2] / "configs" / "urbannav_tst_20190428_map.yaml"
+
+
+@pytest.fixture(scope="module")
+def tst_map():
+    require_shared(TST_2019)
+    require_shared("urbannav-hk-tst-buildings", "demo_HK_TST_fix.kml")
+    cfg = load_config(CONFIG)
+    _, _, table, wls, truth = load_rinex_drive(cfg)
+    cache: dict = {}
+    return cfg, table, wls, truth, facade_map(cfg, cache), cache
+
+
+def _rmse(sol, truth):
+    return error_stats(errors_against_truth(sol, truth, 0.1), 485, 0.0)
+
+
+def test_map_aided_window_and_wls_on_tst(tst_map):
+    from fgnlos.graph import run_graph
+
+    cfg, table, wls, truth, bmap, cache = tst_map
+    assert len(bmap.buildings) == 39
+    plain = run_graph(table, "fgo_window_tdcp_cauchy", cfg["graph"], init=wls)
+    aided = solve_map_method(cfg, table, wls, "fgo_window_tdcp_ne_cauchy", bmap)
+    wls_ne = solve_map_method(cfg, table, wls, "wls_ne", bmap)
+    s_plain, s_aided, s_wls, s_wls_ne = (_rmse(s, truth) for s in (plain, aided, wls, wls_ne))
+    assert s_aided["epochs_solved"] == s_plain["epochs_solved"] == s_wls_ne["epochs_solved"] == 485  # no epoch lost
+    assert s_aided["h_rmse_m"] <= 6.3  # measured 5.72
+    assert s_aided["h_rmse_m"] <= 0.9 * s_plain["h_rmse_m"]  # measured 0.86x
+    assert s_wls_ne["h_rmse_m"] <= 13.9  # measured 12.67
+    assert s_wls_ne["h_rmse_m"] <= s_wls["h_rmse_m"]
+    assert int(aided.n_nlos.sum()) > 1000  # rows the map called NLOS (measured 1886)
+    errors = {s.method: errors_against_truth(s, truth, 0.1) for s in (plain, aided)}
+    sub = map_subsets(cfg, table, truth, [plain, aided], errors, 485, cache)["map_covered"]
+    assert sub["epochs"] == 290  # rays blocked at the truth on 290 of 485 epochs (geoid applied to the roofs)
+    assert sub["methods"]["fgo_window_tdcp_ne_cauchy"]["h_rmse_m"] <= 0.9 * sub["methods"]["fgo_window_tdcp_cauchy"]["h_rmse_m"]
+
+
+def test_map_that_does_not_reach_the_drive(tst_map, tmp_path, capsys):
+    cfg, table, wls, truth, _, _ = tst_map
+    # one block 3 km north of the loop
+    lo, la = 114.178, 22.33
+    ring = f"{lo},{la},40 {lo + 0.0003},{la},40 {lo + 0.0003},{la + 0.0003},40 {lo},{la},40"
+    kml = tmp_path / "far.kml"
+    kml.write_text(f'<kml xmlns="http://www.opengis.net/kml/2.2"><Document><Placemark><name>far</name><LineString>'
+                   f"<extrude>1</extrude><altitudeMode>absolute</altitudeMode><coordinates>{ring}</coordinates></LineString></Placemark></Document></kml>")
+    cfg2 = {**cfg, "map": {**cfg["map"], "buildings": [str(kml)]}}
+    sol = solve_map_method(cfg2, table, wls, "wls_ne", facade_map(cfg2))
+    out = capsys.readouterr().out
+    assert "does not reach the drive" in out and out.count("\n") == 1
+    assert np.allclose(sol.pos_ecef_m, wls.pos_ecef_m, equal_nan=True)
+    assert all(s == NO_MAP_STATUS for s in sol.status[wls.solved])
