@@ -40,52 +40,55 @@ class Visibility:
     candidates_enu_m: np.ndarray  # (K,3) candidates used (outside footprints)
 
 
-def _ray_edges(bmap: BuildingMap, c, ux, uy, tan_el, radius_m):
-    """(R, J) edge indices per ray (padded with -1) that a ray from the disc can cross."""
-    ax, ay, bx, by = bmap.ax, bmap.ay, bmap.bx, bmap.by
-    la = (ax - c[0])[None, :] * uy[:, None] - (ay - c[1])[None, :] * ux[:, None]  # lateral offset (right of the ray)
-    lb = (bx - c[0])[None, :] * uy[:, None] - (by - c[1])[None, :] * ux[:, None]
-    fa = (ax - c[0])[None, :] * ux[:, None] + (ay - c[1])[None, :] * uy[:, None]  # forward distance
-    fb = (bx - c[0])[None, :] * ux[:, None] + (by - c[1])[None, :] * uy[:, None]
-    reach = np.maximum(bmap.edge_roof_m[None, :] - c[2], 0.0) / np.maximum(tan_el[:, None], 1e-3)
-    ok = (np.minimum(la, lb) <= radius_m) & (np.maximum(la, lb) >= -radius_m)
-    ok &= (np.maximum(fa, fb) > -radius_m) & (np.minimum(fa, fb) < reach + radius_m)
-    counts = ok.sum(axis=1)
-    J = int(counts.max()) if len(counts) else 0
-    idx = np.full((len(ux), max(J, 1)), -1, dtype=int)
-    r, e = np.nonzero(ok)
-    pos = np.arange(len(r)) - np.repeat(np.cumsum(counts) - counts, counts)
-    idx[r, pos] = e
-    return idx
-
-
 def visibility(bmap: BuildingMap, center_enu_m, az_rad, el_rad, offsets_m: np.ndarray) -> Visibility:
-    """Blocked fraction of R rays (az/el, map ENU) over ``center + offsets`` (candidates at the centre's height)."""
+    """Blocked fraction of R rays (az/el, map ENU) over ``center + offsets`` (candidates at the centre's height).
+
+    In each ray's frame (lateral q to its right, forward f) a candidate at
+    (q_c, f_c) is blocked by an edge spanning [q_lo, q_hi] laterally when
+    q_lo <= q_c <= q_hi and the edge's forward position there, f_e(q_c),
+    lies ahead by 0 < f_e - f_c < (roof - z) / tan(el): the crossing below the
+    roof of :meth:`BuildingMap.blocked`, all candidates sharing the height z.
+    """
     c = np.asarray(center_enu_m, float)
     az = np.asarray(az_rad, float)
     el = np.asarray(el_rad, float)
-    cand = np.column_stack([c[0] + offsets_m[:, 0], c[1] + offsets_m[:, 1], np.full(len(offsets_m), c[2])])
-    out_side = ~bmap.inside(cand[:, :2]) if len(bmap.buildings) else np.ones(len(cand), bool)
-    if out_side.any():
-        cand = cand[out_side]
+    off = np.asarray(offsets_m, float)
+    if len(bmap.buildings):
+        keep = ~bmap.inside(c[:2] + off)
+        if keep.any():
+            off = off[keep]
+    cand = np.column_stack([c[0] + off[:, 0], c[1] + off[:, 1], np.full(len(off), c[2])])
     R = len(az)
     if R == 0 or len(bmap.ax) == 0:
         return Visibility(np.zeros(R), np.zeros((len(cand), R), bool), cand)
-    ux, uy, te = np.sin(az), np.cos(az), np.tan(el)
-    radius = float(np.max(np.hypot(offsets_m[:, 0], offsets_m[:, 1]))) if len(offsets_m) else 0.0
-    idx = _ray_edges(bmap, c, ux, uy, te, radius + 1e-6)
-    valid = idx >= 0
-    e = np.where(valid, idx, 0)
-    ax, ay = bmap.ax[e], bmap.ay[e]  # (R,J)
-    dx, dy = bmap.bx[e] - ax, bmap.by[e] - ay
-    roof = np.where(valid, bmap.edge_roof_m[e], -np.inf)
-    ox, oy, oz = cand[:, 0, None, None], cand[:, 1, None, None], cand[:, 2, None, None]  # (K,1,1)
-    wx, wy = ax[None] - ox, ay[None] - oy  # (K,R,J)
-    uxr, uyr, ter = ux[None, :, None], uy[None, :, None], te[None, :, None]
-    den = uxr * dy[None] - uyr * dx[None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (wx * dy[None] - wy * dx[None]) / den
-        s = (wx * uyr - wy * uxr) / den
-        hit = (s >= 0.0) & (s <= 1.0) & (t > 0.0) & (oz + t * ter < roof[None])
-    blocked = hit.any(axis=-1)
+    ux, uy = np.sin(az), np.cos(az)
+    radius = float(np.max(np.hypot(off[:, 0], off[:, 1]))) + 1e-6
+    # ray frames: lateral axis (uy, -ux), forward axis (ux, uy)
+    ax, ay, bx, by = bmap.ax - c[0], bmap.ay - c[1], bmap.bx - c[0], bmap.by - c[1]
+    qa = np.outer(uy, ax) - np.outer(ux, ay)
+    qb = np.outer(uy, bx) - np.outer(ux, by)
+    fa = np.outer(ux, ax) + np.outer(uy, ay)
+    fb = np.outer(ux, bx) + np.outer(uy, by)
+    L = np.maximum(bmap.edge_roof_m[None, :] - c[2], 0.0) / np.maximum(np.tan(el), 1e-3)[:, None]
+    qlo, qhi = np.minimum(qa, qb), np.maximum(qa, qb)
+    ok = (qlo <= radius) & (qhi >= -radius) & (np.maximum(fa, fb) > -radius) & (np.minimum(fa, fb) < L + radius) & (qhi > qlo)
+    r, e = np.nonzero(ok)
+    if len(r) == 0:
+        return Visibility(np.zeros(R), np.zeros((len(cand), R), bool), cand)
+    counts = np.bincount(r, minlength=R)
+    J = int(counts.max())
+    slot = np.arange(len(r)) - np.repeat(np.cumsum(counts) - counts, counts)
+    # padded (R,J) edge parameters; an empty slot has q_lo > q_hi and never blocks
+    QLO = np.full((R, J), 1.0); QHI = np.full((R, J), -1.0)
+    A = np.zeros((R, J)); B = np.zeros((R, J)); LL = np.zeros((R, J))
+    beta = (fb[r, e] - fa[r, e]) / (qb[r, e] - qa[r, e])
+    QLO[r, slot], QHI[r, slot] = qlo[r, e], qhi[r, e]
+    B[r, slot] = beta
+    A[r, slot] = fa[r, e] - beta * qa[r, e]
+    LL[r, slot] = L[r, e]
+    qc = off @ np.stack([uy, -ux])  # (K,R) candidates' lateral coordinate in each ray frame
+    fc = off @ np.stack([ux, uy])  # (K,R) forward
+    q = qc[:, :, None]
+    dt = A[None] + B[None] * q - fc[:, :, None]
+    blocked = ((q >= QLO[None]) & (q <= QHI[None]) & (dt > 0.0) & (dt < LL[None])).any(axis=-1)
     return Visibility(blocked.mean(axis=0), blocked, cand)

@@ -68,6 +68,12 @@ class BuildingMap:
         self.edge_roof_m = cat(roof)
         self.edge_building = cat(bid).astype(int)
         self.tree = STRtree(self.polygons)
+        self.all_edges = np.arange(len(self.ax))
+        if len(self.ax):
+            xs, ys = np.concatenate([self.ax, self.bx]), np.concatenate([self.ay, self.by])
+            self._corners = np.array([[xs.min(), ys.min()], [xs.min(), ys.max()], [xs.max(), ys.min()], [xs.max(), ys.max()]])
+        else:
+            self._corners = np.zeros((0, 2))
         self.roof_h_m = np.array([b.roof_h_m for b in self.buildings])
         self._edges_of = [np.flatnonzero(self.edge_building == i) for i in range(len(self.buildings))]
 
@@ -104,8 +110,14 @@ class BuildingMap:
         return float(x.min()), float(y.min()), float(x.max()), float(y.max())
 
     def edges_near(self, xy_m, radius_m: float) -> np.ndarray:
-        """Indices of the edges of the buildings within ``radius_m`` of a point (STRtree)."""
+        """Indices of the edges of the buildings within ``radius_m`` of a point (STRtree).
+
+        When the whole map lies within the radius, all edges (no tree query: 40 us saved per epoch).
+        """
         from shapely.geometry import Point
+
+        if len(self._corners) and np.max(np.hypot(self._corners[:, 0] - xy_m[0], self._corners[:, 1] - xy_m[1])) <= radius_m:
+            return self.all_edges
 
         idx = self.tree.query(Point(float(xy_m[0]), float(xy_m[1])), predicate="dwithin", distance=float(radius_m))
         if len(idx) == 0:
@@ -118,15 +130,16 @@ class BuildingMap:
         return max(top, 0.0) / max(np.tan(elev_min_rad), 1e-3)
 
     def inside(self, xy_m) -> np.ndarray:
-        """(n,) bool: points inside a footprint."""
+        """(n,) bool: points inside a footprint (one prepared MultiPolygon, vectorised)."""
         import shapely
 
         xy = np.atleast_2d(np.asarray(xy_m, float))
-        pts = shapely.points(xy[:, 0], xy[:, 1])
-        hit = self.tree.query(pts, predicate="within")
-        out = np.zeros(len(xy), bool)
-        out[hit[0]] = True
-        return out
+        if not self.polygons:
+            return np.zeros(len(xy), bool)
+        if getattr(self, "_union", None) is None:
+            self._union = shapely.union_all(self.polygons)
+            shapely.prepare(self._union)
+        return shapely.contains_xy(self._union, xy[:, 0], xy[:, 1])
 
     def blocked(self, pos_enu_m, az_rad, el_rad, edges: np.ndarray | None = None) -> np.ndarray:
         """Ray-blocking test: ``pos`` (..., 3), ``az``/``el`` broadcastable to pos[..., 0]. Returns bool of that shape.
@@ -157,12 +170,51 @@ class BuildingMap:
             hit = (s >= 0.0) & (s <= 1.0) & (t > 0.0) & (oz + t * te < roof)
         return hit.any(axis=-1)
 
+    def blocked_at(self, p_enu_m, az_rad, el_rad, edges: np.ndarray | None = None) -> np.ndarray:
+        """(R,) bool: the ray test of :meth:`blocked` from ONE position, in O(R x edges) cheap steps.
+
+        A ray from p at azimuth az crosses a segment exactly when az lies in
+        the segment's azimuth span seen from p (the shorter arc); only those
+        (ray, edge) pairs get their crossing distance t and the roof test.
+        ``edges`` default: those within the highest roof's reach above the
+        lowest ray (:meth:`edges_near`).
+        """
+        p = np.asarray(p_enu_m, float)
+        az = np.asarray(az_rad, float)
+        el = np.asarray(el_rad, float)
+        out = np.zeros(len(az), bool)
+        if len(az) == 0 or len(self.ax) == 0:
+            return out
+        if edges is None:
+            edges = self.edges_near(p[:2], self.reach_m(p[2], float(el.min())))
+        ax, ay = self.ax[edges] - p[0], self.ay[edges] - p[1]
+        bx, by = self.bx[edges] - p[0], self.by[edges] - p[1]
+        two_pi = 2 * np.pi
+        ea, eb = np.arctan2(ax, ay), np.arctan2(bx, by)  # clockwise from north
+        w = np.mod(eb - ea, two_pi)
+        flip = w > np.pi
+        lo = np.where(flip, eb, ea)
+        width = np.where(flip, two_pi - w, w)
+        lo = np.mod(lo, two_pi)  # [0, 2pi) like az; np.mod over rays x edges would cost 30 ns an element
+        x = np.mod(az, two_pi)[:, None] - lo[None, :]  # (-2pi, 2pi)
+        x += two_pi * (x < 0.0)
+        r, j = np.nonzero(x <= width[None, :])
+        if len(r) == 0:
+            return out
+        ux, uy = np.sin(az[r]), np.cos(az[r])
+        dx, dy = bx[j] - ax[j], by[j] - ay[j]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (ax[j] * dy - ay[j] * dx) / (ux * dy - uy * dx)
+            hit = (t > 0.0) & (p[2] + t * np.tan(el[r]) < self.edge_roof_m[edges][j])
+        out[r[hit]] = True
+        return out
+
     def blocked_rows(self, rx_pos_ecef_m, sat_pos_ecef_m, radius_m: float | None = None) -> np.ndarray:
         """NLOS test of (n,) satellites seen from one receiver position (ECEF), in the map's frame."""
         p = self.enu(rx_pos_ecef_m)[0]
         az, el = self.direction_enu(sat_pos_ecef_m, rx_pos_ecef_m)
         edges = None if radius_m is None else self.edges_near(p[:2], radius_m)
-        return self.blocked(p[None, :], az, el, edges)
+        return self.blocked_at(p, az, el, edges)
 
     def covers(self, pos_ecef_m, radius_m: float) -> np.ndarray:
         """(n,) bool: a building of the map lies within ``radius_m`` of each position."""

@@ -42,7 +42,37 @@ def test_visibility_fraction_across_a_shadow_edge():
     # candidates inside the footprint are dropped (a vehicle is not inside a building)
     v2 = visibility(m, np.array([25.0, 0.0, 2.0]), np.radians([0.0]), np.radians([30.0]), off)
     assert np.all(v2.candidates_enu_m[:, 0] < 20.0 + 1e-9)
-    # the pruned per-ray edge test agrees with the brute-force one
-    c = v.candidates_enu_m
-    brute = m.blocked(c[:, None, :], np.radians([90.0, 270.0])[None, :], np.radians([30.0, 30.0])[None, :])
+
+
+def test_visibility_equals_the_brute_force_test_in_a_random_city():
+    rng = np.random.default_rng(5)
+    bs = []
+    for i in range(30):
+        c = rng.uniform(-60, 60, 2)
+        ang = np.sort(rng.uniform(0, 2 * np.pi, 6))
+        ring = c + rng.uniform(3, 9) * np.stack([np.cos(ang), np.sin(ang)], 1)
+        bs.append(Building(f"b{i}", np.vstack([ring, ring[:1]]), float(rng.uniform(10, 90)), 0.0, "test"))
+    m = BuildingMap(22.3, 114.17, bs)
+    az = rng.uniform(0, 2 * np.pi, 25)
+    el = np.radians(rng.uniform(10, 80, 25))
+    v = visibility(m, np.array([0.31, -0.17, 2.0]), az, el, disc_offsets(10.0, 2.0))
+    brute = m.blocked(v.candidates_enu_m[:, None, :], az[None, :], el[None, :])
     assert np.array_equal(brute, v.blocked)
+    assert 0.05 < v.blocked.mean() < 0.95
+
+
+def test_single_position_test_equals_the_brute_force_one():
+    rng = np.random.default_rng(3)
+    bs = []
+    for i in range(30):
+        c = rng.uniform(-80, 80, 2)
+        ang = np.sort(rng.uniform(0, 2 * np.pi, 6))
+        ring = c + rng.uniform(3, 9) * np.stack([np.cos(ang), np.sin(ang)], 1)
+        bs.append(Building(f"b{i}", np.vstack([ring, ring[:1]]), float(rng.uniform(10, 90)), 0.0, "test"))
+    m = BuildingMap(22.3, 114.17, bs)
+    az = rng.uniform(0, 2 * np.pi, 400)
+    el = np.radians(rng.uniform(5, 85, 400))
+    for p in ([0.0, 0.0, 2.0], [10.0, -20.0, 5.0]):
+        fast = m.blocked_at(np.array(p), az, el)
+        assert np.array_equal(fast, m.blocked(np.array([p]), az, el))
+        assert 0.1 < fast.mean() < 0.9
