@@ -48,8 +48,17 @@ class BuildingMap:
     buildings: list[Building]
     sources: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    origin_undulation_m: float = 0.0  # EGM2008 N at the origin (for config heights given in MSL)
 
     def __post_init__(self):
+        import pymap3d
+
+        # ENU <-> ECEF as one rotation about the origin (pymap3d's conversion, hoisted: 30 us a call less)
+        la, lo = np.radians(self.origin_lat_deg), np.radians(self.origin_lon_deg)
+        self._o_ecef = np.array(pymap3d.geodetic2ecef(self.origin_lat_deg, self.origin_lon_deg, 0.0), float)
+        self._R = np.array([[-np.sin(lo), np.cos(lo), 0.0],
+                            [-np.sin(la) * np.cos(lo), -np.sin(la) * np.sin(lo), np.cos(la)],
+                            [np.cos(la) * np.cos(lo), np.cos(la) * np.sin(lo), np.sin(la)]])
         from shapely import STRtree
         from shapely.geometry import Polygon
 
@@ -80,25 +89,17 @@ class BuildingMap:
     # ---- frames
     def enu(self, pos_ecef_m) -> np.ndarray:
         """(n,3) ENU [m] of ECEF positions (n,3)."""
-        import pymap3d
-
         p = np.atleast_2d(np.asarray(pos_ecef_m, dtype=float))
-        e, n, u = pymap3d.ecef2enu(p[:, 0], p[:, 1], p[:, 2], self.origin_lat_deg, self.origin_lon_deg, 0.0)
-        return np.stack([e, n, u], axis=1)
+        return (p - self._o_ecef) @ self._R.T
 
     def ecef(self, pos_enu_m) -> np.ndarray:
-        import pymap3d
-
         p = np.atleast_2d(np.asarray(pos_enu_m, dtype=float))
-        x, y, z = pymap3d.enu2ecef(p[:, 0], p[:, 1], p[:, 2], self.origin_lat_deg, self.origin_lon_deg, 0.0)
-        return np.stack([x, y, z], axis=1)
+        return p @ self._R + self._o_ecef
 
     def direction_enu(self, sat_pos_ecef_m, rx_pos_ecef_m) -> tuple[np.ndarray, np.ndarray]:
         """Azimuth (clockwise from north) and elevation [rad] in the MAP's ENU frame of each satellite seen from rx."""
-        import pymap3d
-
-        d = np.asarray(sat_pos_ecef_m, float) - np.asarray(rx_pos_ecef_m, float)
-        e, n, u = pymap3d.ecef2enuv(d[..., 0], d[..., 1], d[..., 2], self.origin_lat_deg, self.origin_lon_deg)
+        d = (np.asarray(sat_pos_ecef_m, float) - np.asarray(rx_pos_ecef_m, float)) @ self._R.T
+        e, n, u = d[..., 0], d[..., 1], d[..., 2]
         az = np.mod(np.arctan2(e, n), 2 * np.pi)
         el = np.arctan2(u, np.hypot(e, n))
         return az, el
@@ -305,10 +306,13 @@ def load_building_map(paths, height_datum: str = "msl", ground_height_m: float |
 
     buildings = []
     cent = np.array([r.ring_lonlat_deg[:-1].mean(axis=0) for r in raws])
-    und = undulation_m(cent[:, 1], cent[:, 0]) if height_datum == "msl" else np.zeros(len(raws))
+    # one grid read (HDF5 chunk) for every centroid and the origin
+    und = undulation_m(np.append(cent[:, 1], lat0), np.append(cent[:, 0], lon0)) if height_datum == "msl" else np.zeros(len(raws) + 1)
+    n0 = float(und[-1])
+    und = und[:-1]
     for r, n_m in zip(raws, und.tolist()):
         ground = None if ground_height_m is None else float(ground_height_m) + n_m
         roof = r.height_m + n_m if r.height_kind == "roof" else ground + r.height_m
         e, nn, _ = pymap3d.geodetic2enu(r.ring_lonlat_deg[:, 1], r.ring_lonlat_deg[:, 0], 0.0, lat0, lon0, 0.0)
         buildings.append(Building(r.name, np.stack([e, nn], axis=1), float(roof), ground, r.source))
-    return BuildingMap(lat0, lon0, buildings, [str(p) for p in paths], warnings)
+    return BuildingMap(lat0, lon0, buildings, [str(p) for p in paths], warnings, n0)

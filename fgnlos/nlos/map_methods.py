@@ -354,7 +354,6 @@ MAP_FILE_KEYS = ("buildings", "height_datum", "ground_height_m")
 def map_params(cfg: dict, bmap: BuildingMap) -> MapNlosParams:
     """MapNlosParams from the ``map:`` section (unknown keys rejected by name; ground made ellipsoidal)."""
     from fgnlos.config import dataclass_from_dict
-    from fgnlos.maps.geoid import undulation_m
 
     m = dict(cfg.get("map") or {})
     knobs = {k: v for k, v in m.items() if k not in MAP_FILE_KEYS}
@@ -365,8 +364,7 @@ def map_params(cfg: dict, bmap: BuildingMap) -> MapNlosParams:
     ground = m.get("ground_height_m")
     kw = {"reach_elev_deg": float(cfg["gnss"]["elev_mask_deg"])}
     if ground is not None:
-        n_m = float(undulation_m(bmap.origin_lat_deg, bmap.origin_lon_deg)[0]) if m.get("height_datum", "msl") == "msl" else 0.0
-        kw["ground_height_m"] = float(ground) + n_m
+        kw["ground_height_m"] = float(ground) + (bmap.origin_undulation_m if m.get("height_datum", "msl") == "msl" else 0.0)
     return replace(p, **kw)
 
 
