@@ -69,7 +69,8 @@ class MapNlosParams:
     wls_init: str = "shadow"  # 'shadow' (candidate scoring around the fix) | 'relabel' (labels re-evaluated at each fix)
     model: str = "mixture"  # 'fraction' (rule 2 alone) | 'mixture' (rule 2 as the prior of a LOS/NLOS max-mixture)
     map_error_rate: float = 0.05  # the prior never leaves [e, 1-e]: footprints 1-2 m off, missing buildings
-    max_delay_m: float = 100.0  # NLOS delay bound: eq. 7-9, 2 alpha cos(el) <= 2 x 50 m street-facing facade
+    max_delay_m: float = 100.0
+    reflector_sigma_m: float = 3.0  # _nc: delay error of a facade 1-2 m off (2 x 1.5 m)  # NLOS delay bound: eq. 7-9, 2 alpha cos(el) <= 2 x 50 m street-facing facade
     coverage_radius_m: float = 100.0  # an epoch is near the map when a building lies within this distance
 
     def __post_init__(self):
@@ -155,6 +156,45 @@ def mixture_nlos(frac: np.ndarray, residual_m: np.ndarray, sigma_m: np.ndarray, 
     return prior * nlos > (1.0 - prior) * los
 
 
+def map_reflectors(bmap: BuildingMap, rx_enu_m, az_rad, el_rad):
+    """Nearest valid single-bounce reflector on a map facade for each ray, at a receiver position.
+
+    A facade is the vertical plane of a footprint edge, normal n (horizontal,
+    toward the receiver). The signal from direction d (unit, receiver ->
+    satellite) arrives after the bounce from d' = d - 2 (d.n) n; the bounce
+    point P = r + tau d' (tau > 0) must lie on the edge (0 <= s <= 1) below
+    its roof, and the satellite in front of the facade (d.n > 0). Of the
+    valid facades the one giving the shortest extra path is taken (the
+    nearest wall, as the paper's eq. 7-9 assume). Returns (edge index, -1
+    none; extra path [m] at r, far-field tau (1 - d.d')).
+    """
+    r = np.asarray(rx_enu_m, float)
+    az, el = np.asarray(az_rad, float), np.asarray(el_rad, float)
+    d = np.stack([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)], axis=1)  # (R,3)
+    ex, ey = bmap.bx - bmap.ax, bmap.by - bmap.ay
+    ln = np.hypot(ex, ey)
+    nx, ny = ey / ln, -ex / ln  # a horizontal unit normal of each edge
+    side = (r[0] - bmap.ax) * nx + (r[1] - bmap.ay) * ny  # receiver's signed distance to each plane
+    sg = np.where(side >= 0, 1.0, -1.0)
+    nx, ny, dist = nx * sg, ny * sg, np.abs(side)  # normal toward the receiver
+    dn = d[:, 0:1] * nx[None] + d[:, 1:2] * ny[None]  # (R,M) d.n
+    # d' . n = -d.n: travelling from r along d' goes toward the wall when d.n > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = dist[None] / dn  # distance r -> P along d'
+        px = r[0] + tau * (d[:, 0:1] - 2 * dn * nx[None])
+        py = r[1] + tau * (d[:, 1:2] - 2 * dn * ny[None])
+        pz = r[2] + tau * d[:, 2:3]
+        sfr = ((px - bmap.ax[None]) * ex[None] + (py - bmap.ay[None]) * ey[None]) / (ln[None] ** 2)
+        extra = tau * (1.0 - (1.0 - 2 * dn * dn))  # tau (1 - d.d'), d.d' = 1 - 2 (d.n)^2
+        ok = (dn > 1e-3) & (sfr >= 0) & (sfr <= 1) & (pz < bmap.edge_roof_m[None]) & (dist[None] > 0.5)
+    extra = np.where(ok, extra, np.inf)
+    best = np.argmin(extra, axis=1)
+    val = extra[np.arange(len(az)), best]
+    edge = np.where(np.isfinite(val), best, -1)
+    normal = np.stack([nx[best], ny[best], np.zeros(len(best))], axis=1)
+    return edge, np.where(np.isfinite(val), val, np.nan), normal
+
+
 class MapNlosSource:
     """Graph FactorSource: map labels at each epoch's linearisation point (see the module docstring)."""
 
@@ -168,6 +208,7 @@ class MapNlosSource:
         self.estimator = m_estimator(params.kernel, params.threshold(params.kernel))
         self.nlos = np.zeros(n_rows, bool)
         self.excluded = np.zeros(n_rows, bool)
+        self.corrected = np.zeros(n_rows, bool)
 
     def add(self, ctx) -> None:
         import gtsam
@@ -195,6 +236,8 @@ class MapNlosSource:
         self.excluded[rows[excl]] = True
         ctx.claimed[rows[excl]] = True
         infl = nl & ~excl
+        if self.kind == "nc":
+            infl &= ~self._reflected(ctx, rows, nl & ~excl)
         k = self.lab.p.inflate_factor
         for r, s in zip(rows[infl].tolist(), sysl[infl].tolist()):
             sigma = float(t.sigma_m[r]) * k
@@ -203,6 +246,54 @@ class MapNlosSource:
             ctx.graph.add(f)
             ctx.n_used += 1
         ctx.claimed[rows[infl]] = True
+
+    def _reflected(self, ctx, rows, nl) -> np.ndarray:
+        """Mirrored-satellite factors (fgnlos.nlos.graph_factor) for NLOS rows with a valid map reflector; returns those rows."""
+        import gtsam
+
+        from fgnlos.graph.robust import noise
+        from fgnlos.graph.sources import FactorRecord
+
+        from .graph_factor import mirror_satellites
+
+        done = np.zeros(len(rows), bool)
+        idx = np.flatnonzero(nl)
+        if len(idx) == 0:
+            return done
+        t, bmap, p = ctx.table, self.lab.map, self.lab.p
+        lin = np.asarray(ctx.lin_pos_ecef_m, float)
+        c = bmap.enu(lin)[0]
+        if p.ground_height_m is not None:
+            c[2] = p.ground_height_m + p.antenna_height_m
+        az, el = bmap.direction_enu(t.sat_pos_ecef_m[rows[idx]], lin)
+        edge, extra, normal = map_reflectors(bmap, c, az, el)
+        has = edge >= 0
+        if has.any():
+            # max-mixture between "reflected off that facade" and "NLOS of unknown delay": the facade's
+            # delay must explain the residual at the linearisation point (within 3 sigma of both errors)
+            res = self._residual(ctx, rows[idx])
+            s_m = np.sqrt(t.sigma_m[rows[idx]].astype(float) ** 2 + (0.5 * p.radius_m) ** 2 + p.reflector_sigma_m**2)
+            has &= np.abs(res - np.nan_to_num(extra, nan=np.inf)) < 3.0 * s_m
+        if not has.any():
+            return done
+        ii, ee = idx[has], edge[has]
+        pt = bmap.ecef(np.column_stack([bmap.ax[ee], bmap.ay[ee], np.zeros(len(ee))]))
+        nv = normal[has] @ bmap._R  # ENU vector -> ECEF
+        rr = rows[ii]
+        m = mirror_satellites(t.sat_pos_ecef_m[rr], pt, nv, lin)
+        pr = ctx.pr_m[rr] - m.range_adjust_m
+        sysl = t.sat[rr].astype("<U1")
+        # facade position error of a city model (1-2 m) moves the delay by up to 2 x 1.5 m: sigma floor 3 m
+        sig = np.sqrt(t.sigma_m[rr].astype(float) ** 2 + p.reflector_sigma_m**2)
+        for j, (r, sname) in enumerate(zip(rr.tolist(), sysl.tolist())):
+            f = gtsam.PseudorangeFactor(ctx.keys.x, ctx.keys.clocks[sname], float(pr[j]), m.pos_ecef_m[j], 0.0, noise(float(sig[j]), self.estimator))
+            ctx.records.append(FactorRecord(r, f, float(sig[j]), self.estimator, kind="nlos_mirrored", index=ctx.graph.size()))
+            ctx.graph.add(f)
+            ctx.n_used += 1
+        ctx.claimed[rr] = True
+        self.corrected[rr] = True
+        done[ii] = True
+        return done
 
     @staticmethod
     def _residual(ctx, rows) -> np.ndarray:
@@ -441,6 +532,10 @@ def solve_map_method(cfg: dict, table: RangeTable, wls: Solution, method: str, f
         sol.method = method
         sol.status = np.array([s if s else NO_MAP_STATUS for s in sol.status], dtype=object)
         return sol
+    if base == "wls" and kind == "nc":
+        raise ConfigError("methods", f"'{method}': the map's NLOS correction runs in the window graph (fgo_window..._nc...); use wls_ne for the snapshot")
+    if base.startswith("fgo_") and not base.startswith("fgo_window"):
+        raise ConfigError("methods", f"'{method}': map labels follow the window's linearisation point; only fgo_window methods take _ne/_nc with a map")
     lab = MapLabeler(facade_map, p)
     if base == "wls":
         sol, flagged = (_wls_shadow if p.wls_init == "shadow" else _wls_ne)(table, wls, lab, float(cfg["gnss"]["max_gdop"]))
@@ -453,6 +548,7 @@ def solve_map_method(cfg: dict, table: RangeTable, wls: Solution, method: str, f
         src = MapNlosSource(lab, gp, len(table.epoch_idx), kind)
         sol = run_graph_detailed(table, base, cfg.get("graph") or {}, init=wls, extra_sources=[src], per_row=False).solution
         sol.n_nlos = np.bincount(table.epoch_idx[src.nlos], minlength=table.n_epochs)
+        sol.n_corrected = np.bincount(table.epoch_idx[src.corrected], minlength=table.n_epochs)
     else:
         raise ConfigError("methods", f"'{method}': no map-aided form of '{base}'")
     sol.method = method
