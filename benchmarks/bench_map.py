@@ -6,7 +6,7 @@ Prints medians:
      TST's mean) within 100 m: STRtree query + ray test, us per epoch (target <= 100 us);
   2. the same against the 81 candidates of the 10 m / 2 m disc the map methods use;
   3. on the shared TST drive (if present): fgo_window_tdcp_cauchy and
-     fgo_window_tdcp_ne_cauchy in the same process, and their time ratio
+     fgo_window_ne_tdcp_cauchy in the same process, and their time ratio
      (target: the map-aided window at least half as fast, ratio <= 2).
 """
 
@@ -81,16 +81,16 @@ def main():
     _, _, table, wls, truth = load_rinex_drive(cfg)
     bmap = facade_map(cfg)
     run_graph(table, "fgo_window_tdcp_cauchy", cfg["graph"], init=wls)  # warm-up (imports)
-    solve_map_method(cfg, table, wls, "fgo_window_tdcp_ne_cauchy", bmap)
+    solve_map_method(cfg, table, wls, "fgo_window_ne_tdcp_cauchy", bmap)
     tp, ta = [], []
     for _ in range(args.repeat):  # interleaved: both see the same machine load
         t0 = time.perf_counter(); run_graph(table, "fgo_window_tdcp_cauchy", cfg["graph"], init=wls); tp.append(time.perf_counter() - t0)
-        t0 = time.perf_counter(); solve_map_method(cfg, table, wls, "fgo_window_tdcp_ne_cauchy", bmap); ta.append(time.perf_counter() - t0)
+        t0 = time.perf_counter(); solve_map_method(cfg, table, wls, "fgo_window_ne_tdcp_cauchy", bmap); ta.append(time.perf_counter() - t0)
     a, b = float(np.median(tp)), float(np.median(ta))
     E = table.n_epochs
     print(f"TST drive, {E} epochs, medians of {args.repeat}:")
     print(f"  fgo_window_tdcp_cauchy     {a:.3f} s ({E / a:.0f} epochs/s)")
-    print(f"  fgo_window_tdcp_ne_cauchy  {b:.3f} s ({E / b:.0f} epochs/s)")
+    print(f"  fgo_window_ne_tdcp_cauchy  {b:.3f} s ({E / b:.0f} epochs/s)")
     print(f"  map-aided / plain time ratio {b / a:.2f} (target <= 2.0)")
 
 

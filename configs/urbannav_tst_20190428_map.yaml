@@ -23,7 +23,7 @@ gnss:
 # _ne: rows the map calls NLOS at the estimator's own linearisation point are left out
 # (fgnlos.nlos.map_methods); _nc: those with a valid reflection off a map facade become mirrored-satellite
 # factors; methods without _ne/_nc ignore the map.
-methods: [wls, wls_ne, fgo_window_cauchy, fgo_window_ne_cauchy, fgo_window_tdcp_cauchy, fgo_window_tdcp_ne_cauchy, fgo_window_tdcp_nc_cauchy]
+methods: [wls, wls_ne, fgo_window_cauchy, fgo_window_ne_cauchy, fgo_window_tdcp_cauchy, fgo_window_ne_tdcp_cauchy, fgo_window_nc_tdcp_cauchy]
 graph:
   lag_s: 10.0
 map:

@@ -1,26 +1,32 @@
 """NLOS from a world-fixed building map, kept consistent with the position being estimated.
 
 A map label is a function of the receiver position; computed at a wrong
-position it is a wrong label. Two rules follow, used by every method here:
+position it is a wrong label. So every decision here is made where the
+estimator currently is, over the positions that point may stand for:
 
-1. Labels are evaluated where the estimator currently is: in the sliding
-   window at each new epoch's linearisation point (the prediction from the
-   window's latest estimate, :class:`MapNlosSource`); in the snapshot WLS by
-   re-labelling at each new fix until the labels stop changing.
-2. Over the positions that point may stand for, not at the point: a row is
-   NLOS only when its ray is blocked from at least ``nlos_fraction`` of the
-   candidates on a ``step_m`` grid within ``radius_m`` (outside footprints),
+1. Where: in the sliding window at each new epoch's linearisation point
+   (the prediction from the window's latest estimate, :class:`MapNlosSource`);
+   for the snapshot ``wls_ne`` at the best of the candidates around the fix
+   (:func:`shadow_match`), or (``wls_init: relabel``) at each new fix.
+2. Prior: the share of candidate positions (``step_m`` grid within
+   ``radius_m``, outside footprints) from which the ray is blocked,
    :func:`fgnlos.maps.candidates.visibility`.
+3. Decision (``model: mixture``, :func:`mixture_nlos`): a two-component
+   max-mixture of the row's residual at the linearisation point, LOS
+   N(0, s) against NLOS (positive delay up to ``max_delay_m``), weighted by
+   that prior. ``model: fraction`` uses the prior alone (NLOS when
+   >= ``nlos_fraction``).
 
-Method names (conventions.md): ``wls_ne`` and any graph method with ``_ne``
-(e.g. ``fgo_window_ne_cauchy``, ``fgo_window_tdcp_ne_cauchy``): rows labelled
-NLOS are left out (``nlos_action: exclude``) or kept with an inflated sigma
-(``inflate``); an epoch never loses its last ``3 + systems + 1`` rows: the
-NLOS rows beyond that are kept inflated, so no epoch is lost to exclusion.
-``_nc``: NLOS rows whose reflection off a map facade is geometrically valid
-at the linearisation point become mirrored-satellite factors
-(:mod:`fgnlos.nlos.graph_factor`), whose delay follows the estimated position;
-the others are treated as in ``_ne``.
+Method names (conventions.md): ``wls_ne`` and the window methods with
+``_ne`` (``fgo_window_ne_cauchy``, ``fgo_window_ne_tdcp_cauchy``): NLOS rows
+are kept with sigma x ``inflate_factor`` under the method's kernel
+(``nlos_action: inflate``, the default) or left out (``exclude``; an epoch
+always keeps ``3 + systems + 1`` rows, so none is lost). ``_nc``
+(``fgo_window_nc_tdcp_cauchy``): an NLOS row whose single bounce off a map
+facade is valid at the linearisation point AND whose delay explains its
+residual becomes a mirrored-satellite factor (:mod:`fgnlos.nlos.graph_factor`:
+the delay follows the estimated position); the others are treated as in
+``_ne``.
 
 The candidates' height is the ground under the antenna plus the antenna
 height (``map.ground_height_m`` + ``map.antenna_height_m``) when the ground is
