@@ -130,6 +130,10 @@ def solve_methods(cfg: dict, table: RangeTable, wls: Solution, extras: dict | No
     methods = list(cfg["methods"])
     if not methods:
         raise ConfigError("methods", "no method listed")
+    if (cfg.get("map") or {}).get("buildings"):
+        from fgnlos.nlos.map_methods import check_map_methods
+
+        check_map_methods(cfg)
     out: list[Solution] = []
     bar = tqdm(methods, desc="methods", disable=not progress or len(methods) < 2, leave=False, delay=2.0)
     for m in bar:

@@ -470,6 +470,24 @@ def is_map_method(cfg: dict, method: str) -> bool:
     return bool((cfg.get("map") or {}).get("buildings")) and any(p in ("ne", "nc") for p in method.split("_"))
 
 
+def check_map_methods(cfg: dict) -> None:
+    """Refuse, before any work, a map-aided method name this module cannot run (one line naming it)."""
+    m = cfg.get("map") or {}
+    for name in cfg.get("methods") or []:
+        if not is_map_method(cfg, name):
+            continue
+        base, kind = split_method(name)
+        if base == "wls" and kind == "nc":
+            raise ConfigError("methods", f"'{name}': the map's NLOS correction runs in the window graph (fgo_window_nc...); use wls_ne for the snapshot")
+        if base != "wls" and not base.startswith("fgo_window"):
+            raise ConfigError("methods", f"'{name}': map labels follow the window's linearisation point; only wls_ne and fgo_window methods take _ne/_nc with a map")
+    if m.get("buildings"):
+        dataclass_check = {k: v for k, v in m.items() if k not in MAP_FILE_KEYS}
+        from fgnlos.config import dataclass_from_dict
+
+        dataclass_from_dict(MapNlosParams, dataclass_check, "map")
+
+
 def facade_map(cfg: dict, cache: dict | None = None) -> BuildingMap:
     """The run's BuildingMap from ``map.*`` (read once per run when ``cache`` is given)."""
     from fgnlos.maps import load_building_map
@@ -538,10 +556,7 @@ def solve_map_method(cfg: dict, table: RangeTable, wls: Solution, method: str, f
         sol.method = method
         sol.status = np.array([s if s else NO_MAP_STATUS for s in sol.status], dtype=object)
         return sol
-    if base == "wls" and kind == "nc":
-        raise ConfigError("methods", f"'{method}': the map's NLOS correction runs in the window graph (fgo_window..._nc...); use wls_ne for the snapshot")
-    if base.startswith("fgo_") and not base.startswith("fgo_window"):
-        raise ConfigError("methods", f"'{method}': map labels follow the window's linearisation point; only fgo_window methods take _ne/_nc with a map")
+    check_map_methods({**cfg, "methods": [method]})
     lab = MapLabeler(facade_map, p)
     if base == "wls":
         sol, flagged = (_wls_shadow if p.wls_init == "shadow" else _wls_ne)(table, wls, lab, float(cfg["gnss"]["max_gdop"]))
