@@ -1,0 +1,112 @@
+"""Map-aided methods on simulated drives, against the simulator's truth, with exact and noisy maps.
+
+The check of the map methods' design away from the real drive it was chosen
+on: the simulated canyons' own city (its GeoJSON export) is the map, either
+exact or made realistic -- each footprint moved 1-2 m in a random direction,
+heights N(0, 3 m), 10% of the buildings missing (the issue's noisy map).
+
+Run: PYTHONPATH=. .venv/bin/python -m fgnlos.nlos.map_sim_eval [--seeds 1,2,3,4,5] [--canyons canyon1,canyon2]
+Prints per canyon and map the mean 2D error of wls / wls_ne and
+fgo_window_huber / fgo_window_ne_huber (summed over the seeds' epochs),
+and the window source's NLOS labels against the truth (precision, recall,
+recall over rows whose true extra path exceeds 2 m).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def noisy_geojson(src: Path, dst: Path, seed: int, offset_m=(1.0, 2.0), height_sigma_m: float = 3.0, missing: float = 0.1) -> Path:
+    """A copy of a footprint GeoJSON with the issue's map errors (own random stream of ``seed``)."""
+    rng = np.random.default_rng([seed, 14])
+    doc = json.loads(Path(src).read_text())
+    feats = []
+    for f in doc["features"]:
+        if rng.random() < missing:
+            continue
+        ring = np.asarray(f["geometry"]["coordinates"][0], float)
+        d, a = rng.uniform(*offset_m), rng.uniform(0, 2 * np.pi)
+        lat = np.radians(ring[:, 1].mean())
+        ring[:, 0] += d * np.sin(a) / (111320.0 * np.cos(lat))
+        ring[:, 1] += d * np.cos(a) / 110540.0
+        f["geometry"]["coordinates"] = [ring.tolist()]
+        f["properties"]["height_m"] = max(1.0, float(f["properties"]["height_m"]) + rng.normal(0.0, height_sigma_m))
+        feats.append(f)
+    doc["features"] = feats
+    Path(dst).write_text(json.dumps(doc))
+    return Path(dst)
+
+
+def run(canyons, seeds, kernel: str = "huber") -> dict:
+    from fgnlos.config import load_config
+    from fgnlos.evaluation.metrics import errors_against_truth
+    from fgnlos.gnss.wls import WlsParams, solve_wls
+    from fgnlos.graph import run_graph
+    from fgnlos.graph.estimators import run_graph_detailed
+    from fgnlos.graph.params import resolve_params
+    from fgnlos.maps import load_building_map
+    from fgnlos.pipeline_sim import _weighted
+    from fgnlos.sim.drive import simulate_drive
+    from fgnlos.sim.params import SimParams
+
+    from .map_methods import MapLabeler, MapNlosSource, map_params, solve_map_method
+
+    out: dict = {}
+    root = Path(__file__).resolve().parents[2] / "configs"
+    with tempfile.TemporaryDirectory() as tmp:
+        for canyon in canyons:
+            base_cfg = load_config(root / f"sim_{canyon}.yaml")
+            for seed in seeds:
+                sp = SimParams.from_dict({**(base_cfg.get("sim") or {}), "seed": seed})
+                sim = simulate_drive(sp)
+                table = _weighted(sim.ranges, base_cfg)
+                wls = solve_wls(table, WlsParams(max_gdop=float(base_cfg["gnss"]["max_gdop"])), method="wls", x0_ecef_m=sim.origin_ecef_m)
+                exact = sim.city.write_geojson(Path(tmp) / f"{canyon}_{seed}.geojson")
+                maps = {"exact": exact, "noisy": noisy_geojson(exact, Path(tmp) / f"{canyon}_{seed}_noisy.geojson", seed)}
+                use = table.usable
+                for mname, path in maps.items():
+                    cfg = {**base_cfg, "map": {"buildings": [str(path)], "height_datum": "ellipsoid", "ground_height_m": sp.origin_height_m,
+                                               "antenna_height_m": sp.antenna_height_m}}
+                    bmap = load_building_map(path, "ellipsoid", sp.origin_height_m)
+                    rec = out.setdefault((canyon, mname), {"err": {}, "tp": 0, "fp": 0, "fn": 0, "tp2": 0, "n2": 0})
+                    plain_w = f"fgo_window_{kernel}"
+                    sols = {"wls": wls, "wls_ne": solve_map_method(cfg, table, wls, "wls_ne", bmap),
+                            plain_w: run_graph(table, plain_w, cfg.get("graph") or {}, init=wls)}
+                    gp = resolve_params(plain_w, cfg.get("graph") or {})
+                    src = MapNlosSource(MapLabeler(bmap, map_params(cfg, bmap)), gp, len(table.epoch_idx))
+                    sols[f"fgo_window_ne_{kernel}"] = run_graph_detailed(table, plain_w, cfg.get("graph") or {}, init=wls, extra_sources=[src], per_row=False).solution
+                    for name, sol in sols.items():
+                        e = errors_against_truth(sol, sim.truth, 0.1).err_h_m
+                        rec["err"].setdefault(name, []).append(e[np.isfinite(e)])
+                    det, tru = src.nlos & use, table.truth_nlos & use
+                    rec["tp"] += int(np.sum(det & tru)); rec["fp"] += int(np.sum(det & ~tru)); rec["fn"] += int(np.sum(~det & tru))
+                    big = tru & (np.nan_to_num(table.truth_delay_m) > 2.0)
+                    rec["tp2"] += int(np.sum(det & big)); rec["n2"] += int(np.sum(big))
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", default="1,2,3,4,5")
+    ap.add_argument("--canyons", default="canyon1,canyon2")
+    ap.add_argument("--kernel", default="huber")
+    a = ap.parse_args()
+    res = run(a.canyons.split(","), [int(s) for s in a.seeds.split(",")], a.kernel)
+    k = a.kernel
+    print(f"{'canyon':<9}{'map':<7}{'wls':>8}{'wls_ne':>8}{'ratio':>7}{'window':>9}{'win_ne':>8}{'ratio':>7}{'prec':>7}{'recall':>7}{'rec>2m':>7}")
+    for (canyon, mname), r in res.items():
+        m = {n: float(np.mean(np.concatenate(v))) for n, v in r["err"].items()}
+        prec = r["tp"] / max(r["tp"] + r["fp"], 1)
+        rec = r["tp"] / max(r["tp"] + r["fn"], 1)
+        print(f"{canyon:<9}{mname:<7}{m['wls']:8.2f}{m['wls_ne']:8.2f}{m['wls_ne'] / m['wls']:7.2f}{m[f'fgo_window_{k}']:9.2f}"
+              f"{m[f'fgo_window_ne_{k}']:8.2f}{m[f'fgo_window_ne_{k}'] / m[f'fgo_window_{k}']:7.2f}{prec:7.3f}{rec:7.3f}{r['tp2'] / max(r['n2'], 1):7.3f}")
+
+
+if __name__ == "__main__":
+    main()
