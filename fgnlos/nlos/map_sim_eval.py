@@ -43,7 +43,7 @@ def noisy_geojson(src: Path, dst: Path, seed: int, offset_m=(1.0, 2.0), height_s
     return Path(dst)
 
 
-def run(canyons, seeds, kernel: str = "huber") -> dict:
+def run(canyons, seeds, kernel: str = "huber", maps=("exact", "noisy")) -> dict:
     from fgnlos.config import load_config
     from fgnlos.evaluation.metrics import errors_against_truth
     from fgnlos.gnss.wls import WlsParams, solve_wls
@@ -68,9 +68,12 @@ def run(canyons, seeds, kernel: str = "huber") -> dict:
                 table = _weighted(sim.ranges, base_cfg)
                 wls = solve_wls(table, WlsParams(max_gdop=float(base_cfg["gnss"]["max_gdop"])), method="wls", x0_ecef_m=sim.origin_ecef_m)
                 exact = sim.city.write_geojson(Path(tmp) / f"{canyon}_{seed}.geojson")
-                maps = {"exact": exact, "noisy": noisy_geojson(exact, Path(tmp) / f"{canyon}_{seed}_noisy.geojson", seed)}
+                files = {"exact": exact}
+                if "noisy" in maps:
+                    files["noisy"] = noisy_geojson(exact, Path(tmp) / f"{canyon}_{seed}_noisy.geojson", seed)
                 use = table.usable
-                for mname, path in maps.items():
+                for mname in maps:
+                    path = files[mname]
                     cfg = {**base_cfg, "map": {"buildings": [str(path)], "height_datum": "ellipsoid", "ground_height_m": sp.origin_height_m,
                                                "antenna_height_m": sp.antenna_height_m}}
                     bmap = load_building_map(path, "ellipsoid", sp.origin_height_m)
