@@ -21,9 +21,9 @@ gnss:
   weights:
     model: eq12
 # _ne: rows the map calls NLOS at the estimator's own linearisation point are left out
-# (fgnlos.nlos.map_methods); _nc: those with a valid reflection off a map facade become mirrored-satellite
-# factors; methods without _ne/_nc ignore the map.
-methods: [wls, wls_ne, fgo_window_cauchy, fgo_window_ne_cauchy, fgo_window_tdcp_cauchy, fgo_window_ne_tdcp_cauchy, fgo_window_nc_tdcp_cauchy]
+# (fgnlos.nlos.map_methods), kept with an inflated sigma; methods without _ne/_nc ignore the map.
+# (fgo_window_nc_tdcp_cauchy, mirrored-satellite factors off map facades, also runs: --set methods=...)
+methods: [wls, wls_ne, fgo_window_cauchy, fgo_window_ne_cauchy, fgo_window_tdcp_cauchy, fgo_window_ne_tdcp_cauchy]
 graph:
   lag_s: 10.0
 map:
@@ -31,7 +31,8 @@ map:
   height_datum: msl          # KML altitudeMode absolute = above mean sea level; EGM2008 makes it ellipsoidal
   # Street level under the antenna, MSL: the SPAN antenna's median ellipsoidal height on this drive
   # (6.9 m) + the EGM2008 separation here (2.2 m) - the antenna's 2 m above the road. A datum taken
-  # from the truth (as the map's README allows), not a fitted threshold.
+  # from the truth (as the map's README allows), not a fitted threshold; wls_ne's candidates stand
+  # there (a WLS height carries the NLOS bias), the window's at its own estimated height.
   ground_height_m: 7.0
   antenna_height_m: 2.0
   # the candidate rule and the LOS/NLOS mixture of fgnlos.nlos.map_methods, at their argued defaults

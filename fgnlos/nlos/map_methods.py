@@ -28,10 +28,12 @@ residual becomes a mirrored-satellite factor (:mod:`fgnlos.nlos.graph_factor`:
 the delay follows the estimated position); the others are treated as in
 ``_ne``.
 
-The candidates' height is the ground under the antenna plus the antenna
+The candidates' height: in the window the linearisation point's own (the
+state being estimated; ``map.window_height: ground`` takes the ground
+instead); in the snapshot the ground under the antenna plus the antenna
 height (``map.ground_height_m`` + ``map.antenna_height_m``) when the ground is
-given: a GNSS height is 15-50 m wrong in these streets (facts.md), which
-would see over a 20 m roof; otherwise the estimate's own height.
+given, since a WLS height carries the NLOS bias (+17 m on average on the TST
+drive, facts.md) and would see over a 20 m roof; otherwise the fix's own.
 """
 
 from __future__ import annotations
@@ -72,6 +74,10 @@ class MapNlosParams:
     ground_height_m: float | None = None  # ground, ELLIPSOIDAL [m] (the loader converts the config's datum)
     reach_elev_deg: float = 15.0
     wls_iterations: int = 4
+    # candidates' height in the window: 'estimate' (the linearisation point's own, the state being
+    # estimated) or 'ground' (map.ground_height_m + antenna_height_m); the snapshot always takes the
+    # ground when given (a WLS height carries the NLOS bias, +17 m on average on the TST drive)
+    window_height: str = "estimate"
     wls_init: str = "shadow"  # 'shadow' (candidate scoring around the fix) | 'relabel' (labels re-evaluated at each fix)
     model: str = "mixture"  # 'fraction' (rule 2 alone) | 'mixture' (rule 2 as the prior of a LOS/NLOS max-mixture)
     map_error_rate: float = 0.05  # the prior never leaves [e, 1-e]: footprints 1-2 m off, missing buildings
@@ -84,6 +90,8 @@ class MapNlosParams:
             raise ConfigError("map.nlos_action", f"'{self.nlos_action}' is not one of exclude, inflate")
         if not (0.0 < self.nlos_fraction <= 1.0):
             raise ConfigError("map.nlos_fraction", f"{self.nlos_fraction} is not in (0, 1]")
+        if self.window_height not in ("estimate", "ground"):
+            raise ConfigError("map.window_height", f"'{self.window_height}' is not one of estimate, ground")
         if self.model not in ("fraction", "mixture"):
             raise ConfigError("map.model", f"'{self.model}' is not one of fraction, mixture")
         if not (self.step_m > 0 and self.radius_m >= 0):
@@ -109,11 +117,17 @@ class MapLabeler:
         self.query_s = 0.0
         self.n_queries = 0
 
-    def fraction(self, pos_ecef_m, sat_pos_ecef_m) -> np.ndarray:
+    def height_m(self, c_enu_m, estimator: str) -> float:
+        """Candidates' height: the estimate's own, or the ground + antenna (see the module docstring)."""
+        mode = self.p.window_height if estimator == "window" else "ground"
+        if mode == "ground" and self.p.ground_height_m is not None:
+            return self.p.ground_height_m + self.p.antenna_height_m
+        return float(c_enu_m[2])
+
+    def fraction(self, pos_ecef_m, sat_pos_ecef_m, estimator: str = "window") -> np.ndarray:
         t0 = time.perf_counter()
         c = self.map.enu(pos_ecef_m)[0]
-        if self.p.ground_height_m is not None:
-            c[2] = self.p.ground_height_m + self.p.antenna_height_m
+        c[2] = self.height_m(c, estimator)
         az, el = self.map.direction_enu(sat_pos_ecef_m, pos_ecef_m)
         f = visibility(self.map, c, az, el, self.offsets).fraction
         self.query_s += time.perf_counter() - t0
@@ -269,9 +283,9 @@ class MapNlosSource:
         t, bmap, p = ctx.table, self.lab.map, self.lab.p
         lin = np.asarray(ctx.lin_pos_ecef_m, float)
         c = bmap.enu(lin)[0]
-        if p.ground_height_m is not None:
-            c[2] = p.ground_height_m + p.antenna_height_m
+        c[2] = self.lab.height_m(c, "window")
         az, el = bmap.direction_enu(t.sat_pos_ecef_m[rows[idx]], lin)
+        lin = bmap.ecef(c)[0]  # the mirror and its Earth-rotation term at the candidates' height
         edge, extra, normal = map_reflectors(bmap, c, az, el)
         has = edge >= 0
         if has.any():
@@ -345,8 +359,7 @@ def shadow_match(lab: MapLabeler, pos_ecef_m, sat_pos_ecef_m, pr_m, sigma_m, sys
 
     bmap, p = lab.map, lab.p
     c0 = bmap.enu(pos_ecef_m)[0]
-    if p.ground_height_m is not None:
-        c0[2] = p.ground_height_m + p.antenna_height_m
+    c0[2] = lab.height_m(c0, "snapshot")
     x0 = bmap.ecef(c0)[0]
     az, el = bmap.direction_enu(sat_pos_ecef_m, x0)
     vis = visibility(bmap, c0, az, el, disc_offsets(radius_m, step_m))
@@ -425,7 +438,7 @@ def _wls_ne(table: RangeTable, wls: Solution, lab: MapLabeler, max_gdop: float) 
             rows = rows[table.usable[rows]]
             if len(rows) == 0 or not np.all(np.isfinite(pos[k])):
                 continue
-            frac = lab.fraction(pos[k], table.sat_pos_ecef_m[rows])
+            frac = lab.fraction(pos[k], table.sat_pos_ecef_m[rows], "snapshot")
             nl = frac >= lab.p.nlos_fraction
             if lab.p.nlos_action == "exclude":
                 e = _keep_minimum(nl, frac, len(set(table.sat[rows].astype("<U1").tolist())))
