@@ -31,8 +31,8 @@ map:
   height_datum: msl          # KML altitudeMode absolute = above mean sea level; EGM2008 makes it ellipsoidal
   # Street level under the antenna, MSL: the SPAN antenna's median ellipsoidal height on this drive
   # (6.9 m) + the EGM2008 separation here (2.2 m) - the antenna's 2 m above the road. A datum taken
-  # from the truth (as the map's README allows), not a fitted threshold; wls_ne's candidates stand
-  # there (a WLS height carries the NLOS bias), the window's at its own estimated height.
+  # from the truth (as the map's README allows), not a fitted threshold: the candidate positions of
+  # the NLOS test stand at ground + antenna (a GNSS height in this canyon is 15-50 m off).
   ground_height_m: 7.0
   antenna_height_m: 2.0
   # the candidate rule and the LOS/NLOS mixture of fgnlos.nlos.map_methods, at their argued defaults

@@ -28,12 +28,12 @@ residual becomes a mirrored-satellite factor (:mod:`fgnlos.nlos.graph_factor`:
 the delay follows the estimated position); the others are treated as in
 ``_ne``.
 
-The candidates' height: in the window the linearisation point's own (the
-state being estimated; ``map.window_height: ground`` takes the ground
-instead); in the snapshot the ground under the antenna plus the antenna
-height (``map.ground_height_m`` + ``map.antenna_height_m``) when the ground is
-given, since a WLS height carries the NLOS bias (+17 m on average on the TST
-drive, facts.md) and would see over a 20 m roof; otherwise the fix's own.
+The candidates' height: the ground under the antenna plus the antenna height
+(``map.ground_height_m`` + ``map.antenna_height_m``) when the ground is given:
+a WLS height carries the NLOS bias (+17 m on average on the TST drive,
+facts.md) and would see over a 20 m roof, and the window's is 15 m RMS off;
+otherwise the estimate's own (``map.window_height: estimate`` forces that in
+the window).
 """
 
 from __future__ import annotations
@@ -74,10 +74,11 @@ class MapNlosParams:
     ground_height_m: float | None = None  # ground, ELLIPSOIDAL [m] (the loader converts the config's datum)
     reach_elev_deg: float = 15.0
     wls_iterations: int = 4
-    # candidates' height in the window: 'estimate' (the linearisation point's own, the state being
-    # estimated) or 'ground' (map.ground_height_m + antenna_height_m); the snapshot always takes the
-    # ground when given (a WLS height carries the NLOS bias, +17 m on average on the TST drive)
-    window_height: str = "estimate"
+    # candidates' height in the window: 'ground' (map.ground_height_m + antenna_height_m, when given)
+    # or 'estimate' (the linearisation point's own). Chosen in simulation (map_sim_eval, seeds 1-5 of
+    # both canyons: window 0.68-0.78x of plain with 'ground', 0.71-0.81x with 'estimate'); the
+    # snapshot always takes the ground when given (a WLS height carries the NLOS bias)
+    window_height: str = "ground"
     wls_init: str = "shadow"  # 'shadow' (candidate scoring around the fix) | 'relabel' (labels re-evaluated at each fix)
     model: str = "mixture"  # 'fraction' (rule 2 alone) | 'mixture' (rule 2 as the prior of a LOS/NLOS max-mixture)
     map_error_rate: float = 0.05  # the prior never leaves [e, 1-e]: footprints 1-2 m off, missing buildings

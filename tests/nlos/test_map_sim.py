@@ -3,8 +3,8 @@
 
 Bounds ~10% beside the figures measured by
   PYTHONPATH=. .venv/bin/python -m fgnlos.nlos.map_sim_eval --seeds 1 --canyons canyon1
-(noisy map: mean 2D wls 14.58 -> wls_ne 11.99 m (0.82x), fgo_window_huber 5.27 -> 4.15 m (0.79x);
-labels precision 0.981, recall over rows with > 2 m extra path 0.789).
+(noisy map: mean 2D wls 14.58 -> wls_ne 11.99 m (0.82x), fgo_window_huber 5.27 -> 4.06 m (0.77x);
+labels precision 0.983, recall over rows with > 2 m extra path 0.782).
 """
 
 from __future__ import annotations

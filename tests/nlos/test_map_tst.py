@@ -3,8 +3,8 @@
 Bounds sit ~10% above the figures measured by
   fgnlos run configs/urbannav_tst_20190428_map.yaml --out /tmp/map
 (485/485 epochs each; 2D RMSE wls 24.07, wls_ne 12.67, fgo_window_cauchy 7.80,
-fgo_window_ne_cauchy 6.62, fgo_window_tdcp_cauchy 6.65, fgo_window_ne_tdcp_cauchy 5.60;
-on the 290 map-covered epochs fgo_window_ne_tdcp_cauchy 6.23 against 7.55 plain).
+fgo_window_ne_cauchy 6.81, fgo_window_tdcp_cauchy 6.65, fgo_window_ne_tdcp_cauchy 5.72;
+on the 290 map-covered epochs fgo_window_ne_tdcp_cauchy 6.44 against 7.55 plain).
 """
 
 from __future__ import annotations
@@ -49,11 +49,11 @@ def test_map_aided_window_and_wls_on_tst(tst_map):
     wls_ne = solve_map_method(cfg, table, wls, "wls_ne", bmap)
     s_plain, s_aided, s_wls, s_wls_ne = (_rmse(s, truth) for s in (plain, aided, wls, wls_ne))
     assert s_aided["epochs_solved"] == s_plain["epochs_solved"] == s_wls_ne["epochs_solved"] == 485  # no epoch lost
-    assert s_aided["h_rmse_m"] <= 6.2  # measured 5.60
-    assert s_aided["h_rmse_m"] <= 0.9 * s_plain["h_rmse_m"]  # measured 0.84x
+    assert s_aided["h_rmse_m"] <= 6.3  # measured 5.72
+    assert s_aided["h_rmse_m"] <= 0.9 * s_plain["h_rmse_m"]  # measured 0.86x
     assert s_wls_ne["h_rmse_m"] <= 13.9  # measured 12.67
     assert s_wls_ne["h_rmse_m"] <= s_wls["h_rmse_m"]
-    assert 1900 <= int(aided.n_nlos.sum()) <= 2400  # rows the map called NLOS (measured 2156)
+    assert 1700 <= int(aided.n_nlos.sum()) <= 2100  # rows the map called NLOS (measured 1886)
     errors = {s.method: errors_against_truth(s, truth, 0.1) for s in (plain, aided)}
     sub = map_subsets(cfg, table, truth, [plain, aided], errors, 485, cache)["map_covered"]
     assert sub["epochs"] == 290  # rays blocked at the truth on 290 of 485 epochs (geoid applied to the roofs)
