@@ -256,11 +256,9 @@ def run_config(cfg: dict, out_dir: Path | None, progress: bool = True, written: 
         sols = solve_methods(cfg, table, wls, extras, progress)
         errors, metrics = evaluate(cfg["dataset"] or Path(cfg["data"]["obs"]).name, sols, truth, float(cfg["data"]["truth_tolerance_s"]), table)
         if (cfg.get("map") or {}).get("buildings"):
-            from fgnlos.nlos.map_figures import write_map_figures
             from fgnlos.nlos.map_methods import map_subsets
 
             metrics["subsets"] = map_subsets(cfg, table, truth, sols, errors, metrics["epochs_truth"], extras)
-            extras["map_figures"] = write_map_figures
         result = RunResult(cfg["dataset"], sols, errors, metrics, table, truth, extras)
     elif kind == "sim":
         from fgnlos.pipeline_sim import run_sim_config, write_sim_figures
@@ -280,9 +278,10 @@ def run_config(cfg: dict, out_dir: Path | None, progress: bool = True, written: 
     else:
         raise ConfigError("kind", f"unknown job kind '{kind}' (rinex, sim, smartloc)")
     if out_dir is not None:
-        if "map_figures" in result.extras and cfg["output"]["figures"]:
-            Path(out_dir).mkdir(parents=True, exist_ok=True)
-            result.extras["map_figures"](Path(out_dir), cfg, result, written)
+        if kind == "rinex" and (cfg.get("map") or {}).get("buildings") and cfg["output"]["figures"]:
+            from fgnlos.nlos.map_figures import write_map_figures
+
+            write_map_figures(Path(out_dir), cfg, result, written)
         write_outputs(Path(out_dir), cfg, result, written=written)
     return result
 

@@ -37,6 +37,7 @@ def write_map_figures(out_dir: Path, cfg: dict, result, written: list | None = N
 
     from .map_methods import facade_map
 
+    Path(out_dir).mkdir(parents=True, exist_ok=True)
     bmap = facade_map(cfg, result.extras)
     table, truth = result.table, result.truth
     paths: list[Path] = []

@@ -152,12 +152,14 @@ def _keep_minimum(nlos: np.ndarray, frac: np.ndarray, n_systems: int) -> np.ndar
     return out
 
 
-_ERF = np.frompyfunc(math.erf, 1, 1)
-
-
 def ndtr(x) -> np.ndarray:
-    """Standard normal CDF (math.erf: scipy.special's import costs 0.4 s, these are a few values per epoch)."""
-    return 0.5 * (1.0 + _ERF(np.asarray(x, float) / math.sqrt(2.0)).astype(float))
+    """Standard normal CDF, Abramowitz & Stegun 7.1.26 erf (|error| < 1.5e-7; vectorised, no scipy.special import)."""
+    z = np.asarray(x, float) / math.sqrt(2.0)
+    a = np.abs(z)
+    t = 1.0 / (1.0 + 0.3275911 * a)
+    poly = t * (0.254829592 + t * (-0.284496736 + t * (1.421413741 + t * (-1.453152027 + t * 1.061405429))))
+    erf = 1.0 - poly * np.exp(-a * a)
+    return 0.5 * (1.0 + np.sign(z) * erf)
 
 
 def mixture_nlos(frac: np.ndarray, residual_m: np.ndarray, sigma_m: np.ndarray, p: MapNlosParams) -> np.ndarray:
@@ -347,6 +349,15 @@ def _mixture_loglik(blocked: np.ndarray, res: np.ndarray, sigma: np.ndarray, p: 
     return np.log(prior * nlos + (1.0 - prior) * los + 1e-300).sum(axis=1)
 
 
+def _median_of_los(res: np.ndarray, blocked: np.ndarray) -> np.ndarray:
+    """(K,) median of each row's residuals over its unblocked columns (all columns where every one is blocked)."""
+    none = blocked.all(axis=1)
+    v = np.sort(np.where(blocked & ~none[:, None], np.inf, res), axis=1)
+    n = np.where(none, res.shape[1], (~blocked).sum(axis=1))
+    k = np.arange(len(res))
+    return 0.5 * (v[k, (n - 1) // 2] + v[k, n // 2])
+
+
 def shadow_match(lab: MapLabeler, pos_ecef_m, sat_pos_ecef_m, pr_m, sigma_m, systems, radius_m: float, step_m: float):
     """Candidate scoring for an initial fix (shadow matching with ranging).
 
@@ -373,9 +384,7 @@ def shadow_match(lab: MapLabeler, pos_ecef_m, sat_pos_ecef_m, pr_m, sigma_m, sys
     out = np.empty_like(res)
     for s in set(systems.tolist()):
         m = systems == s
-        r = np.where(blk[:, m], np.nan, res[:, m])
-        clk = np.nanmedian(np.where(np.all(np.isnan(r), axis=1, keepdims=True), res[:, m], r), axis=1)
-        out[:, m] = res[:, m] - clk[:, None]
+        out[:, m] = res[:, m] - _median_of_los(res[:, m], blk[:, m])[:, None]
     s_m = np.sqrt(sigma_m**2 + step_m**2 / 12.0)[None, :]
     ll = _mixture_loglik(blk, out, s_m, p)
     b = int(np.argmax(ll))
