@@ -62,7 +62,6 @@ class MapNlosParams:
     radius_m / step_m / nlos_fraction: the candidate rule of the module docstring.
     nlos_action: 'exclude' or 'inflate' (sigma times ``inflate_factor``).
     antenna_height_m: antenna above the ground [m] (a car roof).
-    reach_elev_deg: lowest elevation the map is queried for (the elevation mask).
     """
 
     radius_m: float = 10.0
@@ -72,7 +71,6 @@ class MapNlosParams:
     inflate_factor: float = 10.0
     antenna_height_m: float = 2.0
     ground_height_m: float | None = None  # ground, ELLIPSOIDAL [m] (the loader converts the config's datum)
-    reach_elev_deg: float = 15.0
     wls_iterations: int = 4
     # candidates' height in the window: 'ground' (map.ground_height_m + antenna_height_m, when given)
     # or 'estimate' (the linearisation point's own). Chosen in simulation (map_sim_eval, seeds 1-5 of
@@ -477,12 +475,9 @@ def map_params(cfg: dict, bmap: BuildingMap) -> MapNlosParams:
 
     m = dict(cfg.get("map") or {})
     knobs = {k: v for k, v in m.items() if k not in MAP_FILE_KEYS}
-    for bad in ("ground_height_m", "reach_elev_deg"):
-        if bad in knobs:
-            raise ConfigError(f"map.{bad}", "no such config key")
     p = dataclass_from_dict(MapNlosParams, knobs, "map")
     ground = m.get("ground_height_m")
-    kw = {"reach_elev_deg": float(cfg["gnss"]["elev_mask_deg"])}
+    kw = {}
     if ground is not None:
         kw["ground_height_m"] = float(ground) + (bmap.origin_undulation_m if m.get("height_datum", "msl") == "msl" else 0.0)
     return replace(p, **kw)
@@ -505,10 +500,16 @@ def check_map_methods(cfg: dict) -> None:
         if base != "wls" and not base.startswith("fgo_window"):
             raise ConfigError("methods", f"'{name}': map labels follow the window's linearisation point; only wls_ne and fgo_window methods take _ne/_nc with a map")
     if m.get("buildings"):
-        dataclass_check = {k: v for k, v in m.items() if k not in MAP_FILE_KEYS}
-        from fgnlos.config import dataclass_from_dict
+        from pathlib import Path
 
-        dataclass_from_dict(MapNlosParams, dataclass_check, "map")
+        from fgnlos.config import dataclass_from_dict
+        from fgnlos.errors import InputError
+
+        dataclass_from_dict(MapNlosParams, {k: v for k, v in m.items() if k not in MAP_FILE_KEYS}, "map")
+        files = m["buildings"] if isinstance(m["buildings"], list) else str(m["buildings"]).split(",")
+        for f in files:
+            if not Path(str(f).strip()).exists():
+                raise InputError(str(f).strip(), "does not exist (config key 'map.buildings')")
 
 
 def facade_map(cfg: dict, cache: dict | None = None) -> BuildingMap:

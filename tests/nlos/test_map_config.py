@@ -30,3 +30,11 @@ def test_bad_map_config_is_one_line_naming_the_key(sets, key):
     with pytest.raises(ConfigError) as e:
         check_map_methods(cfg)
     assert f"'{key}" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_missing_map_file_refused_before_any_work(tmp_path):
+    from fgnlos.errors import InputError
+
+    cfg = load_config(None, [f"map.buildings={tmp_path / 'none.kml'}", "methods=wls,wls_ne"])
+    with pytest.raises(InputError, match=r"none.kml: does not exist \(config key 'map.buildings'\)"):
+        check_map_methods(cfg)
