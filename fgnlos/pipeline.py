@@ -130,12 +130,20 @@ def solve_methods(cfg: dict, table: RangeTable, wls: Solution, extras: dict | No
     methods = list(cfg["methods"])
     if not methods:
         raise ConfigError("methods", "no method listed")
+    if (cfg.get("map") or {}).get("buildings"):
+        from fgnlos.nlos.map_methods import check_map_methods
+
+        check_map_methods(cfg)
     out: list[Solution] = []
     bar = tqdm(methods, desc="methods", disable=not progress or len(methods) < 2, leave=False, delay=2.0)
     for m in bar:
         bar.set_postfix_str(m)
         t0 = time.perf_counter()
-        if m == "wls":
+        if _is_map_method(cfg, m):
+            from fgnlos.nlos.map_methods import facade_map, solve_map_method
+
+            sol = solve_map_method(cfg, table, wls, m, facade_map(cfg, extras))
+        elif m == "wls":
             sol = wls
         elif m.startswith("fgo_"):
             from fgnlos.graph import run_graph
@@ -150,6 +158,12 @@ def solve_methods(cfg: dict, table: RangeTable, wls: Solution, extras: dict | No
         log.info("method %s: %d/%d epochs solved in %.3f s", m, int(sol.solved.sum()), len(sol.solved), sol.wall_s)
         out.append(sol)
     return out
+
+
+def _is_map_method(cfg, method):
+    from fgnlos.nlos.map_methods import is_map_method
+
+    return is_map_method(cfg, method)
 
 
 def _nlos_wls(cfg, table, method, extras):
@@ -241,7 +255,11 @@ def run_config(cfg: dict, out_dir: Path | None, progress: bool = True, written: 
             print(f"warning: {w}")
         sols = solve_methods(cfg, table, wls, extras, progress)
         errors, metrics = evaluate(cfg["dataset"] or Path(cfg["data"]["obs"]).name, sols, truth, float(cfg["data"]["truth_tolerance_s"]), table)
-        result = RunResult(cfg["dataset"], sols, errors, metrics, table, truth)
+        if (cfg.get("map") or {}).get("buildings"):
+            from fgnlos.nlos.map_methods import map_subsets
+
+            metrics["subsets"] = map_subsets(cfg, table, truth, sols, errors, metrics["epochs_truth"], extras)
+        result = RunResult(cfg["dataset"], sols, errors, metrics, table, truth, extras)
     elif kind == "sim":
         from fgnlos.pipeline_sim import run_sim_config, write_sim_figures
 
@@ -260,6 +278,10 @@ def run_config(cfg: dict, out_dir: Path | None, progress: bool = True, written: 
     else:
         raise ConfigError("kind", f"unknown job kind '{kind}' (rinex, sim, smartloc)")
     if out_dir is not None:
+        if kind == "rinex" and (cfg.get("map") or {}).get("buildings") and cfg["output"]["figures"]:
+            from fgnlos.nlos.map_figures import write_map_figures
+
+            write_map_figures(Path(out_dir), cfg, result, written)
         write_outputs(Path(out_dir), cfg, result, written=written)
     return result
 
