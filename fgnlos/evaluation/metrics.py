@@ -24,6 +24,7 @@ class ErrorSeries:
     enu_m: np.ndarray  # (n_epochs,3) estimate - truth in ENU at the truth
     err_h_m: np.ndarray  # (n_epochs,)
     err_3d_m: np.ndarray  # (n_epochs,)
+    cov_enu_m2: np.ndarray | None = None  # (n_epochs,3,3) the solution's own ENU covariance, None when it has none
 
 
 def truth_ecef(truth: Truth) -> np.ndarray:
@@ -47,7 +48,46 @@ def errors_against_truth(sol: Solution, truth: Truth, tolerance_s: float = 0.1) 
         enu[has, 2] = cl * co * d[:, 0] + cl * so * d[:, 1] + sl * d[:, 2]
     err_h = np.hypot(enu[:, 0], enu[:, 1])
     err_3d = np.linalg.norm(enu, axis=1)
-    return ErrorSeries(idx, enu, err_h, err_3d)
+    return ErrorSeries(idx, enu, err_h, err_3d, sol.cov_enu_m2)
+
+
+CHI2_2_95 = 5.991464547107979  # chi-square quantile, 2 degrees of freedom, 0.95: the 95% error ellipse
+
+
+def horizontal_nees(err: ErrorSeries) -> np.ndarray:
+    """(n_epochs,) horizontal NEES ``e^T P^-1 e`` of the EN error with the solution's 2x2 EN covariance.
+
+    Expected value 2 (chi-square, 2 degrees of freedom) when the covariance
+    is honest; NaN where there is no error, no covariance or a singular one.
+    The covariance is in ENU at the solution, the error in ENU at the truth
+    (the two frames differ by the error's angle at the Earth's centre, 1e-6
+    rad for 10 m).
+    """
+    n = len(err.err_h_m)
+    out = np.full(n, np.nan)
+    if err.cov_enu_m2 is None:
+        return out
+    P = err.cov_enu_m2[:, :2, :2]
+    e = err.enu_m[:, :2]
+    det = P[:, 0, 0] * P[:, 1, 1] - P[:, 0, 1] * P[:, 1, 0]
+    ok = np.all(np.isfinite(e), axis=1) & np.all(np.isfinite(P), axis=(1, 2)) & (det > 0) & (P[:, 0, 0] > 0)
+    # e^T P^-1 e by the 2x2 inverse in closed form
+    a, b, c, d = P[ok, 0, 0], P[ok, 0, 1], P[ok, 1, 0], P[ok, 1, 1]
+    x, y = e[ok, 0], e[ok, 1]
+    out[ok] = (d * x * x - (b + c) * x * y + a * y * y) / det[ok]
+    return out
+
+
+def consistency_stats(err: ErrorSeries) -> dict:
+    """``h_in_95_ellipse`` (share of epochs with truth and a covariance whose EN error lies inside the
+    95% ellipse, NEES <= 5.991) and ``nees_mean`` (mean horizontal NEES, 2 when honest); {} without covariance."""
+    if err.cov_enu_m2 is None:
+        return {}
+    q = horizontal_nees(err)
+    q = q[np.isfinite(q)]
+    if not q.size:
+        return {"h_in_95_ellipse": None, "nees_mean": None}
+    return {"h_in_95_ellipse": round(float(np.mean(q <= CHI2_2_95)), 4), "nees_mean": round(float(np.mean(q)), 4)}
 
 
 def error_stats(err: ErrorSeries, epochs_truth: int, wall_s: float) -> dict:
@@ -73,6 +113,7 @@ def error_stats(err: ErrorSeries, epochs_truth: int, wall_s: float) -> dict:
         "d3_mean_m": stat(d3, np.mean),
         "d3_rmse_m": stat(d3, lambda a: np.sqrt(np.mean(a**2))),
         "up_mean_m": stat(err.enu_m[np.isfinite(err.enu_m[:, 2]), 2], np.mean),
+        **consistency_stats(err),
         "wall_s": round(float(wall_s), 4),
     }
 

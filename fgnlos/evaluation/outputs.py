@@ -26,6 +26,7 @@ SOLUTION_COLUMNS = [
     "n_used", "n_nlos", "n_corrected",
 ]
 TRUTH_COLUMNS = ["err_h_m", "err_3d_m"]
+SIGMA_COLUMNS = ["sigma_e_m", "sigma_n_m", "sigma_u_m"]  # 1-sigma ENU, from the estimator's own covariance
 EXTRA_COLUMNS = ["n_downweighted", "hdop", "status"]
 
 
@@ -53,18 +54,22 @@ def solution_csv_text(solutions: list[Solution], errors: dict[str, ErrorSeries] 
     """CSV text: one row per epoch and method, header included.
 
     Columns are the conventions' list, then ``err_h_m, err_3d_m`` when truth
-    exists, then the diagnostics ``n_downweighted, hdop, status`` (empty
+    exists, then ``sigma_e_m, sigma_n_m, sigma_u_m`` when any solution
+    carries a covariance (empty for a method without one, or an unsolved
+    epoch), then the diagnostics ``n_downweighted, hdop, status`` (empty
     status = solved; otherwise the per-epoch reason).
     """
     has_truth = bool(errors)
+    has_sigma = any(sol.cov_enu_m2 is not None for sol in solutions)
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(SOLUTION_COLUMNS + (TRUTH_COLUMNS if has_truth else []) + EXTRA_COLUMNS)
+    w.writerow(SOLUTION_COLUMNS + (TRUTH_COLUMNS if has_truth else []) + (SIGMA_COLUMNS if has_sigma else []) + EXTRA_COLUMNS)
     for sol in solutions:
         week, tow = gps_s_to_week_tow(sol.epoch_time_s)
         p = sol.pos_ecef_m
         lat, lon, h = pymap3d.ecef2geodetic(p[:, 0], p[:, 1], p[:, 2])
         err = errors.get(sol.method) if errors else None
+        sig = sol.sigma_enu_m
         for k in range(len(sol.epoch_time_s)):
             row = [
                 sol.method, int(week[k]), f"{tow[k]:.3f}",
@@ -74,6 +79,8 @@ def solution_csv_text(solutions: list[Solution], errors: dict[str, ErrorSeries] 
             ]
             if has_truth:
                 row += [_fmt(float(err.err_h_m[k]), 3) if err else "", _fmt(float(err.err_3d_m[k]), 3) if err else ""]
+            if has_sigma:
+                row += [_fmt(float(v), 3) for v in sig[k]] if sig is not None else ["", "", ""]
             row += [int(sol.n_downweighted[k]), _fmt(float(sol.hdop[k]), 2), str(sol.status[k] or "")]
             w.writerow(row)
     return buf.getvalue()

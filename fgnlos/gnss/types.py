@@ -172,6 +172,9 @@ class Solution:
     pdop: np.ndarray | None = None
     status: np.ndarray | None = None  # (n_epochs,) '' when solved, else a one-line reason
     wall_s: float = 0.0
+    # (n_epochs,3,3) covariance of the position in ENU at the solution [m^2] (the estimator's
+    # own: WLS normal matrix, GTSAM marginal); None when the estimator gives none, NaN where unsolved
+    cov_enu_m2: np.ndarray | None = None
 
     def __post_init__(self):
         n = len(self.epoch_time_s)
@@ -187,6 +190,15 @@ class Solution:
     @property
     def solved(self) -> np.ndarray:
         return np.all(np.isfinite(self.pos_ecef_m), axis=1)
+
+    @property
+    def sigma_enu_m(self) -> np.ndarray | None:
+        """(n_epochs,3) 1-sigma standard deviations east, north, up [m] (None without a covariance)."""
+        if self.cov_enu_m2 is None:
+            return None
+        d = np.diagonal(self.cov_enu_m2, axis1=1, axis2=2)
+        with np.errstate(invalid="ignore"):
+            return np.sqrt(np.where(d >= 0, d, np.nan))
 
 
 @dataclass

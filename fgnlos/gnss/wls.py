@@ -166,17 +166,18 @@ def gauss_newton_batch(
     return pos, clocks, status, used, resid, iters, sys_list
 
 
-def dops(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, used, sys_list):
-    """HDOP, PDOP and GDOP per epoch from the used rows (unit weights, ENU)."""
+def _enu_normal(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, used, sys_list, weight=None):
+    """Per-epoch normal matrices ``H^T W H`` of the used rows, position columns in ENU at ``pos_ecef_m``.
+
+    ``H`` row: ``[-los_enu, one-hot(system)]`` (clocks in metres); ``weight``
+    (n,) is ``W`` (1/sigma^2 [1/m^2]), None for unit weights (the DOPs). A
+    constellation without a used row has its clock pinned (``_PIN_WEIGHT``).
+    Returns ``(N (E, 3+S, 3+S), present (E, S))``.
+    """
     from .geometry import ecef_to_geodetic_rad
 
     n = len(epoch_idx)
     S = len(sys_list)
-    hdop = np.full(n_epochs, np.nan)
-    pdop = np.full(n_epochs, np.nan)
-    gdop = np.full(n_epochs, np.nan)
-    if n == 0:
-        return hdop, pdop, gdop
     pos_rows = pos_ecef_m[epoch_idx]
     ok = used & np.all(np.isfinite(pos_rows), axis=1)
     _, los = geometric_range(sat_pos_ecef_m, np.where(np.isfinite(pos_rows), pos_rows, 0.0))
@@ -190,22 +191,74 @@ def dops(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, used, sys_list
     onehot = np.zeros((n, S))
     onehot[np.arange(n), sys_idx] = 1.0
     H = np.where(ok[:, None], np.concatenate([-np.stack([e, nn, u], axis=1), onehot], axis=1), 0.0)  # NaN-safe
-    N = sum_by_epoch(H[:, :, None] * H[:, None, :], epoch_idx, n_epochs)
+    Hw = H if weight is None else H * np.where(ok, weight, 0.0)[:, None]
+    N = sum_by_epoch(Hw[:, :, None] * H[:, None, :], epoch_idx, n_epochs)
     present = sum_by_epoch(onehot * ok[:, None], epoch_idx, n_epochs)
     for s in range(S):
         N[:, 3 + s, 3 + s] += np.where(present[:, s] > 0, 0.0, _PIN_WEIGHT)
+    return N, present
+
+
+def _inverse(N: np.ndarray) -> np.ndarray:
+    try:
+        return np.linalg.inv(N)
+    except np.linalg.LinAlgError:
+        return np.stack([np.linalg.pinv(m) for m in N])
+
+
+def dops(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, used, sys_list):
+    """HDOP, PDOP and GDOP per epoch from the used rows (unit weights, ENU)."""
+    hdop = np.full(n_epochs, np.nan)
+    pdop = np.full(n_epochs, np.nan)
+    gdop = np.full(n_epochs, np.nan)
+    if len(epoch_idx) == 0:
+        return hdop, pdop, gdop
+    N, present = _enu_normal(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, used, sys_list)
     solved = np.nonzero(np.all(np.isfinite(pos_ecef_m), axis=1))[0]
     if solved.size:
-        try:
-            Q = np.linalg.inv(N[solved])
-        except np.linalg.LinAlgError:
-            Q = np.stack([np.linalg.pinv(N[k]) for k in solved])
+        Q = _inverse(N[solved])
         # an ill-conditioned inverse can give tiny negative variances: NaN DOP, not a warning
         d = np.where(np.diagonal(Q, axis1=1, axis2=2) >= 0, np.diagonal(Q, axis1=1, axis2=2), np.nan)
         hdop[solved] = np.sqrt(d[:, 0] + d[:, 1])
         pdop[solved] = np.sqrt(d[:, 0] + d[:, 1] + d[:, 2])
         gdop[solved] = np.sqrt(d[:, :3].sum(axis=1) + (d[:, 3:] * (present[solved] > 0)).sum(axis=1))
     return hdop, pdop, gdop
+
+
+def enu_covariance(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, used, sys_list, sigma_m) -> np.ndarray:
+    """(E,3,3) ENU position covariance [m^2] of the weighted LS fix: the position block of ``(H^T W H)^-1``.
+
+    ``W = 1/sigma_m^2`` of the used rows, ``H`` at the solution (eq. 11's
+    geometry; the clocks are estimated with it, so their uncertainty is in
+    the position block). NaN for unsolved epochs. This is the formal
+    covariance: it is right when ``sigma_m`` is the rows' true noise.
+    """
+    cov = np.full((n_epochs, 3, 3), np.nan)
+    if len(epoch_idx) == 0:
+        return cov
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = 1.0 / np.asarray(sigma_m, dtype=float) ** 2
+    use = used & np.isfinite(w)
+    N, _ = _enu_normal(epoch_idx, n_epochs, system, sat_pos_ecef_m, pos_ecef_m, use, sys_list, w)
+    solved = np.nonzero(np.all(np.isfinite(pos_ecef_m), axis=1))[0]
+    if solved.size:
+        cov[solved] = _inverse(N[solved])[:, :3, :3]
+    return cov
+
+
+def ecef_to_enu_cov(pos_ecef_m: np.ndarray, cov_ecef_m2: np.ndarray) -> np.ndarray:
+    """(E,3,3) covariances rotated from ECEF into ENU at ``pos_ecef_m`` (E,3): ``R C R^T``. NaN in, NaN out."""
+    from .geometry import ecef_to_geodetic_rad
+
+    pos = np.asarray(pos_ecef_m, dtype=float)
+    lat, lon, _ = ecef_to_geodetic_rad(np.where(np.isfinite(pos), pos, 1.0))
+    lat, lon = np.atleast_1d(lat), np.atleast_1d(lon)
+    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    z = np.zeros_like(sl)
+    R = np.stack([np.stack([-so, co, z], -1), np.stack([-sl * co, -sl * so, cl], -1), np.stack([cl * co, cl * so, sl], -1)], 1)
+    out = R @ cov_ecef_m2 @ np.swapaxes(R, 1, 2)
+    out[~np.all(np.isfinite(pos), axis=1)] = np.nan
+    return out
 
 
 def solve_wls(table: RangeTable, params: WlsParams | None = None, method: str = "wls", x0_ecef_m=None) -> Solution:
@@ -247,6 +300,7 @@ def _solution(method, epoch_time_s, t, pos, clocks, status, used, sys_list, para
         status[e] = f"GDOP {gdop[e]:.1f} above limit {params.max_gdop:g}" if np.isfinite(gdop[e]) else "ill-conditioned geometry (DOP undefined)"
     pos = pos.copy()
     pos[bad_dop] = np.nan
+    cov = enu_covariance(t.epoch_idx, n_epochs, t.system, t.sat_pos_ecef_m, pos, used, sys_list, t.sigma_m)
     n_used = np.bincount(t.epoch_idx[used], minlength=n_epochs)
     n_nlos = np.bincount(t.epoch_idx[used & t.nlos_flag], minlength=n_epochs) if t.nlos_flag is not None else None
     n_corr = (
@@ -266,4 +320,5 @@ def _solution(method, epoch_time_s, t, pos, clocks, status, used, sys_list, para
         pdop=pdop,
         status=status,
         wall_s=wall_s,
+        cov_enu_m2=cov,
     )

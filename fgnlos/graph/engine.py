@@ -312,11 +312,15 @@ class Output:
         self.n_used = np.zeros(E, dtype=int)
         self.n_down = np.zeros(E, dtype=int)
         self.row_used = np.zeros(n, dtype=bool)
+        self.cov_ecef = np.full((E, 3, 3), np.nan)  # marginal covariance of each epoch's position [m^2], ECEF
         self.row_weight = np.full(n, np.nan) if per_row else None
         self.doppler_weight = np.full(n, np.nan) if per_row else None
 
-    def record(self, ctx: EpochContext, state: State, values=None, weights=None) -> None:
+    def record(self, ctx: EpochContext, state: State, values=None, weights=None, cov=None) -> None:
         """Store epoch ``ctx.k`` at its final estimate; robust weights from ``values``.
+
+        ``cov``: the estimator's marginal covariance (3,3) [m^2] of the
+        position key (ECEF) at that estimate, None when it has none.
 
         ``weights`` (index in the epoch's graph -> weight) overrides the
         m-estimator weights (GNC). ``values`` may be :data:`FINAL_STATE`
@@ -326,6 +330,8 @@ class Output:
         """
         k = ctx.k
         self.pos[k] = state.pos
+        if cov is not None:
+            self.cov_ecef[k] = cov
         if self.vel is not None:
             self.vel[k] = state.vel if ctx.keys.v is not None else np.nan
             self.drift[k] = state.drift
@@ -422,6 +428,7 @@ class Output:
 
     def fail(self, k: int, reason: str) -> None:
         self.pos[k] = np.nan
+        self.cov_ecef[k] = np.nan
         self.status[k] = reason
 
     def solution(self, method: str, wall_s: float, max_gdop: float | None = None) -> Solution:
@@ -451,8 +458,11 @@ class Output:
             v[~solved] = np.nan
         self.n_used[~solved] = 0
         self.n_down[~solved] = 0
+        from fgnlos.gnss.wls import ecef_to_enu_cov
+
         return Solution(
             method=method, epoch_time_s=np.asarray(t.epoch_time_s, dtype=float), pos_ecef_m=pos, clock_m=clocks,
             n_used=self.n_used, n_nlos=n_nlos, n_corrected=n_corr,
             n_downweighted=self.n_down, hdop=hdop, pdop=pdop, status=status, wall_s=wall_s,
+            cov_enu_m2=ecef_to_enu_cov(pos, self.cov_ecef),
         )

@@ -73,7 +73,7 @@ def _snapshot(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
         except RuntimeError as e:  # indeterminant system (degenerate geometry)
             out.fail(k, f"graph solve failed: {_first_line(e)}")
             continue
-        out.record(ctx, read_state(res, ctx.keys), res)
+        out.record(ctx, read_state(res, ctx.keys), res, cov=_marginal(lambda: gtsam.Marginals(ctx.graph, res), ctx.keys.x))
 
 
 class _Chain:
@@ -146,6 +146,20 @@ def _estimate_state(smoother, keys) -> State:
     return State(np.asarray(pos, dtype=float), clocks, np.asarray(vel, dtype=float), drift)
 
 
+def _marginal(make, key):
+    """Marginal covariance (3,3) of ``key`` from ``make()`` (a gtsam.Marginals or a smoother), NaN when GTSAM cannot.
+
+    GTSAM linearises a robust factor with its m-estimator weight at the
+    estimate (the whitened row times sqrt(w)), so the covariance of a robust
+    graph is that of the factors' effective sigmas ``sigma/sqrt(w)``.
+    """
+    try:
+        src = make()
+        return np.asarray(src.marginalCovariance(key), dtype=float)
+    except RuntimeError:  # indeterminant or not positive definite
+        return np.full((3, 3), np.nan)
+
+
 def _needs_values(ctx) -> bool:
     """True when Output.record must evaluate GTSAM factors of ``ctx`` (records beyond the numpy-weighted ones)."""
     n = len(ctx.records)
@@ -172,7 +186,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             values = values if values is not None else smoother.calculateEstimate()
             while chain.window:
                 ctx = chain.window.popleft()
-                out.record(ctx, read_state(values, ctx.keys), values)
+                out.record(ctx, read_state(values, ctx.keys), values, cov=_marginal(lambda: smoother, ctx.keys.x))
         chain = None
 
     for k in range(E):
@@ -219,11 +233,13 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
         values = None
         while chain.window and chain.window[0].t_s < t_next - p.lag_s:
             c = chain.window.popleft()
+            # the covariance of the estimate being reported: this key's marginal in the smoother now
+            cov = _marginal(lambda: smoother, c.keys.x)
             if _needs_values(c):
                 values = values if values is not None else smoother.calculateEstimate()
-                out.record(c, read_state(values, c.keys), values)
+                out.record(c, read_state(values, c.keys), values, cov=cov)
             else:
-                out.record(c, _estimate_state(smoother, c.keys), FINAL_STATE)
+                out.record(c, _estimate_state(smoother, c.keys), FINAL_STATE, cov=cov)
     flush()
 
 
@@ -293,9 +309,42 @@ def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
         for ctx in ctxs:
             out.fail(ctx.k, msg)
         return
+    marg = _batch_marginals(graph, res, weights)
     for ctx, off in zip(ctxs, offsets):
         w = weights[off : off + ctx.graph.size()] if weights is not None else None
-        out.record(ctx, read_state(res, ctx.keys), res, w)
+        out.record(ctx, read_state(res, ctx.keys), res, w, cov=_marginal(lambda: marg, ctx.keys.x) if marg is not None else None)
+
+
+def _batch_marginals(graph, res, weights):
+    """gtsam.Marginals of the whole-drive graph at ``res``; None when GTSAM cannot factor it.
+
+    With GNC ``weights`` (one per factor, the pseudorange ones in [0, 1])
+    the marginals are those of the graph GNC converged to: each factor's
+    linearisation scaled by sqrt(w), a weight-0 factor left out (GNC's own
+    weighted graph; its factors are Gaussian inside GNC).
+    """
+    try:
+        if weights is None:
+            return gtsam.Marginals(graph, res)
+        lin = graph.linearize(res)
+        dims = res.dims()
+        gfg = gtsam.GaussianFactorGraph()
+        for i in range(lin.size()):
+            w = float(weights[i])
+            f = lin.at(i)
+            if w >= 1.0:
+                gfg.push_back(f)
+            elif w > 0.0:  # a pseudorange factor (two keys: the JacobianFactor wrapper takes at most three)
+                A, b = f.jacobian()
+                sw = np.sqrt(w)
+                args, c0 = [], 0
+                for key in f.keys():
+                    args += [key, sw * A[:, c0 : c0 + dims[key]]]
+                    c0 += dims[key]
+                gfg.add(gtsam.JacobianFactor(*args, sw * b, gtsam.noiseModel.Unit.Create(len(b))))
+        return gtsam.Marginals(gfg, res)
+    except RuntimeError:
+        return None
 
 
 _RUNNERS = {"snapshot": _snapshot, "window": _window, "batch": _batch}
