@@ -1,0 +1,81 @@
+"""The estimators' own covariances against a simulated drive whose noise is known.
+
+simulate_drive draws every pseudorange with exactly its ``sigma_m`` (Gaussian,
+no bias), so the WLS covariance ``(H^T W H)^-1`` is the true error covariance:
+the horizontal NEES is chi-square with 2 degrees of freedom (mean 2), the 3D
+NEES chi-square 3 (mean 3), and 95% of the errors lie in the 95% ellipse.
+About 2 s.
+"""
+
+import numpy as np
+import pytest
+
+from fgnlos.evaluation.metrics import CHI2_2_95, ErrorSeries, consistency_stats, horizontal_nees
+from fgnlos.gnss.geometry import ecef_to_geodetic_rad
+from fgnlos.gnss.wls import solve_wls
+from fgnlos.graph import run_graph
+from fgnlos.graph.synthetic import simulate_drive
+
+N_EPOCHS = 600
+
+
+@pytest.fixture(scope="module")
+def sim():
+    d = simulate_drive(N_EPOCHS, seed=3, n_sats=(9, 8))
+    w = solve_wls(d.table)
+    d.table.ref_pos_ecef_m = w.pos_ecef_m.copy()
+    return d, w
+
+
+def _enu_error(sol, truth_ecef):
+    e = sol.pos_ecef_m - truth_ecef
+    lat, lon, _ = ecef_to_geodetic_rad(truth_ecef)
+    sl, cl, so, co = np.sin(lat), np.cos(lat), np.sin(lon), np.cos(lon)
+    return np.stack([-so * e[:, 0] + co * e[:, 1], -sl * co * e[:, 0] - sl * so * e[:, 1] + cl * e[:, 2],
+                     cl * co * e[:, 0] + cl * so * e[:, 1] + sl * e[:, 2]], axis=1)
+
+
+def _series(sol, d):
+    enu = _enu_error(sol, d.pos_ecef_m)
+    return ErrorSeries(np.arange(len(enu)), enu, np.hypot(enu[:, 0], enu[:, 1]), np.linalg.norm(enu, axis=1), sol.cov_enu_m2)
+
+
+def test_gaussian_wls_nees_equals_the_dimension(sim):
+    # Mean of N chi2(k) draws: k +- sqrt(2k/N) (0.082 for k=2, 0.10 for k=3 at N=600); the
+    # tolerances are 3 of those. Measured (seed 3): horizontal 1.950, 3D 2.967, in ellipse 0.952.
+    d, w = sim
+    assert w.solved.all()
+    s = _series(w, d)
+    q2 = horizontal_nees(s)
+    q3 = np.einsum("ki,kij,kj->k", s.enu_m, np.linalg.inv(w.cov_enu_m2), s.enu_m)
+    assert abs(np.mean(q2) - 2.0) < 3 * np.sqrt(4 / N_EPOCHS)
+    assert abs(np.mean(q3) - 3.0) < 3 * np.sqrt(6 / N_EPOCHS)
+    # share inside the 95% ellipse: binomial, sd sqrt(0.95*0.05/600) = 0.009
+    st = consistency_stats(s)
+    assert abs(st["h_in_95_ellipse"] - 0.95) < 0.027
+    assert st["nees_mean"] == pytest.approx(np.mean(q2), abs=1e-4)
+    # a covariance 4x too small (sigma halved) is caught: NEES x4
+    small = ErrorSeries(s.truth_idx, s.enu_m, s.err_h_m, s.err_3d_m, s.cov_enu_m2 / 4)
+    assert consistency_stats(small)["nees_mean"] > 7.0
+
+
+def test_snapshot_graph_marginal_equals_the_wls_covariance(sim):
+    # same rows, same weights: GTSAM's Marginals of the snapshot graph is (H^T W H)^-1 (clocks in s there)
+    d, w = sim
+    s = run_graph(d.table, "fgo_snapshot", init=w)
+    np.testing.assert_allclose(s.cov_enu_m2, w.cov_enu_m2, rtol=1e-4, atol=1e-6)
+    assert np.all(s.sigma_enu_m[:, 2] > s.sigma_enu_m[:, :2].max(axis=1) * 0.5)  # up is the weak axis in this sky
+
+
+def test_window_and_batch_marginals_are_tighter_than_snapshot_and_not_overconfident(sim):
+    # The motion model adds information: the smoothed covariances are smaller than the snapshot's, and with
+    # the generous process noise (3 m/s^2) they stay conservative on this drive (measured NEES 1.43, 1.43).
+    d, w = sim
+    for m in ("fgo_window", "fgo_batch"):
+        s = run_graph(d.table, m, init=w)
+        assert np.all(np.isfinite(s.cov_enu_m2))
+        tr = np.trace(s.cov_enu_m2, axis1=1, axis2=2)
+        assert np.median(tr / np.trace(w.cov_enu_m2, axis1=1, axis2=2)) < 0.3, m  # measured 0.244 (both)
+        nees = np.mean(horizontal_nees(_series(s, d)))
+        assert 1.0 < nees < 2.3, (m, nees)
+    assert CHI2_2_95 == pytest.approx(5.991, abs=1e-3)
