@@ -63,6 +63,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fgnlos.errors import ConfigError
+from fgnlos.factors.error_models import DEFAULT_THRESHOLDS, error_model
 
 from .constants import OMEGA_EARTH_RADPS, SPEED_OF_LIGHT_MPS
 from .geometry import geometric_range
@@ -72,7 +73,6 @@ CAUSES = ("ok", "no_previous", "no_phase", "no_code", "unusable", "lli", "half_c
 _C = {name: i for i, name in enumerate(CAUSES)}
 LLI_LOSS_OF_LOCK = 1  # RINEX 3 LLI bit 0
 LLI_HALF_CYCLE = 2  # RINEX 3 LLI bit 1: half-cycle ambiguity unresolved
-_KERNEL_THRESHOLD = {"huber": 1.345, "cauchy": 2.3849, "gemanmcclure": 2.0, "dcs": 1.0, "tukey": 4.6851}
 
 
 @dataclass(frozen=True)
@@ -96,7 +96,7 @@ class SlipParams:
     def __post_init__(self):
         if self.nlos not in ("exclude", "keep", "correct"):
             raise ConfigError("graph.tdcp_nlos", f"'{self.nlos}' is not one of exclude, keep, correct")
-        if self.kernel != "none" and self.kernel not in _KERNEL_THRESHOLD:
+        if self.kernel not in DEFAULT_THRESHOLDS:
             raise ConfigError("graph.tdcp_kernel", f"unknown kernel '{self.kernel}'")
 
 
@@ -169,23 +169,6 @@ def range_jacobian(sat_pos_ecef_m: np.ndarray, los: np.ndarray) -> np.ndarray:
     k = OMEGA_EARTH_RADPS / SPEED_OF_LIGHT_MPS
     s = sat_pos_ecef_m
     return -los + k * np.stack([-s[:, 1], s[:, 0], np.zeros(len(s))], axis=1)
-
-
-def _weights(kernel: str, thr: float, r: np.ndarray) -> np.ndarray:
-    """IRLS weights of the GTSAM m-estimators (same formulas) at whitened residuals ``r``."""
-    a = np.abs(r)
-    if kernel == "huber":
-        return np.where(a <= thr, 1.0, thr / np.maximum(a, 1e-300))
-    if kernel == "cauchy":
-        return 1.0 / (1.0 + (r / thr) ** 2)
-    if kernel == "gemanmcclure":
-        return thr**4 / (thr**2 + r**2) ** 2
-    if kernel == "dcs":
-        e2 = r**2
-        return np.where(e2 > thr, (2 * thr / (thr + e2)) ** 2, 1.0)
-    if kernel == "tukey":
-        return np.where(a <= thr, (1 - (r / thr) ** 2) ** 2, 0.0)
-    return np.ones_like(r)
 
 
 def group_median(keys: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -305,7 +288,7 @@ def _residual_tests(p: SlipParams, ep: np.ndarray, J: np.ndarray, sys_i: np.ndar
             ka = keep[a]
             s_a, res, _ = _solve_batch(A[a], y[a], np.where(ka, np.sqrt(w[a]) / sig[a], 0.0))
             sol[a] = s_a
-            w_new = np.where(ka, np.maximum(_weights(p.kernel, thr, res / sig[a]), 1e-6), 0.0)
+            w_new = np.where(ka, np.maximum(error_model(p.kernel, thr).weight(res / sig[a]), 1e-6), 0.0)
             conv = np.max(np.abs(w_new - w[a]), axis=1) < 1e-4
             w[a] = w_new
             todo[a[conv]] = False
@@ -387,7 +370,7 @@ def detect_slips(table: RangeTable, params: SlipParams | None = None, ref_pos_ec
     el = np.asarray(t.elev_rad, float)[k] if t.elev_rad is not None else np.full(len(k), np.pi / 2)
     sig = p.sigma_m / np.sin(np.clip(np.where(np.isfinite(el), el, np.pi / 2), p.min_elev_rad, np.pi / 2))
     y[k] = yy
-    thr = p.kernel_threshold if p.kernel_threshold is not None else _KERNEL_THRESHOLD.get(p.kernel, 1.0)
+    thr = p.kernel_threshold if p.kernel_threshold is not None else DEFAULT_THRESHOLDS[p.kernel]
     pr = np.asarray(t.pseudorange_m, float)
     # residual test (6), all epoch pairs at once; geometry at the reference positions
     cand = np.nonzero(c == 0)[0]

@@ -316,11 +316,12 @@ class Output:
         self.row_weight = np.full(n, np.nan) if per_row else None
         self.doppler_weight = np.full(n, np.nan) if per_row else None
 
-    def record(self, ctx: EpochContext, state: State, values=None, weights=None, cov=None) -> None:
-        """Store epoch ``ctx.k`` at its final estimate; robust weights from ``values``.
+    def covariance(self, k: int, cov) -> None:
+        """Store the estimator's marginal covariance (3,3) [m^2, ECEF] of epoch k's position at its final estimate."""
+        self.cov_ecef[k] = cov
 
-        ``cov``: the estimator's marginal covariance (3,3) [m^2] of the
-        position key (ECEF) at that estimate, None when it has none.
+    def record(self, ctx: EpochContext, state: State, values=None, weights=None) -> None:
+        """Store epoch ``ctx.k`` at its final estimate; robust weights from ``values``.
 
         ``weights`` (index in the epoch's graph -> weight) overrides the
         m-estimator weights (GNC). ``values`` may be :data:`FINAL_STATE`
@@ -330,8 +331,6 @@ class Output:
         """
         k = ctx.k
         self.pos[k] = state.pos
-        if cov is not None:
-            self.cov_ecef[k] = cov
         if self.vel is not None:
             self.vel[k] = state.vel if ctx.keys.v is not None else np.nan
             self.drift[k] = state.drift

@@ -73,7 +73,8 @@ def _snapshot(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
         except RuntimeError as e:  # indeterminant system (degenerate geometry)
             out.fail(k, f"graph solve failed: {_first_line(e)}")
             continue
-        out.record(ctx, read_state(res, ctx.keys), res, cov=_marginal(lambda: gtsam.Marginals(ctx.graph, res), ctx.keys.x))
+        out.record(ctx, read_state(res, ctx.keys), res)
+        out.covariance(k, _marginal(lambda: gtsam.Marginals(ctx.graph, res), ctx.keys.x))
 
 
 class _Chain:
@@ -186,7 +187,8 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             values = values if values is not None else smoother.calculateEstimate()
             while chain.window:
                 ctx = chain.window.popleft()
-                out.record(ctx, read_state(values, ctx.keys), values, cov=_marginal(lambda: smoother, ctx.keys.x))
+                out.record(ctx, read_state(values, ctx.keys), values)
+                out.covariance(ctx.k, _marginal(lambda: smoother, ctx.keys.x))
         chain = None
 
     for k in range(E):
@@ -233,13 +235,13 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
         values = None
         while chain.window and chain.window[0].t_s < t_next - p.lag_s:
             c = chain.window.popleft()
-            # the covariance of the estimate being reported: this key's marginal in the smoother now
-            cov = _marginal(lambda: smoother, c.keys.x)
             if _needs_values(c):
                 values = values if values is not None else smoother.calculateEstimate()
-                out.record(c, read_state(values, c.keys), values, cov=cov)
+                out.record(c, read_state(values, c.keys), values)
             else:
-                out.record(c, _estimate_state(smoother, c.keys), FINAL_STATE, cov=cov)
+                out.record(c, _estimate_state(smoother, c.keys), FINAL_STATE)
+            # the covariance of the estimate being reported: this key's marginal in the smoother now
+            out.covariance(c.k, _marginal(lambda: smoother, c.keys.x))
     flush()
 
 
@@ -312,7 +314,9 @@ def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
     marg = _batch_marginals(graph, res, weights)
     for ctx, off in zip(ctxs, offsets):
         w = weights[off : off + ctx.graph.size()] if weights is not None else None
-        out.record(ctx, read_state(res, ctx.keys), res, w, cov=_marginal(lambda: marg, ctx.keys.x) if marg is not None else None)
+        out.record(ctx, read_state(res, ctx.keys), res, w)
+        if marg is not None:
+            out.covariance(ctx.k, _marginal(lambda: marg, ctx.keys.x))
 
 
 def _batch_marginals(graph, res, weights):

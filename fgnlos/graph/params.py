@@ -26,17 +26,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 
 from fgnlos.errors import ConfigError
+from fgnlos.factors.error_models import DEFAULT_THRESHOLDS
 
 # Robust kernels and their default thresholds, in units of the measurement
-# sigma (whitened residual). Defaults are the usual 95%-efficiency constants.
-KERNELS = {
-    "none": None,
-    "huber": 1.345,
-    "cauchy": 2.3849,
-    "gemanmcclure": 2.0,
-    "dcs": 1.0,
-    "tukey": 4.6851,
-}
+# sigma (whitened residual): the one table of fgnlos.factors.error_models.
+KERNELS = DEFAULT_THRESHOLDS
 MODES = ("snapshot", "window", "batch")
 
 

@@ -1,0 +1,1 @@
+"""Factors and their error models (depends on nothing above ``gnss``; no GTSAM import here)."""

@@ -1,0 +1,235 @@
+"""Error models: how a factor's whitened residual ``x = r / sigma`` is penalised.
+
+One table (:data:`DEFAULT_THRESHOLDS`) and one class per model, each giving
+
+* ``m_estimator()`` / ``noise(sigma)``: its GTSAM noise model
+  (``gtsam.noiseModel.Robust.Create(mEstimator, Isotropic.Sigma(1, sigma))``,
+  or the plain isotropic Gaussian), what a native GTSAM factor takes;
+* ``weight(x)``: its IRLS weight ``w(x) = rho'(x) / x`` vectorised in numpy,
+  the closed form of GTSAM 4.3's ``mEstimator::weight`` (tested equal to it),
+  for estimators that reweight rows themselves (the TDCP slip tests, the
+  reported robust weights) without one GTSAM call per row.
+
+Thresholds are in sigmas of the whitened residual; the defaults are the
+usual 95%-efficiency constants under Gaussian noise (Huber 1.345, Cauchy
+2.3849, Tukey 4.6851; Geman-McClure 2 and DCS 1 as GTSAM's examples use).
+
+Two mixture-type models complete the set, for factors whose measurement
+may come from one of several distributions (a line-of-sight or an NLOS
+pseudorange):
+
+* :class:`MaxMixture` (Olson & Agarwal 2013, libRSF's ``MaxMixture``): of
+  Gaussian components ``(w_i, mu_i, sigma_i)`` the one of largest likelihood
+  at the residual is used; its error is ``[(r - mu_k)/sigma_k,
+  sqrt(-2 ln(w_k/sigma_k / max_i(w_i/sigma_i)))]`` (the second row keeps the
+  cost continuous in the switch between components). GTSAM has no native
+  max-mixture noise model: :meth:`MaxMixture.noise` gives the chosen
+  component's Gaussian for a residual (re-chosen at each relinearisation).
+* :class:`Switchable` (Suenderhauf & Protzel 2012): the factor's residual
+  times a switch ``s`` in [0, 1] with prior ``(1 - s) / xi``. Minimising
+  ``s^2 x^2 + (1 - s)^2 / xi^2`` over ``s`` gives ``s* = phi/(phi + x^2)``
+  with ``phi = 1/xi^2`` and the cost ``phi x^2 / (phi + x^2)``: Geman-McClure
+  with ``c = 1/xi`` (the Black-Rangarajan duality). The switch is eliminated
+  in closed form, so its GTSAM model is ``mEstimator.GemanMcClure(1/xi)`` and
+  its weight ``s*^2``; ``switch(x)`` reports ``s*``.
+
+No GTSAM import at module level: the config layer validates kernel names
+with :data:`DEFAULT_THRESHOLDS` without loading GTSAM.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# Kernel name -> default threshold [sigma]; 'none' is the Gaussian.
+DEFAULT_THRESHOLDS: dict = {
+    "none": None,
+    "huber": 1.345,
+    "cauchy": 2.3849,
+    "gemanmcclure": 2.0,
+    "dcs": 1.0,
+    "tukey": 4.6851,
+}
+SWITCH_PRIOR_SIGMA = 1.0  # Suenderhauf & Protzel's switch prior sigma xi (Switchable default)
+
+
+def _huber(k):
+    return lambda x: np.minimum(1.0, k / np.maximum(np.abs(x), 1e-300))
+
+
+def _cauchy(k):
+    k2 = k * k
+    return lambda x: k2 / (k2 + x * x)
+
+
+def _gemanmcclure(k):
+    k2 = k * k
+    return lambda x: (k2 * k2) / (k2 + x * x) ** 2
+
+
+def _dcs(k):  # GTSAM's DCS compares x^2 with c itself (not c^2)
+    return lambda x: np.where(x * x > k, (2.0 * k / (k + x * x)) ** 2, 1.0)
+
+
+def _tukey(k):
+    k2 = k * k
+    return lambda x: np.where(np.abs(x) <= k, (1.0 - x * x / k2) ** 2, 0.0)
+
+
+_WEIGHTS = {"huber": _huber, "cauchy": _cauchy, "gemanmcclure": _gemanmcclure, "dcs": _dcs, "tukey": _tukey}
+_GTSAM_NAMES = {"huber": "Huber", "cauchy": "Cauchy", "gemanmcclure": "GemanMcClure", "dcs": "DCS", "tukey": "Tukey"}
+
+
+def _isotropic(sigma: float):
+    import gtsam
+
+    return gtsam.noiseModel.Isotropic.Sigma(1, float(sigma))
+
+
+@dataclass(frozen=True)
+class ErrorModel:
+    """Gaussian (``kernel='none'``) or one of GTSAM's m-estimators; threshold in sigmas."""
+
+    kernel: str = "none"
+    threshold: float | None = None  # None: the DEFAULT_THRESHOLDS entry
+
+    def __post_init__(self):
+        if self.kernel not in DEFAULT_THRESHOLDS:
+            raise KeyError(self.kernel)
+        if self.kernel != "none" and self.threshold is None:
+            object.__setattr__(self, "threshold", DEFAULT_THRESHOLDS[self.kernel])
+
+    @property
+    def robust(self) -> bool:
+        return self.kernel != "none"
+
+    def m_estimator(self):
+        """GTSAM ``noiseModel.mEstimator`` of this model; None for the Gaussian."""
+        if not self.robust:
+            return None
+        import gtsam
+
+        return getattr(gtsam.noiseModel.mEstimator, _GTSAM_NAMES[self.kernel]).Create(float(self.threshold))
+
+    def noise(self, sigma: float, estimator=None):
+        """1-D GTSAM noise model of standard deviation ``sigma`` [m], robust unless Gaussian.
+
+        ``estimator``: a prebuilt :meth:`m_estimator` to share among factors.
+        """
+        base = _isotropic(sigma)
+        est = estimator if estimator is not None else self.m_estimator()
+        if est is None:
+            return base
+        import gtsam
+
+        return gtsam.noiseModel.Robust.Create(est, base)
+
+    def weight_fn(self):
+        """Vectorised ``w(x)`` (x whitened residual); None for the Gaussian (weight 1)."""
+        return None if not self.robust else _WEIGHTS[self.kernel](float(self.threshold))
+
+    def weight(self, x) -> np.ndarray:
+        """IRLS weight at whitened residuals ``x`` (1 for the Gaussian)."""
+        x = np.asarray(x, dtype=float)
+        f = self.weight_fn()
+        return np.ones_like(x) if f is None else f(x)
+
+
+@dataclass(frozen=True)
+class Switchable:
+    """Switchable constraint with switch prior sigma ``xi``, the switch eliminated in closed form (module docstring)."""
+
+    xi: float = SWITCH_PRIOR_SIGMA
+
+    @property
+    def phi(self) -> float:
+        return 1.0 / (self.xi * self.xi)
+
+    def switch(self, x) -> np.ndarray:
+        """Optimal switch ``s* = phi / (phi + x^2)`` in [0, 1] at whitened residuals ``x``."""
+        x = np.asarray(x, dtype=float)
+        return self.phi / (self.phi + x * x)
+
+    def weight(self, x) -> np.ndarray:
+        return self.switch(x) ** 2
+
+    def cost(self, x) -> np.ndarray:
+        """``min_s s^2 x^2 + (1-s)^2 phi`` (twice GTSAM's Geman-McClure loss with c = 1/xi)."""
+        x = np.asarray(x, dtype=float)
+        return self.phi * x * x / (self.phi + x * x)
+
+    def as_error_model(self) -> ErrorModel:
+        return ErrorModel("gemanmcclure", 1.0 / self.xi)
+
+    def m_estimator(self):
+        return self.as_error_model().m_estimator()
+
+    def noise(self, sigma: float, estimator=None):
+        return self.as_error_model().noise(sigma, estimator)
+
+
+@dataclass(frozen=True)
+class MaxMixture:
+    """Max-mixture of 1-D Gaussians on the residual ``r`` [m]: ``weights``, ``means_m``, ``sigmas_m`` per component."""
+
+    weights: tuple
+    means_m: tuple
+    sigmas_m: tuple
+
+    def __post_init__(self):
+        w, m, s = (np.asarray(v, dtype=float) for v in (self.weights, self.means_m, self.sigmas_m))
+        if not (w.shape == m.shape == s.shape and w.ndim == 1 and len(w) >= 1):
+            raise ValueError("MaxMixture: weights, means_m and sigmas_m need one entry per component")
+        if np.any(w <= 0) or np.any(s <= 0):
+            raise ValueError("MaxMixture: weights and sigmas must be positive")
+
+    def _arrays(self):
+        return (np.asarray(self.weights, float), np.asarray(self.means_m, float), np.asarray(self.sigmas_m, float))
+
+    def neg_log_likelihood(self, r) -> np.ndarray:
+        """(n, K) ``-ln(w_i N(r; mu_i, sigma_i^2))`` up to the common constant ``ln sqrt(2 pi)``."""
+        w, m, s = self._arrays()
+        r = np.asarray(r, dtype=float)[..., None]
+        return 0.5 * ((r - m) / s) ** 2 - np.log(w / s)
+
+    def select(self, r) -> np.ndarray:
+        """Index of the component of largest likelihood at each residual ``r`` [m]."""
+        return np.argmin(self.neg_log_likelihood(r), axis=-1)
+
+    def error(self, r) -> np.ndarray:
+        """(n, 2) error rows of the chosen component: whitened residual and the normalisation row."""
+        w, m, s = self._arrays()
+        r = np.asarray(r, dtype=float)
+        k = self.select(r)
+        gamma = w / s
+        norm = np.sqrt(np.maximum(-2.0 * np.log(gamma[k] / gamma.max()), 0.0))
+        return np.stack([(r - m[k]) / s[k], norm], axis=-1)
+
+    def weight(self, r, sigma_ref_m: float | None = None) -> np.ndarray:
+        """Weight ``(sigma_ref / sigma_k)^2`` of the chosen component against ``sigma_ref`` (default: the first component's)."""
+        _, _, s = self._arrays()
+        ref = s[0] if sigma_ref_m is None else float(sigma_ref_m)
+        return (ref / s[self.select(r)]) ** 2
+
+    def noise(self, r: float):
+        """GTSAM Gaussian noise model of the component chosen at residual ``r`` [m], and its mean [m]."""
+        _, m, s = self._arrays()
+        k = int(self.select(np.array([float(r)]))[0])
+        return _isotropic(s[k]), float(m[k])
+
+
+def error_model(kernel: str, threshold: float | None = None) -> ErrorModel:
+    """The :class:`ErrorModel` of a kernel name (``none``, ``huber``, ``cauchy``, ``gemanmcclure``, ``dcs``, ``tukey``)."""
+    return ErrorModel(kernel, threshold)
+
+
+def weight_fn(kernel: str, threshold: float | None):
+    """Vectorised weight ``w(x)`` of ``kernel`` at ``threshold`` [sigma]; None for 'none' (Gaussian)."""
+    return error_model(kernel, threshold).weight_fn()
+
+
+def m_estimator(kernel: str, threshold: float | None):
+    """GTSAM m-estimator of ``kernel`` at ``threshold`` [sigma]; None for 'none'."""
+    return error_model(kernel, threshold).m_estimator()
