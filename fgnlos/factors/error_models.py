@@ -88,6 +88,19 @@ def _isotropic(sigma: float):
     return gtsam.noiseModel.Isotropic.Sigma(1, float(sigma))
 
 
+def noise(sigma: float, estimator=None):
+    """1-D GTSAM noise model of standard deviation ``sigma`` [m]; robust when ``estimator`` (an m-estimator) is given.
+
+    The m-estimator sees the whitened residual (residual / sigma), so its
+    threshold is in sigmas. A plain function (no model object per call): the
+    graph builds one per pseudorange row.
+    """
+    import gtsam
+
+    base = gtsam.noiseModel.Isotropic.Sigma(1, float(sigma))
+    return base if estimator is None else gtsam.noiseModel.Robust.Create(estimator, base)
+
+
 @dataclass(frozen=True)
 class ErrorModel:
     """Gaussian (``kernel='none'``) or one of GTSAM's m-estimators; threshold in sigmas."""
@@ -118,13 +131,7 @@ class ErrorModel:
 
         ``estimator``: a prebuilt :meth:`m_estimator` to share among factors.
         """
-        base = _isotropic(sigma)
-        est = estimator if estimator is not None else self.m_estimator()
-        if est is None:
-            return base
-        import gtsam
-
-        return gtsam.noiseModel.Robust.Create(est, base)
+        return noise(sigma, estimator if estimator is not None else self.m_estimator())
 
     def weight_fn(self):
         """Vectorised ``w(x)`` (x whitened residual); None for the Gaussian (weight 1)."""

@@ -38,7 +38,7 @@ def test_one_table_serves_params_robust_and_the_tdcp_slip_tests():
     from fgnlos.graph import params, robust
 
     assert params.KERNELS is DEFAULT_THRESHOLDS
-    assert robust.weight_fn is em.weight_fn and robust.m_estimator is em.m_estimator
+    assert robust.weight_fn is em.weight_fn and robust.m_estimator is em.m_estimator and robust.noise is em.noise
     assert ErrorModel("cauchy").threshold == 2.3849 == params.GraphParams(kernel="cauchy").threshold("cauchy")
     assert not hasattr(cycle_slip, "_weights") and not hasattr(cycle_slip, "_KERNEL_THRESHOLD")
 
