@@ -79,3 +79,24 @@ def test_window_and_batch_marginals_are_tighter_than_snapshot_and_not_overconfid
         nees = np.mean(horizontal_nees(_series(s, d)))
         assert 1.0 < nees < 2.3, (m, nees)
     assert CHI2_2_95 == pytest.approx(5.991, abs=1e-3)
+
+
+def test_robust_marginal_uses_the_effective_sigmas_of_the_robust_weights():
+    # GTSAM linearises a robust factor with sqrt(w) at the estimate: the snapshot graph's Cauchy marginal is
+    # (H^T W H)^-1 with W = w / sigma^2, so a down-weighted outlier widens the covariance instead of
+    # leaving the Gaussian one. Biases make some rows outliers; a low threshold gives weights well below 1.
+    from fgnlos.gnss.wls import enu_covariance
+    from fgnlos.graph import run_graph_detailed
+
+    d = simulate_drive(60, seed=5, n_sats=(9, 8), biases=[("G03", 0, 60, 40.0), ("C02", 0, 60, 25.0)])
+    t = d.table
+    w = solve_wls(t)
+    r = run_graph_detailed(t, "fgo_snapshot_cauchy", {"thresholds": {"cauchy": 1.0}}, init=w)
+    s = r.solution
+    assert np.nanmin(r.row_weight) < 0.1
+    eff = t.sigma_m / np.sqrt(r.row_weight)
+    want = enu_covariance(t.epoch_idx, t.n_epochs, t.system, t.sat_pos_ecef_m, s.pos_ecef_m, r.row_used, sorted(set(t.system.tolist())), eff)
+    np.testing.assert_allclose(s.cov_enu_m2, want, rtol=1e-3, atol=1e-6)
+    gauss = enu_covariance(t.epoch_idx, t.n_epochs, t.system, t.sat_pos_ecef_m, s.pos_ecef_m, r.row_used, sorted(set(t.system.tolist())), t.sigma_m)
+    ratio = np.trace(s.cov_enu_m2, axis1=1, axis2=2) / np.trace(gauss, axis1=1, axis2=2)
+    assert np.all(ratio > 1.1) and np.median(ratio) > 1.3, (ratio.min(), np.median(ratio))  # measured min 1.20, median 1.40
