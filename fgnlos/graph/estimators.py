@@ -161,6 +161,32 @@ def _marginal(make, key):
         return np.full((3, 3), np.nan)
 
 
+class _WindowMarginals:
+    """Marginal covariances of the fixed-lag smoother's current state.
+
+    iSAM2 (``IncrementalFixedLagSmoother``) answers per key from its Bayes
+    tree; GTSAM's Python ``BatchFixedLagSmoother`` has no such call, so for
+    it one ``gtsam.Marginals`` of its factors (the lag's factors plus the
+    marginal factor of what left) at its estimate is built per update, on
+    the first request.
+    """
+
+    def __init__(self, smoother):
+        self.smoother = smoother
+        self.native = hasattr(smoother, "marginalCovariance")
+        self._marg = None
+
+    def updated(self) -> None:
+        self._marg = None
+
+    def marginalCovariance(self, key):
+        if self.native:
+            return self.smoother.marginalCovariance(key)
+        if self._marg is None:
+            self._marg = gtsam.Marginals(self.smoother.getFactors(), self.smoother.calculateEstimate())
+        return self._marg.marginalCovariance(key)
+
+
 def _needs_values(ctx) -> bool:
     """True when Output.record must evaluate GTSAM factors of ``ctx`` (records beyond the numpy-weighted ones)."""
     n = len(ctx.records)
@@ -179,7 +205,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
     b = Builder(prep, p, sources)
     t = prep.t_s
     chain: _Chain | None = None
-    smoother = None
+    smoother = marg = None
 
     def flush(values=None):
         nonlocal chain
@@ -188,7 +214,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             while chain.window:
                 ctx = chain.window.popleft()
                 out.record(ctx, read_state(values, ctx.keys), values)
-                out.covariance(ctx.k, _marginal(lambda: smoother, ctx.keys.x))
+                out.covariance(ctx.k, _marginal(lambda: marg, ctx.keys.x))
         chain = None
 
     for k in range(E):
@@ -207,6 +233,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
                 continue
             chain = _Chain(t[k])
             smoother = _new_smoother(p)
+            marg = _WindowMarginals(smoother)
             ctx, _ = b.epoch(k, state0)
         else:
             dt = t[k] - chain.t_last
@@ -215,6 +242,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             smoother.update(ctx.graph, ctx.values, ctx.stamps)
             for _ in range(p.relin_iterations):
                 smoother.update()
+            marg.updated()
             state = _estimate_state(smoother, ctx.keys)
         except RuntimeError as e:
             # The smoother is unusable: lose the un-reported epochs of this chain, restart.
@@ -241,7 +269,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             else:
                 out.record(c, _estimate_state(smoother, c.keys), FINAL_STATE)
             # the covariance of the estimate being reported: this key's marginal in the smoother now
-            out.covariance(c.k, _marginal(lambda: smoother, c.keys.x))
+            out.covariance(c.k, _marginal(lambda: marg, c.keys.x))
     flush()
 
 

@@ -100,3 +100,14 @@ def test_robust_marginal_uses_the_effective_sigmas_of_the_robust_weights():
     gauss = enu_covariance(t.epoch_idx, t.n_epochs, t.system, t.sat_pos_ecef_m, s.pos_ecef_m, r.row_used, sorted(set(t.system.tolist())), t.sigma_m)
     ratio = np.trace(s.cov_enu_m2, axis1=1, axis2=2) / np.trace(gauss, axis1=1, axis2=2)
     assert np.all(ratio > 1.1) and np.median(ratio) > 1.3, (ratio.min(), np.median(ratio))  # measured min 1.20, median 1.40
+
+
+def test_batch_fixed_lag_smoother_reports_the_same_covariance_as_isam2(sim):
+    # the two smoothers solve the same window; their marginals of the reported key agree (both exact
+    # for this nearly linear problem), so the covariance does not depend on the smoother choice
+    d, w = sim
+    sub = simulate_drive(80, seed=3, n_sats=(9, 8))
+    a = run_graph(sub.table, "fgo_window", {"smoother": "incremental"})
+    b = run_graph(sub.table, "fgo_window", {"smoother": "batch"})
+    assert np.all(np.isfinite(b.cov_enu_m2))
+    np.testing.assert_allclose(b.cov_enu_m2, a.cov_enu_m2, rtol=1e-3, atol=1e-4)
