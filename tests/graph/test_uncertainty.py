@@ -111,3 +111,35 @@ def test_batch_fixed_lag_smoother_reports_the_same_covariance_as_isam2(sim):
     b = run_graph(sub.table, "fgo_window", {"smoother": "batch"})
     assert np.all(np.isfinite(b.cov_enu_m2))
     np.testing.assert_allclose(b.cov_enu_m2, a.cov_enu_m2, rtol=1e-3, atol=1e-4)
+
+
+def test_gnc_marginals_scale_each_factor_by_its_weight(sim):
+    # a GNC weight w on a Gaussian factor is the factor with sigma / sqrt(w); weight 0 removes it
+    import gtsam
+
+    from fgnlos.graph.engine import Builder, State, prepare
+    from fgnlos.graph.estimators import _batch_marginals, lm_params
+    from fgnlos.graph.params import resolve_params
+
+    d, w = sim
+    t = d.table
+    p = resolve_params("fgo_snapshot", None)
+    ctx, _ = Builder(prepare(t, p, w), p).epoch(7, State(w.pos_ecef_m[7], {}))
+    res = gtsam.LevenbergMarquardtOptimizer(ctx.graph, ctx.values, lm_params()).optimize()
+    n = ctx.graph.size()
+    x = ctx.keys.x
+    full = gtsam.Marginals(ctx.graph, res).marginalCovariance(x)
+    np.testing.assert_allclose(_batch_marginals(ctx.graph, res, np.ones(n)).marginalCovariance(x), full, rtol=1e-9)
+    weights = np.ones(n)
+    weights[0], weights[1] = 0.25, 0.0
+    want = gtsam.NonlinearFactorGraph()
+    for rec in ctx.records:
+        if rec.index == 1:
+            continue
+        s = rec.sigma / (0.5 if rec.index == 0 else 1.0)
+        r = rec.row
+        want.add(gtsam.PseudorangeFactor(x, ctx.keys.clocks[t.sat[r][0]], float(t.pseudorange_m[r]), t.sat_pos_ecef_m[r], 0.0,
+                                         gtsam.noiseModel.Isotropic.Sigma(1, s)))
+    got = _batch_marginals(ctx.graph, res, weights).marginalCovariance(x)
+    np.testing.assert_allclose(got, gtsam.Marginals(want, res).marginalCovariance(x), rtol=1e-6)
+    assert np.trace(got) > np.trace(full) * 1.01
