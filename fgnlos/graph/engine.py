@@ -312,8 +312,13 @@ class Output:
         self.n_used = np.zeros(E, dtype=int)
         self.n_down = np.zeros(E, dtype=int)
         self.row_used = np.zeros(n, dtype=bool)
+        self.cov_ecef = np.full((E, 3, 3), np.nan)  # marginal covariance of each epoch's position [m^2], ECEF
         self.row_weight = np.full(n, np.nan) if per_row else None
         self.doppler_weight = np.full(n, np.nan) if per_row else None
+
+    def covariance(self, k: int, cov) -> None:
+        """Store the estimator's marginal covariance (3,3) [m^2, ECEF] of epoch k's position at its final estimate."""
+        self.cov_ecef[k] = cov
 
     def record(self, ctx: EpochContext, state: State, values=None, weights=None) -> None:
         """Store epoch ``ctx.k`` at its final estimate; robust weights from ``values``.
@@ -422,6 +427,7 @@ class Output:
 
     def fail(self, k: int, reason: str) -> None:
         self.pos[k] = np.nan
+        self.cov_ecef[k] = np.nan
         self.status[k] = reason
 
     def solution(self, method: str, wall_s: float, max_gdop: float | None = None) -> Solution:
@@ -451,8 +457,11 @@ class Output:
             v[~solved] = np.nan
         self.n_used[~solved] = 0
         self.n_down[~solved] = 0
+        from fgnlos.gnss.wls import ecef_to_enu_cov
+
         return Solution(
             method=method, epoch_time_s=np.asarray(t.epoch_time_s, dtype=float), pos_ecef_m=pos, clock_m=clocks,
             n_used=self.n_used, n_nlos=n_nlos, n_corrected=n_corr,
             n_downweighted=self.n_down, hdop=hdop, pdop=pdop, status=status, wall_s=wall_s,
+            cov_enu_m2=ecef_to_enu_cov(pos, self.cov_ecef),
         )

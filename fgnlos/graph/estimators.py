@@ -74,6 +74,7 @@ def _snapshot(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             out.fail(k, f"graph solve failed: {_first_line(e)}")
             continue
         out.record(ctx, read_state(res, ctx.keys), res)
+        out.covariance(k, _marginal(lambda: gtsam.Marginals(ctx.graph, res), ctx.keys.x))
 
 
 class _Chain:
@@ -146,6 +147,46 @@ def _estimate_state(smoother, keys) -> State:
     return State(np.asarray(pos, dtype=float), clocks, np.asarray(vel, dtype=float), drift)
 
 
+def _marginal(make, key):
+    """Marginal covariance (3,3) of ``key`` from ``make()`` (a gtsam.Marginals or a smoother), NaN when GTSAM cannot.
+
+    GTSAM linearises a robust factor with its m-estimator weight at the
+    estimate (the whitened row times sqrt(w)), so the covariance of a robust
+    graph is that of the factors' effective sigmas ``sigma/sqrt(w)``.
+    """
+    try:
+        src = make()
+        return np.asarray(src.marginalCovariance(key), dtype=float)
+    except RuntimeError:  # indeterminant or not positive definite
+        return np.full((3, 3), np.nan)
+
+
+class _WindowMarginals:
+    """Marginal covariances of the fixed-lag smoother's current state.
+
+    iSAM2 (``IncrementalFixedLagSmoother``) answers per key from its Bayes
+    tree; GTSAM's Python ``BatchFixedLagSmoother`` has no such call, so for
+    it one ``gtsam.Marginals`` of its factors (the lag's factors plus the
+    marginal factor of what left) at its estimate is built per update, on
+    the first request.
+    """
+
+    def __init__(self, smoother):
+        self.smoother = smoother
+        self.native = hasattr(smoother, "marginalCovariance")
+        self._marg = None
+
+    def updated(self) -> None:
+        self._marg = None
+
+    def marginalCovariance(self, key):
+        if self.native:
+            return self.smoother.marginalCovariance(key)
+        if self._marg is None:
+            self._marg = gtsam.Marginals(self.smoother.getFactors(), self.smoother.calculateEstimate())
+        return self._marg.marginalCovariance(key)
+
+
 def _needs_values(ctx) -> bool:
     """True when Output.record must evaluate GTSAM factors of ``ctx`` (records beyond the numpy-weighted ones)."""
     n = len(ctx.records)
@@ -164,7 +205,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
     b = Builder(prep, p, sources)
     t = prep.t_s
     chain: _Chain | None = None
-    smoother = None
+    smoother = marg = None
 
     def flush(values=None):
         nonlocal chain
@@ -173,6 +214,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             while chain.window:
                 ctx = chain.window.popleft()
                 out.record(ctx, read_state(values, ctx.keys), values)
+                out.covariance(ctx.k, _marginal(lambda: marg, ctx.keys.x))
         chain = None
 
     for k in range(E):
@@ -191,6 +233,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
                 continue
             chain = _Chain(t[k])
             smoother = _new_smoother(p)
+            marg = _WindowMarginals(smoother)
             ctx, _ = b.epoch(k, state0)
         else:
             dt = t[k] - chain.t_last
@@ -199,6 +242,7 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             smoother.update(ctx.graph, ctx.values, ctx.stamps)
             for _ in range(p.relin_iterations):
                 smoother.update()
+            marg.updated()
             state = _estimate_state(smoother, ctx.keys)
         except RuntimeError as e:
             # The smoother is unusable: lose the un-reported epochs of this chain, restart.
@@ -224,6 +268,8 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
                 out.record(c, read_state(values, c.keys), values)
             else:
                 out.record(c, _estimate_state(smoother, c.keys), FINAL_STATE)
+            # the covariance of the estimate being reported: this key's marginal in the smoother now
+            out.covariance(c.k, _marginal(lambda: marg, c.keys.x))
     flush()
 
 
@@ -293,9 +339,44 @@ def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
         for ctx in ctxs:
             out.fail(ctx.k, msg)
         return
+    marg = _batch_marginals(graph, res, weights)
     for ctx, off in zip(ctxs, offsets):
         w = weights[off : off + ctx.graph.size()] if weights is not None else None
         out.record(ctx, read_state(res, ctx.keys), res, w)
+        if marg is not None:
+            out.covariance(ctx.k, _marginal(lambda: marg, ctx.keys.x))
+
+
+def _batch_marginals(graph, res, weights):
+    """gtsam.Marginals of the whole-drive graph at ``res``; None when GTSAM cannot factor it.
+
+    With GNC ``weights`` (one per factor, the pseudorange ones in [0, 1])
+    the marginals are those of the graph GNC converged to: each factor's
+    linearisation scaled by sqrt(w), a weight-0 factor left out (GNC's own
+    weighted graph; its factors are Gaussian inside GNC).
+    """
+    try:
+        if weights is None:
+            return gtsam.Marginals(graph, res)
+        lin = graph.linearize(res)
+        dims = res.dims()
+        gfg = gtsam.GaussianFactorGraph()
+        for i in range(lin.size()):
+            w = float(weights[i])
+            f = lin.at(i)
+            if w >= 1.0:
+                gfg.push_back(f)
+            elif w > 0.0:  # a pseudorange factor (two keys: the JacobianFactor wrapper takes at most three)
+                A, b = f.jacobian()
+                sw = np.sqrt(w)
+                args, c0 = [], 0
+                for key in f.keys():
+                    args += [key, sw * A[:, c0 : c0 + dims[key]]]
+                    c0 += dims[key]
+                gfg.add(gtsam.JacobianFactor(*args, sw * b, gtsam.noiseModel.Unit.Create(len(b))))
+        return gtsam.Marginals(gfg, res)
+    except RuntimeError:
+        return None
 
 
 _RUNNERS = {"snapshot": _snapshot, "window": _window, "batch": _batch}
