@@ -6,7 +6,7 @@ Prints per-stage medians over repetitions for the real UrbanNav frame 2.pcd
 (if the shared data is present) and for synthetic HDL-32E frames (0.16 deg
 azimuth step, ~65k points), on one thread, and the ratio of the whole chain
 against the bare voxel-grid + KD-tree clustering baseline run in the same
-process. Target: <= 50 ms per frame, 25 ms the aim.
+process. Target: <= 25 ms per frame (median over the frames).
 """
 
 from __future__ import annotations
@@ -29,7 +29,6 @@ from fgnlos.datasets import LIDAR_FRAMES, data_path  # noqa: E402
 from fgnlos.lidar.pcd import read_pcd  # noqa: E402
 from fgnlos.lidar.perception import PerceptionParams, perceive  # noqa: E402
 from fgnlos.lidar.preprocess import voxel_centroids  # noqa: E402
-from fgnlos.lidar.segmentation import euclidean_clusters  # noqa: E402
 
 
 def _frames():
@@ -53,8 +52,18 @@ def _frames():
 
 
 def _baseline(xyz, p):
+    """The bare reference: voxel grid, then Algorithm 1 as KD-tree radius pairs and
+    scipy's connected components (fixed here, so that speed-ups of the chain's
+    own clustering show in the ratio)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
     c, n, _ = voxel_centroids(xyz, p.voxel_m)
-    euclidean_clusters(c, n, p.r_search_m, p.min_cluster_points, p.max_cluster_points)
+    m = len(c)
+    pairs = cKDTree(c).query_pairs(p.r_search_m, output_type="ndarray")
+    connected_components(coo_matrix((np.ones(len(pairs), np.int8), (pairs[:, 0], pairs[:, 1])), shape=(m, m)),
+                         directed=False)
 
 
 def main() -> int:
@@ -67,7 +76,7 @@ def main() -> int:
     stages = ["clean_s", "ground_s", "voxel_s", "cluster_s", "surfaces_s", "heights_s", "transform_s"]
     print(f"{'frame':<14}{'points':>8}" + "".join(f"{s[:-2]:>10}" for s in stages)
           + f"{'total':>10}{'baseline':>10}{'ratio':>7}{'walls':>6}   [ms, median of {a.reps}]")
-    totals = []
+    totals, ratios = [], []
     for name, xyz in frames.items():
         rows, base = [], []
         for _ in range(a.reps):
@@ -79,9 +88,11 @@ def main() -> int:
         med = np.median(np.array(rows), axis=0) * 1e3
         b = np.median(base) * 1e3
         totals.append(med[-1])
+        ratios.append(med[-1] / b)
         print(f"{name:<14}{len(xyz):>8}" + "".join(f"{v:>10.1f}" for v in med[:-1])
               + f"{med[-1]:>10.1f}{b:>10.1f}{med[-1] / b:>7.2f}{len(r.surfaces):>6}")
-    print(f"median over frames: {np.median(totals):.1f} ms per frame (target <= 50, aim 25)")
+    print(f"median over frames: {np.median(totals):.1f} ms per frame (target <= 25), "
+          f"median ratio to the baseline {np.median(ratios):.2f}")
     return 0
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from fgnlos.errors import ConfigError
 from fgnlos.frames import enu_to_az_el
 
-from .preprocess import GroundModel, clean_points, fit_ground, split_ground, voxel_centroids
+from .preprocess import GroundModel, clean_points, fit_split_ground, voxel_centroids
 from .segmentation import Clusters, euclidean_clusters, oriented_box
 from .surfaces import Segment, SurfaceRecord, extract_segments, is_building
 from .transform import SensorPose
@@ -169,8 +169,7 @@ def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: fl
     n_input = int(np.asarray(points_xyz).shape[0]) if np.size(points_xyz) else 0
     t1 = time.perf_counter()
     times.clean_s = t1 - t0
-    ground = fit_ground(xyz, p.ground_cell_m, seed=p.seed)
-    is_ground, _ = split_ground(xyz, ground, p.ground_tol_m)
+    ground, is_ground = fit_split_ground(xyz, p.ground_cell_m, p.ground_tol_m, seed=p.seed)
     obj = xyz[~is_ground]
     t2 = time.perf_counter()
     times.ground_s = t2 - t1
@@ -181,9 +180,10 @@ def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: fl
     t4 = time.perf_counter()
     times.cluster_s = t4 - t3
     # Algorithm 2 lines 3 and 5 on the cluster boxes U_i: no segment of a
-    # cluster can be longer than its box's diagonal.
-    cand = np.nonzero((cl.n_points > p.num_thres)
-                      & (np.hypot(cl.boxes[:, 6], cl.boxes[:, 7]) > p.len_thres_m))[0]
+    # cluster can be longer than its box's diagonal. The hull-free bound on
+    # that diagonal spares the boxes of clusters that cannot pass.
+    pre = np.nonzero((cl.n_points > p.num_thres) & (cl.footprint_diagonal_bound_m() > p.len_thres_m))[0]
+    cand = np.array([i for i in pre if np.hypot(*cl.box(i)[6:8]) > p.len_thres_m], dtype=np.int64)
     segs = extract_segments(cl, ground, p, cand)
     verdict = [is_building(s, p) for s in segs]
     kept = [s for s, (ok, _) in zip(segs, verdict) if ok]

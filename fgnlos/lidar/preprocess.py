@@ -72,10 +72,12 @@ def clean_points(xyz_m, min_range_m: float, max_range_m: float, path=None):
     if a.ndim != 2 or a.shape[1] < 3:
         raise InputError(path, f"points must be an (n,3) array, got shape {a.shape}")
     a = a[:, :3]
-    finite = np.isfinite(a).all(axis=1)
-    r = np.hypot(a[:, 0], a[:, 1])
-    keep = finite & (r >= min_range_m) & (r <= max_range_m)
-    return np.ascontiguousarray(a[keep]), int((~finite).sum())
+    finite = np.isfinite(a[:, 0]) & np.isfinite(a[:, 1]) & np.isfinite(a[:, 2])
+    # Squared horizontal range against squared limits (no square root).
+    r2 = a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1]
+    keep = finite & (r2 >= min_range_m * min_range_m) & (r2 <= max_range_m * max_range_m)
+    n_bad = int(finite.size - np.count_nonzero(finite))
+    return np.ascontiguousarray(a[keep]), n_bad
 
 
 def voxel_centroids(xyz_m: np.ndarray, voxel_m: float):
@@ -117,41 +119,85 @@ def _ransac_plane(p: np.ndarray, tol_m: float, max_tilt_deg: float, rng, n_hyp: 
     if not ok.any():
         return np.array([0.0, 0.0, float(np.median(p[:, 2]))])
     nrm, a = nrm[ok], a[ok]
-    dist = np.abs((p[None, :, :] - a[:, None, :]) @ nrm[:, :, None])[..., 0]
-    best = int(np.argmax((dist < tol_m).sum(axis=1)))
-    inl = dist[best] < tol_m
+    # |(p - a_h) . n_h| for every point and hypothesis as one (m, h) product.
+    dist = np.abs(p @ nrm.T - (a * nrm).sum(axis=1))
+    best = int(np.argmax((dist < tol_m).sum(axis=0)))
+    inl = dist[:, best] < tol_m
     # Least-squares refinement on the inliers.
     A = np.c_[p[inl, 0], p[inl, 1], np.ones(inl.sum())]
     coef, *_ = np.linalg.lstsq(A, p[inl, 2], rcond=None)
     return coef
 
 
+def _columns(xyz_m: np.ndarray, cell_m: float):
+    """Sorted keys of the occupied ``cell_m`` columns (as ``_cell_keys``) and each point's column.
+
+    A scan spans at most 2 x max_range in x and y, so the columns are indexed
+    on a dense grid over the occupied extent (no sort of the points); the
+    dense index runs row-major over (i, j) like the keys, so the occupied
+    columns come out in key order. An extent too large for a dense grid
+    (bad input far away) falls back to np.unique on the keys.
+    """
+    ij = np.floor(xyz_m[:, :2] / cell_m).astype(np.int64)
+    lo = ij.min(axis=0)
+    span = ij.max(axis=0) - lo + 1
+    if int(span[0]) * int(span[1]) > (1 << 22):
+        return np.unique(_cell_keys(xyz_m, cell_m), return_inverse=True)
+    flat = (ij[:, 0] - lo[0]) * span[1] + (ij[:, 1] - lo[1])
+    occ = np.zeros(int(span[0] * span[1]), bool)
+    occ[flat] = True
+    cells = np.flatnonzero(occ)
+    compact = np.cumsum(occ) - 1
+    ci, cj = np.divmod(cells, span[1])
+    keys = (ci + lo[0] + (1 << 19)) * (1 << 20) + (cj + lo[1] + (1 << 19))
+    return keys, compact[flat]
+
+
 def fit_ground(xyz_m: np.ndarray, cell_m: float = 2.0, fit_range_m: float = 40.0,
                plane_tol_m: float = 0.3, ground_dev_m: float = 0.6, max_slope_deg: float = 15.0,
                seed: int = 0) -> GroundModel:
     """Ground model from the lowest point of each ``cell_m`` column (see module docstring)."""
+    return _fit_ground(xyz_m, cell_m, fit_range_m, plane_tol_m, ground_dev_m, max_slope_deg, seed)[0]
+
+
+def fit_split_ground(xyz_m: np.ndarray, cell_m: float = 2.0, ground_tol_m: float = 0.25, seed: int = 0):
+    """(``fit_ground``, the is_ground mask of ``split_ground``) in one pass over the
+    points: each point's column is known from the fit, so its local ground
+    height needs no second key lookup (same values as ``height_at``)."""
+    ground, inv, ok, gz = _fit_ground(xyz_m, cell_m, seed=seed)
     if len(xyz_m) == 0:
-        return GroundModel(np.zeros(3), cell_m, np.zeros(0, np.int64), np.zeros(0))
-    keys = _cell_keys(xyz_m, cell_m)
-    uniq, inv = np.unique(keys, return_inverse=True)
+        return ground, np.zeros(0, bool)
+    z_g = np.where(ok[inv], gz[inv], ground.plane_z(xyz_m[:, :2]))
+    return ground, xyz_m[:, 2] - z_g < ground_tol_m
+
+
+def _fit_ground(xyz_m, cell_m, fit_range_m=40.0, plane_tol_m=0.3, ground_dev_m=0.6, max_slope_deg=15.0,
+                seed=0):
+    if len(xyz_m) == 0:
+        z = np.zeros(0)
+        return GroundModel(np.zeros(3), cell_m, np.zeros(0, np.int64), z), np.zeros(0, np.int64), z.astype(bool), z
+    uniq, inv = _columns(xyz_m, cell_m)
+    z = xyz_m[:, 2]
     zmin = np.full(len(uniq), np.inf)
-    np.minimum.at(zmin, inv, xyz_m[:, 2])
+    np.minimum.at(zmin, inv, z)
+    zmin_pt = zmin[inv]
     # Position of each column's lowest point (for the plane fit).
-    is_min = xyz_m[:, 2] == zmin[inv]
+    is_min = z == zmin_pt
     first = np.full(len(uniq), -1)
     first[inv[is_min][::-1]] = np.nonzero(is_min)[0][::-1]
     lows = xyz_m[first]
-    near = np.hypot(lows[:, 0], lows[:, 1]) < fit_range_m
+    near = lows[:, 0] * lows[:, 0] + lows[:, 1] * lows[:, 1] < fit_range_m * fit_range_m
     fit_pts = lows[near] if near.sum() >= 3 else lows
     plane = _ransac_plane(fit_pts, plane_tol_m, max_slope_deg, np.random.default_rng(seed))
     dev = lows[:, 2] - (plane[0] * lows[:, 0] + plane[1] * lows[:, 1] + plane[2])
     ok = np.abs(dev) < ground_dev_m
     # A column's minimum is biased low by the range noise (2-3 sigma); the
     # mean of its points within 0.1 m of the minimum is not.
-    band = xyz_m[:, 2] < zmin[inv] + 0.1
-    zb = np.bincount(inv[band], weights=xyz_m[band, 2], minlength=len(uniq))
+    band = z < zmin_pt + 0.1
+    zb = np.bincount(inv[band], weights=z[band], minlength=len(uniq))
     nb = np.bincount(inv[band], minlength=len(uniq))
-    return GroundModel(plane, cell_m, uniq[ok], zb[ok] / nb[ok])
+    gz = zb / np.maximum(nb, 1)
+    return GroundModel(plane, cell_m, uniq[ok], gz[ok]), inv, ok, gz
 
 
 def split_ground(xyz_m: np.ndarray, ground: GroundModel, ground_tol_m: float = 0.25,

@@ -137,10 +137,8 @@ def extract_segments(cl: Clusters, ground, params, candidates) -> list[Segment]:
     """Vertical planar segments of the clusters ``candidates`` (see module docstring)."""
     rng = np.random.default_rng(params.seed)
     segs: list[Segment] = []
-    srt = np.argsort(cl.labels, kind="stable")
-    bounds = np.searchsorted(cl.labels[srt], np.arange(cl.k + 1))
     for ci in candidates:
-        idx_all = srt[bounds[ci]:bounds[ci + 1]]
+        idx_all = cl.members(ci)
         remaining = idx_all
         for _ in range(params.max_planes_per_cluster):
             if cl.weight[remaining].sum() < params.num_thres or len(remaining) < 8:
