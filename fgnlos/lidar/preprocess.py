@@ -138,18 +138,20 @@ def _columns(xyz_m: np.ndarray, cell_m: float):
     columns come out in key order. An extent too large for a dense grid
     (bad input far away) falls back to np.unique on the keys.
     """
-    ij = np.floor(xyz_m[:, :2] / cell_m).astype(np.int64)
-    lo = ij.min(axis=0)
-    span = ij.max(axis=0) - lo + 1
-    if int(span[0]) * int(span[1]) > (1 << 22):
+    # x and y separately: 1-D contiguous reductions are several times faster
+    # than axis-0 reductions of an (n,2) array.
+    i = np.floor(xyz_m[:, 0] / cell_m).astype(np.int64)
+    j = np.floor(xyz_m[:, 1] / cell_m).astype(np.int64)
+    i0, j0 = int(i.min()), int(j.min())
+    ni, nj = int(i.max()) - i0 + 1, int(j.max()) - j0 + 1
+    if ni * nj > (1 << 22):
         return np.unique(_cell_keys(xyz_m, cell_m), return_inverse=True)
-    flat = (ij[:, 0] - lo[0]) * span[1] + (ij[:, 1] - lo[1])
-    occ = np.zeros(int(span[0] * span[1]), bool)
-    occ[flat] = True
+    flat = (i - i0) * nj + (j - j0)
+    occ = np.bincount(flat, minlength=ni * nj) > 0
     cells = np.flatnonzero(occ)
     compact = np.cumsum(occ) - 1
-    ci, cj = np.divmod(cells, span[1])
-    keys = (ci + lo[0] + (1 << 19)) * (1 << 20) + (cj + lo[1] + (1 << 19))
+    ci, cj = np.divmod(cells, nj)
+    keys = (ci + i0 + (1 << 19)) * (1 << 20) + (cj + j0 + (1 << 19))
     return keys, compact[flat]
 
 
