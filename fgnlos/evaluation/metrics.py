@@ -90,3 +90,41 @@ def nlos_detection_stats(detected: np.ndarray, truth: np.ndarray) -> dict:
     acc = (tp + tn) / max(tp + fp + fn + tn, 1)
     return {"precision": prec, "recall": rec, "accuracy": acc, "tp": tp, "fp": fp, "fn": fn, "tn": tn}
 
+
+
+# Truth path kinds of the simulation (fgnlos.sim.drive.SimLabels.kind): 0 LOS.
+PATH_KIND_GROUPS = {1: "single", 2: "double", 3: "diffracted"}
+OVER_M = 2.0  # extra path above which a missed NLOS row costs metres (a diffracted row costs centimetres)
+
+
+def nlos_recall_groups(detected, kind, delay_m=None, over_m: float = OVER_M) -> dict:
+    """Recall of NLOS detection per group of truth rows.
+
+    detected : (n,) bool; kind : (n,) int truth path kind (0 LOS, 1 single
+    bounce, 2 double bounce, 3 diffracted); delay_m : (n,) true extra path
+    [m] or None. Keys: recall_reflected (kinds 1-2) with precision_reflected
+    (the share of detections that are reflected rows), recall_<kind> per
+    kind, and with ``delay_m`` recall_over_2m: over non-LOS rows whose extra
+    path exceeds ``over_m`` (the rows whose miss biases the fix by metres),
+    each with its row count n_*. A group without rows has recall None.
+    """
+    d = np.asarray(detected, bool)
+    k = np.asarray(kind)
+
+    def ratio(a, b):
+        return round(a / b, 4) if b else None
+
+    refl = (k == 1) | (k == 2)
+    out = {"recall_reflected": ratio(int(np.sum(d & refl)), int(refl.sum())),
+           "precision_reflected": ratio(int(np.sum(d & refl)), int(d.sum())),
+           "n_reflected": int(refl.sum())}
+    for kk, name in PATH_KIND_GROUPS.items():
+        m = k == kk
+        out[f"recall_{name}"] = ratio(int(np.sum(d & m)), int(m.sum()))
+        out[f"n_{name}"] = int(m.sum())
+    if delay_m is not None:
+        big = (k != 0) & (np.asarray(delay_m, float) > over_m)
+        out["recall_over_2m"] = ratio(int(np.sum(d & big)), int(big.sum()))
+        out["precision_over_2m"] = ratio(int(np.sum(d & big)), int(d.sum()))
+        out["n_over_2m"] = int(big.sum())
+    return out

@@ -31,6 +31,15 @@ import pymap3d
 from fgnlos.errors import InputError
 
 
+# ``PointHeightList.skyline``: list points are footprint centres, half a building
+# depth behind the street front; Hong Kong blocks run up to ~70 m deep, so a
+# building's centre lies within 35 m behind its front. A point beyond a
+# scanned end by more than 5 m belongs to the neighbour: street fronts are
+# 20-60 m per building, so the neighbour's centre is >= 10 m past a shared end.
+SKYLINE_DEPTH_M = 35.0
+SKYLINE_END_MARGIN_M = 5.0
+
+
 class _LocalFrame:
     def __init__(self, lat0_deg: float, lon0_deg: float):
         self.lat0, self.lon0 = float(lat0_deg), float(lon0_deg)
@@ -94,21 +103,62 @@ class PointHeightList:
         a = np.array(rows)
         return PointHeightList(a[:, 0], a[:, 1], a[:, 2], path=path, **kw)
 
-    def lookup(self, centre_enu_m, normal_enu, receiver_llh) -> np.ndarray:
+    def lookup(self, centre_enu_m, normal_enu, receiver_llh, half_length_m=None) -> np.ndarray:
         """Height [m] per facade (NaN where no building lies within radius_m).
 
         centre_enu_m, normal_enu : (k,3) facade centres and normals (toward the
         antenna) in the antenna ENU frame; receiver_llh : (lat_deg, lon_deg, h_m).
+        half_length_m : (k,) half the scanned facade length. When given, a
+        facade takes the tallest list building behind it (``skyline``); the
+        nearest-probe rule remains for facades with none behind them.
         """
         c = np.asarray(centre_enu_m, float).reshape(-1, 3)
         if len(c) == 0:
             return np.zeros(0)
-        probe = c - self.behind_m * np.asarray(normal_enu, float).reshape(-1, 3)
+        nrm = np.asarray(normal_enu, float).reshape(-1, 3)
+        probe = c - self.behind_m * nrm
         xy = self.frame.from_antenna_enu(probe, receiver_llh)
         d, i = self._tree.query(xy, distance_upper_bound=self.radius_m)
         ok = np.isfinite(d)
         out = np.full(len(c), np.nan)
         out[ok] = self.height_m[i[ok]]
+        if half_length_m is not None:
+            sky = self.skyline(c, nrm, np.asarray(half_length_m, float).reshape(-1), receiver_llh)
+            out = np.where(np.isfinite(sky), sky, out)
+        return out
+
+    def skyline(self, centre_enu_m, normal_enu, half_length_m, receiver_llh,
+                max_depth_m: float = SKYLINE_DEPTH_M, end_margin_m: float = SKYLINE_END_MARGIN_M) -> np.ndarray:
+        """Tallest list building behind each facade [m], NaN where none.
+
+        A list point is a footprint centre, half a building depth behind the
+        street front; a podium at the street line and the tower set back on it
+        are two points behind one facade. From the street the taller one
+        bounds the sky above the facade (the tower's top seen over the
+        podium), so the facade takes the tallest point whose position is
+        behind its plane by at most ``max_depth_m`` and along it within the
+        scanned extent plus ``end_margin_m``.
+        """
+        c = np.asarray(centre_enu_m, float).reshape(-1, 3)
+        n = np.asarray(normal_enu, float).reshape(-1, 3)[:, :2]
+        n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+        cxy = self.frame.from_antenna_enu(c, receiver_llh)
+        # the normal in the list frame: the antenna ENU and list ENU axes differ by
+        # the meridian convergence (1e-4 rad over km), so one probe 1 m away gives it
+        nxy = self.frame.from_antenna_enu(c - np.c_[n, np.zeros(len(n))], receiver_llh) - cxy
+        nxy /= np.maximum(np.linalg.norm(nxy, axis=1, keepdims=True), 1e-12)
+        along = np.stack([-nxy[:, 1], nxy[:, 0]], axis=1)
+        out = np.full(len(c), np.nan)
+        reach = np.hypot(half_length_m + end_margin_m, max_depth_m)
+        for k, idx in enumerate(self._tree.query_ball_point(cxy, reach)):
+            if not idx:
+                continue
+            rel = self._xy[idx] - cxy[k]
+            depth = rel @ nxy[k]  # nxy points away from the antenna (behind the facade)
+            s = rel @ along[k]
+            sel = (depth > 0) & (depth <= max_depth_m) & (np.abs(s) <= half_length_m[k] + end_margin_m)
+            if sel.any():
+                out[k] = float(self.height_m[np.asarray(idx)[sel]].max())
         return out
 
 

@@ -63,6 +63,11 @@ class PerceptionParams:
         the top beam is its highest return in at least half of its 1 m
         columns (real frame: the 37 m facade 0.68, a 33 m row of railings and
         cars beside the road 0.06).
+    getHeight
+      skyline_heights True: a point height list gives each facade the tallest
+        building behind its scanned extent (a tower set back on a podium
+        bounds the sky above the podium's facade), not the one nearest a probe
+        point (``heights.PointHeightList.skyline``); False: the nearest.
     """
 
     min_range_m: float = 2.5
@@ -90,10 +95,13 @@ class PerceptionParams:
     fov_top_deg: float = 10.67
     fov_margin_deg: float = 0.6
     min_cut_fraction: float = 0.5
+    skyline_heights: bool = True
     seed: int = 0
 
     def __post_init__(self):
         for k, v in asdict(self).items():
+            if k == "skyline_heights":
+                continue
             if not np.isfinite(v) or (v <= 0 and k not in ("seed",)):
                 raise ConfigError(f"lidar.{k}", f"must be a positive number, got {v!r}")
         if self.min_range_m >= self.max_range_m:
@@ -195,7 +203,7 @@ def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: fl
     times.transform_s = t6 - t5
     ext_h = np.full(len(kept), np.nan)
     if height_list is not None and kept:
-        ext_h = height_list.lookup(geo["centre_enu"], geo["normal_enu"], llh)
+        ext_h = _lookup_heights(height_list, geo, llh, p)
     t7 = time.perf_counter()
     times.heights_s = t7 - t6
     facades, records = _assemble(kept, cl, geo, ext_h, pose, p, getattr(height_list, "source", "list"))
@@ -211,6 +219,15 @@ def detect_facades(points_xyz, params: PerceptionParams | None = None, heading_r
     r = perceive(points_xyz, params, heading_rad, pose=pose, height_list=height_list,
                  receiver_llh=receiver_llh, receiver_ecef_m=receiver_ecef_m)
     return r.facades, r.surfaces, r.times
+
+
+def _lookup_heights(height_list, geo: dict, llh, p: PerceptionParams) -> np.ndarray:
+    """getHeight (Algorithm 2 line 6) per kept segment; lists that can use the
+    scanned extent (``PointHeightList.skyline``) get it when ``skyline_heights``."""
+    if p.skyline_heights and hasattr(height_list, "skyline"):
+        half = 0.5 * np.linalg.norm(geo["right"] - geo["left"], axis=1)
+        return height_list.lookup(geo["centre_enu"], geo["normal_enu"], llh, half_length_m=half)
+    return height_list.lookup(geo["centre_enu"], geo["normal_enu"], llh)
 
 
 def _refine_ends(kept: list[Segment], cl: Clusters, obj: np.ndarray, vox_of_point: np.ndarray,

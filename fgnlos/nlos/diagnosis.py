@@ -8,7 +8,7 @@ reported both over all non-LOS rows (the metric's definition) and over
 reflected rows only (kinds 1-2), the label the correction is meant for.
 
 Public API:
-  label_stats(detected, kind)                      extra keys for metrics["nlos"]
+  label_stats(detected, kind, delay_m)             extra keys for metrics["nlos"]
   missed_causes(table, kind, flag, facades, ...)   missed NLOS by first fixing relaxation
   correction_errors(applied, kind, delay_true_m, ...) correction error by kind
 Run ``python -m fgnlos.nlos.diagnosis --help`` for the multi-seed tables.
@@ -38,24 +38,16 @@ def _ratio(a: int, b: int):
     return round(a / b, 4) if b else None
 
 
-def label_stats(detected, kind) -> dict:
-    """Recall over reflected-only rows and per path kind; share of detections that are reflected.
+def label_stats(detected, kind, delay_m=None) -> dict:
+    """Recall over reflected-only rows, per path kind and (with the true extra
+    path ``delay_m``) over rows delayed by more than 2 m; see
+    ``fgnlos.evaluation.metrics.nlos_recall_groups``.
 
-    detected : (n,) bool detection; kind : (n,) int truth kind (0 LOS).
+    detected : (n,) bool detection; kind : (n,) int truth kind (0 LOS); delay_m : (n,) [m] or None.
     """
-    d = np.asarray(detected, bool)
-    k = np.asarray(kind)
-    refl = (k == 1) | (k == 2)
-    out = {
-        "recall_reflected": _ratio(int(np.sum(d & refl)), int(refl.sum())),
-        "precision_reflected": _ratio(int(np.sum(d & refl)), int(d.sum())),
-        "n_reflected": int(refl.sum()),
-    }
-    for kk, name in KIND_NAMES.items():
-        m = k == kk
-        out[f"recall_{name}"] = _ratio(int(np.sum(d & m)), int(m.sum()))
-        out[f"n_{name}"] = int(m.sum())
-    return out
+    from fgnlos.evaluation.metrics import nlos_recall_groups
+
+    return nlos_recall_groups(detected, kind, delay_m)
 
 
 def _flags(table: RangeTable, rows_by_epoch, facades_per_epoch, params: NlosParams, mode: str) -> np.ndarray:
