@@ -25,6 +25,10 @@ is level within a horizon of 20 s; the DR frame has no height). Hand-written
 with numpy: a few tens of rectangles per epoch, no library does this
 bookkeeping.
 
+A frame facade that matches a map facade is output with the map's union
+extent (its own plane and tops): the wall seen whole a few seconds ago and
+cut now by a bus, a tree or the field of view keeps its ends.
+
 Merging: a new facade and a map facade are the same plane when their normals
 are within ``merge_angle_deg``, the new facade's midpoint lies within
 ``merge_dist_m`` of the map plane, and their horizontal extents overlap by at
@@ -62,6 +66,9 @@ class FacadeMapParams:
         (the vehicle is on or behind the plane: a DR error) are not output [m]
     odo_scale_sigma, odo_white_sigma_mps : odometer noise (``noisy_odometer``)
     odo_seed : extra seed of the odometer noise stream (combined with the drive seed)
+    extend_seen : a frame facade that matches a map facade is output with the map's
+        merged (union) extent along its own top edge (``FacadeMap._extend``);
+        False outputs it as scanned
     """
 
     horizon_s: float = 20.0
@@ -73,6 +80,7 @@ class FacadeMapParams:
     odo_scale_sigma: float = 0.01
     odo_white_sigma_mps: float = 0.05
     odo_seed: int = 0
+    extend_seen: bool = True
 
     def __post_init__(self):
         for k in ("horizon_s", "merge_angle_deg", "merge_dist_m", "min_overlap", "max_range_m",
@@ -137,7 +145,7 @@ class FacadeMap:
         keep = self.last_s >= t_s - self.p.horizon_s
         self._select(keep)
         seen = np.zeros(self.n, bool)
-        new_rows = []
+        new_rows, pairs = [], []
         for i in range(facades.n):
             j = self._match(facades, i, pos)
             if j < 0:
@@ -145,11 +153,32 @@ class FacadeMap:
             else:
                 self._merge(j, facades, i, pos, t_s)
                 seen[j] = True
+                pairs.append((i, j))
         out_idx = np.flatnonzero(~seen)  # remembered, not in this frame (computed before appending)
         self._append(facades, np.asarray(new_rows, int), pos, t_s)
-        return _concat(facades, self._facades_at(pos, out_idx))
+        frame = self._extend(facades, pairs, pos) if self.p.extend_seen and pairs else facades
+        return _concat(frame, self._facades_at(pos, out_idx))
 
     # ----- internals ------------------------------------------------------------------
+    def _extend(self, fac: Facades, pairs, pos) -> Facades:
+        """The frame's facades, each matched one lengthened along its own top edge to the
+        merged extent of its map facade (the union of what earlier frames saw of that wall:
+        a wall now cut by a bus or by the field of view keeps the ends seen before). Plane,
+        tops and alpha stay the frame's own."""
+        e, f = fac.e_enu_m.copy(), fac.f_enu_m.copy()
+        for i, j in pairs:
+            d = f[i, :2] - e[i, :2]
+            length = float(np.linalg.norm(d))
+            if length < 1e-6:
+                continue
+            u = d / length
+            s = np.array([(self.e_xy[j] - pos - e[i, :2]) @ u, (self.f_xy[j] - pos - e[i, :2]) @ u])
+            lo, hi = min(0.0, float(s.min())), max(length, float(s.max()))
+            e0 = e[i, :2].copy()
+            e[i, :2], f[i, :2] = e0 + lo * u, e0 + hi * u
+        return Facades(e, f, fac.bottom_z_m, fac.normal_enu, fac.normal_distance_m, fac.alpha_m, fac.truncated,
+                       fac.ids)
+
     def _select(self, m):
         for name in ("e_xy", "f_xy", "normal", "e_z", "f_z", "bottom_z", "centre_z2", "n_obs", "last_s", "truncated"):
             setattr(self, name, getattr(self, name)[m])
