@@ -110,6 +110,33 @@ def main():
     print(f"choose_reflector (30 sats) median {refl:8.1f} us/epoch")
     for (corr, mode), (us, ncorr, nnl) in drive.items():
         print(f"apply_nlos {corr:9s} {mode:7s} {us:8.1f} us/epoch over a {N_EPOCH}-epoch table (NLOS {nnl:.1f}, corrected {ncorr:.1f} per epoch)")
+    us_map, n_out = bench_map(rng)
+    print(f"FacadeMap.update (20 s map) median {us_map:8.1f} us/epoch, {n_out:.0f} facades out per epoch (target <= 2000 us)")
+
+
+def bench_map(rng):
+    """The facade map over a 240 s drive at 8 m/s past the street of ``street``:
+    each epoch sees the 8 facades nearest the vehicle (frame ENU), the map holds
+    the rest of the last 20 s. Returns (median us per update, mean facades out)."""
+    from fgnlos.nlos.facade_map import FacadeMap, FacadeMapParams
+
+    world = street(rng)
+    world.e_enu_m[:, 1] *= 10.0  # a 2 km street: 20 facades of 120-280 m -> stretch along y
+    world.f_enu_m[:, 1] *= 10.0
+    m = FacadeMap(FacadeMapParams(horizon_s=20.0))
+    ts, n_out = [], []
+    for k in range(240):
+        pos = np.array([0.0, -900.0 + 8.0 * k])
+        mid = 0.5 * (world.e_enu_m[:, 1] + world.f_enu_m[:, 1])
+        near = np.argsort(np.abs(mid - pos[1]))[:8]
+        sh = np.r_[pos, 0.0]
+        fr = Facades(world.e_enu_m[near] - sh, world.f_enu_m[near] - sh, world.bottom_z_m[near], world.normal_enu[near],
+                     world.normal_distance_m[near], world.alpha_m[near], world.truncated[near])
+        t0 = time.perf_counter()
+        out = m.update(float(k), pos, fr)
+        ts.append(time.perf_counter() - t0)
+        n_out.append(out.n)
+    return 1e6 * float(np.median(ts)), float(np.mean(n_out))
 
 
 if __name__ == "__main__":
