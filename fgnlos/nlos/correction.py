@@ -192,6 +192,36 @@ def epoch_available(table: RangeTable) -> np.ndarray:
     return (n_used >= 3 + n_sys) & (n_sys > 0)
 
 
+def edge_excess_m(sat_dir_enu, g: FacadeGeometry, facade_idx) -> np.ndarray:
+    """Extra path [m] of the knife-edge path over each row's facade top edge (the
+    diffracted signal's delay), NaN where ``facade_idx`` < 0.
+
+    The edge point Q of shortest path satisfies Keller's cone condition (the
+    angle of the incoming and outgoing rays to the edge are equal); for a
+    straight edge from E along unit e with the antenna at the origin that is
+    the point whose along-edge coordinate x obeys x / |w_perp| = c / sqrt(1 - c^2),
+    c = e . u, clamped to the edge. The delay is |Q| - Q . u (far field).
+    """
+    u = np.asarray(sat_dir_enu, float).reshape(-1, 3)
+    i = np.asarray(facade_idx, int)
+    out = np.full(len(u), np.nan)
+    ok = i >= 0
+    if not ok.any():
+        return out
+    j, uu = i[ok], u[ok]
+    A = np.c_[g.e[j, :2], g.top_e_z_m[j]]
+    d = np.c_[g.along[j] * g.length_m[j, None], g.top_f_z_m[j] - g.top_e_z_m[j]]
+    L = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
+    eh = d / L[:, None]
+    c = np.clip(np.einsum("ij,ij->i", eh, uu), -0.999999, 0.999999)
+    w_par = np.einsum("ij,ij->i", A, eh)
+    w_perp = np.linalg.norm(A - w_par[:, None] * eh, axis=1)
+    x = c * w_perp / np.sqrt(1.0 - c * c)
+    Q = A + (np.clip((x - w_par) / L, 0.0, 1.0) * L)[:, None] * eh
+    out[ok] = np.linalg.norm(Q, axis=1) - np.einsum("ij,ij->i", Q, uu)
+    return out
+
+
 def apply_nlos(
     table: RangeTable,
     facades_per_epoch: Sequence[Facades | None],
@@ -222,6 +252,7 @@ def apply_nlos(
     delay = np.zeros(n)
     has_delay = np.zeros(n, bool)
     no_refl = np.zeros(n, bool)
+    diffr = np.zeros(n, bool)
     plane_pt = np.full((n, 3), np.nan)
     plane_n = np.full((n, 3), np.nan)
     usable0 = table.usable.astype(bool)
@@ -238,6 +269,14 @@ def apply_nlos(
         if len(nl) == 0 or correction in ("none", "exclude"):
             continue
         el = table.elev_rad[nl]
+        if p.diffraction_excess_m > 0:
+            # just behind the blocking top edge the receiver tracks the signal diffracted
+            # over it, delayed by centimetres: correcting it as a reflection costs metres
+            near = edge_excess_m(az_el_to_enu(table.azim_rad[nl], el), g, blocking[nl]) < p.diffraction_excess_m
+            diffr[nl[near]] = True
+            nl, el = nl[~near], el[~near]
+            if len(nl) == 0:
+                continue
         if correction == "paper":
             delay[nl] = paper_delay_m(fac.alpha_m[blocking[nl]], el)
             has_delay[nl] = True

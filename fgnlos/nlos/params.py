@@ -55,6 +55,11 @@ class NlosParams:
         0.25): single-bounce corrections from LiDAR facades were measured at MAE
         1.9 m on a mean delay of 12 m; inflating more hands the fix to the
         undetected NLOS rows (20 simulated drives, fgnlos.nlos.diagnosis).
+    diffraction_excess_m : an NLOS satellite whose knife-edge path over its
+        blocking top edge is longer than the direct one by less than this [m]
+        is left uncorrected (flagged, pseudorange and sigma untouched): just
+        behind an edge the diffracted signal (delay = that excess path,
+        centimetres) is stronger than any reflection. 0 corrects every flagged row.
     """
 
     s_threshold_deg2: float = 10.0
@@ -64,9 +69,11 @@ class NlosParams:
     no_reflector: str = "downweight"
     no_reflector_sigma_scale: float = 3.0
     delay_sigma_frac: float = 0.1
+    diffraction_excess_m: float = 0.0
 
     def __post_init__(self):
-        for name in ("s_threshold_deg2", "theta_thres_deg", "joint_gap_m", "no_reflector_sigma_scale", "delay_sigma_frac"):
+        for name in ("s_threshold_deg2", "theta_thres_deg", "joint_gap_m", "no_reflector_sigma_scale", "delay_sigma_frac",
+                     "diffraction_excess_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0):
                 raise ConfigError(f"nlos.{name}", f"must be a finite number >= 0, got {v!r}")
