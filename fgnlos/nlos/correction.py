@@ -210,7 +210,7 @@ def edge_excess_m(sat_dir_enu, g: FacadeGeometry, facade_idx) -> np.ndarray:
         return out
     j, uu = i[ok], u[ok]
     A = np.c_[g.e[j, :2], g.top_e_z_m[j]]
-    d = np.c_[g.along[j] * g.length_m[j, None], g.top_f_z_m[j] - g.top_e_z_m[j]]
+    d = np.c_[g.along[j, :2] * g.length_m[j, None], g.top_f_z_m[j] - g.top_e_z_m[j]]
     L = np.maximum(np.linalg.norm(d, axis=1), 1e-9)
     eh = d / L[:, None]
     c = np.clip(np.einsum("ij,ij->i", eh, uu), -0.999999, 0.999999)
