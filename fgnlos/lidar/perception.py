@@ -101,6 +101,8 @@ class PerceptionParams:
     def __post_init__(self):
         for k, v in asdict(self).items():
             if k == "skyline_heights":
+                if not isinstance(v, (bool, np.bool_)):
+                    raise ConfigError("lidar.params.skyline_heights", f"must be true or false, got {v!r}")
                 continue
             if not np.isfinite(v) or (v <= 0 and k not in ("seed",)):
                 raise ConfigError(f"lidar.{k}", f"must be a positive number, got {v!r}")

@@ -88,6 +88,8 @@ class FacadeMapParams:
             v = getattr(self, k)
             if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0):
                 raise ConfigError(f"lidar.map.{k}", f"must be a finite number >= 0, got {v!r}")
+        if not isinstance(self.extend_seen, (bool, np.bool_)):
+            raise ConfigError("lidar.map.extend_seen", f"must be true or false, got {self.extend_seen!r}")
         if self.min_overlap > 1:
             raise ConfigError("lidar.map.min_overlap", f"must be in [0, 1], got {self.min_overlap!r}")
 
