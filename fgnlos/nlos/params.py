@@ -59,7 +59,10 @@ class NlosParams:
         blocking top edge is longer than the direct one by less than this [m]
         is left uncorrected (flagged, pseudorange and sigma untouched): just
         behind an edge the diffracted signal (delay = that excess path,
-        centimetres) is stronger than any reflection. 0 corrects every flagged row.
+        centimetres) is stronger than any reflection. 0 (default) corrects every
+        flagged row: with 0.3 m on the tuning drives (seed 11, both presets) the
+        wls_nc_reflector error rose (10.6 -> 13.2 m, 26.5 -> 27.4 m), since the
+        reflected rows just behind an edge lose their correction too.
     """
 
     s_threshold_deg2: float = 10.0
