@@ -16,7 +16,7 @@ import numpy as np
 from fgnlos.errors import ConfigError
 from fgnlos.frames import enu_to_az_el
 
-from .preprocess import GroundModel, clean_points, fit_ground, split_ground, voxel_centroids
+from .preprocess import GroundModel, clean_points, fit_split_ground, voxel_centroids
 from .segmentation import Clusters, euclidean_clusters, oriented_box
 from .surfaces import Segment, SurfaceRecord, extract_segments, is_building
 from .transform import SensorPose
@@ -63,6 +63,11 @@ class PerceptionParams:
         the top beam is its highest return in at least half of its 1 m
         columns (real frame 2.pcd: the 37 m facade 0.65; a 33 m row of railings
         and cars beside the road 0.06, which the planarity tests reject too).
+    getHeight
+      skyline_heights True: a point height list gives each facade the tallest
+        building behind its scanned extent (a tower set back on a podium
+        bounds the sky above the podium's facade), not the one nearest a probe
+        point (``heights.PointHeightList.skyline``); False: the nearest.
     """
 
     min_range_m: float = 2.5
@@ -90,10 +95,15 @@ class PerceptionParams:
     fov_top_deg: float = 10.67
     fov_margin_deg: float = 0.6
     min_cut_fraction: float = 0.5
+    skyline_heights: bool = True
     seed: int = 0
 
     def __post_init__(self):
         for k, v in asdict(self).items():
+            if k == "skyline_heights":
+                if not isinstance(v, (bool, np.bool_)):
+                    raise ConfigError("lidar.params.skyline_heights", f"must be true or false, got {v!r}")
+                continue
             if not np.isfinite(v) or (v <= 0 and k not in ("seed",)):
                 raise ConfigError(f"lidar.{k}", f"must be a positive number, got {v!r}")
         if self.min_range_m >= self.max_range_m:
@@ -169,8 +179,7 @@ def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: fl
     n_input = int(np.asarray(points_xyz).shape[0]) if np.size(points_xyz) else 0
     t1 = time.perf_counter()
     times.clean_s = t1 - t0
-    ground = fit_ground(xyz, p.ground_cell_m, seed=p.seed)
-    is_ground, _ = split_ground(xyz, ground, p.ground_tol_m)
+    ground, is_ground = fit_split_ground(xyz, p.ground_cell_m, p.ground_tol_m, seed=p.seed)
     obj = xyz[~is_ground]
     t2 = time.perf_counter()
     times.ground_s = t2 - t1
@@ -181,9 +190,10 @@ def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: fl
     t4 = time.perf_counter()
     times.cluster_s = t4 - t3
     # Algorithm 2 lines 3 and 5 on the cluster boxes U_i: no segment of a
-    # cluster can be longer than its box's diagonal.
-    cand = np.nonzero((cl.n_points > p.num_thres)
-                      & (np.hypot(cl.boxes[:, 6], cl.boxes[:, 7]) > p.len_thres_m))[0]
+    # cluster can be longer than its box's diagonal. The hull-free bound on
+    # that diagonal spares the boxes of clusters that cannot pass.
+    pre = np.nonzero((cl.n_points > p.num_thres) & (cl.footprint_diagonal_bound_m() > p.len_thres_m))[0]
+    cand = np.array([i for i in pre if np.hypot(*cl.box(i)[6:8]) > p.len_thres_m], dtype=np.int64)
     segs = extract_segments(cl, ground, p, cand)
     verdict = [is_building(s, p) for s in segs]
     kept = [s for s, (ok, _) in zip(segs, verdict) if ok]
@@ -195,7 +205,7 @@ def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: fl
     times.transform_s = t6 - t5
     ext_h = np.full(len(kept), np.nan)
     if height_list is not None and kept:
-        ext_h = height_list.lookup(geo["centre_enu"], geo["normal_enu"], llh)
+        ext_h = _lookup_heights(height_list, geo, llh, p)
     t7 = time.perf_counter()
     times.heights_s = t7 - t6
     facades, records = _assemble(kept, cl, geo, ext_h, pose, p, getattr(height_list, "source", "list"))
@@ -211,6 +221,15 @@ def detect_facades(points_xyz, params: PerceptionParams | None = None, heading_r
     r = perceive(points_xyz, params, heading_rad, pose=pose, height_list=height_list,
                  receiver_llh=receiver_llh, receiver_ecef_m=receiver_ecef_m)
     return r.facades, r.surfaces, r.times
+
+
+def _lookup_heights(height_list, geo: dict, llh, p: PerceptionParams) -> np.ndarray:
+    """getHeight (Algorithm 2 line 6) per kept segment; lists that can use the
+    scanned extent (``PointHeightList.skyline``) get it when ``skyline_heights``."""
+    if p.skyline_heights and hasattr(height_list, "skyline"):
+        half = 0.5 * np.linalg.norm(geo["right"] - geo["left"], axis=1)
+        return height_list.lookup(geo["centre_enu"], geo["normal_enu"], llh, half_length_m=half)
+    return height_list.lookup(geo["centre_enu"], geo["normal_enu"], llh)
 
 
 def _refine_ends(kept: list[Segment], cl: Clusters, obj: np.ndarray, vox_of_point: np.ndarray,
