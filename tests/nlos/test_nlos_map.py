@@ -185,11 +185,16 @@ def test_map_off_leaves_results_unchanged():
     nc = solve_wls(corrected, WlsParams(max_gdop=float(cfg["gnss"]["max_gdop"])), method="wls_nc",
                    x0_ecef_m=sim.origin_ecef_m)
     np.testing.assert_array_equal(off.solutions[1].pos_ecef_m, nc.pos_ecef_m)
-    # map on: each epoch's own facades first and unchanged, remembered ones after them
+    # map on: each epoch's own facades first, with their own plane distance and top (the map
+    # only widens their extent, lidar.map.extend_seen), remembered ones after them
     n_on = np.array([f.n for f in on.extras["facades"]])
     n_ref = np.array([f.n for f in ref])
     assert np.all(n_on >= n_ref) and np.any(n_on > n_ref)
     for fm, fr in zip(on.extras["facades"], ref):
-        np.testing.assert_array_equal(fm.e_enu_m[: fr.n], fr.e_enu_m)
+        np.testing.assert_array_equal(fm.alpha_m[: fr.n], fr.alpha_m)
+        np.testing.assert_array_equal(fm.e_enu_m[: fr.n, 2], fr.e_enu_m[:, 2])
+        own_len = np.linalg.norm(fr.f_enu_m[:, :2] - fr.e_enu_m[:, :2], axis=1)
+        map_len = np.linalg.norm(fm.f_enu_m[: fr.n, :2] - fm.e_enu_m[: fr.n, :2], axis=1)
+        assert np.all(map_len >= own_len - 1e-9)
     np.testing.assert_array_equal(on.solutions[0].pos_ecef_m, wls.pos_ecef_m)  # wls uses no facades
     assert not np.array_equal(on.solutions[1].pos_ecef_m, off.solutions[1].pos_ecef_m)
