@@ -154,7 +154,9 @@ class City:
         enu = self.to_enu(ca, cc, 0.0)
         lat, lon, _ = pymap3d.enu2geodetic(enu[:, 0], enu[:, 1], enu[:, 2], self.origin_lat_deg,
                                            self.origin_lon_deg, self.origin_height_m)
-        h = self.hi_m[b, 2] - self.lo_m[b, 2]
+        # height above the street (z = 0), as a height list or an extruded footprint states it:
+        # a tower set back on a podium is listed with its roof height, not its own storeys
+        h = self.hi_m[b, 2].copy()
         if noise_sigma_m > 0:
             h = np.maximum(h + np.random.default_rng([seed, 7]).normal(0.0, noise_sigma_m, len(h)), 1.0)
         return b, np.asarray(lat), np.asarray(lon), h

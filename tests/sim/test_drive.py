@@ -124,6 +124,17 @@ def test_exports(drive, tmp_path):
 def test_height_noise_is_applied_only_to_exports():
     d = simulate_drive({"sim": {"duration_s": 3, "noise": {"building_height_m": 8.0}}})
     ids, _, _, h = d.height_list
-    true_h = d.city.hi_m[ids, 2] - d.city.lo_m[ids, 2]
+    true_h = d.city.hi_m[ids, 2]  # roof height above the street
     diff = h - true_h
     assert 5.0 < diff.std() < 11.0 and abs(diff.mean()) < 3.0
+
+
+def test_height_list_gives_roof_heights_above_the_street(drive):
+    """A tower set back on a podium is listed with its roof height above the street (the
+    height a facade's top edge has), not with its own storeys above the podium."""
+    city = drive.city
+    ids, _, _, h = city.height_list()
+    on_podium = city.lo_m[ids, 2] > 1.0
+    assert on_podium.any(), "the preset city has towers on podiums"
+    np.testing.assert_allclose(h, city.hi_m[ids, 2])
+    assert np.all(h[on_podium] > city.hi_m[ids, 2][on_podium] - city.lo_m[ids, 2][on_podium] + 1.0)
