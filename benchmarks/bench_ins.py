@@ -58,7 +58,7 @@ def canyon(preset: str, seed: int, duration: float, outage: float):
     from fgnlos.gnss.wls import WlsParams, solve_wls
     from fgnlos.ins import run_ins
     from fgnlos.nlos import NlosParams, apply_nlos
-    from fgnlos.pipeline_sim import _weighted
+    from fgnlos.drives.sim import _weighted
     from fgnlos.sim.drive import simulate_drive
     from fgnlos.sim.imu import simulate_imu
 

@@ -100,7 +100,7 @@ def preset_stats(seeds=range(1, 6)):
     from fgnlos.config import load_config
     from fgnlos.datasets import TST_2019, shared_data_dir
     from fgnlos.gnss.wls import WlsParams, solve_wls
-    from fgnlos.pipeline_sim import _weighted
+    from fgnlos.drives.sim import _weighted
     from fgnlos.sim.sweep import CONFIG_DIR
 
     d = shared_data_dir() / TST_2019

@@ -4,21 +4,19 @@ A method name selects a configuration; a dict (the YAML ``graph:`` section)
 overrides its fields. No GTSAM import here, so the CLI/config layer can
 validate names and keys without loading GTSAM.
 
-Grammar (``parse_method``)::
-
-    fgo_snapshot[_<kernel>]
-    fgo_window[_nc][_<kernel>]
-    fgo_batch[_nc][_<kernel>|_gnc]
-
-and, in any position after the mode, ``_tdcp`` (window and batch only):
-time-differenced carrier-phase factors between consecutive epochs
-(:mod:`fgnlos.graph.tdcp`), e.g. ``fgo_window_tdcp_cauchy``, ``fgo_batch_tdcp``.
+Names follow the one grammar of :mod:`fgnlos.methods`:
+``fgo_{snapshot|window|batch}[_nc|_nc_reflector|_ne][_tdcp][_<kernel>|_gnc]``;
+``_tdcp`` (window and batch only) adds time-differenced carrier-phase factors
+between consecutive epochs (:mod:`fgnlos.graph.tdcp`), e.g.
+``fgo_window_tdcp_cauchy``, ``fgo_batch_tdcp``.
 
 ``<kernel>`` is one of :data:`KERNELS`; it applies to the pseudorange
 factors (the Doppler factors keep ``doppler_kernel``, Gaussian by default)
 and, unless ``tdcp_kernel`` says otherwise, to the TDCP rows.
-``_nc`` only sets ``nlos_correction=True``: the NLOS engineer's factor
-source reads it (see :mod:`fgnlos.graph.sources`).
+The NLOS part only sets ``nlos_correction``, a record of what the name
+promises: the graphs never correct a pseudorange themselves; the run loop
+(:mod:`fgnlos.run`) gives them the corrected table and refuses the method
+on a drive without a facade source.
 """
 
 from __future__ import annotations
@@ -26,6 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 
 from fgnlos.errors import ConfigError
+from fgnlos.methods import KERNEL_NAMES, MODES
+from fgnlos.methods import parse_method as _parse
 
 # Robust kernels and their default thresholds, in units of the measurement
 # sigma (whitened residual). Defaults are the usual 95%-efficiency constants.
@@ -37,7 +37,7 @@ KERNELS = {
     "dcs": 1.0,
     "tukey": 4.6851,
 }
-MODES = ("snapshot", "window", "batch")
+assert tuple(KERNELS)[1:] == KERNEL_NAMES  # the grammar and the thresholds name the same kernels
 
 
 @dataclass(frozen=True)
@@ -62,7 +62,7 @@ class GraphParams:
     thresholds: dict = field(default_factory=dict)  # kernel -> threshold [sigma], overrides KERNELS
     gnc: bool = False  # batch only: GncLMOptimizer over the pseudorange factors
     gnc_loss: str = "gm"  # 'gm' (Geman-McClure) or 'tls'
-    nlos_correction: bool = False  # '_nc' suffix: read by the NLOS factor source
+    nlos_correction: bool = False  # the name has _nc/_ne: the caller passes a corrected table
     # window / batch
     lag_s: float = 10.0
     smoother: str = "incremental"  # 'incremental' (iSAM2) or 'batch' fixed-lag smoother
@@ -128,32 +128,16 @@ _POSITIVE = {
 
 
 def parse_method(name: str) -> GraphParams:
-    """Method name -> default :class:`GraphParams` of that configuration.
+    """Method name -> default :class:`GraphParams` of that configuration (grammar: :mod:`fgnlos.methods`).
 
     Raises :class:`ConfigError` (key ``methods``) for a name outside the
-    grammar in the module docstring.
+    grammar or one that is not a graph method (``wls*``, ``fgo_window_ins*``).
     """
-    parts = str(name).split("_")
-    if len(parts) < 2 or parts[0] != "fgo" or parts[1] not in MODES:
-        raise ConfigError("methods", f"unknown graph method '{name}' (expected fgo_snapshot, fgo_window[_<kernel>], fgo_batch[_<kernel>])")
-    mode = parts[1]
-    kw: dict = {"mode": mode, "method": str(name)}
-    for tok in parts[2:]:
-        if tok == "nc":
-            kw["nlos_correction"] = True
-        elif tok == "tdcp":
-            if mode == "snapshot":
-                raise ConfigError("methods", f"'{name}': carrier-phase (tdcp) factors link epochs; use fgo_window_tdcp or fgo_batch_tdcp")
-            kw["use_tdcp"] = True
-        elif tok == "gnc" and mode == "batch":
-            kw["gnc"] = True
-        elif tok in KERNELS:
-            if "kernel" in kw:
-                raise ConfigError("methods", f"'{name}' names two robust kernels")
-            kw["kernel"] = tok
-        else:
-            raise ConfigError("methods", f"unknown suffix '{tok}' in method '{name}' (kernels: {', '.join(KERNELS)}; also 'nc', 'tdcp', and 'gnc' for fgo_batch)")
-    return GraphParams(**kw)
+    spec = _parse(name)
+    if spec.estimator != "graph":
+        raise ConfigError("methods", f"'{name}' is not a graph method (the graphs: fgo_snapshot, fgo_window..., fgo_batch...)")
+    return GraphParams(mode=spec.mode, method=str(name), kernel=spec.kernel, gnc=spec.gnc, use_tdcp=spec.tdcp,
+                       nlos_correction=spec.nlos != "none")
 
 
 def params_from_dict(base: GraphParams, overrides: dict | None, prefix: str = "graph") -> GraphParams:

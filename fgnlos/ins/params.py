@@ -1,8 +1,8 @@
 """Configuration of the GNSS/INS smoother (the YAML ``ins:`` section) and its method names.
 
-Grammar: ``fgo_window_ins[_nc][_<kernel>]`` with ``<kernel>`` one of
-:data:`fgnlos.graph.params.KERNELS` (robust kernel of the pseudorange
-factors). ``_nc`` means "run on the NLOS-corrected table"; the pipeline
+Names: ``fgo_window_ins[_nc|_nc_reflector|_ne][_<kernel>]``, parsed by
+:mod:`fgnlos.methods` (``<kernel>``: robust kernel of the pseudorange
+factors). The NLOS part means "run on the corrected table"; the run loop
 picks the table, the estimator only records the flag. No GTSAM import.
 """
 
@@ -75,19 +75,13 @@ class InsParams:
 
 
 def parse_ins_method(name: str) -> InsParams:
-    """``fgo_window_ins[_nc][_<kernel>]`` -> default :class:`InsParams` (ConfigError key ``methods`` otherwise)."""
-    name = str(name)
-    if not (name == PREFIX or name.startswith(PREFIX + "_")):
+    """``fgo_window_ins[_nc|_nc_reflector|_ne][_<kernel>]`` -> default :class:`InsParams` (grammar: :mod:`fgnlos.methods`)."""
+    from fgnlos.methods import parse_method
+
+    spec = parse_method(name)
+    if spec.estimator != "ins":
         raise ConfigError("methods", f"'{name}' is not an INS method (expected {PREFIX}[_nc][_<kernel>])")
-    kw: dict = {"method": name}
-    for tok in name[len(PREFIX):].split("_")[1:]:
-        if tok == "nc":
-            kw["nlos_correction"] = True
-        elif tok in KERNELS and "kernel" not in kw:
-            kw["kernel"] = tok
-        else:
-            raise ConfigError("methods", f"unknown or repeated suffix '{tok}' in '{name}' (kernels: {', '.join(KERNELS)}; also 'nc')")
-    return InsParams(**kw)
+    return InsParams(method=str(name), kernel=spec.kernel, nlos_correction=spec.nlos != "none")
 
 
 def _matrix4(value, key: str) -> np.ndarray:

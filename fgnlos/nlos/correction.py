@@ -44,13 +44,10 @@ def nlos_sigma_m(sigma_m, delay_m, k: float):
 
 
 def correction_for_method(method: str) -> str:
-    """Map a method name (conventions.md) to the NLOS correction it implies."""
-    parts = method.split("_")
-    if "ne" in parts:
-        return "exclude"
-    if "nc" in parts:
-        return "reflector" if "reflector" in parts else "paper"
-    return "none"
+    """The NLOS correction a method name implies (grammar: :mod:`fgnlos.methods`)."""
+    from fgnlos.methods import parse_method
+
+    return parse_method(method).nlos
 
 
 @dataclass

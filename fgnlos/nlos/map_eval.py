@@ -4,7 +4,7 @@
 
 Each drive runs ``run_sim_config`` once per variant (prior wls/window x map off/on);
 the per-frame perception is computed once per (drive, prior) and reused for the map
-variants (``fgnlos.pipeline_sim.FRAME_CACHE``), so the map's numbers differ from the
+variants (``fgnlos.drives.sim.FRAME_CACHE``), so the map's numbers differ from the
 baseline's only by the map. Prints one row per drive and variant and the means over
 drives; ``--out FILE`` writes them as JSON.
 """
@@ -24,7 +24,8 @@ CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
 
 def _drive(job) -> list[dict]:
-    import fgnlos.pipeline_sim as ps
+    import fgnlos.drives.sim as ps
+    from fgnlos.pipeline import run_config
     from fgnlos.config import load_config
 
     preset, seed, variants = job
@@ -34,7 +35,7 @@ def _drive(job) -> list[dict]:
         cfg = load_config(CONFIGS / f"sim_{preset}.yaml",
                           [f"sim.seed={seed}", f"lidar.prior={prior}", f"lidar.map_s={map_s}"])
         cfg["methods"] = list(METHODS)
-        m = ps.run_sim_config(cfg, progress=False).metrics
+        m = run_config(cfg, None, progress=False).metrics
         nl = m["nlos"]["wls_nc"]
         row = {"preset": preset, "seed": seed, "prior": prior, "map_s": map_s,
                "precision": nl["precision"], "recall": nl["recall"], "recall_reflected": nl["recall_reflected"],

@@ -16,10 +16,12 @@ def test_parse_method_names():
     p = parse_method("fgo_batch_gnc")
     assert p.mode == "batch" and p.gnc and p.kernel == "none"
     for k in KERNELS:
-        assert parse_method(f"fgo_window_{k}").kernel == k
+        if k != "none":
+            assert parse_method(f"fgo_window_{k}").kernel == k
 
 
-@pytest.mark.parametrize("name", ["fgo_window_bisquare", "fgo_windows", "wls", "fgo_window_huber_cauchy", "fgo_snapshot_gnc"])
+@pytest.mark.parametrize("name", ["fgo_window_bisquare", "fgo_windows", "wls", "fgo_window_huber_cauchy", "fgo_snapshot_gnc",
+                                  "fgo_window_none", "fgo_window_ins_huber", "fgo_window_huber_tdcp"])
 def test_parse_method_rejects(name):
     with pytest.raises(ConfigError) as e:
         parse_method(name)

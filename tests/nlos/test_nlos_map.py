@@ -128,7 +128,7 @@ def test_noisy_odometer_scale_and_white_noise():
     ({"mapping": 1}, "lidar.mapping"),
 ])
 def test_bad_switches_name_the_key(lidar, key):
-    from fgnlos.pipeline_sim import perceive_drive
+    from fgnlos.drives.sim import perceive_drive
 
     with pytest.raises(ConfigError) as err:
         perceive_drive(None, None, {"lidar": lidar}, progress=False)
@@ -139,14 +139,14 @@ def test_map_off_leaves_results_unchanged():
     from pathlib import Path
 
     from fgnlos.config import load_config
-    from fgnlos.pipeline_sim import run_sim_config
+    from fgnlos.pipeline import run_config
 
     cfg_path = Path(__file__).resolve().parents[2] / "configs" / "sim_canyon1.yaml"
     runs = []
     for extra in ([], ["lidar.map_s=0", "lidar.prior=wls"]):
         cfg = load_config(cfg_path, ["sim.duration_s=6", *extra])
         cfg["methods"] = ["wls", "wls_nc"]
-        runs.append(run_sim_config(cfg, progress=False))
+        runs.append(run_config(cfg, None, progress=False))
     a, b = runs
     for fa, fb in zip(a.extras["facades"], b.extras["facades"]):
         np.testing.assert_array_equal(fa.e_enu_m, fb.e_enu_m)

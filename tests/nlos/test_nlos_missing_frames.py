@@ -3,7 +3,9 @@
 import numpy as np
 
 from fgnlos.config import load_config
-from fgnlos.pipeline_sim import NO_FRAME_STATUS, nearest_frames, run_sim_config
+from fgnlos.drives.sim import nearest_frames
+from fgnlos.pipeline import run_config
+from fgnlos.run import NO_FRAME_STATUS
 
 
 def test_nearest_frames_and_age():
@@ -26,7 +28,7 @@ def test_missing_frames_are_flagged_not_silent(monkeypatch):
 
     monkeypatch.setattr(drive, "simulate_drive", with_gap)
     cfg = load_config("configs/sim_canyon1.yaml", ["sim.duration_s=20", "methods=wls,wls_nc", "output.figures=false"])
-    res = run_sim_config(cfg, progress=False)
+    res = run_config(cfg, None, progress=False)
     wls, nc = res.solutions
     gap = np.arange(5, 10)
     assert np.all(nc.solved[gap]) and np.all(nc.n_nlos[gap] == 0)

@@ -6,7 +6,7 @@ import pytest
 from fgnlos.config import load_config
 from fgnlos.errors import ConfigError
 from fgnlos.nlos import apply_nlos
-from fgnlos.pipeline_sim import _weighted, keep_correction_in_band
+from fgnlos.drives.sim import _weighted, keep_correction_in_band
 from fgnlos.sim import simulate_drive
 from fgnlos.sim.drive import measured_heading
 from fgnlos.sim.sweep import CONFIG_DIR, QUICK, SweepJob, run_job, run_sweep

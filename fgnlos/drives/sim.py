@@ -1,20 +1,21 @@
-"""The full LiDAR -> NLOS -> estimator chain on a simulated drive with known truth.
+"""The simulator as a drive source: a seeded drive with scans, IMU, odometer and every truth.
 
-Per GNSS epoch: the simulated HDL-32E scan is segmented into building
-facades (``fgnlos.lidar``, Algorithms 1-2) using the *measured* heading (with
-``sim.noise.yaw_deg``), the exported building height list (with
-``sim.noise.building_height_m``) and the previous WLS fix; NLOS detection and
-correction (``fgnlos.nlos``, Algorithm 3, eq. 7-9 and the reflector-aware
-model) turn the RangeTable into one table per method; WLS and the GTSAM
-graphs solve them. Nothing here looks at the simulation's truth except the
-evaluation (positions, NLOS labels) and the optional ``lidar.source: truth``
-switch that replaces perception by the city's exact facades (to separate
-perception errors from NLOS-model errors).
+:func:`load_sim` simulates the drive (``fgnlos.sim``) and yields the same
+providers as a recorded drive: the weighted RangeTable and its WLS, a facade
+provider (Algorithms 1-2 on the simulated HDL-32E scan nearest each GNSS epoch,
+with the measured heading of ``lidar.heading``, the exported building height
+list and the previous WLS fix; or, with ``lidar.source: truth``, the city's
+exact facades), an IMU provider (:func:`fgnlos.sim.imu.simulate_imu`), truth
+and the per-row NLOS truth. Nothing here looks at the simulation's truth
+except the evaluation (positions, NLOS labels), ``lidar.heading: truth`` and
+the optional ``lidar.source: truth`` switch that replaces perception by the
+city's exact facades (to separate perception errors from NLOS-model errors).
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -22,13 +23,15 @@ import numpy as np
 from fgnlos.errors import ConfigError
 from fgnlos.gnss.types import RangeTable, Solution
 
-NLOS_METHOD_CORRECTION = {"wls_ne": "exclude", "wls_nc": "paper", "wls_nc_reflector": "reflector"}
-PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s")
-NO_FRAME_STATUS = "degraded: no LiDAR frame within lidar.max_age_s, NLOS not checked"
+from . import Drive, NlosTruth
+
+PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s", "heading")
+HEADINGS = ("estimate", "ins", "truth", "track")
 PRIORS = ("wls", "window")
 # Evaluation only (``python -m fgnlos.nlos.map_eval``): when a dict, perceive_drive keeps the
 # per-frame facades of each (drive, prior, params) so that runs differing only in the map reuse them.
 FRAME_CACHE: dict | None = None
+SIM_IMU_KEYS = {"rate_hz": 100.0, "seed_offset": 0, "perfect": False, "earth_rotation": True}
 
 
 def _weighted(table: RangeTable, cfg: dict) -> RangeTable:
@@ -50,28 +53,34 @@ def _weighted(table: RangeTable, cfg: dict) -> RangeTable:
     return t
 
 
-def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
-    """Facades (antenna ENU) per GNSS epoch from the simulated scans, and the time spent [s].
+@dataclass(frozen=True)
+class PerceptionSettings:
+    """The ``lidar:`` section of a drive with scans, checked (see :func:`perceive_drive`)."""
 
-    ``lidar.prior``: receiver position at which Algorithm 2 looks facade heights up:
-    'wls' (the paper: the epoch's WLS fix) or 'window' (the previous epoch's
-    ``fgo_window_huber`` fix on the uncorrected table, moved to this epoch by the
-    odometer dead reckoning of ``fgnlos.nlos.facade_map``). Note that the window's
-    fix of epoch k-1 is the one it reports when k-1 leaves the 10 s lag, so it has
-    seen pseudoranges up to k-1+lag: a post-processing prior, not a real-time one.
-    ``lidar.map_s`` > 0: feed detection the union of the frame's facades and those
-    remembered over the last map_s seconds (``fgnlos.nlos.facade_map``,
-    settings ``lidar.map``). Both apply to ``lidar.source: scan`` only.
-    """
+    source: str
+    prior: str
+    map_s: float
+    mparams: object
+    params: object
+    max_age_s: float
+    heading: str
+
+
+def perception_settings(lcfg: dict) -> PerceptionSettings:
+    """Check the ``lidar:`` section; a bad key or value is a ConfigError naming it (no drive needed)."""
     from fgnlos.config import dataclass_from_dict
     from fgnlos.lidar.perception import PerceptionParams
-    from fgnlos.nlos.facade_map import FacadeMapParams, map_facades
+    from fgnlos.nlos.facade_map import FacadeMapParams
 
-    lcfg = cfg.get("lidar") or {}
     unknown = set(lcfg) - set(PERCEPTION_KEYS)
     if unknown:
         raise ConfigError(f"lidar.{sorted(unknown)[0]}", f"no such config key (known: {', '.join(PERCEPTION_KEYS)})")
     source = lcfg.get("source", "scan")
+    if source not in ("scan", "truth"):
+        raise ConfigError("lidar.source", f"must be 'scan' or 'truth', got {source!r}")
+    heading = lcfg.get("heading", "estimate")
+    if heading not in HEADINGS:
+        raise ConfigError("lidar.heading", f"must be one of {', '.join(HEADINGS)}, got {heading!r}")
     prior = lcfg.get("prior", "wls")
     if prior not in PRIORS:
         raise ConfigError("lidar.prior", f"must be one of {', '.join(PRIORS)}, got {prior!r}")
@@ -87,12 +96,6 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
     if "horizon_s" in mcfg:
         raise ConfigError("lidar.map.horizon_s", "set the horizon with lidar.map_s")
     mparams = dataclass_from_dict(FacadeMapParams, {**mcfg, "horizon_s": map_s}, "lidar.map")
-    n = sim.n_epochs
-    t0 = time.perf_counter()
-    if source == "truth":
-        return [sim.truth_facades(k) for k in range(n)], time.perf_counter() - t0
-    if source != "scan":
-        raise ConfigError("lidar.source", f"must be 'scan' or 'truth', got {source!r}")
     params = dataclass_from_dict(PerceptionParams, lcfg.get("params") or {}, "lidar.params")
     try:
         max_age_s = float(lcfg.get("max_age_s", 0.15))
@@ -100,17 +103,43 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
         max_age_s = float("nan")
     if not (np.isfinite(max_age_s) and max_age_s >= 0):
         raise ConfigError("lidar.max_age_s", f"must be a number of seconds >= 0, got {lcfg.get('max_age_s')!r}")
+    return PerceptionSettings(source, prior, map_s, mparams, params, max_age_s, heading)
+
+
+def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
+    """Facades (antenna ENU) per GNSS epoch from the simulated scans, and the time spent [s].
+
+    ``lidar.prior``: receiver position at which Algorithm 2 looks facade heights up:
+    'wls' (the paper: the epoch's WLS fix) or 'window' (the previous epoch's
+    ``fgo_window_huber`` fix on the uncorrected table, moved to this epoch by the
+    odometer dead reckoning of ``fgnlos.nlos.facade_map``). Note that the window's
+    fix of epoch k-1 is the one it reports when k-1 leaves the 10 s lag, so it has
+    seen pseudoranges up to k-1+lag: a post-processing prior, not a real-time one.
+    ``lidar.map_s`` > 0: feed detection the union of the frame's facades and those
+    remembered over the last map_s seconds (``fgnlos.nlos.facade_map``,
+    settings ``lidar.map``). Both apply to ``lidar.source: scan`` only.
+    """
+    from fgnlos.nlos.facade_map import map_facades
+
+    st = perception_settings(cfg.get("lidar") or {})
+    source, prior, map_s, mparams, params, max_age_s = st.source, st.prior, st.map_s, st.mparams, st.params, st.max_age_s
+    heading_src = st.heading
+    n = sim.n_epochs
+    t0 = time.perf_counter()
+    if source == "truth":
+        return [sim.truth_facades(k) for k in range(n)], time.perf_counter() - t0
+    heading = sim_heading_rad(sim, wls, heading_src)
     key = None
     if FRAME_CACHE is not None:
         import json
 
-        key = (json.dumps(sim.params.to_dict(), sort_keys=True, default=str), prior, repr(params),
+        key = (json.dumps(sim.params.to_dict(), sort_keys=True, default=str), prior, heading_src, repr(params),
                json.dumps(cfg.get("graph") or {}, sort_keys=True, default=str), repr(mparams) if prior == "window" else "")
     if key is not None and key in FRAME_CACHE:
         frames = FRAME_CACHE[key]
     else:
         priors = _height_priors(sim, wls, cfg, prior, mparams)
-        frames = _perceive_frames(sim, params, priors, progress, max_age_s)
+        frames = _perceive_frames(sim, params, priors, heading, progress, max_age_s)
         if key is not None:
             FRAME_CACHE[key] = frames
     if map_s > 0:
@@ -163,7 +192,7 @@ def nearest_frames(frame_times_s, epoch_times_s, max_age_s: float):
     return k, np.abs(ft[k] - et) <= max_age_s
 
 
-def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, progress: bool, max_age_s: float = 0.15) -> list:
+def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.ndarray, progress: bool, max_age_s: float = 0.15) -> list:
     """Algorithms 1-2 on the scan nearest each GNSS epoch, heights looked up at ``priors_ecef_m``.
 
     An epoch without a scan within ``max_age_s`` gets None (no detection there;
@@ -185,18 +214,33 @@ def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, progress: bool, max
             out.append(None)
             continue
         la, lo, hh = ecef_to_geodetic_rad(priors_ecef_m[k])
-        pose = SensorPose(heading_rad=float(sim.heading_meas_rad[k]), body_T_lidar=sim.body_T_lidar)
+        pose = SensorPose(heading_rad=float(heading_rad[k]), body_T_lidar=sim.body_T_lidar)
         fac, _, _ = detect_facades(sim.lidar_scan(int(k_scan[k])), params, pose=pose, height_list=heights,
                                    receiver_llh=(float(np.degrees(la)), float(np.degrees(lo)), float(hh)))
         out.append(fac)
     return out
 
 
-def run_sim_config(cfg: dict, progress: bool = True):
-    """Simulate, perceive, detect/correct NLOS, solve every listed method, evaluate."""
+def sim_heading_rad(sim, wls: Solution, source: str) -> np.ndarray:
+    """Heading per epoch (clockwise from north) the perception uses: ``lidar.heading``.
+
+    'ins' and 'estimate': the simulated INS yaw (with ``sim.noise.yaw_deg``);
+    'truth': the true heading (only when asked); 'track': the course of the WLS fixes.
+    """
+    if source in ("estimate", "ins"):
+        return sim.heading_meas_rad
+    if source == "truth":
+        return sim.heading_rad
+    if source == "track":
+        from .heading import track_heading_rad
+
+        return track_heading_rad(sim.epoch_time_s, wls.pos_ecef_m)
+    raise ConfigError("lidar.heading", f"must be one of {', '.join(HEADINGS)}, got {source!r}")
+
+
+def load_sim(cfg: dict, needs: set[str], progress: bool = True) -> Drive:
+    """Simulate the configured drive and set up the providers the methods need."""
     from fgnlos.gnss.wls import WlsParams, solve_wls
-    from fgnlos.nlos import NlosParams, apply_nlos
-    from fgnlos.pipeline import RunResult, evaluate
     from fgnlos.sim.drive import simulate_drive
     from fgnlos.sim.params import SimParams
 
@@ -209,116 +253,81 @@ def run_sim_config(cfg: dict, progress: bool = True):
     t1 = time.perf_counter()
     wls = solve_wls(table, wls_params, method="wls", x0_ecef_m=sim.origin_ecef_m)
     wls.wall_s = time.perf_counter() - t1
-    methods = list(cfg["methods"])
-    needs_nlos = [m for m in methods if m in NLOS_METHOD_CORRECTION or _split_nlos_suffix(m)[1] is not None]
-    facades, perception_s = (None, 0.0)
-    if needs_nlos:
-        facades, perception_s = perceive_drive(sim, wls, cfg, progress)
-    ncfg = dict(cfg.get("nlos") or {})
-    mode = ncfg.pop("mode", "skyplot")
-    position_dependent = _as_bool(ncfg.pop("position_dependent", False), "nlos.position_dependent")
-    nparams = NlosParams.from_dict(ncfg, prefix="nlos")
-    if position_dependent and (cfg.get("lidar") or {}).get("source", "scan") != "truth":
-        # LiDAR facades are measured relative to the antenna: anchoring them at an erroneous
-        # prior and letting the delay follow the estimate feeds the prior's error back
-        # (fgnlos.nlos.graph_factor docstring); only world-fixed planes make it consistent
-        raise ConfigError("nlos.position_dependent", "needs world-anchored facades: set lidar.source: truth")
-    applied: dict[str, object] = {}
+    drive = Drive(f"sim-{sp.preset}-seed{sp.seed}", "sim", table, wls, sim.truth, 0.05, x0_ecef_m=sim.origin_ecef_m,
+                  nav_origin_ecef_m=sim.origin_ecef_m, nlos_truth=NlosTruth(sim.labels.kind, sim.labels.delay_m),
+                  source=sim, metrics_hook=_sim_metrics, outputs_hook=_sim_outputs)
+    drive.preprocess_s["simulate_s"] = sim_s
+    lcfg = cfg.get("lidar") or {}
+    if "facades" in needs:
+        drive.facade_source = "sim"
+        drive.facades = lambda d, progress=True: perceive_drive(sim, d.wls, cfg, progress)[0]
+        if lcfg.get("source", "scan") == "truth":
+            drive.facade_anchor_ecef_m = sim.pos_ecef_m
+    if "imu" in needs:
+        drive.imu = _sim_imu_provider(sim, cfg)
+    return drive
 
-    def nlos_table(correction):
-        if correction not in applied:
-            applied[correction] = apply_nlos(table, facades, correction, nparams, mode=mode)
-        return applied[correction]
 
-    sols: list[Solution] = []
-    for m in methods:
-        t_m = time.perf_counter()
-        if m == "wls":
-            sol = wls
-        elif m in NLOS_METHOD_CORRECTION:
-            a = nlos_table(NLOS_METHOD_CORRECTION[m])
-            sol = solve_wls(a.table, wls_params, method=m, x0_ecef_m=sim.origin_ecef_m)
-            if m == "wls_ne":
-                # exclusion: an epoch left with too few satellites is unavailable (paper Tables 2-3)
-                sol.pos_ecef_m[~a.available] = np.nan
-        elif m.startswith("fgo_window_ins"):
-            from fgnlos.ins.pipeline import run_ins_sim
+def ins_section(cfg: dict) -> tuple[dict, object, dict]:
+    """Split ``cfg['ins']`` into (estimator keys, imu source, sim_imu options)."""
+    sec = dict(cfg.get("ins") or {})
+    src = sec.pop("imu", "sim")
+    sim_imu = dict(SIM_IMU_KEYS)
+    extra = sec.pop("sim_imu", None) or {}
+    for k, v in extra.items():
+        if k not in SIM_IMU_KEYS:
+            raise ConfigError(f"ins.sim_imu.{k}", f"no such config key (known: {', '.join(SIM_IMU_KEYS)})")
+        sim_imu[k] = v
+    return sec, src, sim_imu
 
-            base, corr = _split_nlos_suffix(m)
-            sol = run_ins_sim(sim, table if corr is None else nlos_table(corr).table, base, cfg, wls)
-            sol.method = m
-        elif m.startswith("fgo_"):
-            from fgnlos.graph import run_graph
 
-            base, corr = _split_nlos_suffix(m)
-            t = table if corr is None else nlos_table(corr).table
-            if corr == "reflector" and position_dependent:
-                sol = _run_graph_position_dependent(nlos_table(corr), base, cfg.get("graph") or {}, wls, sim)
-            else:
-                sol = run_graph(t, base, cfg.get("graph") or {}, init=wls)
-            sol.method = m
-        else:
-            raise ConfigError("methods", f"unknown method '{m}' for a simulated drive")
-        if m != "wls":
-            sol.wall_s = time.perf_counter() - t_m
-        corr = NLOS_METHOD_CORRECTION.get(m) or (_split_nlos_suffix(m)[1] if m.startswith("fgo_") else None)
-        if corr is not None:
-            a = nlos_table(corr)
-            sol.n_nlos = a.n_nlos.astype(int)
-            sol.n_corrected = a.n_corrected.astype(int)
-            if facades is not None:
-                # nothing silently wrong: an epoch whose NLOS could not be checked says so
-                missing = np.array([f is None for f in facades])
-                status = np.asarray(sol.status, dtype=object)
-                for k in np.nonzero(missing & (status == ""))[0]:
-                    status[k] = NO_FRAME_STATUS
-                sol.status = status
-        sols.append(sol)
+def _sim_imu_provider(sim, cfg: dict):
+    """IMU from the drive's trajectory (``ins.imu: sim``, the default) or a CSV file; ``imu_T_antenna`` places it."""
+    sec, src, so = ins_section(cfg)
 
+    def provide(p):
+        from fgnlos.ins.imu import ImuNoise, read_imu_csv
+
+        if src != "sim":
+            return read_imu_csv(src, p.imu_rate_hz)
+        from fgnlos.sim.imu import simulate_imu
+
+        sp = sim.params
+        imu, _ = simulate_imu(sim.trajectory, (sp.origin_lat_deg, sp.origin_lon_deg, sp.origin_height_m), p.imu_T_antenna,
+                              float(so["rate_hz"]), None if so["perfect"] else (p.noise if "noise" in sec else ImuNoise()),
+                              seed=int(sp.seed) + int(so["seed_offset"]), earth_rotation=bool(so["earth_rotation"]))
+        return imu
+
+    return provide
+
+
+def _sim_metrics(drive: Drive, applied: dict, cfg: dict, preprocess_s: dict) -> dict:
+    """metrics.json entries of a simulated drive: simulation statistics, diffracted-row label split, delay errors."""
     from fgnlos.nlos.diagnosis import label_stats
 
-    labels_truth = sim.labels.kind != 0
-    nlos_labels, extra_labels = {}, {}
+    sim = drive.source
+    out: dict = {"nlos_extra": {}}
     for corr, a in applied.items():
-        rows = table.usable
-        name = {"exclude": "wls_ne", "paper": "wls_nc", "reflector": "wls_nc_reflector"}.get(corr, corr)
-        nlos_labels[name] = (a.table.nlos_flag[rows], labels_truth[rows])
-        # precision/recall/accuracy stay over all non-LOS rows; diffracted rows (cm delays)
-        # are split out so that recall over reflected rows can be read beside them
-        extra_labels[name] = label_stats(a.table.nlos_flag[rows], sim.labels.kind[rows])
-    dataset = f"sim-{sp.preset}-seed{sp.seed}"
-    errors, metrics = evaluate(dataset, sols, sim.truth, 0.05, table, nlos_labels)
-    for name, extra in extra_labels.items():
-        metrics["nlos"][name].update(extra)
-    if position_dependent:
-        metrics["nlos_position_dependent"] = True
-    metrics["sim"] = {"stats": sim.stats(float(cfg["gnss"]["elev_mask_deg"])), "simulate_s": round(sim_s, 3),
-                      "perception_s": round(perception_s, 3)}
-    metrics["nlos_delay_error"] = _delay_errors(applied, sim, table)
-    result = RunResult(dataset, sols, errors, metrics, table, sim.truth, extras={"sim": sim, "applied": applied, "facades": facades})
-    return result
+        rows = drive.table.usable
+        out["nlos_extra"][correction_name(corr)] = label_stats(a.table.nlos_flag[rows], sim.labels.kind[rows])
+    out["sim"] = {"stats": sim.stats(float(cfg["gnss"]["elev_mask_deg"])), "simulate_s": round(drive.preprocess_s["simulate_s"], 3),
+                  "perception_s": round(preprocess_s.get("perception_s", 0.0), 3)}
+    out["nlos_delay_error"] = _delay_errors(applied, sim, drive.table)
+    return out
 
 
-def _split_nlos_suffix(method: str):
-    """Graph method with an NLOS tag -> (graph method, correction).
+def correction_name(corr: str) -> str:
+    """The WLS method of a correction (the name its NLOS detection statistics are reported under)."""
+    return {"exclude": "wls_ne", "paper": "wls_nc", "reflector": "wls_nc_reflector"}.get(corr, corr)
 
-    'fgo_window_nc_huber' -> ('fgo_window_huber', 'paper');
-    'fgo_window_nc_reflector_huber' -> ('fgo_window_huber', 'reflector');
-    'fgo_window_ne_huber' -> ('fgo_window_huber', 'exclude'); no tag -> (method, None).
-    """
-    parts = method.split("_")
-    head, tail = parts[:2], parts[2:]
-    corr = None
-    if "reflector" in tail and "nc" in tail:
-        corr = "reflector"
-        tail = [p for p in tail if p not in ("nc", "reflector")]
-    elif "nc" in tail:
-        corr = "paper"
-        tail = [p for p in tail if p != "nc"]
-    elif "ne" in tail:
-        corr = "exclude"
-        tail = [p for p in tail if p != "ne"]
-    return "_".join(head + tail), corr
+
+def _sim_outputs(drive: Drive, out_dir: Path, applied: dict, facades, figures: bool) -> list:
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if figures:
+        write_sim_figures(out_dir, applied, facades)
+    drive.source.write(out_dir)
+    return []
 
 
 def _delay_errors(applied, sim, table) -> dict:
@@ -353,31 +362,8 @@ def _as_bool(v, key: str) -> bool:
     raise ConfigError(key, f"must be true or false, got {v!r}")
 
 
-def _run_graph_position_dependent(applied, method: str, graph_cfg: dict, wls: Solution, sim) -> Solution:
-    """Graph with the reflected rows as mirrored-satellite factors (delay follows the estimate).
-
-    The facades of ``lidar.source: truth`` are the city's planes expressed at the true
-    antenna (``SimDrive.truth_facades``), so that antenna position is only the anchor that
-    puts the map's planes back into ECEF (world-fixed planes), not an input to the estimate.
-    The Earth-rotation adjustment is evaluated at the WLS fix (constant to < 0.2 mm over
-    20 m, graph_factor docstring).
-    """
-    from fgnlos.graph import run_graph_detailed
-    from fgnlos.graph.params import resolve_params
-    from fgnlos.nlos.graph_factor import nlos_factor_rows
-    from fgnlos.nlos.graph_source import MirroredNlosSource
-
-    t = applied.table
-    prior = np.where(np.isfinite(wls.pos_ecef_m).all(axis=1)[:, None], wls.pos_ecef_m, t.ref_pos_ecef_m)
-    rows = nlos_factor_rows(applied, anchor_ecef_m=sim.pos_ecef_m, rx_prior_ecef_m=prior)
-    src = MirroredNlosSource(rows, len(t.epoch_idx), resolve_params(method, graph_cfg))
-    return run_graph_detailed(t, method, graph_cfg, init=wls, extra_sources=[src]).solution
-
-
-def write_sim_figures(out_dir: Path, result) -> None:
+def write_sim_figures(out_dir: Path, applied: dict, facades) -> None:
     """Paper Figure 5 skyplots for a few epochs of a simulated drive."""
-    applied = result.extras.get("applied") or {}
-    facades = result.extras.get("facades")
     if not applied or facades is None:
         return
     from fgnlos.nlos.figures import save_skyplot_strip

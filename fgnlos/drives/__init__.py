@@ -1,0 +1,147 @@
+"""One drive model: a GNSS source plus optional providers (facades, IMU, odometry, truth).
+
+A :class:`Drive` is what every estimator loop (:mod:`fgnlos.run`) works on,
+whatever produced it:
+
+=============  ============================================  ==========================================
+source         GNSS rows                                     providers it can yield
+=============  ============================================  ==========================================
+``rinex``      RINEX obs + nav (:mod:`fgnlos.drives.rinex`)  LiDAR frames (``lidar.frames``), IMU
+                                                             (``ins.imu``), building map
+                                                             (``map.buildings``), truth
+``recorded``   a ``drive.yaml`` recording: RINEX plus its    as ``rinex``, filled from the recording
+               files (:mod:`fgnlos.drives.rinex`)
+``smartloc``   libRSF/smartLoc text (:mod:`fgnlos.io`)       odometry (``odom3`` lines), truth
+``sim``        the simulator (:mod:`fgnlos.drives.sim`)      facades (scans or the city), IMU,
+                                                             odometer, truth, NLOS truth labels
+=============  ============================================  ==========================================
+
+:func:`available_inputs` answers from the config alone which inputs a drive
+will have, so that :func:`fgnlos.methods.check_methods` refuses a method
+before any file is read. Facade providers are looked up by name in
+:data:`FACADE_SOURCES` (``lidar``, ``sim``, and the ``map`` slot that the
+building-map stage fills with :func:`register_facade_source`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from fgnlos.errors import ConfigError
+from fgnlos.gnss.types import RangeTable, Solution, Truth
+
+KINDS = ("rinex", "recorded", "smartloc", "sim")
+
+
+@dataclass
+class NlosTruth:
+    """Per-row truth of a simulated drive: kind (0 LOS, 1 single, 2 double, 3 diffracted) and extra path [m]."""
+
+    kind: np.ndarray
+    delay_m: np.ndarray
+
+
+@dataclass
+class Drive:
+    """A loaded drive: the weighted RangeTable, its WLS, and the providers of the aids it has.
+
+    table : usable rows with eq. 12 (or configured) sigmas, no NLOS handling yet
+    wls : the WLS of ``table`` (the graphs' initial values, and method ``wls``)
+    x0_ecef_m : starting point of the WLS on the NLOS-handled tables (None: the table's reference)
+    facades : callable ``(drive, progress) -> list[Facades | None]`` per epoch, or None
+    facade_source : its name in :data:`FACADE_SOURCES`
+    facade_anchor_ecef_m : (E,3) antenna positions at which world-fixed facades were expressed
+        (``nlos.position_dependent``); None when the facades are measured relative to the antenna
+    imu : callable ``(ins_params) -> ImuData``, or None
+    odometry : smartLoc odometry records (:class:`fgnlos.io.odometry.Odometry`), or None
+    nav_origin_ecef_m : origin of the INS navigation frame (None: the first GNSS fix)
+    preprocess_s : shared work before any method [s] (reading, orbits, simulation, WLS init ...)
+    """
+
+    name: str
+    kind: str
+    table: RangeTable
+    wls: Solution
+    truth: Truth | None = None
+    truth_tolerance_s: float = 0.1
+    x0_ecef_m: np.ndarray | None = None
+    facades: Callable | None = None
+    facade_source: str = ""
+    facade_anchor_ecef_m: np.ndarray | None = None
+    imu: Callable | None = None
+    odometry: object | None = None
+    nav_origin_ecef_m: np.ndarray | None = None
+    nlos_truth: NlosTruth | None = None
+    preprocess_s: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+    source: object | None = None  # the source's own object (SimDrive, ObsData ...) for its outputs
+    metrics_hook: Callable | None = None  # (drive, applied) -> extra metrics.json entries
+    outputs_hook: Callable | None = None  # (drive, out_dir, applied, facades) -> None
+
+    @property
+    def n_epochs(self) -> int:
+        return self.table.n_epochs
+
+
+# facade providers by name: (cfg) -> callable(drive, progress) -> list[Facades | None]
+FACADE_SOURCES: dict[str, Callable | None] = {"lidar": None, "sim": None, "map": None}
+
+
+def register_facade_source(name: str, factory: Callable) -> None:
+    """Plug a facade provider in (``map``: world-fixed building facades from :mod:`fgnlos.maps`)."""
+    FACADE_SOURCES[name] = factory
+
+
+def _given(value) -> bool:
+    return value not in (None, "", [], {})
+
+
+def facade_source_name(cfg: dict) -> str | None:
+    """Which facade source the config gives the NLOS methods, or None."""
+    kind = cfg.get("kind", "rinex")
+    if _given((cfg.get("map") or {}).get("buildings")):
+        return "map"
+    if kind == "sim":
+        return "sim"
+    if kind in ("rinex", "recorded") and _given((cfg.get("lidar") or {}).get("frames")):
+        return "lidar"
+    return None
+
+
+def available_inputs(cfg: dict) -> set[str]:
+    """Inputs (keys of :data:`fgnlos.methods.INPUT_KEYS`) the configured drive provides, from the config alone."""
+    kind = cfg.get("kind", "rinex")
+    out = set()
+    if facade_source_name(cfg) is not None:
+        out.add("facades")
+    ins_src = (cfg.get("ins") or {}).get("imu")
+    if kind == "sim" or (kind in ("rinex", "recorded") and _given(ins_src) and ins_src != "sim"):
+        out.add("imu")
+    if kind == "smartloc":
+        out.add("odometry")
+    return out
+
+
+def load_drive(cfg: dict, needs: set[str], progress: bool = True) -> Drive:
+    """Read or simulate the configured drive; ``needs`` (inputs the methods use) says which providers to set up."""
+    kind = cfg.get("kind", "rinex")
+    if kind in ("rinex", "recorded"):
+        from .rinex import load_rinex
+
+        return load_rinex(cfg, needs)
+    if kind == "sim":
+        from .sim import load_sim
+
+        return load_sim(cfg, needs, progress)
+    if kind == "smartloc":
+        from .smartloc import load_smartloc
+
+        return load_smartloc(cfg, needs)
+    raise ConfigError("kind", f"unknown job kind '{kind}' ({', '.join(KINDS)})")
+
+
+__all__ = ["Drive", "NlosTruth", "KINDS", "FACADE_SOURCES", "register_facade_source", "available_inputs",
+           "facade_source_name", "load_drive"]
