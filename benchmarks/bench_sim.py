@@ -101,7 +101,7 @@ def preset_stats(seeds=range(1, 6)):
     from fgnlos.datasets import TST_2019, shared_data_dir
     from fgnlos.gnss.wls import WlsParams, solve_wls
     from fgnlos.drives.sim import _weighted
-    from fgnlos.sim.sweep import CONFIG_DIR
+    from fgnlos.sweep import CONFIG_DIR
 
     d = shared_data_dir() / TST_2019
     skies = {"built-in": []}
@@ -129,7 +129,7 @@ def preset_stats(seeds=range(1, 6)):
 
 
 def sweep_jobs():
-    from fgnlos.sim.sweep import HEIGHT_NOISE_M, YAW_NOISE_DEG, SweepJob, run_job
+    from fgnlos.sweep import HEIGHT_NOISE_M, YAW_NOISE_DEG, SweepJob, run_job
 
     for job in (SweepJob("tables-4-5", "canyon1", 1, 60.0), SweepJob("table-6", "canyon1", 1, 60.0, HEIGHT_NOISE_M),
                 SweepJob("table-7", "canyon2", 1, 60.0, YAW_NOISE_DEG)):

@@ -172,9 +172,9 @@ def check_methods(specs: list[MethodSpec], available: set[str], drive: str, odom
     to every window and batch graph.
     """
     for s in specs:
-        for need in s.needs:
-            if need not in available:
-                raise ConfigError("methods", f"method '{s.name}' needs {INPUT_KEYS[need]}; this {drive} drive has none")
+        missing = [INPUT_KEYS[n] for n in s.needs if n not in available]
+        if missing:
+            raise ConfigError("methods", f"method '{s.name}' needs {' and '.join(missing)}; this {drive} drive has none")
     if odometry_on and "odometry" not in available:
         raise ConfigError("graph.odometry", f"is true but this {drive} drive has no {INPUT_KEYS['odometry']}")
 

@@ -270,6 +270,16 @@ def _imu_for(p, m: MethodInput):
 ESTIMATORS = {"wls": _solve_wls, "graph": _solve_graph, "ins": _solve_ins}
 
 
+def solve_method(spec: MethodSpec, drive: Drive, table: RangeTable, cfg: dict, applied=None) -> Solution:
+    """One method on a given input ``table`` of ``drive`` through :data:`ESTIMATORS` (studies that edit the table)."""
+    from fgnlos.io.odometry import split_graph_config
+
+    graph_cfg, odo_params = split_graph_config(cfg.get("graph"))
+    sol = ESTIMATORS[spec.estimator](spec, MethodInput(drive, table, applied, cfg, graph_cfg, odo_params, False, {}))
+    sol.method = spec.name
+    return sol
+
+
 # ---------------------------------------------------------------- the loop
 
 def solve_drive(job: Job, drive: Drive, progress: bool = True) -> tuple[list[Solution], dict, list | None, dict]:
@@ -382,4 +392,4 @@ def run_drive(job: Job, progress: bool = True) -> tuple[RunResult, Drive]:
     return result, drive
 
 
-__all__ = ["Job", "RunResult", "validate_config", "solve_drive", "run_drive", "evaluate", "ESTIMATORS", "NO_FRAME_STATUS"]
+__all__ = ["Job", "RunResult", "validate_config", "solve_drive", "run_drive", "evaluate", "solve_method", "ESTIMATORS", "NO_FRAME_STATUS"]

@@ -9,7 +9,7 @@ from fgnlos.nlos import apply_nlos
 from fgnlos.drives.sim import _weighted, keep_correction_in_band
 from fgnlos.sim import simulate_drive
 from fgnlos.sim.drive import measured_heading
-from fgnlos.sim.sweep import CONFIG_DIR, QUICK, SweepJob, run_job, run_sweep
+from fgnlos.sweep import CONFIG_DIR, QUICK, SweepJob, run_job, run_sweep
 from fgnlos.sim.sweep_tables import detection_rows, error_summary, recall_per_epoch
 
 

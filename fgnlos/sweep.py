@@ -10,9 +10,11 @@ Studies (each one CSV + one markdown table in ``--out``, the paper's values besi
 * ``table-7``: INS yaw noise N(0, delta^2), delta = 1, 2, 4, 6, 8 deg on canyon2
   (``sim.noise.yaw_deg``; Table 7).
 
-One job = one (study, canyon, seed): the drive is simulated and scanned
-once, and every noise level of the study is perceived from the same scans
-(``pipeline_sim.perceive_variants``); the noise of level sigma is sigma times
+One job = one (study, canyon, seed): the drive comes from the simulator
+source (:func:`fgnlos.drives.sim.load_sim`) and is scanned once; every noise
+level of the study is perceived from the same scans
+(:func:`fgnlos.drives.sim.perceive_variants`) and solved by the one loop
+(:func:`fgnlos.run.solve_drive`, methods ``wls`` and ``wls_nc``); the noise of level sigma is sigma times
 one fixed unit-normal draw of the seed, so levels differ only in the noise
 size. Jobs run in worker processes (``--workers``) and are aggregated in job
 order, so the tables depend on the seeds only, not on the worker count.
@@ -31,7 +33,7 @@ import numpy as np
 
 from fgnlos.errors import ConfigError
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent.parent / "configs"
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
 STUDIES = ("tables-4-5", "table-6", "table-7")
 BANDS_DEG = ((20.0, 36.0), (36.0, 54.0), (54.0, 72.0))
 HEIGHT_NOISE_M = (2.0, 4.0, 6.0, 8.0)
@@ -87,21 +89,21 @@ def _job_config(job: SweepJob) -> dict:
 
 def run_job(job: SweepJob) -> JobResult:
     """Simulate, scan once, perceive every level, correct (paper eq. 7-9), solve WLS, evaluate."""
-    from fgnlos.evaluation.metrics import errors_against_truth
-    from fgnlos.gnss.wls import WlsParams, solve_wls
-    from fgnlos.nlos import NlosParams, apply_nlos
-    from fgnlos.pipeline_sim import _weighted, keep_correction_in_band, perceive_variants
+    from dataclasses import replace
 
-    from .drive import measured_heading, simulate_drive
-    from .params import SimParams
+    from fgnlos.drives.sim import keep_correction_in_band, load_sim, perceive_variants
+    from fgnlos.evaluation.metrics import errors_against_truth
+    from fgnlos.methods import parse_method
+    from fgnlos.run import solve_drive, solve_method, validate_config
+    from fgnlos.sim.drive import measured_heading
+    from fgnlos.sim.params import SimParams
 
     t0 = time.perf_counter()
     cfg = _job_config(job)
+    plan = validate_config(cfg)
     sp = SimParams.from_dict(cfg.get("sim") or {})
-    sim = simulate_drive(sp)
-    table = _weighted(sim.ranges, cfg)
-    wp = WlsParams(max_gdop=float(cfg["gnss"]["max_gdop"]))
-    wls = solve_wls(table, wp, method="wls", x0_ecef_m=sim.origin_ecef_m)
+    drive = load_sim(cfg, set(), progress=False)
+    sim, table, wls = drive.source, drive.table, drive.wls
     levels = (0.0, *job.levels)
     if job.study == "table-7":
         headings = [measured_heading(sim.heading_rad, lv, sp.seed) for lv in levels]
@@ -115,10 +117,6 @@ def run_job(job: SweepJob) -> JobResult:
         raise ConfigError("study", f"unknown study {job.study!r}")
     facade_sets, _ = perceive_variants(sim, wls, cfg, headings, heights)
 
-    ncfg = dict(cfg.get("nlos") or {})
-    mode = ncfg.pop("mode", "skyplot")
-    nparams = NlosParams.from_dict(ncfg, prefix="nlos")
-
     def err(sol):
         return errors_against_truth(sol, sim.truth, 0.05).err_h_m
 
@@ -126,16 +124,18 @@ def run_job(job: SweepJob) -> JobResult:
     rows = table.usable
     detected = []
     band_rows, band_sats = {}, {}
+    nc = parse_method("wls_nc")
     for lv, fac in zip(levels, facade_sets):
-        a = apply_nlos(table, fac, "paper", nparams, mode=mode)
+        level_drive = replace(drive, facades=lambda d, progress=True, fac=fac: fac, facade_source="sim")
+        sols, applied, _, _ = solve_drive(plan, level_drive, progress=False)
+        a = applied["paper"]
         detected.append(a.table.nlos_flag[rows].copy())
-        name = "wls_nc" if lv == 0.0 else f"wls_nc@{lv:g}"
-        errs[name] = err(solve_wls(a.table, wp, method=name, x0_ecef_m=sim.origin_ecef_m))
+        errs["wls_nc" if lv == 0.0 else f"wls_nc@{lv:g}"] = err(sols[1])
         if job.study == "tables-4-5":
             for lo, hi in BANDS_DEG:
                 key = f"band_{lo:g}_{hi:g}"
                 tb = keep_correction_in_band(a, table, np.deg2rad(lo), np.deg2rad(hi))
-                errs[key] = err(solve_wls(tb, wp, method=key, x0_ecef_m=sim.origin_ecef_m))
+                errs[key] = err(solve_method(nc, level_drive, tb, cfg))
                 in_band = a.corrected & (table.elev_rad >= np.deg2rad(lo)) & (table.elev_rad < np.deg2rad(hi))
                 band_rows[key] = int(in_band.sum())
                 band_sats[key] = sorted(set(table.sat[in_band].tolist()))
@@ -168,7 +168,7 @@ def run_jobs(jobs: list[SweepJob], workers: int = 2) -> list[JobResult]:
 def run_sweep(study: str, out_dir, trials: int | None = None, workers: int = 2, quick: bool = False,
               duration_s: float | None = None, seed0: int = 1, overrides: tuple = ()) -> dict:
     """Run a study (or 'all'), write its CSV/markdown tables into ``out_dir``; returns {study: markdown}."""
-    from . import sweep_tables as st
+    from fgnlos.sim import sweep_tables as st
 
     size = QUICK if quick else DEFAULTS
     trials = int(size["trials"] if trials is None else trials)
