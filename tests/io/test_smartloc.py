@@ -47,8 +47,12 @@ def test_run_config_smartloc_matches_direct_solution(tmp_path):
     inp, gt = _write(tmp_path, d.table, d.table.epoch_time_s, d.pos_ecef_m)
     out = tmp_path / "run"
     rc = main(["run", "configs/smartloc.yaml", "--out", str(out), "-q", "--set", f"data.input={inp}", "--set", f"data.truth={gt}",
-               "--set", "gnss.systems=G,C", "--set", "output.figures=false"])
+               "--set", "gnss.systems=G,C", "--set", "output.figures=false", "--set", "graph.odometry=false"])
     assert rc == 0
+    # the same file with the config's graph.odometry: true is refused, naming the key (it has one odom3 line)
+    assert main(["run", "configs/smartloc.yaml", "--out", str(tmp_path / "refused"), "-q", "--set", f"data.input={inp}",
+                 "--set", "gnss.systems=G,C"]) == 2
+    assert not (tmp_path / "refused").exists()
     import json
 
     m = json.loads((out / "metrics.json").read_text())

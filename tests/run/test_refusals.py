@@ -75,5 +75,6 @@ def test_unused_section_is_a_one_line_warning(capsys):
 
     job = validate_config(load_config(TST, ["methods=wls", "nlos.snr_threshold_dbhz=40", "ins.lag_s=5"]))
     assert job.warnings == ("config section 'nlos' is not used: no method of this job handles NLOS (_ne, _nc, _nc_reflector)",
-                            "config section 'ins' is not used: no method of this job is a GNSS/INS one (fgo_window_ins...)")
+                            "config section 'ins' is not used: no method of this job is a GNSS/INS one (fgo_window_ins...)",
+                            "config section 'graph' is not used: no method of this job is a graph (fgo_...)")
     assert validate_config(load_config(SIM)).warnings == ()
