@@ -42,3 +42,79 @@ def test_bad_batch_arguments():
         expand_jobs(["configs/sim_canyon1.yaml"], [], "a-b")
     with pytest.raises(ConfigError, match="--workers"):
         run_jobs([], workers=0, progress=False)
+
+
+# ---- failures, validation before the first job, resume, dying workers
+
+TINY = ["sim.duration_s=4", "methods=wls", "lidar.source=truth"]
+
+
+def _missing_obs_config(tmp_path):
+    p = tmp_path / "missing_obs.yaml"
+    p.write_text(f"kind: rinex\ndata:\n  obs: {tmp_path / 'nope.obs'}\n  nav: [{tmp_path / 'nope.19n'}]\nmethods: [wls]\n")
+    return p
+
+
+def test_every_config_validated_before_the_first_job(tmp_path, capsys, monkeypatch):
+    import fgnlos.batch as batch
+    from fgnlos.cli import main
+
+    bad = tmp_path / "broken.yaml"
+    bad.write_text("kind: sim\nmethods: [wls, fgo_window_nc_huber_tdcp]\n")
+    monkeypatch.setattr(batch, "run_job", lambda *a, **k: pytest.fail("a job ran before every config was checked"))
+    rc = main(["batch", "configs/sim_canyon1.yaml", str(bad), "-q", "--out", str(tmp_path / "b")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and str(bad) in err[0] and "fgo_window_nc_huber_tdcp" in err[0]
+    assert not (tmp_path / "b").exists()
+
+
+def test_failed_job_gets_its_row_others_kept_and_resume_skips_complete(tmp_path, capsys, monkeypatch):
+    import csv
+
+    import fgnlos.batch as batch
+    from fgnlos.cli import main
+
+    sim = tmp_path / "tiny_sim.yaml"
+    sim.write_text("kind: sim\nsim: {preset: canyon1, seed: 1, duration_s: 4}\nmethods: [wls]\n")
+    cfgs = [str(sim), str(_missing_obs_config(tmp_path))]
+    out = tmp_path / "b"
+    args = ["batch", *cfgs, "-q", "--out", str(out)]
+    rc = main(args)
+    capsys.readouterr()
+    assert rc == 1
+    rows = list(csv.DictReader(open(out / "batch.csv")))
+    assert [(r["job"], r["method"], r["status"]) for r in rows] == [("0", "wls", "ok"), ("1", "", "failed")]
+    assert "nope.obs: does not exist (config key 'data.obs')" in rows[1]["error"]
+    jobs = batch.expand_jobs(cfgs)
+    assert (out / "jobs" / jobs[0].key / "metrics.json").exists() and not (out / "jobs" / jobs[1].key).exists()
+    ran = []
+    real = batch.run_job
+    monkeypatch.setattr(batch, "run_job", lambda job, **kw: ran.append(job.config) or real(job, **kw))
+    rc = main(args + ["--resume"])
+    capsys.readouterr()
+    assert rc == 1 and ran == [cfgs[1]]  # the complete job is not run again, the failed one is
+    assert list(csv.DictReader(open(out / "batch.csv"))) == rows
+
+
+def die_on_seed_2(job, out_dir=None, figures=False):
+    """A job whose worker process dies mid-job (module level: the workers import it)."""
+    import os
+
+    from fgnlos.batch import run_job
+
+    if "sim.seed=2" in job.overrides:
+        os._exit(3)
+    return run_job(job, out_dir=out_dir, figures=figures)
+
+
+@pytest.mark.parametrize("dask", [None, "local"])
+def test_a_worker_that_dies_fails_only_its_job(dask, tmp_path):
+    if dask:
+        pytest.importorskip("dask.distributed")
+    jobs = expand_jobs(["configs/sim_canyon1.yaml"], TINY, "1-3")
+    res = run_jobs(jobs, workers=2, dask=dask, progress=False, out_dir=tmp_path, runner=die_on_seed_2)
+    assert "error" not in res[0] and "error" not in res[2]
+    assert "worker process running this job died" in res[1]["error"]
+    rows = comparison_rows(jobs, res)
+    assert [r["status"] for r in rows] == ["ok", "failed", "ok"]
+    assert res[0]["dataset"] == "sim-canyon1-seed1" and res[2]["dataset"] == "sim-canyon1-seed3"
