@@ -1,4 +1,4 @@
-"""Command line: ``fgnlos run | demo | lidar | sweep | batch | bag2drive``.
+"""Command line: ``fgnlos run | demo | lidar | sweep | batch | bag2drive | record``.
 
 Errors a user can cause print one line ``fgnlos: error: ...`` naming the
 file/line/key and exit 2; they never show a traceback. Ctrl-C exits 130 and
@@ -43,7 +43,7 @@ def _cmd_demo(args) -> int:
 # Subcommands living in their stage packages; imported only when used, so that
 # `fgnlos run` does not pay for open3d or the simulator at start-up.
 _STAGE_COMMANDS = {"lidar": "fgnlos.lidar.command", "sweep": "fgnlos.sim.sweep", "batch": "fgnlos.batch",
-                   "bag2drive": "fgnlos.io.bag_drive"}
+                   "bag2drive": "fgnlos.io.bag_drive", "record": "fgnlos.sim.record"}
 
 
 def build_parser(command: str | None = None) -> argparse.ArgumentParser:

@@ -186,3 +186,86 @@ class _AnyAdapter:
 
     def close(self):
         self._r.close()
+
+
+# --------------------------------------------------------------------------- writing
+
+UNDULATION_M = -2.9  # geoid minus ellipsoid written into INSPVAX (Hong Kong, EGM96 ~ -2.9 m); altitude = h_ell - undulation
+
+
+def write_drive_bag(path, truth, imu, scan_times_gps_s, scans, *, truth_topic: str = "/novatel_data/inspvax",
+                    imu_topic: str = "/imu/data", lidar_topic: str = "/velodyne_points") -> Path:
+    """A ROS1 bag with UrbanNav's topics and types, in record-time order, written without ROS.
+
+    ``truth``: an :class:`fgnlos.io.bag_drive.InspvaxTable` (-> novatel_msgs/INSPVAX,
+    header week + milliseconds of week, azimuth = heading); ``imu``: ImuData
+    (-> sensor_msgs/Imu, IMU frame as given); ``scans``: an iterable of (N,3)
+    sensor-frame points, one per ``scan_times_gps_s`` (-> sensor_msgs/PointCloud2
+    x y z intensity float32, streamed: one scan in memory at a time). ROS stamps
+    are UTC (the recording PC trusted, no /time_reference).
+    """
+    import numpy as np
+    from rosbags.rosbag1 import Writer
+
+    from fgnlos.io.bag_time import UNIX_TO_GPS_EPOCH_S, leap_seconds_at_unix
+
+    ts = ros1_typestore()
+    path = Path(path)
+
+    def stamp(g: float):
+        """GPS seconds -> (sec, nanosec) of UTC, split before the large integer so nanoseconds stay exact."""
+        whole = float(np.floor(g))
+        leap = float(leap_seconds_at_unix(whole + UNIX_TO_GPS_EPOCH_S - 18.0))
+        sec = int(whole + UNIX_TO_GPS_EPOCH_S - leap)
+        ns = int(round((g - whole) * 1e9))
+        if ns >= 1_000_000_000:
+            sec, ns = sec + 1, ns - 1_000_000_000
+        return sec, ns
+
+    Time, Header = ts.types["builtin_interfaces/msg/Time"], ts.types["std_msgs/msg/Header"]
+    with Writer(path) as w:
+        md5 = ts.generate_msgdef("novatel_msgs/msg/INSPVAX")[1]
+        from_def = (MSGDEF_DIR / "novatel_msgs" / "INSPVAX.msg").read_text() + "\n" + "=" * 80 + \
+            "\nMSG: novatel_msgs/CommonHeader\n" + (MSGDEF_DIR / "novatel_msgs" / "CommonHeader.msg").read_text()
+        c_ins = w.add_connection(truth_topic, "novatel_msgs/msg/INSPVAX", msgdef=from_def, md5sum=md5)
+        c_imu = w.add_connection(imu_topic, "sensor_msgs/msg/Imu", typestore=ts)
+        c_pc = w.add_connection(lidar_topic, "sensor_msgs/msg/PointCloud2", typestore=ts)
+        INS, CH = ts.types["novatel_msgs/msg/INSPVAX"], ts.types["novatel_msgs/msg/CommonHeader"]
+        IMU, V, Q = ts.types["sensor_msgs/msg/Imu"], ts.types["geometry_msgs/msg/Vector3"], ts.types["geometry_msgs/msg/Quaternion"]
+        PC, PF = ts.types["sensor_msgs/msg/PointCloud2"], ts.types["sensor_msgs/msg/PointField"]
+        fields = [PF("x", 0, 7, 1), PF("y", 4, 7, 1), PF("z", 8, 7, 1), PF("intensity", 12, 7, 1)]
+        small = []  # (record ns, connection, raw) of truth and IMU, merged with the scans by time
+        status = np.frombuffer(np.uint32(3).tobytes(), np.uint8).copy()
+        for k, g in enumerate(np.asarray(truth.time_s, float)):
+            week = int(g // 604800)
+            ms = int(round((g - week * 604800) * 1000.0))
+            v, r = truth.vel_neu_mps[k], truth.rph_deg[k]
+            m = INS(CH(1465, 0, 0, 0, k, 0, 180, week, ms, 0, 0, 0), status, np.zeros(4, np.uint8),
+                    float(truth.lat_deg[k]), float(truth.lon_deg[k]), float(truth.h_ell_m[k]) - UNDULATION_M, UNDULATION_M,
+                    float(v[0]), float(v[1]), float(v[2]), float(r[0]), float(r[1]), float(r[2]), *([0.01] * 9),
+                    np.zeros(4, np.uint8), 0)
+            s, ns = stamp(g)
+            small.append((s * 1_000_000_000 + ns, c_ins, ts.serialize_ros1(m, INS.__msgtype__)))
+        z9 = np.zeros(9)
+        for k, g in enumerate(np.asarray(imu.time_s, float)):
+            s, ns = stamp(g)
+            m = IMU(Header(k, Time(s, ns), "imu"), Q(0, 0, 0, 1), z9, V(*map(float, imu.gyro_radps[k])), z9,
+                    V(*map(float, imu.accel_mps2[k])), z9)
+            small.append((s * 1_000_000_000 + ns, c_imu, ts.serialize_ros1(m, IMU.__msgtype__)))
+        small.sort(key=lambda x: x[0])
+        j = 0
+        for k, (g, pts) in enumerate(zip(np.asarray(scan_times_gps_s, float), scans)):
+            s, ns = stamp(float(g))
+            t_ns = s * 1_000_000_000 + ns
+            while j < len(small) and small[j][0] <= t_ns:
+                w.write(small[j][1], small[j][0], small[j][2])
+                j += 1
+            p = np.asarray(pts, np.float32).reshape(-1, 3)
+            rec = np.zeros((len(p), 4), "<f4")
+            rec[:, :3] = p
+            data = np.frombuffer(rec.tobytes(), np.uint8)
+            m = PC(Header(k, Time(s, ns), "velodyne"), 1, len(p), fields, False, 16, 16 * len(p), data, True)
+            w.write(c_pc, t_ns, ts.serialize_ros1(m, PC.__msgtype__))
+        for t_ns, c, raw in small[j:]:
+            w.write(c, t_ns, raw)
+    return path
