@@ -13,7 +13,13 @@ topic                       type                            becomes
 
 plus GNSS raw from RINEX given with ``--rinex-obs/--rinex-nav`` or found
 beside the bag, referenced from ``drive.yaml`` (a ``kind: rinex`` config for
-``fgnlos run``). ``time_alignment.json`` records how bag time became GPS
+``fgnlos run``). Its ``lidar:`` and ``ins:`` sections name the aids
+(:data:`fgnlos.io.recording.DRIVE_KEYS`): the frames, ``heading.csv`` (the
+INSPVAX azimuth: the SPAN unit is the vehicle's INS, ``lidar.heading: ins``),
+``imu.csv`` and its measured rate, and, when found beside the bag, the
+UrbanNav-style ``extrinsic.yaml`` (``body_T_LiDAR``, ``body_T_imu``,
+``imu_T_antenna``) and a building height list (``building_heights.csv`` or
+``building_footprints.geojson``). ``time_alignment.json`` records how bag time became GPS
 time (:mod:`fgnlos.io.bag_time`) and the spans of every stream.
 
 UrbanNav's 2019/2020 bags (and their RINEX) run longer than the truth:
@@ -248,7 +254,26 @@ def find_rinex_beside(bag_path: Path) -> tuple[Path | None, list[Path]]:
     return (obs[0] if obs else None), nav
 
 
-def _write_config(path: Path, name: str, obs, nav, truth, span, p: BagDriveParams) -> None:
+def aids_beside(bag_path: Path) -> dict:
+    """Extrinsics and a building height list found beside the bag (``aids`` of :func:`_write_config`)."""
+    from fgnlos.lidar.extrinsics import read_opencv_yaml
+
+    folder = bag_path if bag_path.is_dir() else bag_path.parent
+    out: dict = {}
+    ext = folder / "extrinsic.yaml"
+    if ext.exists():
+        entries = read_opencv_yaml(ext)
+        for key, name in (("body_T_LiDAR", "body_T_lidar"), ("body_T_imu", "body_T_imu"), ("imu_T_antenna", "imu_T_antenna")):
+            if key in entries:
+                out[name] = [[float(v) for v in row] for row in np.asarray(entries[key], float)]
+    for name in ("building_heights.csv", "building_footprints.geojson"):
+        if (folder / name).exists():
+            out["height_list"] = str((folder / name).resolve())
+            break
+    return out
+
+
+def _write_config(path: Path, name: str, obs, nav, truth, span, p: BagDriveParams, aids: dict | None = None) -> None:
     import yaml
 
     tow0 = tow1 = None
@@ -268,9 +293,16 @@ def _write_config(path: Path, name: str, obs, nav, truth, span, p: BagDriveParam
         "gnss": {"systems": list(p.systems)},
         "methods": list(p.methods),
     }
+    a = aids or {}
+    lidar = {k: a[k] for k in ("frames", "body_T_lidar", "heading", "heading_file", "height_list") if a.get(k) is not None}
+    ins = {k: a[k] for k in ("imu", "imu_rate_hz", "body_T_imu", "imu_T_antenna") if a.get(k) is not None}
+    if lidar:
+        cfg["lidar"] = lidar
+    if ins:
+        cfg["ins"] = ins
     head = (f"# Drive written by 'fgnlos bag2drive' from {name}; run with: fgnlos run {path}\n"
             "# LiDAR scans: lidar/index.csv (PCD, sensor frame); IMU: imu.csv; clock: time_alignment.json\n")
-    path.write_text(head + yaml.safe_dump(cfg, sort_keys=False))
+    path.write_text(head + yaml.safe_dump(cfg, sort_keys=False, default_flow_style=None))
 
 
 def bag_to_drive(bag_path, out_dir, params: BagDriveParams | None = None) -> BagDrive:
@@ -303,6 +335,7 @@ def bag_to_drive(bag_path, out_dir, params: BagDriveParams | None = None) -> Bag
         align: dict = {"bag": str(bag_path.resolve()), "clock": clock.to_dict(),
                        "rule": "gps_s = ros_s + pc_offset_s - 315964800 + leap_s(utc)", "topics": topics}
         truth_span = None
+        aids = aids_beside(bag_path)
         if p.truth_file:
             from fgnlos.evaluation.truth import read_truth
 
@@ -313,6 +346,9 @@ def bag_to_drive(bag_path, out_dir, params: BagDriveParams | None = None) -> Bag
             tab = read_inspvax(bag, p.truth_topic, clock)
             drive.truth, drive.n_truth = out / "truth_span.txt", len(tab.time_s)
             write_span_table(drive.truth, tab)
+            from .recording import write_heading_csv
+
+            write_heading_csv(out / "heading.csv", tab.time_s, np.radians(tab.rph_deg[:, 2]))
             truth_span = (float(tab.time_s[0]), float(tab.time_s[-1]))
             align["inspvax"] = {"topic": p.truth_topic, "gpssec_unit": tab.gpssec_unit,
                                 "record_latency_s": float(np.median(tab.record_gps_s - tab.time_s)),
@@ -332,13 +368,19 @@ def bag_to_drive(bag_path, out_dir, params: BagDriveParams | None = None) -> Bag
             drive.imu, drive.n_imu = out / "imu.csv", len(imu)
             write_imu_csv(drive.imu, imu)
             align["imu_span_gps_s"] = [float(imu.time_s[0]), float(imu.time_s[-1])] if len(imu) else None
+            if len(imu) > 1:
+                aids["imu"], aids["imu_rate_hz"] = str(drive.imu.resolve()), round(imu.rate_hz, 1)
         if p.lidar_topic is not None:
             drive.lidar_index, drive.n_frames = write_lidar(bag, p.lidar_topic, clock, out / "lidar", int(p.lidar_every), cut)
+            if drive.n_frames:
+                aids["frames"] = str(drive.lidar_index.resolve())
     if obs is None:
         log.warning("no RINEX observation file given or beside %s: drive.yaml has data.obs unset", bag_path)
     align["rinex"] = {"obs": None if obs is None else str(Path(obs).resolve()), "nav": [str(Path(n).resolve()) for n in nav]}
     drive.alignment.write_text(json.dumps(align, indent=2) + "\n")
-    _write_config(drive.config, bag_path.stem, obs, nav, drive.truth, truth_span if p.span == "truth" else None, p)
+    if (out / "heading.csv").exists() and aids.get("frames"):
+        aids["heading"], aids["heading_file"] = "ins", str((out / "heading.csv").resolve())
+    _write_config(drive.config, bag_path.stem, obs, nav, drive.truth, truth_span if p.span == "truth" else None, p, aids)
     log.info("drive written to %s in %.2f s", out, time.perf_counter() - t_start)
     return drive
 

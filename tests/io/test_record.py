@@ -157,3 +157,41 @@ def test_record_refuses_other_kinds_and_a_used_folder(tmp_path):
     (tmp_path / "used" / "a.txt").write_text("x")
     with pytest.raises(ConfigError, match="not empty"):
         record_drive(load_config(ROOT / "configs" / "sim_canyon1.yaml", [DURATION]), tmp_path / "used")
+
+
+def test_bag_recording_through_bag2drive_gives_the_same_drive(tmp_path):
+    """record --bag -> bag2drive -> the folder's frames, IMU, heading, truth and wls equal the in-memory drive's."""
+    from fgnlos.cli import main
+    from fgnlos.io.bag_drive import BagDriveParams, bag_to_drive
+    from fgnlos.io.recording import heading_source, open_frames, read_imu
+    from fgnlos.pipeline import load_rinex_drive
+    from fgnlos.sim.record import _inmemory_fix, record_drive, simulated_imu
+
+    cfg = load_config(ROOT / "configs" / "sim_canyon1.yaml", ["sim.duration_s=12"])
+    rec = record_drive(cfg, tmp_path / "rec", bag=True, progress=False)
+    assert rec.bag.exists() and not (tmp_path / "rec" / "lidar").exists()
+    sim = _sim(cfg)
+    # the recording folder itself runs its frames from the bag and topic
+    dcfg = load_config(rec.config)
+    fb = open_frames(dcfg["lidar"]["frames"], dcfg["lidar"]["body_T_lidar"], dcfg["lidar"]["topic"])
+    assert np.array_equal(fb.points(3), sim.lidar_scan(3).astype(np.float64))
+    d = bag_to_drive(rec.bag, tmp_path / "drive", BagDriveParams(span="bag"))
+    assert d.n_frames == sim.n_epochs == 12
+    bcfg = load_config(d.config, ["gnss.elev_mask_deg=20"])
+    li, ins = bcfg["lidar"], bcfg["ins"]
+    assert li["heading"] == "ins" and Path(li["height_list"]).name == "building_heights.csv"
+    fr = open_frames(li["frames"], li["body_T_lidar"], gnss_span_s=(sim.epoch_time_s[0], sim.epoch_time_s[-1]))
+    np.testing.assert_allclose(fr.time_s, sim.lidar_times_s, atol=1e-6, rtol=0)  # index.csv: microseconds
+    assert np.array_equal(fr.points(5), sim.lidar_scan(5).astype(np.float64))
+    assert np.array_equal(fr.body_T_lidar, sim.body_T_lidar)
+    imu = read_imu(ins["imu"], ins["imu_rate_hz"], ins["body_T_imu"])
+    ref = simulated_imu(sim, cfg)[0]
+    assert len(imu) == len(ref) and np.array_equal(imu.accel_mps2, ref.accel_mps2)
+    np.testing.assert_allclose(imu.time_s, ref.time_s, atol=5e-7, rtol=0)  # float ROS stamps: ~0.24 us at 1.2e9 s
+    h = heading_source("ins", heading_file=li["heading_file"]).at(sim.epoch_time_s)
+    assert np.abs(np.angle(np.exp(1j * (h - sim.heading_meas_rad)))).max() < 1e-12
+    _obs, _nav, _table, wls, truth = load_rinex_drive(bcfg)
+    assert np.linalg.norm(wls.pos_ecef_m - _inmemory_fix(sim, cfg).pos_ecef_m, axis=1).max() < 0.01
+    assert np.abs(truth.height_m - sim.truth.height_m).max() < 1e-4
+    assert main(["run", str(d.config), "--set", "methods=wls", "--set", "gnss.elev_mask_deg=20",
+                 "--set", "output.figures=false", "--out", str(tmp_path / "run"), "-q"]) == 0
