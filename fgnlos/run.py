@@ -129,7 +129,7 @@ def validate_config(cfg: dict) -> Job:
         if s.estimator == "graph":
             resolve_params(s.graph_method, graph_cfg)
         elif s.estimator == "ins":
-            from fgnlos.drives.sim import ins_section
+            from fgnlos.ins.params import ins_section
             from fgnlos.ins.params import ins_params
 
             ins_params(s.graph_method, ins_section(cfg)[0])
@@ -139,6 +139,10 @@ def validate_config(cfg: dict) -> Job:
             from fgnlos.drives.sim import perception_settings
 
             perception_settings(cfg.get("lidar") or {})
+        elif facade_source_name(cfg) == "lidar":
+            from fgnlos.drives.rinex import recorded_lidar_settings
+
+            recorded_lidar_settings(cfg)
     if kind == "sim":
         from fgnlos.sim.params import SimParams
 
@@ -246,7 +250,7 @@ def _graph_position_dependent(applied, method: str, graph_cfg: dict, drive: Driv
 
 
 def _solve_ins(spec: MethodSpec, m: MethodInput) -> Solution:
-    from fgnlos.drives.sim import ins_section
+    from fgnlos.ins.params import ins_section
     from fgnlos.ins.estimator import run_ins
     from fgnlos.ins.params import ins_params
 

@@ -87,7 +87,15 @@ class Drive:
 
 
 # facade providers by name: (cfg) -> callable(drive, progress) -> list[Facades | None]
-FACADE_SOURCES: dict[str, Callable | None] = {"lidar": None, "sim": None, "map": None}
+def _lidar_factory(cfg, drive):
+    from .rinex import lidar_facades
+
+    return lidar_facades(cfg, drive)
+
+
+# The 'sim' source is set by the simulator source itself (fgnlos.drives.sim.load_sim); 'map' is the
+# slot of the building-map stage (world-fixed facades from map.buildings), empty until it registers.
+FACADE_SOURCES: dict[str, Callable | None] = {"lidar": _lidar_factory, "sim": None, "map": None}
 
 
 def register_facade_source(name: str, factory: Callable) -> None:

@@ -108,6 +108,87 @@ def _check_nav_covers(nav, epoch_time_s, nav_paths):
         )
 
 
+# lidar: keys of a recorded drive (fgnlos.io.recording.DRIVE_KEYS) besides the perception settings
+RECORDED_LIDAR_KEYS = ("frames", "topic", "body_T_lidar", "heading", "heading_file", "height_list", "workers")
+
+
+def recorded_lidar_settings(cfg: dict):
+    """The ``lidar:`` section of a recording, checked from the config alone -> PerceptionSettings."""
+    from .sim import PERCEPTION_KEYS, perception_settings
+
+    lcfg = dict(cfg.get("lidar") or {})
+    unknown = sorted(set(lcfg) - set(RECORDED_LIDAR_KEYS) - set(PERCEPTION_KEYS))
+    if unknown:
+        raise ConfigError(f"lidar.{unknown[0]}", f"no such config key (known: {', '.join(RECORDED_LIDAR_KEYS + PERCEPTION_KEYS)})")
+    st = perception_settings({k: v for k, v in lcfg.items() if k in PERCEPTION_KEYS})
+    if st.source != "scan":
+        raise ConfigError("lidar.source", "a recorded drive has only its scans (source: truth is the simulator's city)")
+    if st.prior != "wls":
+        raise ConfigError("lidar.prior", "a recorded drive looks heights up at the previous WLS fix: 'wls'")
+    if st.map_s > 0:
+        raise ConfigError("lidar.map_s", "the facade map needs the simulator's odometer; a recorded drive has none")
+    if st.heading == "ins" and not lcfg.get("heading_file"):
+        raise ConfigError("lidar.heading", "is 'ins' but the drive has no INS heading table (set lidar.heading_file)")
+    if st.heading in ("truth", "track") and not cfg["data"].get("truth"):
+        raise ConfigError("lidar.heading", f"is '{st.heading}' but the drive has no truth file (data.truth)")
+    if not lcfg.get("height_list"):
+        raise ConfigError("lidar.height_list", "Algorithm 2 needs the building height list (CSV lat,lon,height_m or GeoJSON)")
+    w = lcfg.get("workers", 1)
+    if isinstance(w, bool) or not isinstance(w, int) or w < 1:
+        raise ConfigError("lidar.workers", f"must be a positive integer, got {w!r}")
+    return st
+
+
+def lidar_facades(cfg: dict, drive: Drive):
+    """Facade provider of recorded LiDAR frames: Algorithms 1-2 on the frame nearest each epoch.
+
+    Frames, heading table and height list are opened here (bad files fail
+    before any method runs); the heading of ``lidar.heading: estimate`` is
+    the course of the drive's own WLS track. Heights are looked up at the
+    previous WLS fix (Algorithm 2, as the simulated drive).
+    """
+    from fgnlos.io.recording import facades_per_epoch, heading_from_track, heading_source, open_frames
+    from fgnlos.lidar.heights import load_height_list
+
+    st = recorded_lidar_settings(cfg)
+    lcfg = cfg["lidar"]
+    t = drive.table.epoch_time_s
+    frames = open_frames(lcfg["frames"], lcfg.get("body_T_lidar"), lcfg.get("topic") or "/velodyne_points", gnss_span_s=(t[0], t[-1]))
+    heading = heading_source(st.heading, cfg["data"].get("truth"), lcfg.get("heading_file"))
+    heights = load_height_list(lcfg["height_list"])
+    workers = int(lcfg.get("workers", 1))
+
+    def provide(d: Drive, progress: bool = True):
+        from fgnlos.gnss.geometry import ecef_to_geodetic_rad
+
+        wls = d.wls
+        hd = heading
+        if hd is None:  # estimate: the course over ground of the WLS fixes
+            ok = wls.solved & np.isfinite(wls.pos_ecef_m).all(axis=1)
+            la, lo = [], []
+            for p in wls.pos_ecef_m[ok]:
+                a, b, _ = ecef_to_geodetic_rad(p)
+                la.append(np.degrees(a))
+                lo.append(np.degrees(b))
+            hd = heading_from_track(wls.epoch_time_s[ok], np.array(la), np.array(lo), "the WLS track (lidar.heading: estimate)")
+        return facades_per_epoch(frames, t, hd, previous_fixes(wls, d.table), st.params, heights, st.max_age_s, workers, progress)
+
+    return provide
+
+
+def previous_fixes(wls, table) -> np.ndarray:
+    """(E,3) the last WLS fix at or before each epoch (the table's reference before the first fix)."""
+    out = np.empty((table.n_epochs, 3))
+    last = None
+    first = np.flatnonzero(wls.solved)
+    start = wls.pos_ecef_m[first[0]] if len(first) else np.nanmedian(table.ref_pos_ecef_m, axis=0)
+    for k in range(table.n_epochs):
+        if wls.solved[k]:
+            last = wls.pos_ecef_m[k]
+        out[k] = last if last is not None else start
+    return out
+
+
 def load_rinex(cfg: dict, needs: set[str]) -> Drive:
     """The :class:`Drive` of a RINEX job, with the providers its methods need."""
     t0 = time.perf_counter()
@@ -117,6 +198,7 @@ def load_rinex(cfg: dict, needs: set[str]) -> Drive:
     drive.preprocess_s["read_and_wls_s"] = time.perf_counter() - t0
     if "imu" in needs:
         drive.imu = _imu_file_provider(cfg)
+        drive.nav_origin_ecef_m = nav_origin_ecef_m(cfg)
     if "facades" in needs:
         from . import FACADE_SOURCES, facade_source_name
 
@@ -130,12 +212,28 @@ def load_rinex(cfg: dict, needs: set[str]) -> Drive:
 
 
 def _imu_file_provider(cfg: dict):
-    path = (cfg.get("ins") or {}).get("imu")
-    p = check_file(path, "ins.imu")
+    """IMU of a recording: ``ins.imu`` (imu.csv) rotated into the body frame by ``ins.body_T_imu``."""
+    sec = cfg.get("ins") or {}
+    p = check_file(sec.get("imu"), "ins.imu")
+    body_T_imu = sec.get("body_T_imu")
 
     def provide(ins_params):
-        from fgnlos.ins.imu import read_imu_csv
+        from fgnlos.io.recording import read_imu
 
-        return read_imu_csv(p, ins_params.imu_rate_hz)
+        return read_imu(p, ins_params.imu_rate_hz, body_T_imu)
 
     return provide
+
+
+def nav_origin_ecef_m(cfg: dict):
+    """``ins.nav_origin_llh`` (lat deg, lon deg, height m) as ECEF, or None (the INS then starts at its first fix)."""
+    llh = (cfg.get("ins") or {}).get("nav_origin_llh")
+    if llh is None:
+        return None
+    try:
+        lat, lon, h = (float(v) for v in llh)
+    except (TypeError, ValueError):
+        raise ConfigError("ins.nav_origin_llh", f"expected [lat_deg, lon_deg, height_m], got {llh!r}") from None
+    import pymap3d
+
+    return np.array(pymap3d.geodetic2ecef(lat, lon, h))

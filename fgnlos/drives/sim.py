@@ -31,7 +31,6 @@ PRIORS = ("wls", "window")
 # Evaluation only (``python -m fgnlos.nlos.map_eval``): when a dict, perceive_drive keeps the
 # per-frame facades of each (drive, prior, params) so that runs differing only in the map reuse them.
 FRAME_CACHE: dict | None = None
-SIM_IMU_KEYS = {"rate_hz": 100.0, "seed_offset": 0, "perfect": False, "earth_rotation": True}
 
 
 def _weighted(table: RangeTable, cfg: dict) -> RangeTable:
@@ -268,21 +267,10 @@ def load_sim(cfg: dict, needs: set[str], progress: bool = True) -> Drive:
     return drive
 
 
-def ins_section(cfg: dict) -> tuple[dict, object, dict]:
-    """Split ``cfg['ins']`` into (estimator keys, imu source, sim_imu options)."""
-    sec = dict(cfg.get("ins") or {})
-    src = sec.pop("imu", "sim")
-    sim_imu = dict(SIM_IMU_KEYS)
-    extra = sec.pop("sim_imu", None) or {}
-    for k, v in extra.items():
-        if k not in SIM_IMU_KEYS:
-            raise ConfigError(f"ins.sim_imu.{k}", f"no such config key (known: {', '.join(SIM_IMU_KEYS)})")
-        sim_imu[k] = v
-    return sec, src, sim_imu
-
-
 def _sim_imu_provider(sim, cfg: dict):
     """IMU from the drive's trajectory (``ins.imu: sim``, the default) or a CSV file; ``imu_T_antenna`` places it."""
+    from fgnlos.ins.params import ins_section
+
     sec, src, so = ins_section(cfg)
 
     def provide(p):

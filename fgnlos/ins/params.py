@@ -84,6 +84,32 @@ def parse_ins_method(name: str) -> InsParams:
     return InsParams(method=str(name), kernel=spec.kernel, nlos_correction=spec.nlos != "none")
 
 
+SIM_IMU_KEYS = {"rate_hz": 100.0, "seed_offset": 0, "perfect": False, "earth_rotation": True}
+# keys of the ins: section that describe the drive's IMU, not the estimator
+DRIVE_KEYS = ("imu", "sim_imu", "body_T_imu", "nav_origin_llh")
+
+
+def ins_section(cfg: dict) -> tuple[dict, object, dict]:
+    """Split ``cfg['ins']`` into (estimator keys, IMU source, simulated-IMU options).
+
+    The IMU source is ``ins.imu``: ``sim`` (default; the simulator's IMU, with
+    ``ins.sim_imu`` options ``rate_hz``, ``seed_offset``, ``perfect``,
+    ``earth_rotation``) or a CSV path. ``body_T_imu`` and ``nav_origin_llh``
+    (a recording's IMU mounting and navigation origin) are read by the drive.
+    """
+    sec = dict(cfg.get("ins") or {})
+    src = sec.pop("imu", "sim")
+    for k in DRIVE_KEYS[2:]:
+        sec.pop(k, None)
+    sim_imu = dict(SIM_IMU_KEYS)
+    extra = sec.pop("sim_imu", None) or {}
+    for k, v in extra.items():
+        if k not in SIM_IMU_KEYS:
+            raise ConfigError(f"ins.sim_imu.{k}", f"no such config key (known: {', '.join(SIM_IMU_KEYS)})")
+        sim_imu[k] = v
+    return sec, src, sim_imu
+
+
 def _matrix4(value, key: str) -> np.ndarray:
     try:
         m = np.asarray(value, float)
