@@ -1,0 +1,51 @@
+"""The one loop: wall_s is each method's own work, shared preprocessing is reported once; providers only when needed."""
+
+import time
+
+import numpy as np
+
+from fgnlos.config import load_config
+from fgnlos.pipeline import run_config
+
+LEVER = "ins.imu_T_antenna=[[1,0,0,0.8],[0,1,0,-0.4],[0,0,1,1.2],[0,0,0,1]]"
+
+
+def test_wall_s_excludes_shared_preprocessing(monkeypatch):
+    import fgnlos.drives.sim as ds
+    import fgnlos.sim.imu as simu
+
+    real_perceive, real_imu = ds.perceive_drive, simu.simulate_imu
+
+    def slow_perceive(*a, **k):
+        time.sleep(0.6)
+        return real_perceive(*a, **k)
+
+    calls = []
+
+    def slow_imu(*a, **k):
+        calls.append(1)
+        time.sleep(0.6)
+        return real_imu(*a, **k)
+
+    monkeypatch.setattr(ds, "perceive_drive", slow_perceive)
+    monkeypatch.setattr(simu, "simulate_imu", slow_imu)
+    cfg = load_config("configs/sim_canyon1.yaml", ["sim.duration_s=8", "lidar.source=truth", LEVER, "output.figures=false",
+                                                    "methods=wls,wls_nc,fgo_window_nc_huber,fgo_window_ins_huber,fgo_window_ins_nc_huber"])
+    m = run_config(cfg, None, progress=False).metrics
+    pre = m["preprocess_s"]
+    assert set(pre) == {"simulate_s", "perception_s", "apply_nlos_s", "imu_s"}
+    assert pre["perception_s"] >= 0.6 and pre["imu_s"] >= 0.6
+    assert len(calls) == 1  # one IMU for both INS methods (same lever arm and noise)
+    for name, v in m["methods"].items():
+        assert v["wall_s"] < 0.6, (name, v["wall_s"])
+    assert m["sim"]["perception_s"] == round(pre["perception_s"], 3)
+
+
+def test_no_provider_work_for_plain_methods(monkeypatch):
+    import fgnlos.drives.sim as ds
+
+    monkeypatch.setattr(ds, "perceive_drive", lambda *a, **k: (_ for _ in ()).throw(AssertionError("perceived for plain methods")))
+    cfg = load_config("configs/sim_canyon1.yaml", ["sim.duration_s=5", "methods=wls,fgo_window_huber", "output.figures=false"])
+    res = run_config(cfg, None, progress=False)
+    assert set(res.metrics["preprocess_s"]) == {"simulate_s"} and "nlos" not in res.metrics
+    assert all(np.all(s.n_nlos == 0) for s in res.solutions)
