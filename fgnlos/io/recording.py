@@ -18,7 +18,9 @@ and a ``drive.yaml`` whose ``lidar:`` / ``ins:`` sections name them
   frame by ``body_T_imu``, rate checked;
 * :func:`heading_source` -> :class:`HeadingTable` (``at(t_s)``) for
   ``lidar.heading: truth|ins|track``; ``estimate`` is made by the run from
-  its own positions (:func:`heading_from_track`).
+  its own positions (:func:`heading_from_track`);
+* :func:`facades_per_epoch`: perception (Algorithms 1-2) on the frame
+  nearest each GNSS epoch, optionally in worker processes.
 
 Every bad input raises one-line :class:`InputError` / :class:`ConfigError`
 naming the file and line or the key.
@@ -189,11 +191,21 @@ def open_frames(frames, body_T_lidar=None, topic: str = "/velodyne_points", gnss
     if p.is_dir() and (p / "index.csv").exists():
         p = p / "index.csv"
     if p.suffix.lower() == ".csv" or p.name == "index.csv":
+        t, files = read_frame_index(p, gnss_span_s, margin_s)
+        return FrameProvider(t, T, str(p), _PcdFrames(files))
+    return _bag_frames(p, topic, T, gnss_span_s, margin_s, time_reference_topic)
+
+
+class _PcdFrames:
+    """Frame i -> its PCD file's points (picklable, for worker processes)."""
+
+    def __init__(self, files):
+        self.files = list(files)
+
+    def __call__(self, i: int) -> np.ndarray:
         from fgnlos.lidar.pcd import read_pcd
 
-        t, files = read_frame_index(p, gnss_span_s, margin_s)
-        return FrameProvider(t, T, str(p), lambda i: read_pcd(files[i]).xyz_m)
-    return _bag_frames(p, topic, T, gnss_span_s, margin_s, time_reference_topic)
+        return read_pcd(self.files[i]).xyz_m
 
 
 class _BagScans:
@@ -248,6 +260,52 @@ def _bag_frames(p: Path, topic: str, T, gnss_span_s, margin_s, time_reference_to
     t = np.asarray(clock.to_gps_s(np.array(stamps)), float)
     _check_times(t, f"{p}:{topic}", None, gnss_span_s, margin_s)
     return FrameProvider(t, T, f"{p}:{topic}", _BagScans(p, topic))
+
+
+# --------------------------------------------------------------------------- perception over frames
+
+def _perceive_one(args):
+    frames, k_frame, heading_rad, llh, params, heights = args
+    from fgnlos.lidar.perception import detect_facades
+    from fgnlos.lidar.transform import SensorPose
+
+    pose = SensorPose(heading_rad=float(heading_rad), body_T_lidar=frames.body_T_lidar)
+    fac, _, _ = detect_facades(frames.points(int(k_frame)), params, pose=pose, height_list=heights, receiver_llh=llh)
+    return fac
+
+
+def facades_per_epoch(frames: FrameProvider, epoch_time_s, heading: HeadingTable, prior_ecef_m, params=None,
+                      height_list=None, max_age_s: float = 0.15, workers: int = 1, progress: bool = False) -> list:
+    """Facades (antenna ENU) per GNSS epoch from the frame nearest it (None: no frame within ``max_age_s``).
+
+    Algorithms 1-2 (:func:`fgnlos.lidar.perception.detect_facades`) on frame
+    ``k`` with the heading at the frame's own stamp and Algorithm 2's height
+    lookup at ``prior_ecef_m[epoch]`` (the previous fix, as the paper).
+    ``workers`` > 1 runs the frames in that many processes (frames are
+    independent; results come back in epoch order).
+    """
+    from fgnlos.gnss.geometry import ecef_to_geodetic_rad
+
+    k, ok = frames.nearest(epoch_time_s, max_age_s)
+    hd = heading.at(frames.time_s[k[ok]]) if ok.any() else np.zeros(0)
+    jobs = []
+    for j, e in enumerate(np.flatnonzero(ok)):
+        la, lo, h = ecef_to_geodetic_rad(np.asarray(prior_ecef_m[e], float))
+        jobs.append((frames, int(k[e]), float(hd[j]), (float(np.degrees(la)), float(np.degrees(lo)), float(h)),
+                     params, height_list))
+    if workers > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("fork").Pool(int(workers)) as pool:
+            res = pool.map(_perceive_one, jobs, chunksize=max(1, len(jobs) // (4 * int(workers))))
+    else:
+        from tqdm import tqdm
+
+        res = [_perceive_one(j) for j in tqdm(jobs, desc="perception", disable=not progress, leave=False)]
+    out: list = [None] * len(ok)
+    for e, f in zip(np.flatnonzero(ok), res):
+        out[int(e)] = f
+    return out
 
 
 # --------------------------------------------------------------------------- IMU
@@ -390,5 +448,5 @@ def heading_source(kind: str, truth_path=None, heading_file=None) -> HeadingTabl
     return HeadingTable(tr.time_s[ok][order], np.mod(hd[ok][order], 2 * np.pi), str(truth_path))
 
 
-__all__ = ["FrameProvider", "HeadingTable", "open_frames", "read_frame_index", "read_imu", "read_heading_csv",
+__all__ = ["FrameProvider", "HeadingTable", "open_frames", "facades_per_epoch", "read_frame_index", "read_imu", "read_heading_csv",
            "write_heading_csv", "heading_source", "heading_from_track", "as_transform", "DRIVE_KEYS", "HEADING_SOURCES"]

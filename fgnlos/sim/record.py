@@ -22,11 +22,19 @@ beside the RINEX files, for ``fgnlos bag2drive``.
 The measurement model, so that the recorded run's corrected pseudoranges are
 the in-memory run's (docs: "Recorded drives"):
 
-* Receiver time. The simulator's epochs are true GPS times ``t``; its code
-  carries the receiver clock ``c dt_G``. A receiver stamps an epoch with its
-  own clock, so the RINEX epoch is ``t + dt_G`` (sub-ms off the second, as
-  UrbanNav's u-blox at x.997 s): the real drive's transmit time
-  ``epoch - P/c`` is then the simulator's geometric one.
+* Receiver time. The RINEX epochs are the simulator's GPS times ``t``
+  (whole seconds), its code carries the receiver clock ``c dt_G`` (up to
+  ~0.4 ms). A receiver derives the transmit time ``epoch - P/c - dt_sat``,
+  which then includes the clock; the satellite has moved by up to ~1.5 m
+  along its orbit meanwhile. The code is written consistent with that
+  transmit time: the range to the satellite at it replaces the simulator's
+  geometric range (a change of up to ~0.3 m), so the real drive's residual
+  ``P - range`` at the truth is the simulator's. This is the physics of a
+  receiver whose true reception time is ``epoch - dt_G``, with the vehicle
+  stamped at the epoch: at 6 m/s the truth is off by v dt_G <= 2.4 mm.
+  (Stamping the epochs at ``t + dt_G`` instead is exact physics, but moves
+  the epoch spacing by ~1e-7 s, which flips the fixed-lag window's
+  boundary at exactly 10 s and changes ``fgo_window`` by decimetres.)
 * Satellite clocks and group delay (:mod:`fgnlos.sim.broadcast`): written in
   the nav file and taken out of the code, ``P = pr - c (dt_sat - TGD)``.
 * Atmosphere. The simulator's pseudoranges hold only the residual after the
@@ -133,14 +141,16 @@ def gnss_observables(sim, cfg, clocks, alpha, beta):
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad, elevation_azimuth
     from fgnlos.gnss.rinex_write import ObsRows
 
+    from fgnlos.gnss.geometry import geometric_range
+
+    from .constellation import builtin_satellite_states
+
     r = sim.ranges
     lab = sim.labels
     ep = r.epoch_idx
-    t_rx = r.epoch_time_s + sim.clock_m["G"] / SPEED_OF_LIGHT_MPS  # the receiver's clock reading at each epoch
-    # satellite clock at the (geometric) transmit time
-    rho = np.linalg.norm(r.sat_pos_ecef_m - sim.pos_ecef_m[ep], axis=1)
-    t_tx = r.epoch_time_s[ep] - rho / SPEED_OF_LIGHT_MPS
-    dts, dts_dot = clocks.clock_s(r.sat, t_tx)
+    t_rx = r.epoch_time_s
+    rx = sim.pos_ecef_m[ep]
+    rho_sim, _ = geometric_range(r.sat_pos_ecef_m, rx)
     tgd = clocks.tgd(r.sat)
     # broadcast atmosphere at the real drive's reference position (the WLS fix)
     wls = _inmemory_fix(sim, cfg)
@@ -152,10 +162,18 @@ def gnss_observables(sim, cfg, clocks, alpha, beta):
     iono = klobuchar_l1_m(t_rx[ep], lat_e[ep], lon_e[ep], el, az, alpha, beta) * iono_scale(freq) \
         if g.get("iono", "klobuchar") == "klobuchar" else np.zeros(len(ep))
     tropo = saastamoinen_m(lat_e[ep], h_e[ep], el) if g.get("tropo", "saastamoinen") == "saastamoinen" else np.zeros(len(ep))
+    # code at the transmit time a receiver derives from it (fixed point; converged to < 1 um in two passes)
+    dts, dts_dot = clocks.clock_s(r.sat, t_rx[ep] - rho_sim / SPEED_OF_LIGHT_MPS)
     code = r.pseudorange_m - SPEED_OF_LIGHT_MPS * (dts - tgd) + iono + tropo
+    for _ in range(2):
+        t_tx = t_rx[ep] - code / SPEED_OF_LIGHT_MPS
+        dts, dts_dot = clocks.clock_s(r.sat, t_tx)
+        t_tx = t_tx - dts
+        rho_tx, _ = geometric_range(builtin_satellite_states(r.sat, t_tx).pos_ecef_m, rx)
+        code = r.pseudorange_m + (rho_tx - rho_sim) - SPEED_OF_LIGHT_MPS * (dts - tgd) + iono + tropo
     # carrier: the code's geometry and clocks, ionosphere advanced, plus an integer per arc
     delay = np.nan_to_num(lab.delay_m)
-    geom_clk = r.pseudorange_m - delay - lab.multipath_m - lab.noise_m - lab.atmosphere_m
+    geom_clk = r.pseudorange_m + (rho_tx - rho_sim) - delay - lab.multipath_m - lab.noise_m - lab.atmosphere_m
     arc = _tracking_arcs(ep, r.sat, lab.kind)
     rng = np.random.default_rng([int(sim.params.seed), 14])
     n_amb = np.where(arc, rng.integers(-500_000, 500_000, len(ep)), 0)
@@ -329,7 +347,7 @@ def record_drive(cfg: dict, out_dir, bag: bool = False, progress: bool = True) -
     sats = np.unique(sim.ranges.sat)
     clocks = satellite_clocks(sats, sp.seed, float(sim.epoch_time_s[0]))
     rows, _wls, _parts = gnss_observables(sim, cfg, clocks, alpha, beta)
-    note = [f"simulated drive {sp.preset} seed {sp.seed} by fgnlos record", "epochs: receiver time (true GPS + rx clock)"]
+    note = [f"simulated drive {sp.preset} seed {sp.seed} by fgnlos record", "code consistent with t_tx = epoch - P/c - dt_sat"]
     write_obs(tmp / OBS_NAME, rows, sim.origin_ecef_m, marker=f"SIM{sp.preset.upper()}", comments=note)
     leap = int(leap_seconds_at_unix(gps_to_unix_s(float(sim.epoch_time_s[0]))))
     write_nav(tmp / NAV_NAME, nominal_records(sats, float(sim.epoch_time_s[0]) - 1.0, float(sim.epoch_time_s[-1]) + 1.0, clocks),

@@ -67,18 +67,20 @@ def test_recorded_rinex_gives_the_inmemory_pseudoranges_and_wls(recorded):
     obs, nav, table, wls, truth = load_rinex_drive(load_config(rec.config))
     r = sim.ranges
     assert np.array_equal(table.sat, r.sat) and np.array_equal(table.epoch_idx, r.epoch_idx)
-    # corrected pseudoranges: only the 1 mm code resolution remains (measured max 0.500 mm)
-    dpr = table.pseudorange_m - r.pseudorange_m
-    assert np.abs(dpr).max() < 0.51e-3
+    # the residual to the truth is the simulator's: only the 1 mm code resolution remains (measured max 0.500 mm)
+    from fgnlos.gnss.geometry import geometric_range
+
+    rx = sim.pos_ecef_m[r.epoch_idx]
+    res_rec = table.pseudorange_m - geometric_range(table.sat_pos_ecef_m, rx)[0]
+    res_sim = r.pseudorange_m - geometric_range(r.sat_pos_ecef_m, rx)[0]
+    assert np.abs(res_rec - res_sim).max() < 0.51e-3
     assert np.abs(table.raw_code_m - r.pseudorange_m).max() > 1e3  # the file holds raw code, not the corrected range
-    assert np.linalg.norm(table.sat_pos_ecef_m - r.sat_pos_ecef_m, axis=1).max() < 3e-3  # measured 1.4 mm
+    # the satellites are where they were at the transmit time the receiver derives (clock inside: metres along track)
+    assert np.array_equal(table.epoch_time_s, r.epoch_time_s)
     assert np.array_equal(table.usable, r.elev_rad >= np.radians(cfg["gnss"]["elev_mask_deg"]))
     mem = _inmemory_fix(sim, cfg)
     d = np.linalg.norm(wls.pos_ecef_m - mem.pos_ecef_m, axis=1)
     assert np.isfinite(d).all() and d.max() < 0.01  # measured 3.3 mm (canyon1) / 2.6 mm (canyon2, 60 s)
-    # epochs are receiver time: true time + the receiver clock (sub-ms), as a free-running receiver stamps them
-    lag = table.epoch_time_s - r.epoch_time_s
-    np.testing.assert_allclose(lag, sim.clock_m["G"] / 299792458.0, atol=2e-7)
     assert truth is not None and np.allclose(truth.time_s, sim.epoch_time_s)
     assert np.isfinite(table.phase_cyc).all()
     _, first = np.unique(table.sat, return_index=True)  # every satellite's first epoch starts an arc: LLI bit 0
