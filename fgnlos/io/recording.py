@@ -264,11 +264,15 @@ def _bag_frames(p: Path, topic: str, T, gnss_span_s, margin_s, time_reference_to
 
 # --------------------------------------------------------------------------- perception over frames
 
+_WORKER: dict = {}  # what each perception worker process shares (set before the fork, read-only after)
+
+
 def _perceive_one(args):
-    frames, k_frame, heading_rad, llh, params, heights = args
+    k_frame, heading_rad, llh = args
     from fgnlos.lidar.perception import detect_facades
     from fgnlos.lidar.transform import SensorPose
 
+    frames, params, heights = _WORKER["frames"], _WORKER["params"], _WORKER["heights"]
     pose = SensorPose(heading_rad=float(heading_rad), body_T_lidar=frames.body_T_lidar)
     fac, _, _ = detect_facades(frames.points(int(k_frame)), params, pose=pose, height_list=heights, receiver_llh=llh)
     return fac
@@ -291,17 +295,21 @@ def facades_per_epoch(frames: FrameProvider, epoch_time_s, heading: HeadingTable
     jobs = []
     for j, e in enumerate(np.flatnonzero(ok)):
         la, lo, h = ecef_to_geodetic_rad(np.asarray(prior_ecef_m[e], float))
-        jobs.append((frames, int(k[e]), float(hd[j]), (float(np.degrees(la)), float(np.degrees(lo)), float(h)),
-                     params, height_list))
-    if workers > 1 and len(jobs) > 1:
-        import multiprocessing as mp
+        jobs.append((int(k[e]), float(hd[j]), (float(np.degrees(la)), float(np.degrees(lo)), float(h))))
+    _WORKER.update(frames=frames, params=params, heights=height_list)
+    try:
+        if workers > 1 and len(jobs) > 1:
+            import multiprocessing as mp
 
-        with mp.get_context("fork").Pool(int(workers)) as pool:
-            res = pool.map(_perceive_one, jobs, chunksize=max(1, len(jobs) // (4 * int(workers))))
-    else:
-        from tqdm import tqdm
+            # fork: the workers inherit the frames, parameters and height list; only small jobs travel
+            with mp.get_context("fork").Pool(int(workers)) as pool:
+                res = pool.map(_perceive_one, jobs, chunksize=max(1, len(jobs) // (8 * int(workers))))
+        else:
+            from tqdm import tqdm
 
-        res = [_perceive_one(j) for j in tqdm(jobs, desc="perception", disable=not progress, leave=False)]
+            res = [_perceive_one(j) for j in tqdm(jobs, desc="perception", disable=not progress, leave=False)]
+    finally:
+        _WORKER.clear()
     out: list = [None] * len(ok)
     for e, f in zip(np.flatnonzero(ok), res):
         out[int(e)] = f

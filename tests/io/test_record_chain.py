@@ -20,7 +20,7 @@ LEVER = [[1.0, 0.0, 0.0, 0.2], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.1], [0.0,
 SETS = ["sim.duration_s=20", "methods=" + ",".join(METHODS), f"ins.imu_T_antenna={LEVER}"]
 
 
-def recorded_chain(rcfg: dict) -> dict:
+def recorded_chain(rcfg: dict, workers: int = 1) -> dict:
     """Solutions of METHODS from a recorded drive's files (the loop of the in-memory run, on providers)."""
     import pymap3d
 
@@ -46,7 +46,7 @@ def recorded_chain(rcfg: dict) -> dict:
         prior[k] = last
     fac = facades_per_epoch(fr, table.epoch_time_s, heading, prior,
                             dataclass_from_dict(PerceptionParams, li.get("params") or {}, "lidar.params"),
-                            load_height_list(li["height_list"]), float(li.get("max_age_s", 0.15)))
+                            load_height_list(li["height_list"]), float(li.get("max_age_s", 0.15)), workers=workers)
     ncfg = dict(rcfg["nlos"])
     mode = ncfg.pop("mode", "skyplot")
     refl = apply_nlos(table, fac, "reflector", NlosParams.from_dict(ncfg, prefix="nlos"), mode=mode).table
@@ -101,4 +101,5 @@ def test_inmemory_and_recorded_bag_agree(tmp_path):
         bcfg[sec] = folder[sec]
     bcfg["ins"]["nav_origin_llh"] = folder["ins"]["nav_origin_llh"]
     assert bcfg["ins"]["imu_T_antenna"] == LEVER  # from extrinsic.yaml beside the bag
-    _assert_same(run_sim_config(cfg, progress=False), recorded_chain(bcfg))
+    # the frames bag2drive extracted, perceived in two worker processes
+    _assert_same(run_sim_config(cfg, progress=False), recorded_chain(bcfg, workers=2))
