@@ -326,7 +326,10 @@ def bag_to_drive(bag_path, out_dir, params: BagDriveParams | None = None) -> Bag
         # check every requested topic before writing anything
         for topic, typ in ((p.truth_topic if not p.truth_file else None, INSPVAX), (p.imu_topic, IMU), (p.lidar_topic, CLOUD)):
             if topic is not None:
-                bag.connection(topic, typ)
+                conns = bag.connection(topic, typ)
+                counts = [getattr(c, "msgcount", None) for c in conns]
+                if typ == CLOUD and all(n == 0 for n in counts):
+                    raise InputError(bag_path, f"LiDAR topic '{topic}' has no messages (--no-lidar to convert without scans)")
         if p.time_reference_topic in topics:
             bag.connection(p.time_reference_topic, TIMEREF)
         out.mkdir(parents=True, exist_ok=True)

@@ -161,3 +161,18 @@ def test_bag_frames_and_empty_lidar_topic(tmp_path):
     with pytest.raises(InputError, match="LiDAR topic '/velodyne_points' has no messages") as e:
         open_frames(empty)
     assert "empty.bag" in str(e.value)
+
+
+def test_bag2drive_refuses_an_empty_lidar_topic_before_writing(tmp_path):
+    from rosbags.rosbag1 import Writer
+
+    from fgnlos.io.bag_drive import BagDriveParams, bag_to_drive
+    from fgnlos.io.rosbag import ros1_typestore
+
+    ts = ros1_typestore()
+    bag = tmp_path / "b.bag"
+    with Writer(bag) as w:
+        w.add_connection("/velodyne_points", "sensor_msgs/msg/PointCloud2", typestore=ts)
+    with pytest.raises(InputError, match="LiDAR topic '/velodyne_points' has no messages"):
+        bag_to_drive(bag, tmp_path / "out", BagDriveParams(truth_topic=None, imu_topic=None))
+    assert not (tmp_path / "out").exists()
