@@ -340,68 +340,72 @@ def record_drive(cfg: dict, out_dir, bag: bool = False, progress: bool = True) -
     final = {k: out / v for k, v in {"obs": OBS_NAME, "nav": NAV_NAME, "truth": "truth_span.txt", "imu": "imu.csv",
                                      "heading": "heading.csv", "heights": "building_heights.csv",
                                      "index": "lidar/index.csv"}.items()}
-    # ---- GNSS ----
-    t1 = time.perf_counter()
-    alpha = np.array([float(f"{v:12.4E}") for v in KLOBUCHAR_DEFAULT_ALPHA])
-    beta = np.array([float(f"{v:12.4E}") for v in KLOBUCHAR_DEFAULT_BETA])
-    sats = np.unique(sim.ranges.sat)
-    clocks = satellite_clocks(sats, sp.seed, float(sim.epoch_time_s[0]))
-    rows, _wls, _parts = gnss_observables(sim, cfg, clocks, alpha, beta)
-    note = [f"simulated drive {sp.preset} seed {sp.seed} by fgnlos record", "code consistent with t_tx = epoch - P/c - dt_sat"]
-    write_obs(tmp / OBS_NAME, rows, sim.origin_ecef_m, marker=f"SIM{sp.preset.upper()}", comments=note)
-    leap = int(leap_seconds_at_unix(gps_to_unix_s(float(sim.epoch_time_s[0]))))
-    write_nav(tmp / NAV_NAME, nominal_records(sats, float(sim.epoch_time_s[0]) - 1.0, float(sim.epoch_time_s[-1]) + 1.0, clocks),
-              alpha, beta, leap, comments=["built-in nominal orbits of fgnlos.sim.constellation"])
-    wall["gnss_s"] = time.perf_counter() - t1
-    # ---- truth, heading, IMU, buildings, extrinsics ----
-    write_span_table(tmp / "truth_span.txt", _truth_table(sim))
-    write_heading_csv(tmp / "heading.csv", sim.epoch_time_s, sim.heading_meas_rad)
-    imu, imu_T_antenna, imu_rate, ins_sec = simulated_imu(sim, cfg)
-    R = BODY_T_IMU[:3, :3]  # body = R imu  ->  imu = R^T body
-    write_imu_csv(tmp / "imu.csv", ImuData(imu.time_s, imu.accel_mps2 @ R, imu.gyro_radps @ R, imu.source))
-    write_buildings(tmp, sim)
-    write_extrinsic_yaml(tmp / "extrinsic.yaml", {"body_T_LiDAR": sim.body_T_lidar, "body_T_imu": BODY_T_IMU,
-                                                  "imu_T_antenna": imu_T_antenna})
-    (tmp / "sim_params.yaml").write_text(yaml.safe_dump(sp.to_dict(), sort_keys=False))
-    # ---- LiDAR ----
-    t2 = time.perf_counter()
-    scans = tqdm(sim.lidar_scans(), total=len(sim.lidar_times_s), desc="record scans", unit="scan",
-                 disable=not progress, leave=False)
-    n_frames = 0
-    if bag:
-        from fgnlos.io.rosbag import write_drive_bag
+    try:
+        # ---- GNSS ----
+        t1 = time.perf_counter()
+        alpha = np.array([float(f"{v:12.4E}") for v in KLOBUCHAR_DEFAULT_ALPHA])
+        beta = np.array([float(f"{v:12.4E}") for v in KLOBUCHAR_DEFAULT_BETA])
+        sats = np.unique(sim.ranges.sat)
+        clocks = satellite_clocks(sats, sp.seed, float(sim.epoch_time_s[0]))
+        rows, _wls, _parts = gnss_observables(sim, cfg, clocks, alpha, beta)
+        note = [f"simulated drive {sp.preset} seed {sp.seed} by fgnlos record", "code consistent with t_tx = epoch - P/c - dt_sat"]
+        write_obs(tmp / OBS_NAME, rows, sim.origin_ecef_m, marker=f"SIM{sp.preset.upper()}", comments=note)
+        leap = int(leap_seconds_at_unix(gps_to_unix_s(float(sim.epoch_time_s[0]))))
+        write_nav(tmp / NAV_NAME, nominal_records(sats, float(sim.epoch_time_s[0]) - 1.0, float(sim.epoch_time_s[-1]) + 1.0, clocks),
+                  alpha, beta, leap, comments=["built-in nominal orbits of fgnlos.sim.constellation"])
+        wall["gnss_s"] = time.perf_counter() - t1
+        # ---- truth, heading, IMU, buildings, extrinsics ----
+        write_span_table(tmp / "truth_span.txt", _truth_table(sim))
+        write_heading_csv(tmp / "heading.csv", sim.epoch_time_s, sim.heading_meas_rad)
+        imu, imu_T_antenna, imu_rate, ins_sec = simulated_imu(sim, cfg)
+        R = BODY_T_IMU[:3, :3]  # body = R imu  ->  imu = R^T body
+        write_imu_csv(tmp / "imu.csv", ImuData(imu.time_s, imu.accel_mps2 @ R, imu.gyro_radps @ R, imu.source))
+        write_buildings(tmp, sim)
+        write_extrinsic_yaml(tmp / "extrinsic.yaml", {"body_T_LiDAR": sim.body_T_lidar, "body_T_imu": BODY_T_IMU,
+                                                      "imu_T_antenna": imu_T_antenna})
+        (tmp / "sim_params.yaml").write_text(yaml.safe_dump(sp.to_dict(), sort_keys=False))
+        # ---- LiDAR ----
+        t2 = time.perf_counter()
+        scans = tqdm(sim.lidar_scans(), total=len(sim.lidar_times_s), desc="record scans", unit="scan",
+                     disable=not progress, leave=False)
+        n_frames = 0
+        if bag:
+            from fgnlos.io.rosbag import write_drive_bag
 
-        write_drive_bag(tmp / "drive.bag", _truth_table(sim), ImuData(imu.time_s, imu.accel_mps2 @ R, imu.gyro_radps @ R),
-                        sim.lidar_times_s, scans)
-        n_frames = len(sim.lidar_times_s)
-    else:
-        from fgnlos.gnss.gpstime import gps_s_to_week_tow
+            write_drive_bag(tmp / "drive.bag", _truth_table(sim), ImuData(imu.time_s, imu.accel_mps2 @ R, imu.gyro_radps @ R),
+                            sim.lidar_times_s, scans)
+            n_frames = len(sim.lidar_times_s)
+        else:
+            from fgnlos.gnss.gpstime import gps_s_to_week_tow
 
-        (tmp / "lidar").mkdir()
-        idx = []
-        for i, pts in enumerate(scans):
-            name = f"{i:06d}.pcd"
-            write_pcd(tmp / "lidar" / name, pts)
-            t = float(sim.lidar_times_s[i])
-            wk, tow = gps_s_to_week_tow(t)
-            idx.append((i, repr(t), wk, f"{tow:.6f}", len(pts), name, i))
-        with open(tmp / "lidar" / "index.csv", "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["frame", "time_s", "gps_week", "gps_tow_s", "n_points", "file", "bag_index"])
-            w.writerows(idx)
-        n_frames = len(idx)
-    wall["lidar_s"] = time.perf_counter() - t2
-    # ---- the job ----
-    frames = str(out / "drive.bag") if bag else str(final["index"])
-    dcfg = _drive_config(cfg, sim, {k: v.resolve() for k, v in final.items()}, imu_rate, ins_sec, frames)
-    if bag:
-        dcfg["lidar"]["topic"] = "/velodyne_points"
-    head = (f"# Drive written by 'fgnlos record' ({sp.preset}, seed {sp.seed}); run with: fgnlos run {out / 'drive.yaml'}\n"
-            "# lidar:/ins: name the aids (fgnlos.io.recording.DRIVE_KEYS); truth heading only for lidar.heading: truth\n")
-    (tmp / "drive.yaml").write_text(head + yaml.safe_dump(dcfg, sort_keys=False, default_flow_style=None))
-    if out.exists():
-        out.rmdir()
-    tmp.rename(out)
+            (tmp / "lidar").mkdir()
+            idx = []
+            for i, pts in enumerate(scans):
+                name = f"{i:06d}.pcd"
+                write_pcd(tmp / "lidar" / name, pts)
+                t = float(sim.lidar_times_s[i])
+                wk, tow = gps_s_to_week_tow(t)
+                idx.append((i, repr(t), wk, f"{tow:.6f}", len(pts), name, i))
+            with open(tmp / "lidar" / "index.csv", "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(["frame", "time_s", "gps_week", "gps_tow_s", "n_points", "file", "bag_index"])
+                w.writerows(idx)
+            n_frames = len(idx)
+        wall["lidar_s"] = time.perf_counter() - t2
+        # ---- the job ----
+        frames = str(out / "drive.bag") if bag else str(final["index"])
+        dcfg = _drive_config(cfg, sim, {k: v.resolve() for k, v in final.items()}, imu_rate, ins_sec, frames)
+        if bag:
+            dcfg["lidar"]["topic"] = "/velodyne_points"
+        head = (f"# Drive written by 'fgnlos record' ({sp.preset}, seed {sp.seed}); run with: fgnlos run {out / 'drive.yaml'}\n"
+                "# lidar:/ins: name the aids (fgnlos.io.recording.DRIVE_KEYS); truth heading only for lidar.heading: truth\n")
+        (tmp / "drive.yaml").write_text(head + yaml.safe_dump(dcfg, sort_keys=False, default_flow_style=None))
+        if out.exists():
+            out.rmdir()
+        tmp.rename(out)
+    except BaseException:  # an error or Ctrl-C: no half-written recording stays behind
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     wall["total_s"] = time.perf_counter() - t0
     rec = Recording(out, out / "drive.yaml", out / OBS_NAME, out / NAV_NAME, out / "truth_span.txt", sim.n_epochs,
                     len(rows.sat), n_frames, len(imu), out / "drive.bag" if bag else None, wall)

@@ -197,3 +197,16 @@ def test_bag_recording_through_bag2drive_gives_the_same_drive(tmp_path):
     assert np.abs(truth.height_m - sim.truth.height_m).max() < 1e-4
     assert main(["run", str(d.config), "--set", "methods=wls", "--set", "gnss.elev_mask_deg=20",
                  "--set", "output.figures=false", "--out", str(tmp_path / "run"), "-q"]) == 0
+
+
+def test_a_failing_recording_leaves_no_folder(tmp_path, monkeypatch):
+    import fgnlos.lidar.pcd as pcd
+    from fgnlos.sim.record import record_drive
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(pcd, "write_pcd", boom)
+    with pytest.raises(OSError, match="disk full"):
+        record_drive(load_config(ROOT / "configs" / "sim_canyon1.yaml", ["sim.duration_s=3"]), tmp_path / "rec", progress=False)
+    assert not (tmp_path / "rec").exists() and not (tmp_path / "rec.partial").exists()
