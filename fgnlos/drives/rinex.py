@@ -171,17 +171,20 @@ def lidar_facades(cfg: dict, drive: Drive):
                 la.append(np.degrees(a))
                 lo.append(np.degrees(b))
             hd = heading_from_track(wls.epoch_time_s[ok], np.array(la), np.array(lo), "the WLS track (lidar.heading: estimate)")
-        return facades_per_epoch(frames, t, hd, previous_fixes(wls, d.table), st.params, heights, st.max_age_s, workers, progress)
+        start = getattr(d.source, "approx_pos_ecef_m", None)  # the RINEX header's position, before the first fix
+        return facades_per_epoch(frames, t, hd, previous_fixes(wls, d.table, start), st.params, heights, st.max_age_s,
+                                 workers, progress)
 
     return provide
 
 
-def previous_fixes(wls, table) -> np.ndarray:
-    """(E,3) the last WLS fix at or before each epoch (the table's reference before the first fix)."""
+def previous_fixes(wls, table, start=None) -> np.ndarray:
+    """(E,3) the last WLS fix at or before each epoch; before the first fix ``start`` (default: the first fix)."""
     out = np.empty((table.n_epochs, 3))
     last = None
     first = np.flatnonzero(wls.solved)
-    start = wls.pos_ecef_m[first[0]] if len(first) else np.nanmedian(table.ref_pos_ecef_m, axis=0)
+    if start is None or not np.all(np.isfinite(start)):
+        start = wls.pos_ecef_m[first[0]] if len(first) else np.nanmedian(table.ref_pos_ecef_m, axis=0)
     for k in range(table.n_epochs):
         if wls.solved[k]:
             last = wls.pos_ecef_m[k]

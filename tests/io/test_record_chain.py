@@ -73,15 +73,20 @@ def _assert_same(mem, rec, tol_m=0.01):
 
 @pytest.mark.parametrize("name", ["sim_canyon1", "sim_canyon2"])
 def test_inmemory_and_recorded_folder_agree(name, tmp_path):
-    from fgnlos.pipeline_sim import run_sim_config
+    from fgnlos.pipeline import run_config
     from fgnlos.sim.record import record_drive
 
     cfg = load_config(ROOT / "configs" / f"{name}.yaml", SETS)
     rec = record_drive(cfg, tmp_path / "rec", progress=False)
-    mem = run_sim_config(cfg, progress=False)
+    mem = run_config(cfg, None, progress=False)
     assert [s.method for s in mem.solutions] == METHODS
     assert sum(int(a.n_corrected.sum()) for a in mem.extras["applied"].values()) > 0  # NLOS corrections happen
-    worst = _assert_same(mem, recorded_chain(load_config(rec.config)))
+    chain = recorded_chain(load_config(rec.config))
+    worst = _assert_same(mem, chain)
+    # `fgnlos run drive.yaml`: the one loop on the recorded drive's providers gives the readers' chain exactly
+    run = run_config(load_config(rec.config, ["methods=" + ",".join(METHODS)]), None, progress=False)
+    for s in run.solutions:
+        np.testing.assert_allclose(s.pos_ecef_m, chain[s.method].pos_ecef_m, rtol=0, atol=1e-6, err_msg=s.method)
     # measured on 30 s (canyon1): wls 2.9 mm, wls_nc_reflector 3.4 mm, window 0.8 mm, ins 0.6 mm (1 mm code resolution)
     assert worst["wls"] > 0.0  # the comparison sees the rounding: it compares two different computations
 
@@ -89,7 +94,7 @@ def test_inmemory_and_recorded_folder_agree(name, tmp_path):
 def test_inmemory_and_recorded_bag_agree(tmp_path):
     """record --bag -> bag2drive -> the same positions (the user passes the sim job's settings with --set)."""
     from fgnlos.io.bag_drive import BagDriveParams, bag_to_drive
-    from fgnlos.pipeline_sim import run_sim_config
+    from fgnlos.pipeline import run_config
     from fgnlos.sim.record import record_drive
 
     cfg = load_config(ROOT / "configs" / "sim_canyon1.yaml", SETS)
@@ -102,4 +107,4 @@ def test_inmemory_and_recorded_bag_agree(tmp_path):
     bcfg["ins"]["nav_origin_llh"] = folder["ins"]["nav_origin_llh"]
     assert bcfg["ins"]["imu_T_antenna"] == LEVER  # from extrinsic.yaml beside the bag
     # the frames bag2drive extracted, perceived in two worker processes
-    _assert_same(run_sim_config(cfg, progress=False), recorded_chain(bcfg, workers=2))
+    _assert_same(run_config(cfg, None, progress=False), recorded_chain(bcfg, workers=2))
