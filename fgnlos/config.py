@@ -2,9 +2,10 @@
 
 A config is a nested dict. :data:`DEFAULTS` lists every key the pipeline
 reads; a key that is not there is an error naming it (a typo must never be
-silently ignored). The sections ``graph``, ``nlos``, ``lidar`` and ``sim``
-belong to their stages, which validate them against their own parameter
-dataclasses (:func:`dataclass_from_dict`).
+silently ignored). The sections ``graph``, ``nlos``, ``lidar``, ``sim``,
+``ins`` and ``map`` belong to their stages, which validate them against their
+own parameter dataclasses (:func:`dataclass_from_dict`) when
+:func:`fgnlos.run.validate_config` checks the job, before any work.
 
 Values given with ``--set dotted.key=value`` are parsed as YAML scalars; a
 list-valued key takes a comma-separated list (``--set data.nav=a.19n,b.19b``).
@@ -26,7 +27,7 @@ from fgnlos.errors import ConfigError
 
 DEFAULTS: dict[str, Any] = {
     "dataset": "",
-    "kind": "rinex",  # rinex | sim | smartloc
+    "kind": "rinex",  # rinex (also a recording's drive.yaml; 'recorded' is a synonym) | sim | smartloc
     "data": {
         "obs": None,
         "nav": [],
@@ -52,11 +53,12 @@ DEFAULTS: dict[str, Any] = {
     "lidar": {},
     "sim": {},
     "ins": {},
+    "map": {},  # building maps (map.buildings): a facade source for the _ne/_nc methods
     "output": {"figures": True},
 }
 
 # sections whose inner keys are validated by their own stage
-OPEN_SECTIONS = ("graph", "nlos", "lidar", "sim", "ins")
+OPEN_SECTIONS = ("graph", "nlos", "lidar", "sim", "ins", "map")
 
 
 def _merge(base: dict, over: dict, prefix: str, source: str) -> dict:

@@ -143,6 +143,10 @@ def validate_config(cfg: dict) -> Job:
             from fgnlos.drives.rinex import recorded_lidar_settings
 
             recorded_lidar_settings(cfg)
+        if facade_source_name(cfg) == "map":
+            from fgnlos.drives import facade_factory
+
+            facade_factory("map")
     if kind == "sim":
         from fgnlos.sim.params import SimParams
 

@@ -99,8 +99,29 @@ FACADE_SOURCES: dict[str, Callable | None] = {"lidar": _lidar_factory, "sim": No
 
 
 def register_facade_source(name: str, factory: Callable) -> None:
-    """Plug a facade provider in (``map``: world-fixed building facades from :mod:`fgnlos.maps`)."""
+    """Plug a facade provider in: ``factory(cfg, drive)`` -> ``provide(drive, progress)`` -> list[Facades | None].
+
+    ``map``: world-fixed building facades from ``map.buildings``, expressed
+    per epoch at the drive's prior (as the LiDAR's are); a provider that
+    sets ``drive.facade_anchor_ecef_m`` also serves ``nlos.position_dependent``.
+    """
     FACADE_SOURCES[name] = factory
+
+
+def facade_factory(name: str) -> Callable:
+    """The registered factory of facade source ``name``; ConfigError naming its key when none is installed."""
+    if FACADE_SOURCES.get(name) is None and name == "map":
+        import importlib
+
+        try:  # the building-map stage registers itself when imported
+            importlib.import_module("fgnlos.maps")
+        except ImportError:
+            pass
+    factory = FACADE_SOURCES.get(name)
+    if factory is None:
+        raise ConfigError("map.buildings" if name == "map" else "lidar.frames",
+                          f"no '{name}' facade provider is installed in this build (fgnlos.drives.register_facade_source)")
+    return factory
 
 
 def _given(value) -> bool:
@@ -152,4 +173,4 @@ def load_drive(cfg: dict, needs: set[str], progress: bool = True) -> Drive:
 
 
 __all__ = ["Drive", "NlosTruth", "KINDS", "FACADE_SOURCES", "register_facade_source", "available_inputs",
-           "facade_source_name", "load_drive"]
+           "facade_source_name", "facade_factory", "load_drive"]

@@ -203,14 +203,10 @@ def load_rinex(cfg: dict, needs: set[str]) -> Drive:
         drive.imu = _imu_file_provider(cfg)
         drive.nav_origin_ecef_m = nav_origin_ecef_m(cfg)
     if "facades" in needs:
-        from . import FACADE_SOURCES, facade_source_name
+        from . import facade_factory, facade_source_name
 
         name = facade_source_name(cfg)
-        factory = FACADE_SOURCES.get(name)
-        if factory is None:
-            raise ConfigError("lidar.frames" if name == "lidar" else "map.buildings",
-                              f"no '{name}' facade provider is installed in this build")
-        drive.facades, drive.facade_source = factory(cfg, drive), name
+        drive.facades, drive.facade_source = facade_factory(name)(cfg, drive), name
     return drive
 
 

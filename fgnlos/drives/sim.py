@@ -258,10 +258,15 @@ def load_sim(cfg: dict, needs: set[str], progress: bool = True) -> Drive:
     drive.preprocess_s["simulate_s"] = sim_s
     lcfg = cfg.get("lidar") or {}
     if "facades" in needs:
-        drive.facade_source = "sim"
-        drive.facades = lambda d, progress=True: perceive_drive(sim, d.wls, cfg, progress)[0]
-        if lcfg.get("source", "scan") == "truth":
-            drive.facade_anchor_ecef_m = sim.pos_ecef_m
+        from . import facade_factory, facade_source_name
+
+        if facade_source_name(cfg) == "map":  # a building map replaces the simulator's facades
+            drive.facade_source, drive.facades = "map", facade_factory("map")(cfg, drive)
+        else:
+            drive.facade_source = "sim"
+            drive.facades = lambda d, progress=True: perceive_drive(sim, d.wls, cfg, progress)[0]
+            if lcfg.get("source", "scan") == "truth":
+                drive.facade_anchor_ecef_m = sim.pos_ecef_m
     if "imu" in needs:
         drive.imu = _sim_imu_provider(sim, cfg)
     return drive

@@ -78,3 +78,34 @@ def test_unused_section_is_a_one_line_warning(capsys):
                             "config section 'ins' is not used: no method of this job is a GNSS/INS one (fgo_window_ins...)",
                             "config section 'graph' is not used: no method of this job is a graph (fgo_...)")
     assert validate_config(load_config(SIM)).warnings == ()
+
+
+def test_map_slot_refuses_without_provider_and_serves_a_registered_one(tst_dir, tmp_path, capsys, monkeypatch):
+    import numpy as np
+
+    import fgnlos.drives as drives
+    from fgnlos.config import load_config
+    from fgnlos.lidar.types import Facades
+    from fgnlos.pipeline import run_config
+
+    monkeypatch.setitem(drives.FACADE_SOURCES, "map", None)
+    import sys
+
+    monkeypatch.setitem(sys.modules, "fgnlos.maps", None)  # no building-map stage installed
+    out = tmp_path / "out"
+    code, err = _run(capsys, TST, "methods=wls,wls_nc", f"map.buildings={tmp_path / 'city.kml'}", out=out)
+    assert code == 2 and len(err) == 1 and "config key 'map.buildings'" in err[0] and not out.exists()
+
+    calls = []
+
+    def empty_map(cfg, drive):  # a map with no building near the drive: nothing is NLOS
+        calls.append(cfg["map"]["buildings"])
+        return lambda d, progress=True: [Facades.empty() for _ in range(d.n_epochs)]
+
+    drives.register_facade_source("map", empty_map)
+    cfg = load_config(TST, ["methods=wls,wls_nc,fgo_window_nc_huber", "data.tow_end=46730", "map.buildings=city.kml"])
+    res = run_config(cfg, None, progress=False)
+    wls, nc, win = res.solutions
+    assert calls == ["city.kml"] and nc.method == "wls_nc" and win.method == "fgo_window_nc_huber"
+    np.testing.assert_allclose(nc.pos_ecef_m, wls.pos_ecef_m, atol=1e-6)  # no facade, no correction
+    assert int(nc.n_nlos.sum()) == 0 and res.metrics["preprocess_s"]["perception_s"] >= 0
