@@ -90,7 +90,7 @@ def test_bad_inputs(exact):
         run_ins(table, "fgo_window_ins", imu, {"imu_T_antenna": np.ones((4, 4))})
     with pytest.raises(ConfigError, match=r"'ins.lag_sec': unknown key"):
         run_ins(table, "fgo_window_ins", imu, {"imu_T_antenna": np.eye(4), "lag_sec": 5})
-    with pytest.raises(ConfigError, match=r"unknown or repeated suffix 'foo'"):
+    with pytest.raises(ConfigError, match=r"unknown suffix 'foo'"):
         run_ins(table, "fgo_window_ins_foo", imu, {"imu_T_antenna": np.eye(4)})
     with pytest.raises(InputError, match=r"IMU rate is 100.0 Hz but the config says ins.imu_rate_hz = 200"):
         run_ins(table, "fgo_window_ins", imu, {"imu_T_antenna": np.eye(4), "imu_rate_hz": 200})

@@ -99,7 +99,7 @@ def test_ctrl_c_returns_130_and_says_what_was_written(tmp_path, monkeypatch, cap
 # Timings: the only fields allowed to differ between runs. The simulated drive's
 # metrics.json carries two besides the conventions' wall_s (sim.perception_s,
 # sim.simulate_s); see the report: they should share one name so they can be masked.
-TIMING_KEYS = {"wall_s", "perception_s", "simulate_s"}
+TIMING_KEYS = {"wall_s", "perception_s", "simulate_s", "preprocess_s"}
 
 
 def _mask_wall(obj):
