@@ -109,7 +109,7 @@ def _check_nav_covers(nav, epoch_time_s, nav_paths):
 
 
 # lidar: keys of a recorded drive (fgnlos.io.recording.DRIVE_KEYS) besides the perception settings
-RECORDED_LIDAR_KEYS = ("frames", "topic", "body_T_lidar", "heading", "heading_file", "height_list", "workers")
+RECORDED_LIDAR_KEYS = ("frames", "topic", "body_T_lidar", "heading", "heading_file", "height_list")
 
 
 def recorded_lidar_settings(cfg: dict):
@@ -133,9 +133,6 @@ def recorded_lidar_settings(cfg: dict):
         raise ConfigError("lidar.heading", f"is '{st.heading}' but the drive has no truth file (data.truth)")
     if not lcfg.get("height_list"):
         raise ConfigError("lidar.height_list", "Algorithm 2 needs the building height list (CSV lat,lon,height_m or GeoJSON)")
-    w = lcfg.get("workers", 1)
-    if isinstance(w, bool) or not isinstance(w, int) or w < 1:
-        raise ConfigError("lidar.workers", f"must be a positive integer, got {w!r}")
     return st
 
 
@@ -156,7 +153,7 @@ def lidar_facades(cfg: dict, drive: Drive):
     frames = open_frames(lcfg["frames"], lcfg.get("body_T_lidar"), lcfg.get("topic") or "/velodyne_points", gnss_span_s=(t[0], t[-1]))
     heading = heading_source(st.heading, cfg["data"].get("truth"), lcfg.get("heading_file"))
     heights = load_height_list(lcfg["height_list"])
-    workers = int(lcfg.get("workers", 1))
+    workers = st.workers
 
     def provide(d: Drive, progress: bool = True):
         from fgnlos.gnss.geometry import ecef_to_geodetic_rad

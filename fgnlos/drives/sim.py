@@ -25,7 +25,7 @@ from fgnlos.gnss.types import RangeTable, Solution
 
 from . import Drive, NlosTruth
 
-PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s", "heading")
+PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s", "heading", "workers")
 HEADINGS = ("estimate", "ins", "truth", "track")
 PRIORS = ("wls", "window")
 # Evaluation only (``python -m fgnlos.nlos.map_eval``): when a dict, perceive_drive keeps the
@@ -63,6 +63,7 @@ class PerceptionSettings:
     params: object
     max_age_s: float
     heading: str
+    workers: int = 1
 
 
 def perception_settings(lcfg: dict) -> PerceptionSettings:
@@ -102,7 +103,10 @@ def perception_settings(lcfg: dict) -> PerceptionSettings:
         max_age_s = float("nan")
     if not (np.isfinite(max_age_s) and max_age_s >= 0):
         raise ConfigError("lidar.max_age_s", f"must be a number of seconds >= 0, got {lcfg.get('max_age_s')!r}")
-    return PerceptionSettings(source, prior, map_s, mparams, params, max_age_s, heading)
+    workers = lcfg.get("workers", 1)
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError("lidar.workers", f"must be a positive integer (perception processes), got {workers!r}")
+    return PerceptionSettings(source, prior, map_s, mparams, params, max_age_s, heading, workers)
 
 
 def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
@@ -138,7 +142,7 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
         frames = FRAME_CACHE[key]
     else:
         priors = _height_priors(sim, wls, cfg, prior, mparams)
-        frames = _perceive_frames(sim, params, priors, heading, progress, max_age_s)
+        frames = _perceive_frames(sim, params, priors, heading, progress, max_age_s, st.workers)
         if key is not None:
             FRAME_CACHE[key] = frames
     if map_s > 0:
@@ -191,32 +195,57 @@ def nearest_frames(frame_times_s, epoch_times_s, max_age_s: float):
     return k, np.abs(ft[k] - et) <= max_age_s
 
 
-def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.ndarray, progress: bool, max_age_s: float = 0.15) -> list:
+_WORKER: dict = {}  # what forked perception workers inherit (the drive, params, height list)
+
+
+def _perceive_epoch(job):
+    """Facades of one epoch: (scan index, heading [rad], receiver llh) -> Facades."""
+    from fgnlos.lidar.perception import detect_facades
+    from fgnlos.lidar.transform import SensorPose
+
+    k_scan, heading_rad, llh = job
+    sim, params, heights = _WORKER["sim"], _WORKER["params"], _WORKER["heights"]
+    pose = SensorPose(heading_rad=float(heading_rad), body_T_lidar=sim.body_T_lidar)
+    fac, _, _ = detect_facades(sim.lidar_scan(int(k_scan)), params, pose=pose, height_list=heights, receiver_llh=llh)
+    return fac
+
+
+def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.ndarray, progress: bool, max_age_s: float = 0.15,
+                     workers: int = 1) -> list:
     """Algorithms 1-2 on the scan nearest each GNSS epoch, heights looked up at ``priors_ecef_m``.
 
     An epoch without a scan within ``max_age_s`` gets None (no detection there;
-    the NLOS methods flag it in solution.csv's status)."""
+    the NLOS methods flag it in solution.csv's status). ``workers`` > 1 scans
+    and perceives the epochs in that many forked processes (epochs are
+    independent; the result is the same list)."""
     from tqdm import tqdm
 
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad
     from fgnlos.lidar.heights import PointHeightList
-    from fgnlos.lidar.perception import detect_facades
-    from fgnlos.lidar.transform import SensorPose
 
     ids, lat, lon, h = sim.height_list
     heights = PointHeightList(np.asarray(lat), np.asarray(lon), np.asarray(h))
     # the LiDAR frame nearest each GNSS epoch; none within max_age_s -> None (a missing frame)
     k_scan, has_frame = nearest_frames(sim.lidar_times_s, sim.epoch_time_s, max_age_s)
-    out = []
-    for k in tqdm(range(sim.n_epochs), desc="perception", disable=not progress, leave=False):
-        if not has_frame[k]:
-            out.append(None)
-            continue
+    epochs = np.flatnonzero(has_frame)
+    jobs = []
+    for k in epochs:
         la, lo, hh = ecef_to_geodetic_rad(priors_ecef_m[k])
-        pose = SensorPose(heading_rad=float(heading_rad[k]), body_T_lidar=sim.body_T_lidar)
-        fac, _, _ = detect_facades(sim.lidar_scan(int(k_scan[k])), params, pose=pose, height_list=heights,
-                                   receiver_llh=(float(np.degrees(la)), float(np.degrees(lo)), float(hh)))
-        out.append(fac)
+        jobs.append((int(k_scan[k]), float(heading_rad[k]), (float(np.degrees(la)), float(np.degrees(lo)), float(hh))))
+    _WORKER.update(sim=sim, params=params, heights=heights)
+    try:
+        if workers > 1 and len(jobs) > 1:
+            import multiprocessing as mp
+
+            with mp.get_context("fork").Pool(int(workers)) as pool:
+                res = pool.map(_perceive_epoch, jobs, chunksize=max(1, len(jobs) // (8 * int(workers))))
+        else:
+            res = [_perceive_epoch(j) for j in tqdm(jobs, desc="perception", disable=not progress, leave=False)]
+    finally:
+        _WORKER.clear()
+    out: list = [None] * sim.n_epochs
+    for k, fac in zip(epochs, res):
+        out[int(k)] = fac
     return out
 
 

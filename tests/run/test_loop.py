@@ -49,3 +49,16 @@ def test_no_provider_work_for_plain_methods(monkeypatch):
     res = run_config(cfg, None, progress=False)
     assert set(res.metrics["preprocess_s"]) == {"simulate_s"} and "nlos" not in res.metrics
     assert all(np.all(s.n_nlos == 0) for s in res.solutions)
+
+
+def test_perception_in_worker_processes_gives_the_same_facades():
+    from fgnlos.drives.sim import load_sim, perceive_drive
+
+    cfg = load_config("configs/sim_canyon1.yaml", ["sim.duration_s=6", "methods=wls_nc"])
+    drive = load_sim(cfg, set(), progress=False)
+    one, _ = perceive_drive(drive.source, drive.wls, cfg, progress=False)
+    two, _ = perceive_drive(drive.source, drive.wls, {**cfg, "lidar": {**cfg["lidar"], "workers": 2}}, progress=False)
+    assert len(one) == len(two) == 6 and sum(len(f.alpha_m) for f in one) > 0
+    for a, b in zip(one, two):
+        np.testing.assert_array_equal(a.e_enu_m, b.e_enu_m)
+        np.testing.assert_array_equal(a.alpha_m, b.alpha_m)
