@@ -4,28 +4,36 @@
 
 Setup (not timed against the target): ``fgnlos record`` of the simulated
 drive (600 GNSS epochs, one ~70k-point HDL-32E frame per epoch) into
-``--dir`` (kept and reused when it already holds a recording). Then, from
-the files alone:
+``--dir`` (kept and reused when it already holds a recording). Then the run
+of ``fgnlos run DIR/drive.yaml --set methods=fgo_window_nc_reflector_huber``
+(``fgnlos.pipeline.run_config``, no output files), its stages as the loop
+reports them (``metrics.json`` ``preprocess_s`` and ``wall_s``):
 
-1. reading: RINEX obs + nav, orbits, corrections, WLS (``load_rinex_drive``)
+1. reading: RINEX obs + nav, orbits, corrections, WLS
 2. perception: the frame nearest each epoch read from its PCD and segmented
-   (Algorithms 1-2, ``facades_per_epoch``, ``--workers`` processes)
-3. NLOS: Algorithm 3 + the reflector-aware correction (``apply_nlos``)
+   (Algorithms 1-2, ``lidar.workers`` = ``--workers`` processes)
+3. NLOS: Algorithm 3 + the reflector-aware correction
 4. ``fgo_window_nc_reflector_huber``: the fixed-lag window on the corrected table
 
-Target: stages 1-4 in at most 60 s wall on the 2-core machine. Also printed:
+Target: the whole run in at most 60 s wall on the 2-core machine. Also printed:
 PCD read time per frame (median of a separate pass over 50 frames) and
 wls against the in-memory WLS of the same drive (max per-epoch difference).
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
-import time
-from pathlib import Path
+import os
 
-import numpy as np
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")  # one thread per worker process: the workers are the parallelism
+
+import argparse  # noqa: E402
+import resource  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -38,14 +46,10 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args()
 
-    from fgnlos.config import dataclass_from_dict, load_config
-    from fgnlos.graph import run_graph
-    from fgnlos.io.recording import facades_per_epoch, heading_source, open_frames
-    from fgnlos.lidar.heights import load_height_list
+    from fgnlos.config import load_config
+    from fgnlos.io.recording import open_frames
     from fgnlos.lidar.pcd import read_pcd
-    from fgnlos.lidar.perception import PerceptionParams
-    from fgnlos.nlos import NlosParams, apply_nlos
-    from fgnlos.pipeline import load_rinex_drive
+    from fgnlos.pipeline import load_rinex_drive, run_config
     from fgnlos.sim.record import _inmemory_fix, record_drive
 
     cfg = load_config(a.config, [f"sim.duration_s={a.duration}"])
@@ -55,37 +59,28 @@ def main() -> int:
         rec = record_drive(cfg, out, progress=False)
         print(f"setup: recorded {rec.n_epochs} epochs, {rec.n_frames} frames in {time.perf_counter() - t0:.1f} s "
               f"(simulate {rec.wall_s['simulate_s']:.1f} s, frames {rec.wall_s['lidar_s']:.1f} s)")
-    rcfg = load_config(out / "drive.yaml")
-    stages = {}
+    method = "fgo_window_nc_reflector_huber"
+    rcfg = load_config(out / "drive.yaml", [f"methods={method}", f"lidar.workers={a.workers}", "output.figures=false"])
+    cpu0 = resource.getrusage(resource.RUSAGE_SELF).ru_utime + resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime
     t_all = time.perf_counter()
-    t0 = time.perf_counter()
-    obs, _nav, table, wls, _truth = load_rinex_drive(rcfg)
-    stages["reading (RINEX, orbits, WLS)"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    li = rcfg["lidar"]
-    fr = open_frames(li["frames"], li["body_T_lidar"], gnss_span_s=(table.epoch_time_s[0], table.epoch_time_s[-1]))
-    heading = heading_source(li["heading"], rcfg["data"]["truth"], li.get("heading_file"))
-    prior, last = np.empty((table.n_epochs, 3)), obs.approx_pos_ecef_m
-    for k in range(table.n_epochs):
-        last = wls.pos_ecef_m[k] if wls.solved[k] else last
-        prior[k] = last
-    fac = facades_per_epoch(fr, table.epoch_time_s, heading, prior,
-                            dataclass_from_dict(PerceptionParams, li.get("params") or {}, "lidar.params"),
-                            load_height_list(li["height_list"]), float(li.get("max_age_s", 0.15)), workers=a.workers)
-    stages[f"perception ({len(fr)} frames, {a.workers} workers)"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    ncfg = dict(rcfg["nlos"])
-    mode = ncfg.pop("mode", "skyplot")
-    applied = apply_nlos(table, fac, "reflector", NlosParams.from_dict(ncfg, prefix="nlos"), mode=mode)
-    stages["NLOS (detection + reflector correction)"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    sol = run_graph(applied.table, "fgo_window_huber", rcfg.get("graph") or {}, init=wls)
-    stages["fgo_window_nc_reflector_huber"] = time.perf_counter() - t0
+    res = run_config(rcfg, None, progress=False)  # the run loop of 'fgnlos run DIR/drive.yaml', no output files
     total = time.perf_counter() - t_all
+    cpu = resource.getrusage(resource.RUSAGE_SELF).ru_utime + resource.getrusage(resource.RUSAGE_CHILDREN).ru_utime - cpu0
+    pre = res.metrics.get("preprocess_s", {})
+    stages = {"reading (RINEX, orbits, corrections, WLS)": pre.get("read_and_wls_s"),
+              f"perception (PCD read + Algorithms 1-2, {a.workers} workers)": pre.get("perception_s"),
+              "NLOS (detection + reflector correction)": pre.get("apply_nlos_s"),
+              method: res.metrics["methods"][method]["wall_s"]}
     for name, s in stages.items():
-        print(f"{name:<45} {s:8.2f} s")
-    print(f"{'total (target <= 60 s)':<45} {total:8.2f} s   {table.n_epochs} epochs, "
-          f"{int(applied.n_corrected.sum())} rows corrected, {int(sol.solved.sum())} epochs solved")
+        print(f"{name:<58} {s:8.2f} s")
+    sol = res.solutions[0]
+    print(f"{'total wall of the run (target <= 60 s)':<58} {total:8.2f} s   {len(sol.epoch_time_s)} epochs, "
+          f"{int(np.nansum(sol.n_corrected))} rows corrected, {int(sol.solved.sum())} epochs solved")
+    print(f"CPU time of the run (this process + perception workers): {cpu:.1f} s; load average now "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (the wall time above depends on it)")
+    _obs, _nav, table, wls, _truth = load_rinex_drive(rcfg)
+    li = rcfg["lidar"]
+    fr = open_frames(li["frames"], li["body_T_lidar"])
     reads = []
     for i in np.linspace(0, len(fr) - 1, min(50, len(fr))).astype(int):
         t0 = time.perf_counter()
