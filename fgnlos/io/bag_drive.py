@@ -14,8 +14,9 @@ topic                       type                            becomes
 plus GNSS raw from RINEX given with ``--rinex-obs/--rinex-nav`` or found
 beside the bag, referenced from ``drive.yaml`` (a ``kind: rinex`` config for
 ``fgnlos run``). Its ``lidar:`` and ``ins:`` sections name the aids
-(:data:`fgnlos.io.recording.DRIVE_KEYS`): the frames, ``heading.csv`` (the
-INSPVAX azimuth: the SPAN unit is the vehicle's INS, ``lidar.heading: ins``),
+(:data:`fgnlos.io.recording.DRIVE_KEYS`): the frames, the INS heading for
+``lidar.heading: ins`` (a ``heading.csv`` beside the bag, else the INSPVAX
+azimuth written as ``heading.csv``: on UrbanNav the SPAN unit is the INS),
 ``imu.csv`` and its measured rate, and, when found beside the bag, the
 UrbanNav-style ``extrinsic.yaml`` (``body_T_LiDAR``, ``body_T_imu``,
 ``imu_T_antenna``) and a building height list (``building_heights.csv`` or
@@ -266,6 +267,8 @@ def aids_beside(bag_path: Path) -> dict:
         for key, name in (("body_T_LiDAR", "body_T_lidar"), ("body_T_imu", "body_T_imu"), ("imu_T_antenna", "imu_T_antenna")):
             if key in entries:
                 out[name] = [[float(v) for v in row] for row in np.asarray(entries[key], float)]
+    if (folder / "heading.csv").exists():  # the vehicle's INS heading, logged apart from the SPAN truth
+        out["heading_file"] = str((folder / "heading.csv").resolve())
     for name in ("building_heights.csv", "building_footprints.geojson"):
         if (folder / name).exists():
             out["height_list"] = str((folder / name).resolve())
@@ -381,8 +384,9 @@ def bag_to_drive(bag_path, out_dir, params: BagDriveParams | None = None) -> Bag
         log.warning("no RINEX observation file given or beside %s: drive.yaml has data.obs unset", bag_path)
     align["rinex"] = {"obs": None if obs is None else str(Path(obs).resolve()), "nav": [str(Path(n).resolve()) for n in nav]}
     drive.alignment.write_text(json.dumps(align, indent=2) + "\n")
-    if (out / "heading.csv").exists() and aids.get("frames"):
-        aids["heading"], aids["heading_file"] = "ins", str((out / "heading.csv").resolve())
+    if aids.get("frames") and (aids.get("heading_file") or (out / "heading.csv").exists()):
+        aids["heading"] = "ins"
+        aids.setdefault("heading_file", str((out / "heading.csv").resolve()))
     _write_config(drive.config, bag_path.stem, obs, nav, drive.truth, truth_span if p.span == "truth" else None, p, aids)
     log.info("drive written to %s in %.2f s", out, time.perf_counter() - t_start)
     return drive

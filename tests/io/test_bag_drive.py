@@ -212,7 +212,7 @@ def test_real_slice_end_to_end_same_as_rinex_path(tmp_path, tst_dir, caplog):
     # the pipeline end to end on the drive folder (with -v: INFO lines of each stage)
     caplog.set_level(logging.INFO)
     assert main(["-v", "run", str(drive_cfg), "--out", str(tmp_path / "run"), "-q"]) == 0
-    msgs = [r.getMessage() for r in caplog.records if r.name == "fgnlos.pipeline"]
+    msgs = [r.getMessage() for r in caplog.records if r.name.startswith("fgnlos.")]  # drives, run, pipeline
     for head in ("reading: COM3_190428_124409.obs", "orbits, corrections and WLS", "method wls:", "method fgo_window:"):
         assert any(m.startswith(head) for m in msgs), head
     got = json.loads((tmp_path / "run" / "metrics.json").read_text())

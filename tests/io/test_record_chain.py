@@ -56,7 +56,8 @@ def test_inmemory_and_recorded_bag_agree(tmp_path):
     from fgnlos.io.bag_drive import BagDriveParams, bag_to_drive
     from fgnlos.sim.record import record_drive
 
-    cfg = load_config(ROOT / "configs" / "sim_canyon1.yaml", SETS)
+    # a noisy INS yaw: the bag's INSPVAX carries the true heading, the INS heading travels in heading.csv beside it
+    cfg = load_config(ROOT / "configs" / "sim_canyon1.yaml", SETS + ["sim.noise.yaw_deg=0.5"])
     rec = record_drive(cfg, tmp_path / "rec", bag=True, progress=False)
     d = bag_to_drive(rec.bag, tmp_path / "drive", BagDriveParams(span="bag"))
     folder = load_config(rec.config)
@@ -66,4 +67,5 @@ def test_inmemory_and_recorded_bag_agree(tmp_path):
     bcfg["ins"]["nav_origin_llh"] = folder["ins"]["nav_origin_llh"]
     assert bcfg["ins"]["imu_T_antenna"] == LEVER  # from the extrinsic.yaml beside the bag
     assert bcfg["lidar"]["frames"].endswith("lidar/index.csv")  # the PCD folder bag2drive extracted
+    assert bcfg["lidar"]["heading_file"] == str((tmp_path / "rec" / "heading.csv").resolve())
     _assert_same(_run(cfg), _run(bcfg))
