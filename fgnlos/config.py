@@ -37,6 +37,7 @@ DEFAULTS: dict[str, Any] = {
         "tow_start": None,
         "tow_end": None,
         "input": None,
+        "odometry": None,  # CSV of forward speed and yaw rate (fgnlos.drives.odometry), a RINEX drive's odometry
     },
     "gnss": {
         "systems": ["G", "C"],
@@ -91,7 +92,7 @@ def _merge_open(base: dict, over: dict) -> dict:
 
 # Keys whose default (None or a list) does not tell their type: what they must hold.
 _NUMBER_KEYS = ("data.tow_start", "data.tow_end")
-_PATH_KEYS = ("data.obs", "data.truth", "data.input")
+_PATH_KEYS = ("data.obs", "data.truth", "data.input", "data.odometry")
 _STR_LIST_KEYS = ("data.nav", "gnss.systems", "methods")
 _SYSTEM_LETTERS = ("G", "R", "E", "C", "J")
 # Allowed closed ranges of numeric keys (a NaN or an infinite value is never allowed).

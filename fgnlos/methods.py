@@ -39,7 +39,7 @@ GRAMMAR = "wls[_ne|_nc|_nc_reflector] or fgo_{snapshot|window|batch}[_ins][_nc|_
 INPUT_KEYS = {
     "facades": "lidar.frames or map.buildings (a facade source)",
     "imu": "ins.imu (an IMU file)",
-    "odometry": "odometry rows (odom3 lines in data.input)",
+    "odometry": "odometry rows (data.odometry, or odom3 lines in a smartloc data.input)",
 }
 
 

@@ -69,14 +69,14 @@ def _section_warnings(cfg: dict, specs) -> list[str]:
     kind = cfg.get("kind", "rinex")
     d = cfg["data"]
     if kind == "sim":
-        for key in ("obs", "nav", "truth", "input"):
+        for key in ("obs", "nav", "truth", "input", "odometry"):
             if _given(d.get(key)):
                 raise ConfigError(f"data.{key}", "a simulated drive (kind: sim) reads no data files; it is made from the sim: section")
     else:
         if _given(cfg.get("sim")):
             raise ConfigError("sim", f"is the simulator's section; this is a kind: {kind} job (kind: sim simulates a drive)")
         if kind == "smartloc":
-            for key in ("obs", "nav"):
+            for key in ("obs", "nav", "odometry"):
                 if _given(d.get(key)):
                     raise ConfigError(f"data.{key}", "a smartloc job reads data.input (the *_Input.txt file), not RINEX")
         elif _given(d.get("input")):
@@ -100,6 +100,8 @@ def _section_warnings(cfg: dict, specs) -> list[str]:
             continue  # the sim configs state the detection mode for readers
         if _given(sec) and not used:
             out.append(f"config section '{name}' is not used: {why}")
+    if _given(d.get("odometry")) and not (cfg.get("graph") or {}).get("odometry") is True:
+        out.append("config key 'data.odometry' is not used: graph.odometry is not true")
     if _given((cfg.get("map") or {}).get("buildings")) and not uses_nlos:
         out.append("config key 'map.buildings' is not used: no method of this job uses facades (_ne, _nc, _nc_reflector)")
     return out

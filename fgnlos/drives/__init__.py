@@ -8,7 +8,8 @@ source         GNSS rows                                     providers it can yi
 =============  ============================================  ==========================================
 ``rinex``      RINEX obs + nav (:mod:`fgnlos.drives.rinex`)  LiDAR frames (``lidar.frames``), IMU
                                                              (``ins.imu``), building map
-                                                             (``map.buildings``), truth
+                                                             (``map.buildings``), odometry CSV
+                                                             (``data.odometry``), truth
 ``recorded``   a ``drive.yaml`` recording: RINEX plus its    as ``rinex``, filled from the recording
                files (:mod:`fgnlos.drives.rinex`)
 ``smartloc``   libRSF/smartLoc text (:mod:`fgnlos.io`)       odometry (``odom3`` lines), truth
@@ -149,7 +150,7 @@ def available_inputs(cfg: dict) -> set[str]:
     ins_src = (cfg.get("ins") or {}).get("imu")
     if kind == "sim" or (kind in ("rinex", "recorded") and _given(ins_src) and ins_src != "sim"):
         out.add("imu")
-    if kind == "smartloc":
+    if kind == "smartloc" or (kind in ("rinex", "recorded") and _given((cfg.get("data") or {}).get("odometry"))):
         out.add("odometry")
     return out
 

@@ -199,6 +199,10 @@ def load_rinex(cfg: dict, needs: set[str]) -> Drive:
     if "imu" in needs:
         drive.imu = _imu_file_provider(cfg)
         drive.nav_origin_ecef_m = nav_origin_ecef_m(cfg)
+    if "odometry" in needs:
+        from .odometry import read_odometry_csv
+
+        drive.odometry = read_odometry_csv(cfg["data"]["odometry"])
     if "facades" in needs:
         from . import facade_factory, facade_source_name
 
