@@ -89,15 +89,10 @@ def _section_warnings(cfg: dict, specs) -> list[str]:
               ("lidar", uses_nlos, "no method of this job uses facades (_ne, _nc, _nc_reflector)"),
               ("ins", uses_ins, "no method of this job is a GNSS/INS one (fgo_window_ins...)"),
               ("graph", uses_graph, "no method of this job is a graph (fgo_...)")]
-    if kind == "sim":
-        unused = [u for u in unused if u[0] != "lidar" or _given({k: v for k, v in (cfg.get("lidar") or {}).items() if k != "source"})]
-        # the simulated configs state lidar.source for readers; it is only read by the NLOS methods
     for name, used, why in unused:
         sec = cfg.get(name) or {}
-        if name == "lidar" and kind == "sim" and set(sec) <= {"source"}:
-            continue
-        if name == "nlos" and set(sec) <= {"mode"}:
-            continue  # the sim configs state the detection mode for readers
+        if (name == "lidar" and set(sec) <= {"source"}) or (name == "nlos" and set(sec) <= {"mode"}):
+            continue  # the shipped configs state lidar.source and nlos.mode for readers; defaults otherwise
         if _given(sec) and not used:
             out.append(f"config section '{name}' is not used: {why}")
     if _given(d.get("odometry")) and not (cfg.get("graph") or {}).get("odometry") is True:
