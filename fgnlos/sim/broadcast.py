@@ -133,3 +133,30 @@ def nominal_records(sats, t0_s: float, t1_s: float, clocks: SatClocks | None = N
                 omega_dot_radps=odot, idot_radps=0.0, week=int(week), tgd1_s=tgd, iodc=j % 256,
                 ttr_s=toes - 30.0))
     return recs
+
+
+class BuiltinSky:
+    """The built-in sky as a recording states it: nominal orbits plus :class:`SatClocks`."""
+
+    def __init__(self, clocks: SatClocks):
+        self.clocks = clocks
+
+    def at(self, sats, t_gps_s):
+        """(position (n,3), clock [s], clock drift [s/s], group delay [s]) at transmit times ``t_gps_s``."""
+        from .constellation import builtin_satellite_states
+
+        c, d = self.clocks.clock_s(sats, t_gps_s)
+        return builtin_satellite_states(sats, t_gps_s).pos_ecef_m, c, d, self.clocks.tgd(sats)
+
+
+class NavSky:
+    """A broadcast-ephemeris sky (``sim.nav``): orbits, clocks and group delays of the files themselves."""
+
+    def __init__(self, nav):
+        self.nav = nav
+
+    def at(self, sats, t_gps_s):
+        from fgnlos.gnss.orbits import satellite_states
+
+        st = satellite_states(self.nav, np.asarray(sats), np.asarray(t_gps_s, float))
+        return st.pos_ecef_m, st.clock_s, st.clock_drift_sps, st.group_delay_s

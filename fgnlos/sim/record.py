@@ -4,6 +4,7 @@ The layout is the one ``fgnlos bag2drive`` writes, so that a recorded run
 reads the same files a real drive has::
 
     drive.obs, drive.nav        RINEX 3.03 observations (C, L, D, S + LLI) and broadcast ephemerides
+                                (with ``sim.nav``: those files, copied, instead of drive.nav)
     lidar/NNNNNN.pcd, lidar/index.csv   the simulated HDL-32E frames (sensor frame, float32), GPS stamps
     imu.csv                     IMU samples in the IMU's own frame (mounted upside down: body_T_imu = diag(1,-1,-1))
     truth_span.txt              SPAN-style truth (position, velocity, heading)
@@ -36,7 +37,8 @@ the in-memory run's (docs: "Recorded drives"):
   the epoch spacing by ~1e-7 s, which flips the fixed-lag window's
   boundary at exactly 10 s and changes ``fgo_window`` by decimetres.)
 * Satellite clocks and group delay (:mod:`fgnlos.sim.broadcast`): written in
-  the nav file and taken out of the code, ``P = pr - c (dt_sat - TGD)``.
+  the nav file and taken out of the code, ``P = pr - c (dt_sat - TGD)``
+  (with ``sim.nav``: the broadcast clocks and TGDs of those files).
 * Atmosphere. The simulator's pseudoranges hold only the residual after the
   broadcast models. The real drive subtracts Klobuchar (header GPSA/GPSB) and
   Saastamoinen evaluated at its WLS fix (``build_range_table``), so the
@@ -135,7 +137,7 @@ def _tracking_arcs(epoch_idx, sat, kind) -> np.ndarray:
     return start
 
 
-def gnss_observables(sim, cfg, clocks, alpha, beta):
+def gnss_observables(sim, cfg, sky, alpha, beta):
     """Receiver epochs and the RINEX observables of every row of ``sim.ranges`` (module docstring)."""
     from fgnlos.gnss.corrections import iono_scale, klobuchar_l1_m, saastamoinen_m
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad, elevation_azimuth
@@ -143,15 +145,12 @@ def gnss_observables(sim, cfg, clocks, alpha, beta):
 
     from fgnlos.gnss.geometry import geometric_range
 
-    from .constellation import builtin_satellite_states
-
     r = sim.ranges
     lab = sim.labels
     ep = r.epoch_idx
     t_rx = r.epoch_time_s
     rx = sim.pos_ecef_m[ep]
     rho_sim, _ = geometric_range(r.sat_pos_ecef_m, rx)
-    tgd = clocks.tgd(r.sat)
     # broadcast atmosphere at the real drive's reference position (the WLS fix)
     wls = _inmemory_fix(sim, cfg)
     ref = _reference_positions(wls.pos_ecef_m, sim.origin_ecef_m)
@@ -163,13 +162,13 @@ def gnss_observables(sim, cfg, clocks, alpha, beta):
         if g.get("iono", "klobuchar") == "klobuchar" else np.zeros(len(ep))
     tropo = saastamoinen_m(lat_e[ep], h_e[ep], el) if g.get("tropo", "saastamoinen") == "saastamoinen" else np.zeros(len(ep))
     # code at the transmit time a receiver derives from it (fixed point; converged to < 1 um in two passes)
-    dts, dts_dot = clocks.clock_s(r.sat, t_rx[ep] - rho_sim / SPEED_OF_LIGHT_MPS)
+    _, dts, dts_dot, tgd = sky.at(r.sat, t_rx[ep] - rho_sim / SPEED_OF_LIGHT_MPS)
     code = r.pseudorange_m - SPEED_OF_LIGHT_MPS * (dts - tgd) + iono + tropo
-    for _ in range(2):
+    for _ in range(2):  # as build_range_table: t_tx = t_rx - P/c, then minus the satellite clock
         t_tx = t_rx[ep] - code / SPEED_OF_LIGHT_MPS
-        dts, dts_dot = clocks.clock_s(r.sat, t_tx)
-        t_tx = t_tx - dts
-        rho_tx, _ = geometric_range(builtin_satellite_states(r.sat, t_tx).pos_ecef_m, rx)
+        _, dts, _, _ = sky.at(r.sat, t_tx)
+        pos_tx, dts, dts_dot, tgd = sky.at(r.sat, t_tx - dts)
+        rho_tx, _ = geometric_range(pos_tx, rx)
         code = r.pseudorange_m + (rho_tx - rho_sim) - SPEED_OF_LIGHT_MPS * (dts - tgd) + iono + tropo
     # carrier: the code's geometry and clocks, ionosphere advanced, plus an integer per arc
     delay = np.nan_to_num(lab.delay_m)
@@ -288,7 +287,7 @@ def _drive_config(cfg, sim, paths: dict, imu_rate_hz: float, ins_sec: dict, lida
     return {
         "dataset": f"{cfg.get('dataset') or 'sim'}-recorded",
         "kind": "rinex",
-        "data": {"obs": str(paths["obs"]), "nav": [str(paths["nav"])], "truth": str(paths["truth"]),
+        "data": {"obs": str(paths["obs"]), "nav": [str(n) for n in paths["nav"]], "truth": str(paths["truth"]),
                  "truth_format": "span", "truth_tolerance_s": 0.1,
                  "tow_start": round(float(tow0), 3) if w0 == w1 else None, "tow_end": round(float(tow1), 3) if w0 == w1 else None},
         "gnss": {k: cfg["gnss"][k] for k in ("systems", "elev_mask_deg", "cn0_mask_dbhz", "iono", "tropo", "weights", "max_gdop")},
@@ -317,7 +316,7 @@ def record_drive(cfg: dict, out_dir, bag: bool = False, progress: bool = True) -
     from fgnlos.ins.imu import ImuData, write_imu_csv
     from fgnlos.lidar.pcd import write_pcd
 
-    from .broadcast import nominal_records, satellite_clocks
+    from .broadcast import BuiltinSky, NavSky, nominal_records, satellite_clocks
     from .drive import simulate_drive
     from .params import SimParams
 
@@ -327,8 +326,6 @@ def record_drive(cfg: dict, out_dir, bag: bool = False, progress: bool = True) -
     if out.exists() and any(out.iterdir()):
         raise ConfigError("--out", f"{out} exists and is not empty (a recording is written into a new folder)")
     sp = SimParams.from_dict(cfg.get("sim") or {})
-    if sp.nav:
-        raise ConfigError("sim.nav", "recording a drive on broadcast ephemerides is not supported: record the built-in sky")
     wall = {}
     t0 = time.perf_counter()
     sim = simulate_drive(sp)
@@ -343,16 +340,34 @@ def record_drive(cfg: dict, out_dir, bag: bool = False, progress: bool = True) -
     try:
         # ---- GNSS ----
         t1 = time.perf_counter()
-        alpha = np.array([float(f"{v:12.4E}") for v in KLOBUCHAR_DEFAULT_ALPHA])
-        beta = np.array([float(f"{v:12.4E}") for v in KLOBUCHAR_DEFAULT_BETA])
         sats = np.unique(sim.ranges.sat)
-        clocks = satellite_clocks(sats, sp.seed, float(sim.epoch_time_s[0]))
-        rows, _wls, _parts = gnss_observables(sim, cfg, clocks, alpha, beta)
+        if sp.nav:  # the drive's own broadcast files: copied as they are, their clocks and Klobuchar apply
+            from fgnlos.gnss.rinex_nav import read_nav
+
+            nav = read_nav(sp.nav)
+            sky = NavSky(nav)
+            alpha, beta = nav.iono_gps_alpha, nav.iono_gps_beta
+            if alpha is None or beta is None or not np.any(alpha):  # build_range_table's rule
+                alpha, beta = KLOBUCHAR_DEFAULT_ALPHA, KLOBUCHAR_DEFAULT_BETA
+            nav_names = []
+            for src in sp.nav:
+                shutil.copyfile(src, tmp / Path(src).name)
+                nav_names.append(Path(src).name)
+        else:
+            alpha = np.array([float(f"{v:12.4E}") for v in KLOBUCHAR_DEFAULT_ALPHA])
+            beta = np.array([float(f"{v:12.4E}") for v in KLOBUCHAR_DEFAULT_BETA])
+            clocks = satellite_clocks(sats, sp.seed, float(sim.epoch_time_s[0]))
+            sky = BuiltinSky(clocks)
+            nav_names = [NAV_NAME]
+        final["nav"] = [out / n for n in nav_names]
+        rows, _wls, _parts = gnss_observables(sim, cfg, sky, alpha, beta)
         note = [f"simulated drive {sp.preset} seed {sp.seed} by fgnlos record", "code consistent with t_tx = epoch - P/c - dt_sat"]
         write_obs(tmp / OBS_NAME, rows, sim.origin_ecef_m, marker=f"SIM{sp.preset.upper()}", comments=note)
         leap = int(leap_seconds_at_unix(gps_to_unix_s(float(sim.epoch_time_s[0]))))
-        write_nav(tmp / NAV_NAME, nominal_records(sats, float(sim.epoch_time_s[0]) - 1.0, float(sim.epoch_time_s[-1]) + 1.0, clocks),
-                  alpha, beta, leap, comments=["built-in nominal orbits of fgnlos.sim.constellation"])
+        if not sp.nav:
+            write_nav(tmp / NAV_NAME, nominal_records(sats, float(sim.epoch_time_s[0]) - 1.0, float(sim.epoch_time_s[-1]) + 1.0,
+                                                      clocks), alpha, beta, leap,
+                      comments=["built-in nominal orbits of fgnlos.sim.constellation"])
         wall["gnss_s"] = time.perf_counter() - t1
         # ---- truth, heading, IMU, buildings, extrinsics ----
         write_span_table(tmp / "truth_span.txt", _truth_table(sim))
@@ -394,7 +409,7 @@ def record_drive(cfg: dict, out_dir, bag: bool = False, progress: bool = True) -
         wall["lidar_s"] = time.perf_counter() - t2
         # ---- the job ----
         frames = str(out / "drive.bag") if bag else str(final["index"])
-        dcfg = _drive_config(cfg, sim, {k: v.resolve() for k, v in final.items()}, imu_rate, ins_sec, frames)
+        dcfg = _drive_config(cfg, sim, {k: [p.resolve() for p in v] if isinstance(v, list) else v.resolve() for k, v in final.items()}, imu_rate, ins_sec, frames)
         if bag:
             dcfg["lidar"]["topic"] = "/velodyne_points"
         head = (f"# Drive written by 'fgnlos record' ({sp.preset}, seed {sp.seed}); run with: fgnlos run {out / 'drive.yaml'}\n"
@@ -407,7 +422,7 @@ def record_drive(cfg: dict, out_dir, bag: bool = False, progress: bool = True) -
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     wall["total_s"] = time.perf_counter() - t0
-    rec = Recording(out, out / "drive.yaml", out / OBS_NAME, out / NAV_NAME, out / "truth_span.txt", sim.n_epochs,
+    rec = Recording(out, out / "drive.yaml", out / OBS_NAME, final["nav"][0], out / "truth_span.txt", sim.n_epochs,
                     len(rows.sat), n_frames, len(imu), out / "drive.bag" if bag else None, wall)
     log.info("recording %s: %d epochs, %d rows, %d frames, %d IMU samples in %.1f s", out, rec.n_epochs, rec.n_rows,
              rec.n_frames, rec.n_imu, wall["total_s"])

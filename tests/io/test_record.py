@@ -210,3 +210,20 @@ def test_a_failing_recording_leaves_no_folder(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="disk full"):
         record_drive(load_config(ROOT / "configs" / "sim_canyon1.yaml", ["sim.duration_s=3"]), tmp_path / "rec", progress=False)
     assert not (tmp_path / "rec").exists() and not (tmp_path / "rec.partial").exists()
+
+
+def test_recording_on_real_broadcast_ephemerides(tmp_path, tst_dir):
+    """sim.nav: the drive's nav files are copied; their clocks, TGDs and Klobuchar come back through the RINEX path."""
+    from fgnlos.pipeline import load_rinex_drive
+    from fgnlos.sim.record import _inmemory_fix, record_drive
+
+    nav = [str(tst_dir / "hksc1180.19n"), str(tst_dir / "hksc1180.19b")]
+    cfg = load_config(ROOT / "configs" / "sim_canyon1.yaml", ["sim.duration_s=15", "sim.nav=" + ",".join(nav)])
+    rec = record_drive(cfg, tmp_path / "rec", progress=False)
+    dcfg = load_config(rec.config)
+    assert [Path(p).name for p in dcfg["data"]["nav"]] == ["hksc1180.19n", "hksc1180.19b"]
+    _obs, _nav, table, wls, _truth = load_rinex_drive(dcfg)
+    assert np.abs(table.sat_clock_s).max() > 1e-5  # real broadcast clocks were taken out of the code
+    sim = _sim(cfg)
+    d = np.linalg.norm(wls.pos_ecef_m - _inmemory_fix(sim, cfg).pos_ecef_m, axis=1)
+    assert d.max() < 0.01  # measured 2.2 mm on 30 s
