@@ -109,7 +109,7 @@ def _check_nav_covers(nav, epoch_time_s, nav_paths):
 
 
 # lidar: keys of a recorded drive (fgnlos.io.recording.DRIVE_KEYS) besides the perception settings
-RECORDED_LIDAR_KEYS = ("frames", "topic", "body_T_lidar", "heading", "heading_file", "height_list", "workers")
+RECORDED_LIDAR_KEYS = ("frames", "topic", "body_T_lidar", "heading", "heading_file", "height_list")
 
 
 def recorded_lidar_settings(cfg: dict):
@@ -133,9 +133,6 @@ def recorded_lidar_settings(cfg: dict):
         raise ConfigError("lidar.heading", f"is '{st.heading}' but the drive has no truth file (data.truth)")
     if not lcfg.get("height_list"):
         raise ConfigError("lidar.height_list", "Algorithm 2 needs the building height list (CSV lat,lon,height_m or GeoJSON)")
-    w = lcfg.get("workers", 1)
-    if isinstance(w, bool) or not isinstance(w, int) or w < 1:
-        raise ConfigError("lidar.workers", f"must be a positive integer, got {w!r}")
     return st
 
 
@@ -156,7 +153,7 @@ def lidar_facades(cfg: dict, drive: Drive):
     frames = open_frames(lcfg["frames"], lcfg.get("body_T_lidar"), lcfg.get("topic") or "/velodyne_points", gnss_span_s=(t[0], t[-1]))
     heading = heading_source(st.heading, cfg["data"].get("truth"), lcfg.get("heading_file"))
     heights = load_height_list(lcfg["height_list"])
-    workers = int(lcfg.get("workers", 1))
+    workers = st.workers
 
     def provide(d: Drive, progress: bool = True):
         from fgnlos.gnss.geometry import ecef_to_geodetic_rad
@@ -171,17 +168,20 @@ def lidar_facades(cfg: dict, drive: Drive):
                 la.append(np.degrees(a))
                 lo.append(np.degrees(b))
             hd = heading_from_track(wls.epoch_time_s[ok], np.array(la), np.array(lo), "the WLS track (lidar.heading: estimate)")
-        return facades_per_epoch(frames, t, hd, previous_fixes(wls, d.table), st.params, heights, st.max_age_s, workers, progress)
+        start = getattr(d.source, "approx_pos_ecef_m", None)  # the RINEX header's position, before the first fix
+        return facades_per_epoch(frames, t, hd, previous_fixes(wls, d.table, start), st.params, heights, st.max_age_s,
+                                 workers, progress)
 
     return provide
 
 
-def previous_fixes(wls, table) -> np.ndarray:
-    """(E,3) the last WLS fix at or before each epoch (the table's reference before the first fix)."""
+def previous_fixes(wls, table, start=None) -> np.ndarray:
+    """(E,3) the last WLS fix at or before each epoch; before the first fix ``start`` (default: the first fix)."""
     out = np.empty((table.n_epochs, 3))
     last = None
     first = np.flatnonzero(wls.solved)
-    start = wls.pos_ecef_m[first[0]] if len(first) else np.nanmedian(table.ref_pos_ecef_m, axis=0)
+    if start is None or not np.all(np.isfinite(start)):
+        start = wls.pos_ecef_m[first[0]] if len(first) else np.nanmedian(table.ref_pos_ecef_m, axis=0)
     for k in range(table.n_epochs):
         if wls.solved[k]:
             last = wls.pos_ecef_m[k]
@@ -200,14 +200,10 @@ def load_rinex(cfg: dict, needs: set[str]) -> Drive:
         drive.imu = _imu_file_provider(cfg)
         drive.nav_origin_ecef_m = nav_origin_ecef_m(cfg)
     if "facades" in needs:
-        from . import FACADE_SOURCES, facade_source_name
+        from . import facade_factory, facade_source_name
 
         name = facade_source_name(cfg)
-        factory = FACADE_SOURCES.get(name)
-        if factory is None:
-            raise ConfigError("lidar.frames" if name == "lidar" else "map.buildings",
-                              f"no '{name}' facade provider is installed in this build")
-        drive.facades, drive.facade_source = factory(cfg, drive), name
+        drive.facades, drive.facade_source = facade_factory(name)(cfg, drive), name
     return drive
 
 
