@@ -2,9 +2,10 @@
 
 A config is a nested dict. :data:`DEFAULTS` lists every key the pipeline
 reads; a key that is not there is an error naming it (a typo must never be
-silently ignored). The sections ``graph``, ``nlos``, ``lidar`` and ``sim``
-belong to their stages, which validate them against their own parameter
-dataclasses (:func:`dataclass_from_dict`).
+silently ignored). The sections ``graph``, ``nlos``, ``lidar``, ``sim``,
+``ins`` and ``map`` belong to their stages, which validate them against their
+own parameter dataclasses (:func:`dataclass_from_dict`) when
+:func:`fgnlos.run.validate_config` checks the job, before any work.
 
 Values given with ``--set dotted.key=value`` are parsed as YAML scalars; a
 list-valued key takes a comma-separated list (``--set data.nav=a.19n,b.19b``).
@@ -26,7 +27,7 @@ from fgnlos.errors import ConfigError
 
 DEFAULTS: dict[str, Any] = {
     "dataset": "",
-    "kind": "rinex",  # rinex | sim | smartloc
+    "kind": "rinex",  # rinex (also a recording's drive.yaml; 'recorded' is a synonym) | sim | smartloc
     "data": {
         "obs": None,
         "nav": [],
@@ -36,6 +37,7 @@ DEFAULTS: dict[str, Any] = {
         "tow_start": None,
         "tow_end": None,
         "input": None,
+        "odometry": None,  # CSV of forward speed and yaw rate (fgnlos.drives.odometry), a RINEX drive's odometry
     },
     "gnss": {
         "systems": ["G", "C"],
@@ -93,7 +95,7 @@ def _merge_open(base: dict, over: dict) -> dict:
 
 # Keys whose default (None or a list) does not tell their type: what they must hold.
 _NUMBER_KEYS = ("data.tow_start", "data.tow_end")
-_PATH_KEYS = ("data.obs", "data.truth", "data.input")
+_PATH_KEYS = ("data.obs", "data.truth", "data.input", "data.odometry")
 _STR_LIST_KEYS = ("data.nav", "gnss.systems", "methods")
 _SYSTEM_LETTERS = ("G", "R", "E", "C", "J")
 # Allowed closed ranges of numeric keys (a NaN or an infinite value is never allowed).

@@ -1,8 +1,8 @@
 """Configuration of the GNSS/INS smoother (the YAML ``ins:`` section) and its method names.
 
-Grammar: ``fgo_window_ins[_nc][_<kernel>]`` with ``<kernel>`` one of
-:data:`fgnlos.graph.params.KERNELS` (robust kernel of the pseudorange
-factors). ``_nc`` means "run on the NLOS-corrected table"; the pipeline
+Names: ``fgo_window_ins[_nc|_nc_reflector|_ne][_<kernel>]``, parsed by
+:mod:`fgnlos.methods` (``<kernel>``: robust kernel of the pseudorange
+factors). The NLOS part means "run on the corrected table"; the run loop
 picks the table, the estimator only records the flag. No GTSAM import.
 """
 
@@ -75,19 +75,39 @@ class InsParams:
 
 
 def parse_ins_method(name: str) -> InsParams:
-    """``fgo_window_ins[_nc][_<kernel>]`` -> default :class:`InsParams` (ConfigError key ``methods`` otherwise)."""
-    name = str(name)
-    if not (name == PREFIX or name.startswith(PREFIX + "_")):
+    """``fgo_window_ins[_nc|_nc_reflector|_ne][_<kernel>]`` -> default :class:`InsParams` (grammar: :mod:`fgnlos.methods`)."""
+    from fgnlos.methods import parse_method
+
+    spec = parse_method(name)
+    if spec.estimator != "ins":
         raise ConfigError("methods", f"'{name}' is not an INS method (expected {PREFIX}[_nc][_<kernel>])")
-    kw: dict = {"method": name}
-    for tok in name[len(PREFIX):].split("_")[1:]:
-        if tok == "nc":
-            kw["nlos_correction"] = True
-        elif tok in KERNELS and "kernel" not in kw:
-            kw["kernel"] = tok
-        else:
-            raise ConfigError("methods", f"unknown or repeated suffix '{tok}' in '{name}' (kernels: {', '.join(KERNELS)}; also 'nc')")
-    return InsParams(**kw)
+    return InsParams(method=str(name), kernel=spec.kernel, nlos_correction=spec.nlos != "none")
+
+
+SIM_IMU_KEYS = {"rate_hz": 100.0, "seed_offset": 0, "perfect": False, "earth_rotation": True}
+# keys of the ins: section that describe the drive's IMU, not the estimator
+DRIVE_KEYS = ("imu", "sim_imu", "body_T_imu", "nav_origin_llh")
+
+
+def ins_section(cfg: dict) -> tuple[dict, object, dict]:
+    """Split ``cfg['ins']`` into (estimator keys, IMU source, simulated-IMU options).
+
+    The IMU source is ``ins.imu``: ``sim`` (default; the simulator's IMU, with
+    ``ins.sim_imu`` options ``rate_hz``, ``seed_offset``, ``perfect``,
+    ``earth_rotation``) or a CSV path. ``body_T_imu`` and ``nav_origin_llh``
+    (a recording's IMU mounting and navigation origin) are read by the drive.
+    """
+    sec = dict(cfg.get("ins") or {})
+    src = sec.pop("imu", "sim")
+    for k in DRIVE_KEYS[2:]:
+        sec.pop(k, None)
+    sim_imu = dict(SIM_IMU_KEYS)
+    extra = sec.pop("sim_imu", None) or {}
+    for k, v in extra.items():
+        if k not in SIM_IMU_KEYS:
+            raise ConfigError(f"ins.sim_imu.{k}", f"no such config key (known: {', '.join(SIM_IMU_KEYS)})")
+        sim_imu[k] = v
+    return sec, src, sim_imu
 
 
 def _matrix4(value, key: str) -> np.ndarray:

@@ -73,7 +73,7 @@ class MapNlosParams:
     ground_height_m: float | None = None  # ground, ELLIPSOIDAL [m] (the loader converts the config's datum)
     wls_iterations: int = 4
     # candidates' height in the window: 'ground' (map.ground_height_m + antenna_height_m, when given)
-    # or 'estimate' (the linearisation point's own). Chosen in simulation (map_sim_eval, seeds 1-5 of
+    # or 'estimate' (the linearisation point's own). Chosen in simulation (fgnlos.map_study, seeds 1-5 of
     # both canyons: window 0.68-0.78x of plain with 'ground', 0.71-0.81x with 'estimate'); the
     # snapshot always takes the ground when given (a WLS height carries the NLOS bias)
     window_height: str = "ground"

@@ -2,7 +2,7 @@
 10% of buildings missing), against the simulator's truth.
 
 Bounds ~10% beside the figures measured by
-  PYTHONPATH=. .venv/bin/python -m fgnlos.nlos.map_sim_eval --seeds 1 --canyons canyon1
+  PYTHONPATH=. .venv/bin/python -m fgnlos.map_study --seeds 1 --canyons canyon1
 (noisy map: mean 2D wls 14.58 -> wls_ne 11.99 m (0.82x), fgo_window_huber 5.27 -> 4.06 m (0.77x);
 labels precision 0.983, recall over rows with > 2 m extra path 0.782).
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fgnlos.nlos.map_sim_eval import run
+from fgnlos.map_study import run
 
 
 def test_noisy_map_helps_on_simulated_canyon1():

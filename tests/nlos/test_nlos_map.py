@@ -128,7 +128,7 @@ def test_noisy_odometer_scale_and_white_noise():
     ({"mapping": 1}, "lidar.mapping"),
 ])
 def test_bad_switches_name_the_key(lidar, key):
-    from fgnlos.pipeline_sim import perceive_drive
+    from fgnlos.drives.sim import perceive_drive
 
     with pytest.raises(ConfigError) as err:
         perceive_drive(None, None, {"lidar": lidar}, progress=False)
@@ -165,16 +165,16 @@ def test_map_off_leaves_results_unchanged():
     from fgnlos.config import load_config
     from fgnlos.gnss.wls import WlsParams, solve_wls
     from fgnlos.nlos import NlosParams, apply_nlos
-    from fgnlos.pipeline_sim import run_sim_config
+    from fgnlos.pipeline import run_config
 
     cfg_path = Path(__file__).resolve().parents[2] / "configs" / "sim_canyon1.yaml"
     runs = {}
     for name, extra in (("off", []), ("on", ["lidar.map_s=10"])):
         cfg = load_config(cfg_path, ["sim.duration_s=4", *extra])
         cfg["methods"] = ["wls", "wls_nc"]
-        runs[name] = run_sim_config(cfg, progress=False)
+        runs[name] = run_config(cfg, None, progress=False)
     off, on = runs["off"], runs["on"]
-    sim, wls = off.extras["sim"], off.solutions[0]
+    sim, wls = off.extras["drive"].source, off.solutions[0]
     ref = _frame_only_facades(sim, wls)
     for fo, fr in zip(off.extras["facades"], ref):
         assert fo.n == fr.n

@@ -3,9 +3,9 @@
 The check of the map methods' design away from the real drive it was chosen
 on: the simulated canyons' own city (its GeoJSON export) is the map, either
 exact or made realistic -- each footprint moved 1-2 m in a random direction,
-heights N(0, 3 m), 10% of the buildings missing (the issue's noisy map).
+heights N(0, 3 m), 10% of the buildings missing (a realistic noisy map).
 
-Run: PYTHONPATH=. .venv/bin/python -m fgnlos.nlos.map_sim_eval [--seeds 1,2,3,4,5] [--canyons canyon1,canyon2]
+Run: PYTHONPATH=. .venv/bin/python -m fgnlos.map_study [--seeds 1,2,3,4,5] [--canyons canyon1,canyon2]
 Prints per canyon and map the mean 2D error of wls / wls_ne and
 fgo_window_huber / fgo_window_ne_huber (summed over the seeds' epochs),
 and the window source's NLOS labels against the truth (precision, recall,
@@ -51,11 +51,11 @@ def run(canyons, seeds, kernel: str = "huber", maps=("exact", "noisy")) -> dict:
     from fgnlos.graph.estimators import run_graph_detailed
     from fgnlos.graph.params import resolve_params
     from fgnlos.maps import load_building_map
-    from fgnlos.pipeline_sim import _weighted
+    from fgnlos.drives.sim import _weighted
     from fgnlos.sim.drive import simulate_drive
     from fgnlos.sim.params import SimParams
 
-    from .map_methods import MapLabeler, MapNlosSource, map_params, solve_map_method
+    from fgnlos.nlos.map_methods import MapLabeler, MapNlosSource, map_params, solve_map_method
 
     out: dict = {}
     root = Path(__file__).resolve().parents[2] / "configs"

@@ -1,0 +1,242 @@
+"""RINEX drives: obs + nav (+ truth) -> RangeTable + WLS, with the aids a recording adds.
+
+A recording (``fgnlos bag2drive`` or ``fgnlos record``) is a RINEX drive
+whose config also names its LiDAR frames (``lidar.frames``: the
+``lidar/index.csv``), its IMU (``ins.imu``: ``imu.csv``) and the extrinsics;
+each becomes a provider of the :class:`~fgnlos.drives.Drive`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fgnlos.config import dataclass_from_dict
+from fgnlos.errors import ConfigError, InputError
+from fgnlos.gnss.gpstime import gps_s_to_week_tow
+
+from . import Drive
+
+log = logging.getLogger(__name__)
+
+
+def measurement_params(cfg: dict):
+    from fgnlos.gnss.measurements import MeasurementParams
+    from fgnlos.gnss.weights import WeightParams
+
+    g = cfg["gnss"]
+    return MeasurementParams(
+        systems=tuple(g["systems"]),
+        elev_mask_deg=float(g["elev_mask_deg"]),
+        cn0_mask_dbhz=float(g["cn0_mask_dbhz"]),
+        iono=g["iono"],
+        tropo=g["tropo"],
+        weights=dataclass_from_dict(WeightParams, g["weights"], "gnss.weights"),
+    )
+
+
+def check_file(path, key: str) -> Path:
+    if path in (None, ""):
+        raise ConfigError(key, "is required for this job")
+    p = Path(path)
+    if not p.exists():
+        raise InputError(p, f"does not exist (config key '{key}')")
+    return p
+
+
+def load_rinex_drive(cfg: dict):
+    """Read obs, nav and truth of a RINEX drive and build its RangeTable + WLS -> (obs, nav, table, wls, truth)."""
+    from fgnlos.evaluation.truth import read_truth
+    from fgnlos.gnss.measurements import build_range_table
+    from fgnlos.gnss.rinex_nav import read_nav
+    from fgnlos.gnss.rinex_obs import read_obs
+    from fgnlos.gnss.wls import WlsParams
+
+    d = cfg["data"]
+    obs_path = check_file(d["obs"], "data.obs")
+    if not d["nav"]:
+        raise ConfigError("data.nav", "at least one navigation file is required")
+    nav_paths = [check_file(p, "data.nav") for p in d["nav"]]
+    params = measurement_params(cfg)
+    t0 = time.perf_counter()
+    obs = read_obs(obs_path, systems=params.systems)
+    if obs.n_epochs == 0:
+        raise InputError(obs_path, "no observation epochs")
+    log.info("reading: %s, %d epochs (systems %s) in %.2f s", obs_path.name, obs.n_epochs, ",".join(params.systems), time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    nav = read_nav(nav_paths)
+    log.info("reading: navigation %s in %.2f s", ", ".join(p.name for p in nav_paths), time.perf_counter() - t0)
+    week, tow = gps_s_to_week_tow(obs.epoch_time_s)
+    keep = np.ones(obs.n_epochs, bool)
+    if d["tow_start"] is not None:
+        keep &= tow >= float(d["tow_start"]) - 0.5
+    if d["tow_end"] is not None:
+        keep &= tow <= float(d["tow_end"]) + 0.5
+    if not keep.any():
+        raise ConfigError("data.tow_start", f"no epoch of {obs_path} lies in TOW {d['tow_start']}..{d['tow_end']} (file spans {tow.min():.0f}..{tow.max():.0f})")
+    _check_nav_covers(nav, obs.epoch_time_s[keep], nav_paths)
+    truth = None
+    if d["truth"]:
+        truth = read_truth(check_file(d["truth"], "data.truth"), d["truth_format"])
+        log.info("reading: truth %s, %d records", Path(d["truth"]).name, len(truth.time_s))
+    wls_params = WlsParams(max_gdop=float(cfg["gnss"]["max_gdop"]))
+    t0 = time.perf_counter()
+    table, wls = build_range_table(obs, nav, params, wls_params, epoch_mask=keep)
+    log.info("orbits, corrections and WLS: %d epochs, %d satellite rows (%d usable), %d epochs solved in %.2f s",
+             int(keep.sum()), len(table.epoch_idx), int(np.sum(table.usable)), int(wls.solution.solved.sum()), time.perf_counter() - t0)
+    return obs, nav, table, wls.solution, truth
+
+
+def _check_nav_covers(nav, epoch_time_s, nav_paths):
+    span = getattr(nav, "time_span_s", None)
+    if span is None:
+        return
+    t0, t1 = span
+    if not (np.isfinite(t0) and np.isfinite(t1)):
+        return
+    # ephemerides are valid for hours around their reference times
+    if epoch_time_s.max() < t0 - 4 * 3600 or epoch_time_s.min() > t1 + 4 * 3600:
+        from fgnlos.gnss.gpstime import gps_s_to_datetime
+
+        raise InputError(
+            nav_paths[0],
+            f"navigation data covers {gps_s_to_datetime(t0):%Y-%m-%d %H:%M}..{gps_s_to_datetime(t1):%Y-%m-%d %H:%M} GPST "
+            f"but the observations are at {gps_s_to_datetime(epoch_time_s.min()):%Y-%m-%d %H:%M}: wrong day?",
+        )
+
+
+# lidar: keys of a recorded drive (fgnlos.io.recording.DRIVE_KEYS) besides the perception settings
+RECORDED_LIDAR_KEYS = ("frames", "topic", "body_T_lidar", "heading", "heading_file", "height_list")
+
+
+def recorded_lidar_settings(cfg: dict):
+    """The ``lidar:`` section of a recording, checked from the config alone -> PerceptionSettings."""
+    from .sim import PERCEPTION_KEYS, perception_settings
+
+    lcfg = dict(cfg.get("lidar") or {})
+    unknown = sorted(set(lcfg) - set(RECORDED_LIDAR_KEYS) - set(PERCEPTION_KEYS))
+    if unknown:
+        raise ConfigError(f"lidar.{unknown[0]}", f"no such config key (known: {', '.join(RECORDED_LIDAR_KEYS + PERCEPTION_KEYS)})")
+    st = perception_settings({k: v for k, v in lcfg.items() if k in PERCEPTION_KEYS})
+    if st.source != "scan":
+        raise ConfigError("lidar.source", "a recorded drive has only its scans (source: truth is the simulator's city)")
+    if st.prior != "wls":
+        raise ConfigError("lidar.prior", "a recorded drive looks heights up at the previous WLS fix: 'wls'")
+    if st.map_s > 0:
+        raise ConfigError("lidar.map_s", "the facade map needs the simulator's odometer; a recorded drive has none")
+    if st.heading == "ins" and not lcfg.get("heading_file"):
+        raise ConfigError("lidar.heading", "is 'ins' but the drive has no INS heading table (set lidar.heading_file)")
+    if st.heading in ("truth", "track") and not cfg["data"].get("truth"):
+        raise ConfigError("lidar.heading", f"is '{st.heading}' but the drive has no truth file (data.truth)")
+    if not lcfg.get("height_list"):
+        raise ConfigError("lidar.height_list", "Algorithm 2 needs the building height list (CSV lat,lon,height_m or GeoJSON)")
+    return st
+
+
+def lidar_facades(cfg: dict, drive: Drive):
+    """Facade provider of recorded LiDAR frames: Algorithms 1-2 on the frame nearest each epoch.
+
+    Frames, heading table and height list are opened here (bad files fail
+    before any method runs); the heading of ``lidar.heading: estimate`` is
+    the course of the drive's own WLS track. Heights are looked up at the
+    previous WLS fix (Algorithm 2, as the simulated drive).
+    """
+    from fgnlos.io.recording import facades_per_epoch, heading_from_track, heading_source, open_frames
+    from fgnlos.lidar.heights import load_height_list
+
+    st = recorded_lidar_settings(cfg)
+    lcfg = cfg["lidar"]
+    t = drive.table.epoch_time_s
+    frames = open_frames(lcfg["frames"], lcfg.get("body_T_lidar"), lcfg.get("topic") or "/velodyne_points", gnss_span_s=(t[0], t[-1]))
+    heading = heading_source(st.heading, cfg["data"].get("truth"), lcfg.get("heading_file"))
+    heights = load_height_list(lcfg["height_list"])
+    workers = st.workers
+
+    def provide(d: Drive, progress: bool = True):
+        from fgnlos.gnss.geometry import ecef_to_geodetic_rad
+
+        wls = d.wls
+        hd = heading
+        if hd is None:  # estimate: the course over ground of the WLS fixes
+            ok = wls.solved & np.isfinite(wls.pos_ecef_m).all(axis=1)
+            la, lo = [], []
+            for p in wls.pos_ecef_m[ok]:
+                a, b, _ = ecef_to_geodetic_rad(p)
+                la.append(np.degrees(a))
+                lo.append(np.degrees(b))
+            hd = heading_from_track(wls.epoch_time_s[ok], np.array(la), np.array(lo), "the WLS track (lidar.heading: estimate)")
+        start = getattr(d.source, "approx_pos_ecef_m", None)  # the RINEX header's position, before the first fix
+        return facades_per_epoch(frames, t, hd, previous_fixes(wls, d.table, start), st.params, heights, st.max_age_s,
+                                 workers, progress)
+
+    return provide
+
+
+def previous_fixes(wls, table, start=None) -> np.ndarray:
+    """(E,3) the last WLS fix at or before each epoch; before the first fix ``start`` (default: the first fix)."""
+    out = np.empty((table.n_epochs, 3))
+    last = None
+    first = np.flatnonzero(wls.solved)
+    if start is None or not np.all(np.isfinite(start)):
+        start = wls.pos_ecef_m[first[0]] if len(first) else np.nanmedian(table.ref_pos_ecef_m, axis=0)
+    for k in range(table.n_epochs):
+        if wls.solved[k]:
+            last = wls.pos_ecef_m[k]
+        out[k] = last if last is not None else start
+    return out
+
+
+def load_rinex(cfg: dict, needs: set[str]) -> Drive:
+    """The :class:`Drive` of a RINEX job, with the providers its methods need."""
+    t0 = time.perf_counter()
+    obs, nav, table, wls, truth = load_rinex_drive(cfg)
+    drive = Drive(cfg["dataset"] or Path(cfg["data"]["obs"]).name, cfg.get("kind", "rinex"), table, wls, truth,
+                  float(cfg["data"]["truth_tolerance_s"]), warnings=list(obs.warnings), source=obs)
+    drive.preprocess_s["read_and_wls_s"] = time.perf_counter() - t0
+    if "imu" in needs:
+        drive.imu = _imu_file_provider(cfg)
+        drive.nav_origin_ecef_m = nav_origin_ecef_m(cfg)
+    if "odometry" in needs:
+        from .odometry import read_odometry_csv
+
+        drive.odometry = read_odometry_csv(cfg["data"]["odometry"])
+    if "facades" in needs:
+        from . import facade_factory, facade_source_name
+
+        name = facade_source_name(cfg)
+        # a building map is not frozen into per-epoch facades: the loop's map methods query it at
+        # the estimator's own linearisation point (fgnlos.nlos.map_methods)
+        drive.facades = None if name == "map" else facade_factory(name)(cfg, drive)
+        drive.facade_source = name
+    return drive
+
+
+def _imu_file_provider(cfg: dict):
+    """IMU of a recording: ``ins.imu`` (imu.csv) rotated into the body frame by ``ins.body_T_imu``."""
+    sec = cfg.get("ins") or {}
+    p = check_file(sec.get("imu"), "ins.imu")
+    body_T_imu = sec.get("body_T_imu")
+
+    def provide(ins_params):
+        from fgnlos.io.recording import read_imu
+
+        return read_imu(p, ins_params.imu_rate_hz, body_T_imu)
+
+    return provide
+
+
+def nav_origin_ecef_m(cfg: dict):
+    """``ins.nav_origin_llh`` (lat deg, lon deg, height m) as ECEF, or None (the INS then starts at its first fix)."""
+    llh = (cfg.get("ins") or {}).get("nav_origin_llh")
+    if llh is None:
+        return None
+    try:
+        lat, lon, h = (float(v) for v in llh)
+    except (TypeError, ValueError):
+        raise ConfigError("ins.nav_origin_llh", f"expected [lat_deg, lon_deg, height_m], got {llh!r}") from None
+    import pymap3d
+
+    return np.array(pymap3d.geodetic2ecef(lat, lon, h))
