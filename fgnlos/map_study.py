@@ -58,7 +58,7 @@ def run(canyons, seeds, kernel: str = "huber", maps=("exact", "noisy")) -> dict:
     from fgnlos.nlos.map_methods import MapLabeler, MapNlosSource, map_params, solve_map_method
 
     out: dict = {}
-    root = Path(__file__).resolve().parents[2] / "configs"
+    root = Path(__file__).resolve().parents[1] / "configs"
     with tempfile.TemporaryDirectory() as tmp:
         for canyon in canyons:
             base_cfg = load_config(root / f"sim_{canyon}.yaml")

@@ -94,34 +94,22 @@ def _lidar_factory(cfg, drive):
     return lidar_facades(cfg, drive)
 
 
-# The 'sim' source is set by the simulator source itself (fgnlos.drives.sim.load_sim); 'map' is the
-# slot of the building-map stage (world-fixed facades from map.buildings), empty until it registers.
-FACADE_SOURCES: dict[str, Callable | None] = {"lidar": _lidar_factory, "sim": None, "map": None}
+# The 'sim' source is set by the simulator source itself (fgnlos.drives.sim.load_sim). A building
+# map (map.buildings) is no per-epoch provider: the loop's map methods query it at the estimator's
+# own linearisation point (fgnlos.run, fgnlos.nlos.map_methods).
+FACADE_SOURCES: dict[str, Callable | None] = {"lidar": _lidar_factory, "sim": None}
 
 
 def register_facade_source(name: str, factory: Callable) -> None:
-    """Plug a facade provider in: ``factory(cfg, drive)`` -> ``provide(drive, progress)`` -> list[Facades | None].
-
-    ``map``: world-fixed building facades from ``map.buildings``, expressed
-    per epoch at the drive's prior (as the LiDAR's are); a provider that
-    sets ``drive.facade_anchor_ecef_m`` also serves ``nlos.position_dependent``.
-    """
+    """Plug a facade provider in: ``factory(cfg, drive)`` -> ``provide(drive, progress)`` -> list[Facades | None]."""
     FACADE_SOURCES[name] = factory
 
 
 def facade_factory(name: str) -> Callable:
     """The registered factory of facade source ``name``; ConfigError naming its key when none is installed."""
-    if FACADE_SOURCES.get(name) is None and name == "map":
-        import importlib
-
-        try:  # the building-map stage registers itself when imported
-            importlib.import_module("fgnlos.maps")
-        except ImportError:
-            pass
     factory = FACADE_SOURCES.get(name)
     if factory is None:
-        raise ConfigError("map.buildings" if name == "map" else "lidar.frames",
-                          f"no '{name}' facade provider is installed in this build (fgnlos.drives.register_facade_source)")
+        raise ConfigError("lidar.frames", f"no '{name}' facade provider is installed in this build (fgnlos.drives.register_facade_source)")
     return factory
 
 

@@ -80,32 +80,23 @@ def test_unused_section_is_a_one_line_warning(capsys):
     assert validate_config(load_config(SIM)).warnings == ()
 
 
-def test_map_slot_refuses_without_provider_and_serves_a_registered_one(tst_dir, tmp_path, capsys, monkeypatch):
-    import numpy as np
-
-    import fgnlos.drives as drives
+def test_map_methods_the_map_cannot_serve_are_refused_before_any_work(tst_dir, tmp_path, capsys):
+    """With map.buildings, the map is the facade source of _ne/_nc: a form it has no estimator
+    for, or a map file that is missing, is one line naming the method or key, and no folder."""
     from fgnlos.config import load_config
-    from fgnlos.lidar.types import Facades
-    from fgnlos.pipeline import run_config
+    from fgnlos.errors import ConfigError
+    from fgnlos.run import validate_config
 
-    monkeypatch.setitem(drives.FACADE_SOURCES, "map", None)
-    import sys
+    kml = tst_dir.parent / "urbannav-hk-tst-buildings" / "demo_HK_TST_fix.kml"
+    for methods, key in (("wls,wls_nc", "config key 'methods': 'wls_nc'"),
+                         ("wls,fgo_batch_ne_cauchy", "config key 'methods': 'fgo_batch_ne_cauchy'"),
+                         ("wls,fgo_window_ins_ne_huber", "'fgo_window_ins_ne_huber'")):
+        with pytest.raises(ConfigError, match=key.replace("'", ".")):  # from the config alone
+            validate_config(load_config(TST, [f"methods={methods}", f"map.buildings={kml}"]))
+        out = tmp_path / methods.replace(",", "_")
+        code, err = _run(capsys, TST, f"methods={methods}", f"map.buildings={kml}", out=out)
+        assert code == 2 and len(err) == 1 and key in err[0] and not out.exists(), err
+    out = tmp_path / "missing"
+    code, err = _run(capsys, TST, "methods=wls,wls_ne", f"map.buildings={tmp_path / 'city.kml'}", out=out)
+    assert code == 2 and len(err) == 1 and "city.kml" in err[0] and "map.buildings" in err[0] and not out.exists(), err
 
-    monkeypatch.setitem(sys.modules, "fgnlos.maps", None)  # no building-map stage installed
-    out = tmp_path / "out"
-    code, err = _run(capsys, TST, "methods=wls,wls_nc", f"map.buildings={tmp_path / 'city.kml'}", out=out)
-    assert code == 2 and len(err) == 1 and "config key 'map.buildings'" in err[0] and not out.exists()
-
-    calls = []
-
-    def empty_map(cfg, drive):  # a map with no building near the drive: nothing is NLOS
-        calls.append(cfg["map"]["buildings"])
-        return lambda d, progress=True: [Facades.empty() for _ in range(d.n_epochs)]
-
-    drives.register_facade_source("map", empty_map)
-    cfg = load_config(TST, ["methods=wls,wls_nc,fgo_window_nc_huber", "data.tow_end=46730", "map.buildings=city.kml"])
-    res = run_config(cfg, None, progress=False)
-    wls, nc, win = res.solutions
-    assert calls == ["city.kml"] and nc.method == "wls_nc" and win.method == "fgo_window_nc_huber"
-    np.testing.assert_allclose(nc.pos_ecef_m, wls.pos_ecef_m, atol=1e-6)  # no facade, no correction
-    assert int(nc.n_nlos.sum()) == 0 and res.metrics["preprocess_s"]["perception_s"] >= 0
