@@ -42,7 +42,7 @@ def _cmd_demo(args) -> int:
 
 # Subcommands living in their stage packages; imported only when used, so that
 # `fgnlos run` does not pay for open3d or the simulator at start-up.
-_STAGE_COMMANDS = {"lidar": "fgnlos.lidar.command", "sweep": "fgnlos.sweep", "batch": "fgnlos.batch",
+_STAGE_COMMANDS = {"lidar": "fgnlos.lidar_command", "sweep": "fgnlos.sweep", "batch": "fgnlos.batch",
                    "bag2drive": "fgnlos.io.bag_drive", "record": "fgnlos.sim.record", "info": "fgnlos.info"}
 
 # import name -> PyPI distribution, where they differ

@@ -56,7 +56,7 @@ def test_other_commands_still_work_when_one_does_not_import(monkeypatch, capsys)
 
 
 def test_package_imported_while_the_command_runs(monkeypatch, capsys):
-    from fgnlos.lidar import command
+    from fgnlos import lidar_command as command
 
     def run(args):
         raise ModuleNotFoundError("No module named 'open3d'", name="open3d")

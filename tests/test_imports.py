@@ -18,14 +18,8 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "fgnlos"
 
-# (file relative to fgnlos/, target node): deferred imports that close a cycle today
-LAZY_EXCEPTIONS = {
-    ("ins/estimator.py", "sim"): "earth_rate_enu lives in sim.imu; belongs in frames or ins",
-    ("ins/imu.py", "io"): "read_imu_rosbag uses the bag reader of io.bag_drive",
-    ("lidar/bag.py", "io"): "PointCloud2 frames read through io.rosbag.open_bag",
-    ("nlos/map_eval.py", "drives"): "evaluation script run as python -m fgnlos.nlos.map_eval: whole simulated drives",
-    ("nlos/map_eval.py", "pipeline"): "same script",
-}
+# (file relative to fgnlos/, target node): deferred imports allowed to close a cycle (none)
+LAZY_EXCEPTIONS: dict = {}
 
 
 def _modules():
@@ -118,7 +112,7 @@ def test_deferred_imports_form_no_cycle_beyond_the_listed_ones():
 
 def test_the_pipelines_are_imported_by_nothing_below_them():
     edges = _edges()
-    above = {"pipeline", "run", "batch", "demo", "cli", "sweep"}
+    above = {"pipeline", "run", "batch", "demo", "cli", "sweep", "map_study", "facade_map_study", "lidar_command"}
     bad = sorted((a, b, files[0]) for (kind, a, b), files in edges.items() if b in above and a not in above
                  and not all((f, b) in LAZY_EXCEPTIONS for f in files))
     assert not bad, f"a stage imports the orchestration layer: {bad}"

@@ -28,7 +28,7 @@ from . import Drive, NlosTruth
 PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s", "heading", "workers")
 HEADINGS = ("estimate", "ins", "truth", "track")
 PRIORS = ("wls", "window")
-# Evaluation only (``python -m fgnlos.nlos.map_eval``): when a dict, perceive_drive keeps the
+# Evaluation only (``python -m fgnlos.facade_map_study``): when a dict, perceive_drive keeps the
 # per-frame facades of each (drive, prior, params) so that runs differing only in the map reuse them.
 FRAME_CACHE: dict | None = None
 

@@ -12,11 +12,11 @@
 GTSAM is imported only when :func:`run_ins` runs.
 """
 
-from .imu import ImuData, ImuNoise, check_imu, read_imu_csv, read_imu_rosbag, write_imu_csv
+from .imu import ImuData, ImuNoise, check_imu, read_imu_csv, write_imu_csv
 from .params import InsParams, ins_params, parse_ins_method
 
 __all__ = ["ImuData", "ImuNoise", "InsParams", "check_imu", "ins_params", "parse_ins_method", "read_imu_csv",
-           "read_imu_rosbag", "run_ins", "write_imu_csv"]
+           "run_ins", "write_imu_csv"]
 
 
 def run_ins(table, method, imu, params=None, init=None, extra_sources=(), nav_origin_ecef_m=None):

@@ -77,7 +77,7 @@ class InsResult:
 
 def combined_params(p: InsParams, origin_ecef_m: np.ndarray):
     """GTSAM preintegration parameters (continuous-time covariances, gravity, Earth rate) at the nav origin."""
-    from fgnlos.sim.imu import earth_rate_enu
+    from fgnlos.ins.imu import earth_rate_enu
 
     lat, _, h = ecef_to_geodetic_rad(origin_ecef_m)
     g = p.gravity_mps2 or float(normal_gravity_mps2(lat, h))

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from fgnlos.errors import InputError
+from fgnlos.gnss.constants import OMEGA_EARTH_RADPS
 
 # WGS-84 normal gravity (Somigliana, with the usual free-air height term).
 _GE = 9.7803253359  # equatorial normal gravity [m/s^2]
@@ -171,21 +172,7 @@ def write_imu_csv(path, imu: ImuData) -> None:
     np.savetxt(path, a, delimiter=",", header=",".join(CSV_COLUMNS), comments="", fmt="%.17g")
 
 
-def read_imu_rosbag(path, topic: str, rate_hz: float | None = None, time_offset_s: float = 0.0) -> ImuData:
-    """Read ``sensor_msgs/Imu`` messages of ``topic`` from a ROS1 bag / ROS2 folder.
+def earth_rate_enu(lat_rad: float) -> np.ndarray:
+    """Earth rotation rate in a local ENU frame at latitude ``lat_rad`` [rad/s]."""
+    return OMEGA_EARTH_RADPS * np.array([0.0, np.cos(lat_rad), np.sin(lat_rad)])
 
-    The bag is opened with :func:`fgnlos.io.rosbag.open_bag` (one-line errors,
-    UrbanNav's custom message definitions registered) and header stamps go to
-    GPS time through :class:`fgnlos.io.bag_time.BagClock`: the recording PC's
-    clock plus ``time_offset_s`` is taken as UTC, and GPS - UTC comes from the
-    leap-second table. Orientation fields are ignored.
-    """
-    from fgnlos.io.bag_drive import read_imu
-    from fgnlos.io.bag_time import BagClock
-    from fgnlos.io.rosbag import open_bag
-
-    p = Path(path)
-    with open_bag(p) as bag:
-        imu = read_imu(bag, topic, BagClock(pc_offset_s=float(time_offset_s), source="bag clock + time_offset_s as UTC"))
-    check_imu(imu, rate_hz, path=str(p))
-    return imu

@@ -212,9 +212,27 @@ def read_imu(bag: Bag, topic: str, clock: BagClock, span=None):
     return ImuData(tg, v[:, :3], v[:, 3:], f"{bag.path}:{topic}")
 
 
+def read_imu_rosbag(path, topic: str, rate_hz: float | None = None, time_offset_s: float = 0.0):
+    """Read ``sensor_msgs/Imu`` messages of ``topic`` from a ROS1 bag / ROS2 folder.
+
+    The bag is opened with :func:`open_bag` (one-line errors,
+    UrbanNav's custom message definitions registered) and header stamps go to
+    GPS time through :class:`BagClock`: the recording PC's
+    clock plus ``time_offset_s`` is taken as UTC, and GPS - UTC comes from the
+    leap-second table. Orientation fields are ignored.
+    """
+    from fgnlos.ins.imu import check_imu
+
+    p = Path(path)
+    with open_bag(p) as bag:
+        imu = read_imu(bag, topic, BagClock(pc_offset_s=float(time_offset_s), source="bag clock + time_offset_s as UTC"))
+    check_imu(imu, rate_hz, path=str(p))
+    return imu
+
+
 def write_lidar(bag: Bag, topic: str, clock: BagClock, out_dir: Path, every: int = 1, span=None) -> tuple[Path, int]:
     """PointCloud2 scans of ``topic`` -> ``out_dir/NNNNNN.pcd`` (sensor frame) + ``index.csv`` (GPS stamps)."""
-    from fgnlos.lidar.bag import pointcloud2_to_cloud
+    from fgnlos.io.lidar_bag import pointcloud2_to_cloud
     from fgnlos.lidar.pcd import write_pcd
 
     from tqdm import tqdm

@@ -226,7 +226,7 @@ class _BagScans:
         self._next = 0
 
     def __call__(self, i: int) -> np.ndarray:
-        from fgnlos.lidar.bag import pointcloud2_to_cloud
+        from fgnlos.io.lidar_bag import pointcloud2_to_cloud
 
         if self._bag is None or i < self._next:
             self._reopen()

@@ -14,7 +14,7 @@ Public API:
   figures: fgnlos.nlos.figures (matplotlib, imported on demand)
   facade map: fgnlos.nlos.facade_map (FacadeMap, dead_reckon, noisy_odometer, map_facades:
          facades of the last lidar.map_s seconds moved by dead reckoning);
-         evaluation of the perception switches: python -m fgnlos.nlos.map_eval
+         evaluation of the perception switches: python -m fgnlos.facade_map_study
 """
 
 from .correction import (

@@ -33,8 +33,7 @@ import numpy as np
 import pymap3d
 
 from fgnlos.frames import ecef_R_enu, enu_R_body, heading_to_enu_yaw
-from fgnlos.gnss.constants import OMEGA_EARTH_RADPS
-from fgnlos.ins.imu import ImuData, ImuNoise, normal_gravity_mps2
+from fgnlos.ins.imu import ImuData, ImuNoise, earth_rate_enu, normal_gravity_mps2
 
 
 @dataclass
@@ -47,11 +46,6 @@ class ImuTruth:
     yaw_enu_rad: np.ndarray  # (n,) counter-clockwise from east
     accel_bias_mps2: np.ndarray  # (n,3)
     gyro_bias_radps: np.ndarray  # (n,3)
-
-
-def earth_rate_enu(lat_rad: float) -> np.ndarray:
-    """Earth rotation rate in a local ENU frame at latitude ``lat_rad`` [rad/s]."""
-    return OMEGA_EARTH_RADPS * np.array([0.0, np.cos(lat_rad), np.sin(lat_rad)])
 
 
 def _rz(y):

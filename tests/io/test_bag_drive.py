@@ -19,7 +19,7 @@ from fgnlos.ins.imu import read_imu_csv
 from fgnlos.io.bag_drive import BagDriveParams, bag_to_drive
 from fgnlos.io.bag_time import BagClock, clock_from_time_reference, gps_to_unix_s, unix_to_gps_s
 from fgnlos.io.rosbag import open_bag, sanitize_msgdef
-from fgnlos.lidar.bag import read_bag_clouds
+from fgnlos.io.lidar_bag import read_bag_clouds
 from fgnlos.lidar.pcd import read_pcd
 from tests.io.bagmaker import FakeDrive, straight_drive, upstream_inspvax_msgdef, write_bag
 
@@ -228,9 +228,9 @@ def test_real_slice_end_to_end_same_as_rinex_path(tmp_path, tst_dir, caplog):
 
 
 def test_ins_imu_reader_on_urbannav_like_bag(tmp_path):
-    """fgnlos.ins.imu.read_imu_rosbag opens a bag holding INSPVAX and returns GPS time."""
+    """fgnlos.io.bag_drive.read_imu_rosbag opens a bag holding INSPVAX and returns GPS time."""
     from fgnlos.errors import InputError
-    from fgnlos.ins.imu import read_imu_rosbag
+    from fgnlos.io.bag_drive import read_imu_rosbag
 
     d = straight_drive(pc_error_s=0.35)
     bag = write_bag(tmp_path / "d.bag", d)

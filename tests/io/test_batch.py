@@ -110,7 +110,7 @@ def die_on_seed_2(job, out_dir=None, figures=False):
 @pytest.mark.parametrize("dask", [None, "local"])
 def test_a_worker_that_dies_fails_only_its_job(dask, tmp_path):
     if dask:
-        pytest.importorskip("dask.distributed")
+        import dask.distributed  # noqa: F401  (a pinned dev dependency: missing is a failure)
     jobs = expand_jobs(["configs/sim_canyon1.yaml"], TINY, "1-3")
     res = run_jobs(jobs, workers=2, dask=dask, progress=False, out_dir=tmp_path, runner=die_on_seed_2)
     assert "error" not in res[0] and "error" not in res[2]

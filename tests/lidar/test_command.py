@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fgnlos.errors import ConfigError, InputError
-from fgnlos.lidar import command
+from fgnlos import lidar_command as command
 
 
 def _run(argv):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fgnlos.errors import InputError
-from fgnlos.lidar.bag import read_bag_clouds, ros_stamp_to_gps_s
+from fgnlos.io.lidar_bag import read_bag_clouds, ros_stamp_to_gps_s
 from fgnlos.lidar.extrinsics import load_extrinsic
 from fgnlos.lidar.pcd import read_pcd, write_pcd
 

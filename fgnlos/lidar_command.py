@@ -51,7 +51,7 @@ def _floats(text: str, n: int, key: str) -> np.ndarray:
 
 def load_frame(path, topic: str = "/velodyne_points", index: int = 0):
     """A PointCloud from a PCD, a .npy array or message ``index`` of a bag topic."""
-    from .pcd import PointCloud, read_pcd
+    from fgnlos.lidar.pcd import PointCloud, read_pcd
 
     path = Path(path)
     if not path.exists():
@@ -67,7 +67,7 @@ def load_frame(path, topic: str = "/velodyne_points", index: int = 0):
             raise InputError(path, f"expected an (n,3) or wider array, got shape {a.shape}")
         return PointCloud(np.asarray(a[:, :3], float), None if a.shape[1] < 4 else a[:, 3].astype(np.float32))
     if path.is_dir() or path.suffix.lower() in (".bag", ".db3", ".mcap"):
-        from .bag import read_bag_clouds
+        from fgnlos.io.lidar_bag import read_bag_clouds
 
         for cloud in read_bag_clouds(path, topic, start=index, stop=index + 1):
             return cloud
@@ -76,7 +76,7 @@ def load_frame(path, topic: str = "/velodyne_points", index: int = 0):
 
 
 def _params(sets: list[str]):
-    from .perception import PerceptionParams
+    from fgnlos.lidar.perception import PerceptionParams
 
     fields = PerceptionParams.__dataclass_fields__
     kw = {}
@@ -94,11 +94,11 @@ def _params(sets: list[str]):
 
 
 def run(args) -> int:
-    from .extrinsics import load_extrinsic
-    from .heights import load_height_list
-    from .perception import perceive
-    from .plots import plot_skyplot, plot_top_view
-    from .transform import SensorPose
+    from fgnlos.lidar.extrinsics import load_extrinsic
+    from fgnlos.lidar.heights import load_height_list
+    from fgnlos.lidar.perception import perceive
+    from fgnlos.lidar.plots import plot_skyplot, plot_top_view
+    from fgnlos.lidar.transform import SensorPose
 
     # First use of scipy.spatial/sparse costs ~0.3 s of imports; load them
     # before the clock so that the printed stage times are per-frame costs.

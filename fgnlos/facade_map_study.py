@@ -1,6 +1,6 @@
 """Evaluate the perception-input switches (``lidar.prior``, ``lidar.map_s``) over simulated drives.
 
-    python -m fgnlos.nlos.map_eval [--seeds 1-5] [--presets canyon1,canyon2] [--map-s 20] [--jobs 2]
+    python -m fgnlos.facade_map_study [--seeds 1-5] [--presets canyon1,canyon2] [--map-s 20] [--jobs 2]
 
 Each drive runs ``run_sim_config`` once per variant (prior wls/window x map off/on);
 the per-frame perception is computed once per (drive, prior) and reused for the map
@@ -53,7 +53,7 @@ def _seeds(text: str) -> list[int]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m fgnlos.nlos.map_eval", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m fgnlos.facade_map_study", description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1-5")
     ap.add_argument("--presets", default="canyon1,canyon2")
     ap.add_argument("--map-s", type=float, default=20.0)

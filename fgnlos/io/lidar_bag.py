@@ -18,7 +18,7 @@ import numpy as np
 from fgnlos.errors import InputError
 from fgnlos.gnss.gpstime import leap_seconds_at_utc
 
-from .pcd import PointCloud
+from fgnlos.lidar.pcd import PointCloud
 
 # sensor_msgs/PointField datatype constants -> numpy base types
 _POINTFIELD = {1: "i1", 2: "u1", 3: "i2", 4: "u2", 5: "i4", 6: "u4", 7: "f4", 8: "f8"}
