@@ -14,4 +14,11 @@ nlos:
   mode: skyplot            # Algorithm 3 on the skyplot ('exact': ray against the 3D facade)
 lidar:
   source: scan             # 'truth' replaces perception by the city's exact facades
+  # facades remembered over the last 20 s (fgnlos.nlos.facade_map), posed by the odometer; a wall
+  # seen now takes the extent the map has seen of it. 20 s: tuned on seeds 11-13, not on the seeds
+  # the tests and the demo run (a 30 s map moved recall by at most +0.01)
+  map_s: 20
+  # heights of Algorithm 2 looked up at the previous epoch's smoothed (fgo_window_huber) fix
+  # moved by dead reckoning, not at the 15-20 m-off WLS fix (a post-processing prior)
+  prior: window
 methods: [wls, wls_ne, wls_nc, wls_nc_reflector, fgo_window, fgo_window_huber, fgo_window_nc_huber, fgo_window_nc_reflector_huber]

@@ -332,7 +332,7 @@ def _sim_metrics(drive: Drive, applied: dict, cfg: dict, preprocess_s: dict) -> 
     out: dict = {"nlos_extra": {}}
     for corr, a in applied.items():
         rows = drive.table.usable
-        out["nlos_extra"][correction_name(corr)] = label_stats(a.table.nlos_flag[rows], sim.labels.kind[rows])
+        out["nlos_extra"][correction_name(corr)] = label_stats(a.table.nlos_flag[rows], sim.labels.kind[rows], sim.labels.delay_m[rows])
     out["sim"] = {"stats": sim.stats(float(cfg["gnss"]["elev_mask_deg"])), "simulate_s": round(drive.preprocess_s["simulate_s"], 3),
                   "perception_s": round(preprocess_s.get("perception_s", 0.0), 3)}
     out["nlos_delay_error"] = _delay_errors(applied, sim, drive.table)
