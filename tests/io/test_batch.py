@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
+
 import pytest
 
 from fgnlos.batch import comparison_rows, expand_jobs, run_jobs, table_csv
@@ -110,7 +112,7 @@ def die_on_seed_2(job, out_dir=None, figures=False):
 @pytest.mark.parametrize("dask", [None, "local"])
 def test_a_worker_that_dies_fails_only_its_job(dask, tmp_path):
     if dask:
-        import dask.distributed  # noqa: F401  (a pinned dev dependency: missing is a failure)
+        importlib.import_module("dask.distributed")  # a pinned dev dependency: missing is a failure
     jobs = expand_jobs(["configs/sim_canyon1.yaml"], TINY, "1-3")
     res = run_jobs(jobs, workers=2, dask=dask, progress=False, out_dir=tmp_path, runner=die_on_seed_2)
     assert "error" not in res[0] and "error" not in res[2]

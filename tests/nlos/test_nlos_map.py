@@ -157,7 +157,7 @@ def _frame_only_facades(sim, wls):
 
 
 def test_map_off_leaves_results_unchanged():
-    """Map off (the default): detection sees exactly each scan's own facades, and wls_nc is the
+    """Map off: detection sees exactly each scan's own facades, and wls_nc is the
     paper's correction on those. Map on (lidar.map_s=10) adds remembered facades and changes
     wls_nc, so the comparison can tell the two apart."""
     from pathlib import Path
@@ -169,7 +169,7 @@ def test_map_off_leaves_results_unchanged():
 
     cfg_path = Path(__file__).resolve().parents[2] / "configs" / "sim_canyon1.yaml"
     runs = {}
-    for name, extra in (("off", []), ("on", ["lidar.map_s=10"])):
+    for name, extra in (("off", ["lidar.map_s=0", "lidar.prior=wls"]), ("on", ["lidar.map_s=10", "lidar.prior=wls"])):
         cfg = load_config(cfg_path, ["sim.duration_s=4", *extra])
         cfg["methods"] = ["wls", "wls_nc"]
         runs[name] = run_config(cfg, None, progress=False)

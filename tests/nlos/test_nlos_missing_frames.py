@@ -27,7 +27,9 @@ def test_missing_frames_are_flagged_not_silent(monkeypatch):
         return sim
 
     monkeypatch.setattr(drive, "simulate_drive", with_gap)
-    cfg = load_config("configs/sim_canyon1.yaml", ["sim.duration_s=20", "methods=wls,wls_nc", "output.figures=false"])
+    # frame-only perception: with the facade map (lidar.map_s) a lost frame is bridged by remembered walls
+    cfg = load_config("configs/sim_canyon1.yaml", ["sim.duration_s=20", "methods=wls,wls_nc", "output.figures=false",
+                                                   "lidar.map_s=0", "lidar.prior=wls"])
     res = run_config(cfg, None, progress=False)
     wls, nc = res.solutions
     gap = np.arange(5, 10)
