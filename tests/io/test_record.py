@@ -227,3 +227,18 @@ def test_recording_on_real_broadcast_ephemerides(tmp_path, tst_dir):
     sim = _sim(cfg)
     d = np.linalg.norm(wls.pos_ecef_m - _inmemory_fix(sim, cfg).pos_ecef_m, axis=1)
     assert d.max() < 0.01  # measured 2.2 mm on 30 s
+
+
+def test_a_recording_of_a_preset_runs_from_its_drive_yaml(tmp_path):
+    """The presets turn the facade map and the window height prior on, which need the simulator's
+    odometer: the recording's drive.yaml leaves them out, so `fgnlos run drive.yaml` is accepted."""
+    from fgnlos.run import validate_config
+    from fgnlos.sim.record import record_drive
+
+    cfg = load_config(ROOT / "configs" / "sim_canyon1.yaml", ["sim.duration_s=3"])
+    assert float(cfg["lidar"]["map_s"]) > 0 and cfg["lidar"]["prior"] == "window"
+    rec = record_drive(cfg, tmp_path / "rec", progress=False)
+    dcfg = load_config(rec.config)
+    assert "map_s" not in dcfg["lidar"] and "prior" not in dcfg["lidar"]
+    job = validate_config(dcfg)
+    assert "wls_nc_reflector" in [s.name for s in job.specs]
