@@ -372,7 +372,7 @@ def solve_drive(job: Job, drive: Drive, progress: bool = True, map_cache: dict |
     return sols, applied, facades, pre
 
 
-def evaluate(dataset: str, solutions: list[Solution], truth: Truth | None, tolerance_s: float, table: RangeTable | None = None, nlos_labels: dict | None = None) -> tuple[dict, dict]:
+def evaluate(dataset: str, solutions: list[Solution], truth: Truth | None, tolerance_s: float, nlos_labels: dict | None = None) -> tuple[dict, dict]:
     errors: dict[str, ErrorSeries] = {}
     metrics: dict = {"dataset": dataset, "epochs_truth": 0, "methods": {}}
     if truth is not None and solutions:
@@ -413,7 +413,7 @@ def run_drive(job: Job, progress: bool = True) -> tuple[RunResult, Drive]:
         truth_nlos = drive.nlos_truth.kind != 0
         for corr, a in applied.items():
             nlos_labels[correction_name(corr)] = (a.table.nlos_flag[rows], truth_nlos[rows])
-    errors, metrics = evaluate(drive.name, sols, drive.truth, drive.truth_tolerance_s, drive.table, nlos_labels)
+    errors, metrics = evaluate(drive.name, sols, drive.truth, drive.truth_tolerance_s, nlos_labels)
     if drive.metrics_hook is not None:
         extra = drive.metrics_hook(drive, applied, cfg, pre)
         for name, more in extra.pop("nlos_extra", {}).items():

@@ -90,7 +90,6 @@ class GraphParams:
     # snapshot (mirrors fgnlos.gnss.wls so that fgo_snapshot == wls)
     max_gdop: float = 30.0
     max_iterations: int = 50
-    extras: tuple = field(default=())  # unknown-to-us method suffixes kept for other engines
 
     def threshold(self, kernel: str) -> float | None:
         """Threshold [sigma] of ``kernel``: the config's, else the default."""
@@ -150,8 +149,8 @@ def params_from_dict(base: GraphParams, overrides: dict | None, prefix: str = "g
     kw = {}
     for key, value in overrides.items():
         full = f"{prefix}.{key}"
-        if key not in known or key in ("method", "extras"):
-            raise ConfigError(full, f"unknown key (known: {', '.join(sorted(k for k in known if k not in ('method', 'extras')))})")
+        if key not in known or key == "method":
+            raise ConfigError(full, f"unknown key (known: {', '.join(sorted(k for k in known if k != 'method'))})")
         default = getattr(base, key)
         if key == "mode":
             if str(value) != base.mode:
