@@ -374,17 +374,6 @@ def _delay_errors(applied, sim, table) -> dict:
     return out
 
 
-def _as_bool(v, key: str) -> bool:
-    if isinstance(v, bool):
-        return v
-    s = str(v).strip().lower()
-    if s in ("true", "1", "yes", "on"):
-        return True
-    if s in ("false", "0", "no", "off"):
-        return False
-    raise ConfigError(key, f"must be true or false, got {v!r}")
-
-
 def write_sim_figures(out_dir: Path, applied: dict, facades) -> None:
     """Paper Figure 5 skyplots for a few epochs of a simulated drive."""
     if not applied or facades is None:
