@@ -25,6 +25,9 @@ import yaml
 from fgnlos.datasets import shared_data_dir
 from fgnlos.errors import ConfigError
 
+# libyaml's safe loader when PyYAML was built with it (same documents, same errors with marks; ~10x faster)
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
 DEFAULTS: dict[str, Any] = {
     "dataset": "",
     "kind": "rinex",  # rinex (also a recording's drive.yaml; 'recorded' is a synonym) | sim | smartloc
@@ -170,7 +173,7 @@ def load_config(path: str | Path | None, overrides: list[str] | None = None) -> 
         if not path.exists():
             raise InputError(path, "config file does not exist")
         try:
-            user = yaml.safe_load(path.read_text()) or {}
+            user = yaml.load(path.read_text(), Loader=_YAML_LOADER) or {}
         except yaml.YAMLError as err:
             mark = getattr(err, "problem_mark", None)
             raise InputError(path, f"invalid YAML ({getattr(err, 'problem', err)})", None if mark is None else mark.line + 1) from None
@@ -183,7 +186,7 @@ def load_config(path: str | Path | None, overrides: list[str] | None = None) -> 
         key, raw = item.split("=", 1)
         key = key.strip()
         try:
-            value = yaml.safe_load(raw) if raw.strip() else None
+            value = yaml.load(raw, Loader=_YAML_LOADER) if raw.strip() else None
         except yaml.YAMLError:
             value = raw
         if isinstance(value, (dict,)):

@@ -304,8 +304,6 @@ def solve_drive(job: Job, drive: Drive, progress: bool = True, map_cache: dict |
     (:func:`fgnlos.nlos.map_methods.solve_map_method`), not from frozen per-epoch facades;
     the map is read once (``preprocess_s.map_s``) into ``map_cache``.
     """
-    from tqdm import tqdm
-
     from fgnlos.io.odometry import split_graph_config
 
     cfg = job.cfg
@@ -336,9 +334,14 @@ def solve_drive(job: Job, drive: Drive, progress: bool = True, map_cache: dict |
         pre["apply_nlos_s"] = time.perf_counter() - t0
     imu_cache: dict = {}
     sols: list[Solution] = []
-    bar = tqdm(job.specs, desc="methods", disable=not progress or len(job.specs) < 2, leave=False, delay=2.0)
-    for spec in bar:
-        bar.set_postfix_str(spec.name)
+    bar = None
+    if progress and len(job.specs) >= 2:  # tqdm (35 ms to import) only when a bar can be shown
+        from tqdm import tqdm
+
+        bar = tqdm(job.specs, desc="methods", leave=False, delay=2.0)
+    for spec in job.specs if bar is None else bar:
+        if bar is not None:
+            bar.set_postfix_str(spec.name)
         a = applied.get(spec.nlos)
         m = MethodInput(drive, drive.table if a is None else a.table, a, cfg, graph_cfg, odo_params, position_dependent, imu_cache)
         t0 = time.perf_counter()

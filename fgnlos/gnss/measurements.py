@@ -93,28 +93,33 @@ def _row_model(rows: _Rows, epoch_time_s, nav, params: MeasurementParams):
     valid = rows.states.valid & np.isfinite(rows.pr_sat_corrected_m)
     cn0_ok = ~(rows.cn0_dbhz < params.cn0_mask_dbhz) if params.cn0_mask_dbhz > 0 else np.ones(len(valid), bool)
 
-    def parts(pos_epochs):
+    def parts(pos_epochs, sel=None):
+        """Every row's corrections at ``pos_epochs`` (E,3), or only those of the row indices ``sel``."""
+        def at(a):
+            return a if sel is None or a is None or np.ndim(a) == 0 else a[sel]
+
         init_ep = np.linalg.norm(pos_epochs, axis=1) > 1e6
         safe = np.where(init_ep[:, None], pos_epochs, [6378137.0, 0, 0])
         lat_e, lon_e, h_e = (np.atleast_1d(v) for v in ecef_to_geodetic_rad(safe))
-        k = rows.epoch_idx
+        k = at(rows.epoch_idx)
         initialised, lat, lon, h = init_ep[k], lat_e[k], lon_e[k], h_e[k]
-        el, az = elevation_azimuth(rows.states.pos_ecef_m, safe[k], lat, lon)
+        el, az = elevation_azimuth(at(rows.states.pos_ecef_m), safe[k], lat, lon)
         iono = np.zeros(len(el))
         tropo = np.zeros(len(el))
         if params.iono == "klobuchar":
-            iono = np.where(initialised, klobuchar_l1_m(rows.t_rx, lat, lon, el, az, alpha, beta) * scale, 0.0)
+            iono = np.where(initialised, klobuchar_l1_m(at(rows.t_rx), lat, lon, el, az, alpha, beta) * at(scale), 0.0)
         if params.tropo == "saastamoinen":
             tropo = np.where(initialised, saastamoinen_m(lat, h, el), 0.0)
         # before the first fix the geometry is unknown: no mask, unit weights (RTKLIB does the same)
         el_w = np.where(initialised, el, np.pi / 2)
-        var = pseudorange_variance_m2(params.weights, el_w, rows.cn0_dbhz, rows.system, iono, rows.states.ura_m)
-        usable = valid & cn0_ok & (~initialised | (el >= mask_rad))
-        pr = rows.pr_sat_corrected_m - iono - tropo
+        ura = rows.states.ura_m
+        var = pseudorange_variance_m2(params.weights, el_w, at(rows.cn0_dbhz), at(rows.system), iono, None if ura is None else at(ura))
+        usable = at(valid) & at(cn0_ok) & (~initialised | (el >= mask_rad))
+        pr = at(rows.pr_sat_corrected_m) - iono - tropo
         return pr, var, usable, el, az, iono, tropo
 
-    def model(pos_epochs):
-        pr, var, usable, *_ = parts(pos_epochs)
+    def model(pos_epochs, sel=None):
+        pr, var, usable, *_ = parts(pos_epochs, sel)
         return pr, var, usable
 
     return model, parts

@@ -53,6 +53,12 @@ class WeightParams:
 _EFACT = {"G": 1.0, "C": 1.0, "E": 1.0, "J": 1.0, "R": 1.5}
 
 
+def _efact(system) -> np.ndarray:
+    """RTKLIB's per-system error factor of each row (one dict look-up per distinct letter)."""
+    letters, inverse = np.unique(np.asarray(system), return_inverse=True)
+    return np.array([_EFACT.get(s, 1.0) for s in letters.tolist()], dtype=float)[inverse].reshape(np.shape(system))
+
+
 def pseudorange_variance_m2(params: WeightParams, elev_rad, cn0_dbhz, system=None, iono_m=None, ura_m=None):
     """Variance [m^2] of each pseudorange row under ``params.model``.
 
@@ -70,7 +76,7 @@ def pseudorange_variance_m2(params: WeightParams, elev_rad, cn0_dbhz, system=Non
     elif params.model == "elevation":
         var = params.sigma_code_m**2 * (1.0 + 1.0 / sin_el**2)
     else:  # rtklib
-        efact = np.ones_like(el) if system is None else np.array([_EFACT.get(s, 1.0) for s in np.asarray(system)])
+        efact = np.ones_like(el) if system is None else _efact(system)
         var = efact**2 * params.sigma_code_m**2 * (1.0 + 1.0 / sin_el)  # RTKLIB 2.4.3: b^2 / sin(el)
         if ura_m is not None:
             var = var + np.where(np.isfinite(ura_m), np.asarray(ura_m, dtype=float) ** 2, 0.0)

@@ -67,8 +67,9 @@ class WlsResult:
     iterations: np.ndarray  # (n_epochs,) iterations taken
 
 
-# model(pos_per_epoch (n_epochs,3)) -> per row (pseudorange_m (n,), variance_m2 (n,), usable (n,) bool)
-RowModel = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+# model(pos_per_epoch (n_epochs,3), rows) -> for the rows ``rows`` (an index array into the n rows,
+# or None for all of them): (pseudorange_m, variance_m2, usable bool)
+RowModel = Callable[[np.ndarray, "np.ndarray | None"], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 def gauss_newton_batch(
@@ -106,21 +107,26 @@ def gauss_newton_batch(
     for it in range(params.max_iter):
         if not active.any():
             break
-        pos_rows = x[epoch_idx, :3]
-        pr, var, ok = model(x[:, :3])
-        ok = ok & sat_ok & np.isfinite(pr) & np.isfinite(var) & (var > 0) & active[epoch_idx]
-        rng, los = geometric_range(sat_pos_ecef_m, pos_rows)
-        clk = x[epoch_idx, 3:][np.arange(n), sys_idx] if n else np.zeros(0)
+        # Only the rows of epochs still iterating are modelled and summed: an epoch's normal
+        # equations are built from all of its own rows in the same order as over the whole
+        # set, so every epoch's iterates are the same as when all rows are evaluated.
+        rs = np.nonzero(active[epoch_idx])[0]
+        ei = epoch_idx[rs]
+        pr, var, ok = model(x[:, :3], rs)
+        ok = ok & sat_ok[rs] & np.isfinite(pr) & np.isfinite(var) & (var > 0)
+        rng, los = geometric_range(sat_pos_ecef_m[rs], x[ei, :3])
+        clk = x[ei, 3 + sys_idx[rs]]
+        onehot = row_onehot[rs]
         v = np.where(ok, pr - (rng + clk), 0.0)
         w = np.where(ok, 1.0 / np.where(ok, var, 1.0), 0.0)
-        H = np.concatenate([-np.where(ok[:, None], los, 0.0), row_onehot], axis=1)  # (n, nx)
+        H = np.concatenate([-np.where(ok[:, None], los, 0.0), onehot], axis=1)  # (rows, nx)
         Hw = H * w[:, None]
         N_rows = Hw[:, :, None] * H[:, None, :]
         b_rows = Hw * v[:, None]
-        N = sum_by_epoch(N_rows, epoch_idx, n_epochs)
-        b = sum_by_epoch(b_rows, epoch_idx, n_epochs)
-        n_used = np.bincount(epoch_idx, weights=ok.astype(float), minlength=n_epochs)
-        sys_present = sum_by_epoch(row_onehot * ok[:, None], epoch_idx, n_epochs)
+        N = sum_by_epoch(N_rows, ei, n_epochs)
+        b = sum_by_epoch(b_rows, ei, n_epochs)
+        n_used = np.bincount(ei, weights=ok.astype(float), minlength=n_epochs)
+        sys_present = sum_by_epoch(onehot * ok[:, None], ei, n_epochs)
         present = sys_present > 0
         n_clk = present.sum(axis=1)
         enough = n_used >= 3 + n_clk + params.min_extra_sats
@@ -151,7 +157,7 @@ def gauss_newton_batch(
         active[idx[done]] = False
     # final residuals / used rows at the converged states
     pos_rows = x[epoch_idx, :3]
-    pr, var, ok = model(x[:, :3])
+    pr, var, ok = model(x[:, :3], None)
     ok = ok & sat_ok & np.isfinite(pr) & np.isfinite(var)
     rng, los = geometric_range(sat_pos_ecef_m, pos_rows)
     clk = x[epoch_idx, 3:][np.arange(n), sys_idx] if n else np.zeros(0)
@@ -278,8 +284,8 @@ def solve_wls(table: RangeTable, params: WlsParams | None = None, method: str = 
     var = t.sigma_m**2
     usable = t.usable.copy()
 
-    def model(_pos):
-        return pr, var, usable
+    def model(_pos, rows):
+        return (pr, var, usable) if rows is None else (pr[rows], var[rows], usable[rows])
 
     if x0_ecef_m is None:
         x0 = np.where(np.isfinite(table.ref_pos_ecef_m), table.ref_pos_ecef_m, 0.0)

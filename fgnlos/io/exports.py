@@ -26,7 +26,6 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from xml.sax.saxutils import escape
 
 import numpy as np
 import pymap3d
@@ -146,6 +145,14 @@ _POS_HEADER = (
     "% (lat/lon/height=WGS84/ellipsoidal,Q=1:fix,2:float,3:sbas,4:dgps,5:single,6:ppp,ns=# of satellites)\n"
     "%  GPST                  latitude(deg) longitude(deg)  height(m)   Q  ns   sdn(m)   sde(m)   sdu(m)  sdne(m)  sdeu(m)  sdun(m) age(s)  ratio\n"
 )
+
+
+def escape(text: str) -> str:
+    """XML character data: ``&``, ``<``, ``>`` escaped (as ``xml.sax.saxutils.escape``, whose
+    import pulls in urllib, http and email: 50 ms of a 1 s run)."""
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+
+
 _GPS_EPOCH = __import__("datetime").datetime(1980, 1, 6)
 
 
