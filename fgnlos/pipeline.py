@@ -11,6 +11,7 @@ it. This module validates, runs and writes; it holds no algorithm.
 
 from __future__ import annotations
 
+import functools
 import logging
 import platform
 from pathlib import Path
@@ -58,7 +59,13 @@ def write_outputs(out_dir: Path, cfg: dict, result: RunResult, figures: bool = T
 
 
 def software_versions() -> dict:
-    import importlib.metadata as md
+    """Versions of Python and the main packages (a fresh dict each call)."""
+    return dict(_software_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _software_versions() -> dict:
+    import importlib.metadata as md  # 15 ms to import, 10 ms per look-up round: read once per process
 
     out = {"python": platform.python_version()}
     for pkg in ("fgnlos", "numpy", "scipy", "gtsam", "open3d-cpu", "pymap3d"):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
@@ -50,6 +51,16 @@ def _fmt(v, nd):
     return f"{v:.{nd}f}"
 
 
+def _fmt_col(values, nd: int) -> list[str]:
+    """Each value with ``nd`` decimals, "" where not finite (as :func:`_fmt`)."""
+    f = f"{{:.{nd}f}}".format
+    return [f(v) if math.isfinite(v) else "" for v in np.asarray(values, dtype=float).tolist()]
+
+
+def _int_col(values) -> list[int]:
+    return [int(v) for v in np.asarray(values).tolist()]
+
+
 def solution_csv_text(solutions: list[Solution], errors: dict[str, ErrorSeries] | None) -> str:
     """CSV text: one row per epoch and method, header included.
 
@@ -70,19 +81,21 @@ def solution_csv_text(solutions: list[Solution], errors: dict[str, ErrorSeries] 
         lat, lon, h = pymap3d.ecef2geodetic(p[:, 0], p[:, 1], p[:, 2])
         err = errors.get(sol.method) if errors else None
         sig = sol.sigma_enu_m
-        for k in range(len(sol.epoch_time_s)):
-            row = [
-                sol.method, int(week[k]), f"{tow[k]:.3f}",
-                _fmt(p[k, 0], 3), _fmt(p[k, 1], 3), _fmt(p[k, 2], 3),
-                _fmt(float(lat[k]), 9), _fmt(float(lon[k]), 9), _fmt(float(h[k]), 3),
-                int(sol.n_used[k]), int(sol.n_nlos[k]), int(sol.n_corrected[k]),
-            ]
-            if has_truth:
-                row += [_fmt(float(err.err_h_m[k]), 3) if err else "", _fmt(float(err.err_3d_m[k]), 3) if err else ""]
-            if has_sigma:
-                row += [_fmt(float(v), 3) for v in sig[k]] if sig is not None else ["", "", ""]
-            row += [int(sol.n_downweighted[k]), _fmt(float(sol.hdop[k]), 2), str(sol.status[k] or "")]
-            w.writerow(row)
+        n = len(sol.epoch_time_s)
+        empty = [""] * n
+        # column by column (one format call per value, no per-row Python indexing of arrays)
+        cols = [
+            [sol.method] * n, _int_col(week), [f"{v:.3f}" for v in np.asarray(tow, float).tolist()],
+            _fmt_col(p[:, 0], 3), _fmt_col(p[:, 1], 3), _fmt_col(p[:, 2], 3),
+            _fmt_col(lat, 9), _fmt_col(lon, 9), _fmt_col(h, 3),
+            _int_col(sol.n_used), _int_col(sol.n_nlos), _int_col(sol.n_corrected),
+        ]
+        if has_truth:
+            cols += [_fmt_col(err.err_h_m, 3), _fmt_col(err.err_3d_m, 3)] if err else [empty, empty]
+        if has_sigma:
+            cols += [_fmt_col(sig[:, j], 3) for j in range(3)] if sig is not None else [empty, empty, empty]
+        cols += [_int_col(sol.n_downweighted), _fmt_col(sol.hdop, 2), [str(v or "") for v in sol.status]]
+        w.writerows(zip(*cols))
     return buf.getvalue()
 
 

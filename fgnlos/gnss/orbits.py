@@ -171,8 +171,10 @@ def _select(tab, usable: np.ndarray, sat: np.ndarray, t: np.ndarray, letter: str
     """
     max_age = MAX_AGE_S[letter]
     out = np.full(len(sat), -1, dtype=np.int64)
-    for s in np.unique(sat):
-        rows = np.flatnonzero(sat == s)
+    # rows of each satellite by integer compares on the inverse index, not string compares
+    sats, sat_k = np.unique(sat, return_inverse=True)
+    for k, s in enumerate(sats):
+        rows = np.flatnonzero(sat_k == k)
         cand = np.flatnonzero((tab.sat == s) & usable)
         if cand.size == 0:
             continue
