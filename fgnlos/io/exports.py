@@ -97,7 +97,7 @@ def tum_text(track: Track, origin_ecef_m: np.ndarray) -> str:
         "# timestamp tx ty tz qx qy qz qw\n"
     )
     body = np.column_stack([track.time_s, enu, q])
-    lines = [f"{r[0]:.4f} {r[1]:.4f} {r[2]:.4f} {r[3]:.4f} {r[4]:.9f} {r[5]:.9f} {r[6]:.9f} {r[7]:.9f}" for r in body]
+    lines = [f"{r[0]:.4f} {r[1]:.4f} {r[2]:.4f} {r[3]:.4f} {r[4]:.9f} {r[5]:.9f} {r[6]:.9f} {r[7]:.9f}" for r in body.tolist()]
     return head + "\n".join(lines) + ("\n" if lines else "")
 
 
@@ -116,7 +116,7 @@ def kml_text(tracks: list[Track], name: str = "fgnlos") -> str:
         colour = "ff000000" if tr.name == "truth" else _KML_COLOURS[i % len(_KML_COLOURS)]
         parts.append(f'<Style id="s{i}"><LineStyle><color>{colour}</color><width>{3 if tr.name == "truth" else 2}</width></LineStyle></Style>')
     for i, tr in enumerate(tracks):
-        coords = " ".join(f"{lo:.9f},{la:.9f},{h:.3f}" for lo, la, h in _geodetic(tr)) if len(tr.time_s) else ""
+        coords = " ".join(f"{lo:.9f},{la:.9f},{h:.3f}" for lo, la, h in _geodetic(tr).tolist()) if len(tr.time_s) else ""
         parts.append(
             f"<Placemark><name>{escape(tr.name)}</name><styleUrl>#s{i}</styleUrl>"
             f"<LineString><altitudeMode>absolute</altitudeMode><coordinates>{coords}</coordinates></LineString></Placemark>"
@@ -135,8 +135,8 @@ def geojson_obj(tracks: list[Track]) -> dict:
         g = _geodetic(tr) if len(tr.time_s) else np.zeros((0, 3))
         feats.append({
             "type": "Feature",
-            "geometry": {"type": "LineString", "coordinates": [[round(float(a), 9), round(float(b), 9), round(float(c), 3)] for a, b, c in g]},
-            "properties": {"name": tr.name, "gps_time_s": [round(float(t), 3) for t in tr.time_s]},
+            "geometry": {"type": "LineString", "coordinates": [[round(a, 9), round(b, 9), round(c, 3)] for a, b, c in g.tolist()]},
+            "properties": {"name": tr.name, "gps_time_s": [round(t, 3) for t in np.asarray(tr.time_s, float).tolist()]},
         })
     return {"type": "FeatureCollection", "features": feats}
 
@@ -181,10 +181,10 @@ def pos_text(sol: Solution, program: str = "fgnlos", inputs: tuple = ()) -> str:
     if t.size:
         lat, lon, h = ecef_to_geodetic_rad(np.asarray(sol.pos_ecef_m, float)[ok])
         lat, lon, h = np.atleast_1d(np.degrees(lat)), np.atleast_1d(np.degrees(lon)), np.atleast_1d(h)
-        ns = np.asarray(sol.n_used)[ok]
-        for k in range(t.size):
-            lines.append(f"{_gpst_str(t[k])} {lat[k]:14.9f} {lon[k]:14.9f} {h[k]:10.4f} {5:3d} {int(ns[k]):3d} "
-                         f"{0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:6.2f} {0.0:6.1f}\n")
+        ns = np.asarray(sol.n_used)[ok].astype(int)
+        zeros = f"{0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:8.4f} {0.0:6.2f} {0.0:6.1f}\n"
+        for tk, la, lo, hk, nk in zip(t.tolist(), lat.tolist(), lon.tolist(), h.tolist(), ns.tolist()):
+            lines.append(f"{_gpst_str(tk)} {la:14.9f} {lo:14.9f} {hk:10.4f} {5:3d} {nk:3d} " + zeros)
     return "".join(lines)
 
 
