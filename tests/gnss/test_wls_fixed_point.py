@@ -6,8 +6,8 @@ Gauss-Newton iterate and modelling only the rows of epochs still iterating. The
 reference below solves each epoch alone: its own ENU elevation and Sagnac range, the
 model re-evaluated at each iterate, the weighted problem solved by ``lstsq`` on the
 whitened rows, iterated to a 1e-9 m step. The batched fixes must sit on that fixed
-point to 1 mm (the batched stop rule, a step below 1e-4 m on a near-linear problem,
-leaves them within micrometres).
+point to 1 um (the batched stop rule, a step below 1e-4 m, leaves them far closer:
+Gauss-Newton on pseudoranges converges quadratically).
 """
 
 from __future__ import annotations
@@ -80,6 +80,7 @@ def test_batched_wls_is_the_per_epoch_fixed_point(tst_dir):
                                table.system[r], use, x0, nav, params)
         assert step < 1e-6, f"reference did not converge at epoch {e}"
         worst = max(worst, float(np.linalg.norm(pos[e] - p)))
-    # measured: python -m pytest tests/gnss/test_wls_fixed_point.py prints nothing; worst was < 1e-5 m
-    print(f"worst {worst:.3e} m")
-    assert worst < 1e-3, f"batched WLS {worst * 1e3:.3f} mm off the per-epoch fixed point"
+    # measured 4.7e-8 m (print `worst` and run: python -m pytest -s tests/gnss/test_wls_fixed_point.py).
+    # The bound is the micrometre to which the WLS fixes must not move, not a fit: a model
+    # frozen after the second iterate moves them 0.14 mm, a 3 cm stop rule 0.02 mm.
+    assert worst < 1e-6, f"batched WLS {worst * 1e6:.2f} um off the per-epoch fixed point"
