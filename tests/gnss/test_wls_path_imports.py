@@ -10,7 +10,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-UNUSED = ("gtsam", "open3d", "matplotlib", "scipy", "rosbags", "hatanaka", "ncompress", "shapely", "lzf")
+# tqdm (35 ms) only for a shown progress bar; xml.sax.saxutils would pull in urllib.request, http and email (50 ms)
+UNUSED = ("gtsam", "open3d", "matplotlib", "scipy", "rosbags", "hatanaka", "ncompress", "shapely", "lzf", "tqdm", "xml")
 
 
 def test_wls_run_imports_only_what_it_needs(tst_dir, tmp_path):
