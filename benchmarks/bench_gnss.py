@@ -115,6 +115,9 @@ def main() -> int:
            str(ROOT / "configs" / "urbannav_tst_20190428.yaml"), "-q", "--out", str(tmp / "cli"), "--set", "data.tow_start=",
            "--set", "data.tow_end=", "--set", "output.figures=false", "--set", "methods=wls"]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    # An installed fgnlos runs from compiled bytecode (pip compiles on install); a shell with
+    # PYTHONDONTWRITEBYTECODE would make every timed run compile all of fgnlos again (~60-90 ms).
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     subprocess.run(cli, check=True, capture_output=True, env=env)  # warm the bytecode cache
     ts = []
     for _ in range(N_CLI):
