@@ -45,14 +45,8 @@ def atomic_write_text(path: Path, text: str) -> None:
         raise
 
 
-def _fmt(v, nd):
-    if v is None or (isinstance(v, float) and not np.isfinite(v)):
-        return ""
-    return f"{v:.{nd}f}"
-
-
 def _fmt_col(values, nd: int) -> list[str]:
-    """Each value with ``nd`` decimals, "" where not finite (as :func:`_fmt`)."""
+    """Each value with ``nd`` decimals, "" where not finite."""
     f = f"{{:.{nd}f}}".format
     return [f(v) if math.isfinite(v) else "" for v in np.asarray(values, dtype=float).tolist()]
 
