@@ -12,8 +12,8 @@ Studies (each one CSV + one markdown table in ``--out``, the paper's values besi
 
 One job = one (study, canyon, seed): the drive comes from the simulator
 source (:func:`fgnlos.drives.sim.load_sim`) and is scanned once; every noise
-level of the study is perceived from the same scans
-(:func:`fgnlos.drives.sim.perceive_variants`) and solved by the one loop
+level of the study is perceived from the same scans by the preset's own chain
+(:func:`perceive_levels`: ``lidar.prior``, ``lidar.map_s``) and solved by the one loop
 (:func:`fgnlos.run.solve_drive`, methods ``wls`` and ``wls_nc``); the noise of level sigma is sigma times
 one fixed unit-normal draw of the seed, so levels differ only in the noise
 size. Jobs run in worker processes (``--workers``) and are aggregated in job
@@ -91,7 +91,7 @@ def run_job(job: SweepJob) -> JobResult:
     """Simulate, scan once, perceive every level, correct (paper eq. 7-9), solve WLS, evaluate."""
     from dataclasses import replace
 
-    from fgnlos.drives.sim import keep_correction_in_band, load_sim, perceive_variants
+    from fgnlos.drives.sim import keep_correction_in_band, load_sim
     from fgnlos.evaluation.metrics import errors_against_truth
     from fgnlos.methods import parse_method
     from fgnlos.run import solve_drive, solve_method, validate_config
@@ -115,7 +115,7 @@ def run_job(job: SweepJob) -> JobResult:
         headings, heights = [sim.heading_meas_rad], [sim.height_list]
     else:
         raise ConfigError("study", f"unknown study {job.study!r}")
-    facade_sets, _ = perceive_variants(sim, wls, cfg, headings, heights)
+    facade_sets = perceive_levels(sim, wls, cfg, headings, heights)
 
     def err(sol):
         return errors_against_truth(sol, sim.truth, 0.05).err_h_m
@@ -141,6 +141,63 @@ def run_job(job: SweepJob) -> JobResult:
                 band_sats[key] = sorted(set(table.sat[in_band].tolist()))
     return JobResult(job, sim.n_epochs, errs, levels, detected, sim.labels.kind[rows] != 0,
                      table.epoch_idx[rows], band_rows, band_sats, time.perf_counter() - t0)
+
+
+def perceive_levels(sim, wls, cfg: dict, headings_rad: list, height_lists: list) -> list[list]:
+    """Facades per epoch for each (measured heading, height list) level, by the presets' own chain.
+
+    The chain is :func:`fgnlos.drives.sim.perceive_drive`'s: heights looked up at
+    ``lidar.prior`` ('wls' or the smoothed 'window' fix), Algorithms 1-2 on the
+    scan nearest each epoch (none within ``lidar.max_age_s``: no frame), and with
+    ``lidar.map_s`` > 0 the facade map posed by the odometer and the level's
+    heading. A level's heading is the INS yaw everywhere the drive uses one
+    (perception, the window prior's dead-reckoned step, the map's pose), and its
+    height list is the one Algorithm 2 reads, so a level differs from level 0
+    only in the noise the study adds. Each scan is generated once for all levels.
+    """
+    import copy
+
+    from fgnlos.drives.sim import _height_priors, nearest_frames, perception_settings
+    from fgnlos.gnss.geometry import ecef_to_geodetic_rad
+    from fgnlos.lidar.heights import PointHeightList
+    from fgnlos.lidar.perception import detect_facades
+    from fgnlos.lidar.transform import SensorPose
+    from fgnlos.lidar.types import Facades
+    from fgnlos.nlos.facade_map import map_facades
+
+    if len(headings_rad) != len(height_lists):
+        raise ValueError("perceive_levels: one heading series per height list")
+    st = perception_settings(cfg.get("lidar") or {})
+    if st.source != "scan":
+        raise ConfigError("lidar.source", f"the sweeps perturb perception, which needs 'scan', got {st.source!r}")
+    if st.heading not in ("estimate", "ins"):
+        raise ConfigError("lidar.heading", f"the sweeps perturb the INS yaw, which needs 'estimate' or 'ins', "
+                                           f"got {st.heading!r}")
+    views = []
+    for h, hl in zip(headings_rad, height_lists):
+        v = copy.copy(sim)  # the drive as its level sees it: same scans and truth, the level's yaw and heights
+        v.heading_meas_rad, v.height_list = np.asarray(h, float), hl
+        views.append(v)
+    priors, by_heading = [], {}
+    for v in views:
+        key = v.heading_meas_rad.tobytes() if st.prior == "window" else b""
+        if key not in by_heading:
+            by_heading[key] = _height_priors(v, wls, cfg, st.prior, st.mparams)
+        priors.append(by_heading[key])
+    lists = [PointHeightList(np.asarray(la), np.asarray(lo), np.asarray(h)) for _, la, lo, h in height_lists]
+    k_scan, has_frame = nearest_frames(sim.lidar_times_s, sim.epoch_time_s, st.max_age_s)
+    out = [[None] * sim.n_epochs for _ in views]
+    for k in np.flatnonzero(has_frame):
+        scan = sim.lidar_scan(int(k_scan[k]))
+        for i, v in enumerate(views):
+            la, lo, hh = ecef_to_geodetic_rad(priors[i][k])
+            llh = (float(np.degrees(la)), float(np.degrees(lo)), float(hh))
+            pose = SensorPose(heading_rad=float(v.heading_meas_rad[k]), body_T_lidar=sim.body_T_lidar)
+            out[i][int(k)], _, _ = detect_facades(scan, st.params, pose=pose, height_list=lists[i], receiver_llh=llh)
+    if st.map_s > 0:
+        out = [map_facades([Facades.empty() if f is None else f for f in frames], sim.epoch_time_s, sim.speed_mps,
+                           v.heading_meas_rad, st.mparams, sim.params.seed) for frames, v in zip(out, views)]
+    return out
 
 
 def plan_jobs(study: str, trials: int, duration_s: float, seed0: int = 1, overrides: tuple = ()) -> list[SweepJob]:

@@ -121,3 +121,30 @@ def test_bad_sweep_arguments_are_one_line_errors(capsys):
     assert "--workers" in capsys.readouterr().err
     with pytest.raises(ConfigError, match="sim.city.bogus"):
         run_sweep("tables-4-5", "/tmp/never", quick=True, workers=1, overrides=("sim.city.bogus=1",))
+
+
+def _facade_key(frames):
+    return [None if f is None else (f.n, np.round(f.e_enu_m, 6).tolist(), np.round(f.f_enu_m, 6).tolist())
+            for f in frames]
+
+
+def test_sweep_level_zero_is_the_presets_perception():
+    """The sweep perceives as ``fgnlos run`` does with the preset (facade map, smoothed-position heights):
+    level 0 gives the run's facades, and a yaw level moves the map's pose too."""
+    from fgnlos.drives.sim import load_sim, perceive_drive
+    from fgnlos.sweep import perceive_levels
+
+    cfg = load_config(CONFIG_DIR / "sim_canyon2.yaml", ["sim.seed=2", "sim.duration_s=14", *QUICK["overrides"]])
+    assert cfg["lidar"]["map_s"] > 0 and cfg["lidar"]["prior"] == "window"  # the case the presets run
+    drive = load_sim(cfg, set(), progress=False)
+    sim = drive.source
+    ref, _ = perceive_drive(sim, drive.wls, cfg, progress=False)
+    hd = [sim.heading_meas_rad, measured_heading(sim.heading_rad, 6.0, 2)]
+    lv = perceive_levels(sim, drive.wls, cfg, hd, [sim.height_list] * 2)
+    assert _facade_key(lv[0]) == _facade_key(ref)
+    # the map keeps facades of earlier frames: more facades than the frames alone at the end of the drive
+    frame_only, _ = perceive_drive(sim, drive.wls, {**cfg, "lidar": {**cfg["lidar"], "map_s": 0}}, progress=False)
+    assert sum(f.n for f in ref[-5:]) > sum(f.n for f in frame_only[-5:] if f is not None)
+    assert _facade_key(lv[1]) != _facade_key(lv[0])
+    with pytest.raises(ConfigError, match="lidar.source"):
+        perceive_levels(sim, drive.wls, {**cfg, "lidar": {**cfg["lidar"], "source": "truth"}}, hd, [sim.height_list] * 2)
