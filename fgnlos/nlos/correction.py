@@ -123,6 +123,72 @@ def _choose(u, g: FacadeGeometry, exclude_idx=None) -> Reflection:
     )
 
 
+def _inside(P, g: FacadeGeometry, fi):
+    """Whether points P (m,3) lie on the rectangles of facades fi (m,) (P already in their planes)."""
+    s = np.einsum("mj,mj->m", P - g.e[fi], g.along[fi])
+    L = g.length_m[fi]
+    top = g.top_e_z_m[fi] + (g.top_f_z_m[fi] - g.top_e_z_m[fi]) * np.divide(s, L, out=np.zeros_like(s), where=L > 0)
+    return g.valid[fi] & (s >= 0) & (s <= L) & (P[:, 2] >= g.bottom_z_m[fi]) & (P[:, 2] <= top)
+
+
+def double_bounce(u, g: FacadeGeometry):
+    """Shortest valid double reflection (satellite -> facade i -> facade j -> antenna) per satellite.
+
+    Image method twice: with plane j written n.x + d = 0, the antenna's image
+    in j is I1 = -2 d_j n_j and that image's image in i is
+    I2 = I1 - 2 (n_i.I1 + d_i) n_i. The incoming ray meets i at
+    P_i = I2 + t u (t > 0, in plane i), leaves toward I1 and meets j at P_j on
+    the segment P_i -> I1; the far-field extra path over the direct one is
+    -u . I2 (for the two walls of a street, 2 (d_i + d_j)-ish cos(el) cos(daz):
+    the width of the street, not the distance to one wall, sets the delay).
+    Valid when u is in front of i, both points lie on their rectangles, and no
+    other facade cuts the three legs. Returns (delay_m (n,), NaN when none;
+    valid (n,)). Used for NLOS satellites that no single facade can reflect.
+    """
+    u = np.asarray(u, float).reshape(-1, 3)
+    n_sat, k = len(u), g.n
+    delay = np.full(n_sat, np.nan)
+    if n_sat == 0 or k < 2:
+        return delay, np.zeros(n_sat, bool)
+    ii, jj = np.nonzero(~np.eye(k, dtype=bool))  # ordered pairs, first bounce i, last bounce j
+    I1 = -2.0 * g.distance_m[jj, None] * g.normal[jj]  # (p,3)
+    I2 = I1 - 2.0 * (np.einsum("pj,pj->p", g.normal[ii], I1) + g.distance_m[ii])[:, None] * g.normal[ii]
+    # I1 must be in front of i (the reflection off i heads toward j's side)
+    front = np.einsum("pj,pj->p", g.normal[ii], I1) + g.distance_m[ii] > 1e-6
+    for q in range(n_sat):
+        nu = g.normal[ii] @ u[q]
+        ok = front & (nu > 1e-9) & g.valid[ii] & g.valid[jj]
+        if not ok.any():
+            continue
+        p_idx = np.flatnonzero(ok)
+        a, b = ii[p_idx], jj[p_idx]
+        t = -(np.einsum("pj,pj->p", g.normal[a], I2[p_idx]) + g.distance_m[a]) / nu[p_idx]
+        Pi = I2[p_idx] + t[:, None] * u[q]
+        w = I1[p_idx] - Pi  # P_i -> I1
+        den = np.einsum("pj,pj->p", g.normal[b], w)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = -(np.einsum("pj,pj->p", g.normal[b], Pi) + g.distance_m[b]) / den
+        Pj = Pi + tau[:, None] * w
+        good = (t > 0) & np.isfinite(tau) & (tau > 1e-6) & (tau < 1 - 1e-6) & _inside(Pi, g, a) & _inside(Pj, g, b)
+        extra = -(I2[p_idx] @ u[q])
+        good &= extra > 0
+        if not good.any():
+            continue
+        c = np.flatnonzero(good)
+        c = c[np.argsort(extra[c])]
+        for r in c:  # shortest first; the first unobstructed pair wins
+            # the wall of the last bounce can still cut the leg to the satellite (it is what blocks
+            # the direct ray); the inner legs end on the two walls, which cannot cut them
+            not_i = np.arange(k) != a[r]
+            neither = not_i & (np.arange(k) != b[r])
+            sat_leg = np.isfinite(ray_hits(Pi[r], u[q], g)) & not_i
+            inner = np.isfinite(ray_hits(Pi[r], Pj[r] - Pi[r], g, t_max=1.0)) | np.isfinite(ray_hits(Pj[r], -Pj[r], g, t_max=1.0))
+            if not (sat_leg.any() or (inner & neither).any()):
+                delay[q] = extra[r]
+                break
+    return delay, np.isfinite(delay)
+
+
 @dataclass
 class NlosApplied:
     """A RangeTable after NLOS handling, with what was done to each row.
@@ -286,6 +352,13 @@ def apply_nlos(
         plane_pt[nl[ok]] = g.e[r.reflector_idx[ok]]
         plane_n[nl[ok]] = g.normal[r.reflector_idx[ok]]
         bad = nl[~ok]
+        if p.double_bounce and len(bad):
+            # no single facade reflects it: a bounce between two facades (the two walls of
+            # the street); a frozen correction, no single mirror plane for the graph's factor
+            d2, ok2 = double_bounce(az_el_to_enu(table.azim_rad[bad], table.elev_rad[bad]), g)
+            delay[bad[ok2]] = d2[ok2]
+            has_delay[bad[ok2]] = True
+            bad = bad[~ok2]
         if p.no_reflector == "paper":
             delay[bad] = paper_delay_m(fac.alpha_m[blocking[bad]], table.elev_rad[bad])
             has_delay[bad] = True

@@ -63,6 +63,13 @@ class NlosParams:
         flagged row: with 0.3 m on the tuning drives (seed 11, both presets) the
         wls_nc_reflector error rose (10.6 -> 13.2 m, 26.5 -> 27.4 m), since the
         reflected rows just behind an edge lose their correction too.
+    double_bounce : ``wls_nc_reflector`` corrects an NLOS satellite that no single
+        facade reflects with the shortest unobstructed double reflection between
+        two facades (``correction.double_bounce``), before ``no_reflector``
+        applies. In a street canyon a low satellite behind one wall reaches the
+        antenna off both walls; the single model finds no reflector for it and
+        down-weighting leaves its 20-30 m bias in the fix (simulated tuning seeds
+        11-13, both presets: most double-bounce rows fell to 'downweight').
     """
 
     s_threshold_deg2: float = 10.0
@@ -73,6 +80,7 @@ class NlosParams:
     no_reflector_sigma_scale: float = 3.0
     delay_sigma_frac: float = 0.1
     diffraction_excess_m: float = 0.0
+    double_bounce: bool = True
 
     def __post_init__(self):
         for name in ("s_threshold_deg2", "theta_thres_deg", "joint_gap_m", "no_reflector_sigma_scale", "delay_sigma_frac",
@@ -98,7 +106,12 @@ class NlosParams:
                 raise ConfigError(f"{prefix}.{key}", f"unknown key (known: {', '.join(sorted(known))})")
         out = {}
         for key, v in d.items():
-            if key != "no_reflector":
+            if key == "double_bounce":
+                b = {"true": True, "1": True, "yes": True, "on": True, "false": False, "0": False, "no": False, "off": False}
+                if not isinstance(v, bool) and str(v).strip().lower() not in b:
+                    raise ConfigError(f"{prefix}.{key}", f"must be true or false, got {v!r}")
+                v = v if isinstance(v, bool) else b[str(v).strip().lower()]
+            elif key != "no_reflector":
                 try:
                     v = float(v)
                 except (TypeError, ValueError):
