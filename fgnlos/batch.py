@@ -153,7 +153,7 @@ def run_jobs(jobs: list[Job], workers: int = 1, dask: str | None = None, progres
     """
     from functools import partial
 
-    from tqdm import tqdm
+    from fgnlos.progress import progress_bar
 
     if workers < 1:
         raise ConfigError("--workers", f"must be at least 1, got {workers}")
@@ -164,7 +164,7 @@ def run_jobs(jobs: list[Job], workers: int = 1, dask: str | None = None, progres
             results[i] = completed_metrics(out_dir, j)
         log.info("resume: %d of %d jobs already complete", sum(r is not None for r in results), len(jobs))
     todo = [i for i, r in enumerate(results) if r is None]
-    bar = tqdm(total=len(todo), desc="jobs", disable=not progress, delay=2.0)
+    bar = progress_bar(total=len(todo), desc="jobs", disable=not progress, delay=2.0)
 
     def done(i, r):
         results[i] = r

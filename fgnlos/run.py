@@ -335,10 +335,10 @@ def solve_drive(job: Job, drive: Drive, progress: bool = True, map_cache: dict |
     imu_cache: dict = {}
     sols: list[Solution] = []
     bar = None
-    if progress and len(job.specs) >= 2:  # tqdm (35 ms to import) only when a bar can be shown
-        from tqdm import tqdm
+    from fgnlos.progress import on_terminal, progress_bar
 
-        bar = tqdm(job.specs, desc="methods", leave=False, delay=2.0)
+    if progress and len(job.specs) >= 2 and on_terminal():  # tqdm (35 ms to import) only when a bar is shown
+        bar = progress_bar(job.specs, desc="methods", leave=False, delay=2.0)
     for spec in job.specs if bar is None else bar:
         if bar is not None:
             bar.set_postfix_str(spec.name)

@@ -218,7 +218,7 @@ def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.nda
     the NLOS methods flag it in solution.csv's status). ``workers`` > 1 scans
     and perceives the epochs in that many forked processes (epochs are
     independent; the result is the same list)."""
-    from tqdm import tqdm
+    from fgnlos.progress import progress_bar
 
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad
     from fgnlos.lidar.heights import PointHeightList
@@ -240,7 +240,7 @@ def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.nda
             with mp.get_context("fork").Pool(int(workers)) as pool:
                 res = pool.map(_perceive_epoch, jobs, chunksize=max(1, len(jobs) // (8 * int(workers))))
         else:
-            res = [_perceive_epoch(j) for j in tqdm(jobs, desc="perception", disable=not progress, leave=False)]
+            res = [_perceive_epoch(j) for j in progress_bar(jobs, desc="perception", disable=not progress, leave=False)]
     finally:
         _WORKER.clear()
     out: list = [None] * sim.n_epochs

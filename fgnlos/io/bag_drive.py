@@ -235,12 +235,12 @@ def write_lidar(bag: Bag, topic: str, clock: BagClock, out_dir: Path, every: int
     from fgnlos.io.lidar_bag import pointcloud2_to_cloud
     from fgnlos.lidar.pcd import write_pcd
 
-    from tqdm import tqdm
+    from fgnlos.progress import progress_bar
 
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = []
     total = sum(int(getattr(c, "msgcount", 0) or 0) for c in bag.connection(topic, CLOUD)) or None
-    bar = tqdm(bag.raw_messages(topic, CLOUD), total=total, desc=f"scans {topic}", unit="scan", delay=2.0, leave=False)
+    bar = progress_bar(bag.raw_messages(topic, CLOUD), total=total, desc=f"scans {topic}", unit="scan", delay=2.0, leave=False)
     for i, (_conn, _t, raw) in enumerate(bar):
         if i % every:
             continue

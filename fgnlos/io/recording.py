@@ -305,9 +305,9 @@ def facades_per_epoch(frames: FrameProvider, epoch_time_s, heading: HeadingTable
             with mp.get_context("fork").Pool(int(workers)) as pool:
                 res = pool.map(_perceive_one, jobs, chunksize=max(1, len(jobs) // (8 * int(workers))))
         else:
-            from tqdm import tqdm
+            from fgnlos.progress import progress_bar
 
-            res = [_perceive_one(j) for j in tqdm(jobs, desc="perception", disable=not progress, leave=False)]
+            res = [_perceive_one(j) for j in progress_bar(jobs, desc="perception", disable=not progress, leave=False)]
     finally:
         _WORKER.clear()
     out: list = [None] * len(ok)

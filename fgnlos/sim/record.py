@@ -313,7 +313,7 @@ def record_drive(cfg: dict, out_dir, bag: bool = False, progress: bool = True) -
     recording leaves no folder that looks complete.
     """
     import yaml
-    from tqdm import tqdm
+    from fgnlos.progress import progress_bar
 
     from fgnlos.gnss.corrections import KLOBUCHAR_DEFAULT_ALPHA, KLOBUCHAR_DEFAULT_BETA
     from fgnlos.gnss.rinex_write import write_nav, write_obs
@@ -388,7 +388,7 @@ def record_drive(cfg: dict, out_dir, bag: bool = False, progress: bool = True) -
         (tmp / "sim_params.yaml").write_text(yaml.safe_dump(sp.to_dict(), sort_keys=False))
         # ---- LiDAR ----
         t2 = time.perf_counter()
-        scans = tqdm(sim.lidar_scans(), total=len(sim.lidar_times_s), desc="record scans", unit="scan",
+        scans = progress_bar(sim.lidar_scans(), total=len(sim.lidar_times_s), desc="record scans", unit="scan",
                      disable=not progress, leave=False)
         n_frames = 0
         if bag:
