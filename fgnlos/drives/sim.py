@@ -218,7 +218,7 @@ def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.nda
     the NLOS methods flag it in solution.csv's status). ``workers`` > 1 scans
     and perceives the epochs in that many forked processes (epochs are
     independent; the result is the same list)."""
-    from fgnlos.progress import progress_bar
+    from fgnlos.lidar.workers import map_frames
 
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad
     from fgnlos.lidar.heights import PointHeightList
@@ -234,13 +234,7 @@ def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.nda
         jobs.append((int(k_scan[k]), float(heading_rad[k]), (float(np.degrees(la)), float(np.degrees(lo)), float(hh))))
     _WORKER.update(sim=sim, params=params, heights=heights)
     try:
-        if workers > 1 and len(jobs) > 1:
-            import multiprocessing as mp
-
-            with mp.get_context("fork").Pool(int(workers)) as pool:
-                res = pool.map(_perceive_epoch, jobs, chunksize=max(1, len(jobs) // (8 * int(workers))))
-        else:
-            res = [_perceive_epoch(j) for j in progress_bar(jobs, desc="perception", disable=not progress, leave=False)]
+        res = map_frames(_perceive_epoch, jobs, workers, progress)
     finally:
         _WORKER.clear()
     out: list = [None] * sim.n_epochs

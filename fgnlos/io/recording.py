@@ -298,16 +298,9 @@ def facades_per_epoch(frames: FrameProvider, epoch_time_s, heading: HeadingTable
         jobs.append((int(k[e]), float(hd[j]), (float(np.degrees(la)), float(np.degrees(lo)), float(h))))
     _WORKER.update(frames=frames, params=params, heights=height_list)
     try:
-        if workers > 1 and len(jobs) > 1:
-            import multiprocessing as mp
+        from fgnlos.lidar.workers import map_frames
 
-            # fork: the workers inherit the frames, parameters and height list; only small jobs travel
-            with mp.get_context("fork").Pool(int(workers)) as pool:
-                res = pool.map(_perceive_one, jobs, chunksize=max(1, len(jobs) // (8 * int(workers))))
-        else:
-            from fgnlos.progress import progress_bar
-
-            res = [_perceive_one(j) for j in progress_bar(jobs, desc="perception", disable=not progress, leave=False)]
+        res = map_frames(_perceive_one, jobs, workers, progress)  # forked workers inherit _WORKER
     finally:
         _WORKER.clear()
     out: list = [None] * len(ok)
