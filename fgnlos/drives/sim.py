@@ -195,21 +195,6 @@ def nearest_frames(frame_times_s, epoch_times_s, max_age_s: float):
     return k, np.abs(ft[k] - et) <= max_age_s
 
 
-_WORKER: dict = {}  # what forked perception workers inherit (the drive, params, height list)
-
-
-def _perceive_epoch(job):
-    """Facades of one epoch: (scan index, heading [rad], receiver llh) -> Facades."""
-    from fgnlos.lidar.perception import detect_facades
-    from fgnlos.lidar.transform import SensorPose
-
-    k_scan, heading_rad, llh = job
-    sim, params, heights = _WORKER["sim"], _WORKER["params"], _WORKER["heights"]
-    pose = SensorPose(heading_rad=float(heading_rad), body_T_lidar=sim.body_T_lidar)
-    fac, _, _ = detect_facades(sim.lidar_scan(int(k_scan)), params, pose=pose, height_list=heights, receiver_llh=llh)
-    return fac
-
-
 def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.ndarray, progress: bool, max_age_s: float = 0.15,
                      workers: int = 1) -> list:
     """Algorithms 1-2 on the scan nearest each GNSS epoch, heights looked up at ``priors_ecef_m``.
@@ -218,8 +203,7 @@ def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.nda
     the NLOS methods flag it in solution.csv's status). ``workers`` > 1 scans
     and perceives the epochs in that many forked processes (epochs are
     independent; the result is the same list)."""
-    from fgnlos.lidar.workers import map_frames
-
+    from fgnlos.lidar.workers import perceive_frames
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad
     from fgnlos.lidar.heights import PointHeightList
 
@@ -232,11 +216,7 @@ def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.nda
     for k in epochs:
         la, lo, hh = ecef_to_geodetic_rad(priors_ecef_m[k])
         jobs.append((int(k_scan[k]), float(heading_rad[k]), (float(np.degrees(la)), float(np.degrees(lo)), float(hh))))
-    _WORKER.update(sim=sim, params=params, heights=heights)
-    try:
-        res = map_frames(_perceive_epoch, jobs, workers, progress)
-    finally:
-        _WORKER.clear()
+    res = perceive_frames(sim.lidar_scan, sim.body_T_lidar, jobs, params, heights, workers, progress)
     out: list = [None] * sim.n_epochs
     for k, fac in zip(epochs, res):
         out[int(k)] = fac

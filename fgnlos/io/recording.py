@@ -264,19 +264,6 @@ def _bag_frames(p: Path, topic: str, T, gnss_span_s, margin_s, time_reference_to
 
 # --------------------------------------------------------------------------- perception over frames
 
-_WORKER: dict = {}  # what each perception worker process shares (set before the fork, read-only after)
-
-
-def _perceive_one(args):
-    k_frame, heading_rad, llh = args
-    from fgnlos.lidar.perception import detect_facades
-    from fgnlos.lidar.transform import SensorPose
-
-    frames, params, heights = _WORKER["frames"], _WORKER["params"], _WORKER["heights"]
-    pose = SensorPose(heading_rad=float(heading_rad), body_T_lidar=frames.body_T_lidar)
-    fac, _, _ = detect_facades(frames.points(int(k_frame)), params, pose=pose, height_list=heights, receiver_llh=llh)
-    return fac
-
 
 def facades_per_epoch(frames: FrameProvider, epoch_time_s, heading: HeadingTable, prior_ecef_m, params=None,
                       height_list=None, max_age_s: float = 0.15, workers: int = 1, progress: bool = False) -> list:
@@ -296,13 +283,9 @@ def facades_per_epoch(frames: FrameProvider, epoch_time_s, heading: HeadingTable
     for j, e in enumerate(np.flatnonzero(ok)):
         la, lo, h = ecef_to_geodetic_rad(np.asarray(prior_ecef_m[e], float))
         jobs.append((int(k[e]), float(hd[j]), (float(np.degrees(la)), float(np.degrees(lo)), float(h))))
-    _WORKER.update(frames=frames, params=params, heights=height_list)
-    try:
-        from fgnlos.lidar.workers import map_frames
+    from fgnlos.lidar.workers import perceive_frames
 
-        res = map_frames(_perceive_one, jobs, workers, progress)  # forked workers inherit _WORKER
-    finally:
-        _WORKER.clear()
+    res = perceive_frames(frames.points, frames.body_T_lidar, jobs, params, height_list, workers, progress)
     out: list = [None] * len(ok)
     for e, f in zip(np.flatnonzero(ok), res):
         out[int(e)] = f
