@@ -32,6 +32,8 @@ import numpy as np
 
 from fgnlos.errors import InputError
 
+from .rinex_header import approx_position, common_record, header_label
+
 # Second character of a RINEX 2 type -> RINEX 3 band and attribute, per system
 # (RTKLIB 2.4.3 src/rinex.c convcode). None: the type does not exist for the system.
 _BAND_V211 = {
@@ -85,8 +87,6 @@ def parse_obs_header(lines: list[str], path, version: float, file_sys: str) -> t
     approx = None
     glo_freq: dict[str, int] = {}
     meta: dict = {"version": version, "file_system": file_sys}
-    from .rinex_obs import header_label
-
     for i, line in enumerate(lines):
         label = header_label(line)
         if label == "END OF HEADER":
@@ -111,26 +111,9 @@ def parse_obs_header(lines: list[str], path, version: float, file_sys: str) -> t
                     raise InputError(path, f"unknown RINEX 2 observation type {t!r} in '# / TYPES OF OBSERV'", i + 1)
                 types_v2.append(t)
         elif label == "APPROX POSITION XYZ":
-            try:
-                approx = np.array([float(line[0:14]), float(line[14:28]), float(line[28:42])])
-            except ValueError:
-                approx = None
-        elif label == "REC # / TYPE / VERS":
-            meta["receiver"] = " ".join(line[20:60].split())
-        elif label == "TIME OF FIRST OBS":
-            meta["time_system"] = line[48:51].strip()
-        elif label == "INTERVAL":
-            try:
-                meta["interval_s"] = float(line[:10])
-            except ValueError:
-                pass
-        elif label == "GLONASS SLOT / FRQ #":  # not in the 2.11 standard, but some converters write it
-            toks = line[4:60].split()
-            for k in range(0, len(toks) - 1, 2):
-                try:
-                    glo_freq[f"R{int(toks[k][1:]):02d}"] = int(toks[k + 1])
-                except ValueError:
-                    raise InputError(path, "garbled 'GLONASS SLOT / FRQ #' entry", i + 1) from None
+            approx = approx_position(line)
+        else:
+            common_record(label, line, meta, glo_freq, path, i + 1)
     raise InputError(path, "truncated header: no 'END OF HEADER'", len(lines))
 
 

@@ -38,6 +38,7 @@ from fgnlos.errors import InputError
 from fgnlos.parsing import is_float as _is_float
 
 from . import rinex2
+from .rinex_header import approx_position, common_record, header_label
 from .compressed import read_rinex_text
 from .gpstime import LEAP_SECONDS, calendar_to_gps_s
 from .types import ObsData
@@ -81,14 +82,6 @@ def _epoch_time(line: str, path, lineno: int) -> tuple[float, int, int]:
 def _day_start_gps_s(year: int, month: int, day: int) -> float:
     """GPS seconds of 00:00 of a GPS-time calendar day (a drive spans a few days: cached)."""
     return calendar_to_gps_s(year, month, day)
-
-
-def header_label(line: str) -> str:
-    """Header label of a line: columns 61-80, or 'END OF HEADER' wherever a shifted line ends with it."""
-    label = line[60:80].strip()
-    if label != "END OF HEADER" and line.rstrip().endswith("END OF HEADER") and len(line.rstrip()) < 80:
-        return "END OF HEADER"
-    return label
 
 
 def _version_line(lines: list[str], path) -> tuple[float, str]:
@@ -139,26 +132,9 @@ def _parse_header(lines: list[str], path, version: float) -> tuple[int, dict, di
                 raise InputError(path, f"garbled observation code {bad!r} in 'SYS / # / OBS TYPES'", i + 1)
             obs_types[pending_sys].extend(types)
         elif label == "APPROX POSITION XYZ":
-            try:
-                approx = np.array([float(line[0:14]), float(line[14:28]), float(line[28:42])])
-            except ValueError:
-                approx = None
-        elif label == "REC # / TYPE / VERS":
-            meta["receiver"] = " ".join(line[20:60].split())
-        elif label == "TIME OF FIRST OBS":
-            meta["time_system"] = line[48:51].strip()
-        elif label == "INTERVAL":
-            try:
-                meta["interval_s"] = float(line[:10])
-            except ValueError:
-                pass
-        elif label == "GLONASS SLOT / FRQ #":
-            toks = line[4:60].split()
-            for k in range(0, len(toks) - 1, 2):
-                try:
-                    glo_freq[f"R{int(toks[k][1:]):02d}"] = int(toks[k + 1])
-                except ValueError:
-                    raise InputError(path, "garbled 'GLONASS SLOT / FRQ #' entry", i + 1) from None
+            approx = approx_position(line)
+        else:
+            common_record(label, line, meta, glo_freq, path, i + 1)
     raise InputError(path, "truncated header: no 'END OF HEADER'", len(lines))
 
 
