@@ -10,8 +10,9 @@ source         GNSS rows                                     providers it can yi
                                                              (``ins.imu``), building map
                                                              (``map.buildings``), odometry CSV
                                                              (``data.odometry``), truth
-``recorded``   a ``drive.yaml`` recording: RINEX plus its    as ``rinex``, filled from the recording
-               files (:mod:`fgnlos.drives.rinex`)
+``recorded``   a ``drive.yaml`` recording: RINEX plus its    as ``rinex``, filled from the recording;
+               files (:mod:`fgnlos.drives.rinex`)            dead-reckoning odometer (Doppler speed +
+                                                             INS/IMU heading)
 ``smartloc``   libRSF/smartLoc text (:mod:`fgnlos.io`)       odometry (``odom3`` lines), truth
 ``sim``        the simulator (:mod:`fgnlos.drives.sim`)      facades (scans or the city), IMU,
                                                              odometer, truth, NLOS truth labels
@@ -33,6 +34,8 @@ import numpy as np
 
 from fgnlos.errors import ConfigError
 from fgnlos.gnss.types import RangeTable, Solution, Truth
+
+from .odometry import heading_inputs
 
 KINDS = ("rinex", "recorded", "smartloc", "sim")
 
@@ -140,6 +143,10 @@ def available_inputs(cfg: dict) -> set[str]:
         out.add("imu")
     if kind == "smartloc" or (kind in ("rinex", "recorded") and _given((cfg.get("data") or {}).get("odometry"))):
         out.add("odometry")
+    # dead reckoning of the facade map and the window prior: the simulator's odometer, or a recording's
+    # Doppler speed with a heading (fgnlos.drives.odometry.recorded_odometer; Doppler is checked on reading)
+    if kind == "sim" or (kind in ("rinex", "recorded") and heading_inputs(cfg) is not None):
+        out.add("odometer")
     return out
 
 

@@ -9,16 +9,29 @@ zero with the speed's sigma. The records become the same
 :class:`fgnlos.io.smartloc.Odometry` as smartLoc's ``odom3`` lines, so the
 graphs use them through :class:`fgnlos.io.odometry.OdometrySource` when
 ``graph.odometry`` is true.
+
+The dead-reckoning odometer of a recorded drive (:func:`recorded_odometer`)
+is a different input: the facade map (``lidar.map_s``) and the window height
+prior (``lidar.prior: window``) move the vehicle between epochs by dead
+reckoning (:func:`fgnlos.nlos.facade_map.dead_reckon`), which needs a speed
+and a heading per epoch. A recording has no wheel-speed odometer, so the
+speed comes from its GNSS Doppler: a velocity WLS per epoch
+(:func:`doppler_velocity_wls`), projected on the heading. The heading is the
+recording's INS heading table (``lidar.heading_file``), else the IMU's yaw
+(``ins.imu``: the body-z gyro integrated from the Doppler course of the first
+moving epoch). Neither comes from the truth file. It feeds no graph factor
+(the graphs have the Doppler rows themselves).
 """
 
 from __future__ import annotations
 
 import csv
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from fgnlos.errors import InputError
+from fgnlos.errors import ConfigError, InputError
 
 COLUMNS = ("time_s", "speed_mps", "yaw_rate_radps", "speed_sigma_mps", "yaw_rate_sigma_radps")
 
@@ -59,3 +72,176 @@ def read_odometry_csv(path):
     var_v = a[:, 3] ** 2
     return Odometry(a[:, 0], np.column_stack([a[:, 1], z, z]), np.column_stack([z, z, a[:, 2]]),
                     np.column_stack([var_v, var_v, var_v]), np.column_stack([z, z, a[:, 4] ** 2]))
+
+
+# --------------------------------------------------------------------------- dead-reckoning odometer
+
+DOPPLER_MIN_ROWS = 5  # velocity (3) + one clock drift per system: a single-system epoch needs 5 rows for one redundancy
+DOPPLER_REJECT_MPS = 1.0  # a range-rate residual above this is a bad Doppler (cycle slip, wrong satellite velocity)
+COURSE_MIN_SPEED_MPS = 1.0  # below this the Doppler velocity's direction is no heading
+
+
+def doppler_velocity_wls(table, pos_ecef_m, min_rows: int = DOPPLER_MIN_ROWS,
+                         reject_mps: float = DOPPLER_REJECT_MPS) -> np.ndarray:
+    """(E,3) receiver velocity [m/s, ECEF] per epoch from the Doppler rows alone; NaN where unsolved.
+
+    Model (GTSAM 4.3 ``DopplerFactor``'s, conventions.md), one clock drift
+    ``d_s`` [m/s] per constellation, equal weights::
+
+        -lambda D = u.(v_sat - v) + w_e/c (vs_x r_y + s_x v_y - vs_y r_x - s_y v_x) + d_s - c drift_sat
+
+    with ``u`` the unit line of sight from ``pos_ecef_m[epoch]`` (the WLS
+    fix: a 20 m position error turns ``u`` by 1e-6 rad, < 1 cm/s of range
+    rate). The largest residual above ``reject_mps`` is dropped and the epoch
+    solved again while the rows stay above ``min_rows``.
+    """
+    from fgnlos.gnss.constants import OMEGA_EARTH_RADPS, SPEED_OF_LIGHT_MPS
+
+    n_ep = table.n_epochs
+    out = np.full((n_ep, 3), np.nan)
+    if table.doppler_hz is None or table.sat_vel_ecef_mps is None or table.wavelength_m is None:
+        return out
+    pos = np.asarray(pos_ecef_m, float)
+    drift = table.sat_clock_drift_sps if table.sat_clock_drift_sps is not None else np.zeros(len(table.epoch_idx))
+    ok = (table.usable & np.isfinite(table.doppler_hz) & np.isfinite(table.wavelength_m)
+          & np.all(np.isfinite(table.sat_vel_ecef_mps), axis=1) & np.all(np.isfinite(table.sat_pos_ecef_m), axis=1))
+    k_sag = OMEGA_EARTH_RADPS / SPEED_OF_LIGHT_MPS
+    system = table.system
+    for k, rows in enumerate(table.epoch_rows()):
+        rows = rows[ok[rows]]
+        r = pos[k]
+        if len(rows) < min_rows or not np.all(np.isfinite(r)):
+            continue
+        s, vs = table.sat_pos_ecef_m[rows], table.sat_vel_ecef_mps[rows]
+        d = s - r
+        u = d / np.linalg.norm(d, axis=1, keepdims=True)
+        A_v = -u + k_sag * np.stack([-s[:, 1], s[:, 0], np.zeros(len(s))], axis=1)
+        dr = np.where(np.isfinite(drift[rows]), drift[rows], 0.0)
+        const = np.einsum("ij,ij->i", u, vs) + k_sag * (vs[:, 0] * r[1] - vs[:, 1] * r[0]) - SPEED_OF_LIGHT_MPS * dr
+        rhs = -table.doppler_hz[rows] * table.wavelength_m[rows] - const
+        sys_r = system[rows]
+        keep = np.ones(len(rows), bool)
+        while True:
+            systems = sorted(set(sys_r[keep].tolist()))
+            if keep.sum() < 3 + len(systems) + 1:
+                break
+            A = np.hstack([A_v[keep]] + [(sys_r[keep] == g).astype(float)[:, None] for g in systems])
+            x, *_ = np.linalg.lstsq(A, rhs[keep], rcond=None)
+            res = np.abs(A @ x - rhs[keep])
+            worst = int(np.argmax(res))
+            if res[worst] <= reject_mps:
+                out[k] = x[:3]
+                break
+            if keep.sum() - 1 < min_rows:
+                break
+            keep[np.flatnonzero(keep)[worst]] = False
+    return out
+
+
+@dataclass(frozen=True)
+class Odometer:
+    """Speed and heading per GNSS epoch for dead reckoning.
+
+    speed_mps : (E,) forward speed [m/s]; heading_rad : (E,) clockwise from north;
+    source : what they were derived from (for the log and error messages).
+    """
+
+    time_s: np.ndarray
+    speed_mps: np.ndarray
+    heading_rad: np.ndarray
+    source: str
+
+
+def heading_inputs(cfg: dict) -> str | None:
+    """Where the recorded drive's dead-reckoning heading comes from (config alone), or None."""
+    if (cfg.get("lidar") or {}).get("heading_file"):
+        return "lidar.heading_file"
+    ins_src = (cfg.get("ins") or {}).get("imu")
+    if ins_src not in (None, "", "sim"):
+        return "ins.imu"
+    return None
+
+
+def _ecef_to_enu_rows(vel_ecef, pos_ecef):
+    from fgnlos.frames import ecef_R_enu
+    from fgnlos.gnss.geometry import ecef_to_geodetic_rad
+
+    out = np.full_like(vel_ecef, np.nan)
+    for k in np.flatnonzero(np.isfinite(vel_ecef).all(axis=1) & np.isfinite(pos_ecef).all(axis=1)):
+        la, lo, _ = ecef_to_geodetic_rad(pos_ecef[k])
+        out[k] = ecef_R_enu(float(la), float(lo)).T @ vel_ecef[k]
+    return out
+
+
+def _fill_in_time(t, x, what: str, where: str):
+    """Linear interpolation of the NaN entries of ``x`` over time (ends held); InputError when all are NaN."""
+    ok = np.isfinite(x)
+    if not ok.any():
+        raise InputError(where, f"no epoch gives {what}")
+    return np.interp(t, t[ok], x[ok])
+
+
+def imu_heading_rad(imu, time_s, vel_enu, lat_rad: float) -> np.ndarray:
+    """Heading per epoch from the IMU's body-z gyro, started at the Doppler course.
+
+    The gyro's z (body z up, counter-clockwise positive) less the Earth rate's
+    vertical part ``w_e sin(lat)`` is the heading rate with the opposite sign;
+    it is integrated (trapezoid) over the IMU samples and anchored at the
+    first epoch whose Doppler speed exceeds ``COURSE_MIN_SPEED_MPS`` (its
+    course over ground: atan2(v_e, v_n)).
+    """
+    from fgnlos.gnss.constants import OMEGA_EARTH_RADPS
+
+    t_imu = np.asarray(imu.time_s, float)
+    rate = -(np.asarray(imu.gyro_radps, float)[:, 2] - OMEGA_EARTH_RADPS * np.sin(lat_rad))
+    yaw = np.r_[0.0, np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t_imu))]
+    hspeed = np.hypot(vel_enu[:, 0], vel_enu[:, 1])
+    moving = np.flatnonzero(np.isfinite(hspeed) & (hspeed > COURSE_MIN_SPEED_MPS))
+    if len(moving) == 0:
+        raise InputError(imu.source or "ins.imu", "the Doppler velocity never exceeds "
+                         f"{COURSE_MIN_SPEED_MPS:g} m/s: no course anchors the IMU heading")
+    k0 = int(moving[0])
+    course0 = np.arctan2(vel_enu[k0, 0], vel_enu[k0, 1])
+    yaw_ep = np.interp(time_s, t_imu, yaw)
+    return np.mod(course0 + yaw_ep - yaw_ep[k0], 2.0 * np.pi)
+
+
+def recorded_odometer(cfg: dict, drive, heading_table=None) -> Odometer:
+    """The dead-reckoning odometer of a recorded drive (module section doc), from its data only.
+
+    Speed: the Doppler velocity WLS at the previous WLS fixes, in the local
+    ENU frame, projected on the heading (lateral noise does not bias it);
+    epochs without a Doppler solution take the speed interpolated in time.
+    Heading: ``heading_table`` (the INS heading, :class:`fgnlos.io.recording.HeadingTable`)
+    when given, else the IMU yaw (:func:`imu_heading_rad`). A drive without
+    Doppler or without a heading source is a ConfigError on ``lidar.map_s``.
+    """
+    from .rinex import previous_fixes
+
+    t = np.asarray(drive.table.epoch_time_s, float)
+    obs_name = (cfg.get("data") or {}).get("obs") or drive.name
+    pos = previous_fixes(drive.wls, drive.table, getattr(drive.source, "approx_pos_ecef_m", None))
+    vel = doppler_velocity_wls(drive.table, pos)
+    solved = np.isfinite(vel).all(axis=1)
+    if solved.sum() < max(2, 0.5 * len(t)):
+        raise ConfigError("lidar.map_s", f"needs a Doppler-derived speed, but only {int(solved.sum())} of {len(t)} epochs "
+                          f"of {obs_name} have {DOPPLER_MIN_ROWS}+ usable Doppler observations")
+    venu = _ecef_to_enu_rows(vel, pos)
+    if heading_table is not None:
+        heading = heading_table.at(t)
+        src = f"Doppler velocity + INS heading ({heading_table.source})"
+    elif heading_inputs(cfg) == "ins.imu":
+        from fgnlos.io.recording import read_imu
+        from fgnlos.gnss.geometry import ecef_to_geodetic_rad
+
+        ins = cfg.get("ins") or {}
+        imu = read_imu(ins["imu"], ins.get("imu_rate_hz"), ins.get("body_T_imu"))
+        lat = float(ecef_to_geodetic_rad(pos[int(np.argmax(solved))])[0])
+        heading = imu_heading_rad(imu, t, venu, lat)
+        src = f"Doppler velocity + IMU yaw ({ins['imu']})"
+    else:
+        raise ConfigError("lidar.map_s", "needs a heading for dead reckoning: this drive has neither "
+                          "lidar.heading_file (an INS heading table) nor ins.imu")
+    speed = venu[:, 0] * np.sin(heading) + venu[:, 1] * np.cos(heading)
+    speed = _fill_in_time(t, speed, "a Doppler speed", obs_name)
+    return Odometer(t, speed, heading, src)

@@ -123,10 +123,17 @@ def recorded_lidar_settings(cfg: dict):
     st = perception_settings({k: v for k, v in lcfg.items() if k in PERCEPTION_KEYS})
     if st.source != "scan":
         raise ConfigError("lidar.source", "a recorded drive has only its scans (source: truth is the simulator's city)")
-    if st.prior != "wls":
-        raise ConfigError("lidar.prior", "a recorded drive looks heights up at the previous WLS fix: 'wls'")
-    if st.map_s > 0:
-        raise ConfigError("lidar.map_s", "the facade map needs the simulator's odometer; a recorded drive has none")
+    if st.map_s > 0 or st.prior == "window":
+        from .odometry import heading_inputs
+
+        key = "lidar.map_s" if st.map_s > 0 else "lidar.prior"
+        if heading_inputs(cfg) is None:
+            raise ConfigError(key, "needs a heading for dead reckoning: this drive has neither lidar.heading_file "
+                                   "(an INS heading table) nor ins.imu")
+        odo_keys = sorted(k for k in (lcfg.get("map") or {}) if k.startswith("odo_"))
+        if odo_keys:
+            raise ConfigError(f"lidar.map.{odo_keys[0]}", "is the simulator's odometer noise; a recorded drive's "
+                                                         "odometer is its Doppler speed (no noise is added)")
     if st.heading == "ins" and not lcfg.get("heading_file"):
         raise ConfigError("lidar.heading", "is 'ins' but the drive has no INS heading table (set lidar.heading_file)")
     if st.heading in ("truth", "track") and not cfg["data"].get("truth"):
@@ -141,8 +148,15 @@ def lidar_facades(cfg: dict, drive: Drive):
 
     Frames, heading table and height list are opened here (bad files fail
     before any method runs); the heading of ``lidar.heading: estimate`` is
-    the course of the drive's own WLS track. Heights are looked up at the
-    previous WLS fix (Algorithm 2, as the simulated drive).
+    the course of the drive's own WLS track. Heights are looked up at
+    ``lidar.prior`` (as the simulated drive, :func:`fgnlos.drives.sim.perceive_drive`):
+    the previous WLS fix, or the previous epoch's ``fgo_window_huber`` fix
+    moved by dead reckoning. ``lidar.map_s`` > 0 feeds detection the frame's
+    facades and those remembered over the last map_s seconds
+    (:func:`fgnlos.nlos.facade_map.map_facades`). Dead reckoning uses the
+    recording's own odometer (:func:`fgnlos.drives.odometry.recorded_odometer`:
+    Doppler speed, INS or IMU heading), to which no simulated odometer noise
+    is added.
     """
     from fgnlos.io.recording import facades_per_epoch, heading_from_track, heading_source, open_frames
     from fgnlos.lidar.heights import load_height_list
@@ -152,6 +166,8 @@ def lidar_facades(cfg: dict, drive: Drive):
     t = drive.table.epoch_time_s
     frames = open_frames(lcfg["frames"], lcfg.get("body_T_lidar"), lcfg.get("topic") or "/velodyne_points", gnss_span_s=(t[0], t[-1]))
     heading = heading_source(st.heading, cfg["data"].get("truth"), lcfg.get("heading_file"))
+    # dead reckoning takes the INS heading table whatever lidar.heading is (never the truth's)
+    ins_heading = heading_source("ins", None, lcfg["heading_file"]) if lcfg.get("heading_file") and st.heading != "ins" else None
     heights = load_height_list(lcfg["height_list"])
     workers = st.workers
 
@@ -169,8 +185,27 @@ def lidar_facades(cfg: dict, drive: Drive):
                 lo.append(np.degrees(b))
             hd = heading_from_track(wls.epoch_time_s[ok], np.array(la), np.array(lo), "the WLS track (lidar.heading: estimate)")
         start = getattr(d.source, "approx_pos_ecef_m", None)  # the RINEX header's position, before the first fix
-        return facades_per_epoch(frames, t, hd, previous_fixes(wls, d.table, start), st.params, heights, st.max_age_s,
-                                 workers, progress)
+        priors = previous_fixes(wls, d.table, start)
+        odo = None
+        if st.map_s > 0 or st.prior == "window":
+            from .odometry import recorded_odometer
+
+            odo = recorded_odometer(cfg, d, heading if st.heading == "ins" else ins_heading)
+            log.info("dead reckoning: %s, mean speed %.2f m/s", odo.source, float(np.mean(odo.speed_mps)))
+        if st.prior == "window":
+            priors = window_priors(d, cfg, odo, priors)
+        out = facades_per_epoch(frames, t, hd, priors, st.params, heights, st.max_age_s, workers, progress)
+        if st.map_s > 0:
+            import dataclasses
+
+            from fgnlos.lidar.types import Facades
+            from fgnlos.nlos.facade_map import map_facades
+
+            # a missing frame contributes nothing new, but the map still carries the remembered facades
+            out = [Facades.empty() if f is None else f for f in out]
+            exact = dataclasses.replace(st.mparams, odo_scale_sigma=0.0, odo_white_sigma_mps=0.0)
+            out = map_facades(out, t, odo.speed_mps, odo.heading_rad, exact, 0)
+        return out
 
     return provide
 
@@ -186,6 +221,25 @@ def previous_fixes(wls, table, start=None) -> np.ndarray:
         if wls.solved[k]:
             last = wls.pos_ecef_m[k]
         out[k] = last if last is not None else start
+    return out
+
+
+def window_priors(drive: Drive, cfg: dict, odo, fallback_ecef_m: np.ndarray) -> np.ndarray:
+    """(E,3) height-lookup priors of ``lidar.prior: window``: the previous epoch's ``fgo_window_huber``
+    fix on the uncorrected table, moved to this epoch by the odometer's dead-reckoned step
+    (``fallback_ecef_m`` where the window has no previous fix); see :func:`fgnlos.drives.sim.perceive_drive`."""
+    from fgnlos.frames import ecef_R_enu
+    from fgnlos.gnss.geometry import ecef_to_geodetic_rad
+    from fgnlos.graph import run_graph
+    from fgnlos.nlos.facade_map import dead_reckon
+
+    win = run_graph(drive.table, "fgo_window_huber", cfg.get("graph") or {}, init=drive.wls)
+    dr = dead_reckon(odo.time_s, odo.speed_mps, odo.heading_rad)
+    out = np.array(fallback_ecef_m, float, copy=True)
+    for k in range(1, drive.n_epochs):
+        if win.solved[k - 1]:
+            la, lo, _ = ecef_to_geodetic_rad(win.pos_ecef_m[k - 1])
+            out[k] = win.pos_ecef_m[k - 1] + ecef_R_enu(float(la), float(lo)) @ np.r_[dr[k] - dr[k - 1], 0.0]
     return out
 
 

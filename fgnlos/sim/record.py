@@ -277,14 +277,15 @@ def _drive_config(cfg, sim, paths: dict, imu_rate_hz: float, ins_sec: dict, lida
 
     w0, tow0 = gps_s_to_week_tow(float(sim.epoch_time_s[0]))
     w1, tow1 = gps_s_to_week_tow(float(sim.epoch_time_s[-1]))
-    # a recording carries no odometer: the facade map over time (lidar.map_s) and the window height
-    # prior (lidar.prior) are the simulated drive's options only, so the recorded job uses
-    # frame-by-frame perception with heights at the previous WLS fix (drives.rinex refuses the others)
-    lidar = {k: v for k, v in (cfg.get("lidar") or {}).items() if k not in ("source", "map_s", "prior", "map")}
-    dropped = sorted(k for k in ("map_s", "prior", "map") if k in (cfg.get("lidar") or {}))
-    if dropped:
-        log.warning("recording: lidar.%s not written to drive.yaml (a recording has no odometer; the recorded job "
-                    "perceives frame by frame)", ", lidar.".join(dropped))
+    # lidar.map_s and lidar.prior: window run on the recording with its own odometer (Doppler speed,
+    # heading.csv: fgnlos.drives.odometry.recorded_odometer); the simulator's odometer noise is not one of its keys
+    lidar = {k: v for k, v in (cfg.get("lidar") or {}).items() if k != "source"}
+    if isinstance(lidar.get("map"), dict):
+        odo = sorted(k for k in lidar["map"] if k.startswith("odo_"))
+        if odo:
+            log.warning("recording: lidar.map.%s not written to drive.yaml (the simulator's odometer noise; the "
+                        "recorded job's odometer is its Doppler speed)", ", lidar.map.".join(odo))
+        lidar["map"] = {k: v for k, v in lidar["map"].items() if not k.startswith("odo_")}
     lidar.update({"frames": lidar_frames, "body_T_lidar": _matrix_list(sim.body_T_lidar), "heading": "ins",
                   "heading_file": str(paths["heading"]), "height_list": str(paths["heights"])})
     ins = {k: v for k, v in ins_sec.items() if k not in ("imu", "sim_imu")}
