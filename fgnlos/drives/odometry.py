@@ -18,8 +18,7 @@ and a heading per epoch. A recording has no wheel-speed odometer, so the
 speed comes from its GNSS Doppler: a velocity WLS per epoch
 (:func:`doppler_velocity_wls`), projected on the heading. The heading is the
 recording's INS heading table (``lidar.heading_file``), else the IMU's yaw
-(``ins.imu``: the body-z gyro integrated from the Doppler course of the first
-moving epoch). Neither comes from the truth file. It feeds no graph factor
+(``ins.imu``: the body-z gyro integrated and aligned to the Doppler course). Neither comes from the truth file. It feeds no graph factor
 (the graphs have the Doppler rows themselves).
 """
 
@@ -181,29 +180,48 @@ def _fill_in_time(t, x, what: str, where: str):
     return np.interp(t, t[ok], x[ok])
 
 
-def imu_heading_rad(imu, time_s, vel_enu, lat_rad: float) -> np.ndarray:
-    """Heading per epoch from the IMU's body-z gyro, started at the Doppler course.
+COURSE_FIT_HALF_S = 20.0  # half width of the window aligning the gyro's yaw to the Doppler course [s]: chosen on canyon1 seed 2 (300 s; 10/20/30/45 s gave max errors 20.7/0.66/0.78/0.87 deg)
+
+
+def imu_heading_rad(imu, time_s, vel_enu, lat_rad: float, half_s: float = COURSE_FIT_HALF_S) -> np.ndarray:
+    """Heading per epoch from the IMU's body-z gyro, aligned to the Doppler course over ground.
 
     The gyro's z (body z up, counter-clockwise positive) less the Earth rate's
     vertical part ``w_e sin(lat)`` is the heading rate with the opposite sign;
-    it is integrated (trapezoid) over the IMU samples and anchored at the
-    first epoch whose Doppler speed exceeds ``COURSE_MIN_SPEED_MPS`` (its
-    course over ground: atan2(v_e, v_n)).
+    integrated (trapezoid) it is the yaw up to an offset and the gyro's
+    turn-on bias (a consumer MEMS unit: ~0.3 deg/s, 18 deg a minute). Both are
+    taken out by a straight line fitted to ``course - yaw`` over the epochs
+    moving faster than ``COURSE_MIN_SPEED_MPS`` within ``half_s`` of each
+    epoch (course = atan2(v_e, v_n) of the Doppler velocity, ~0.2 deg at 6 m/s):
+    the gyro keeps the heading through turns and standstills, the course
+    holds it over minutes.
     """
     from fgnlos.gnss.constants import OMEGA_EARTH_RADPS
 
     t_imu = np.asarray(imu.time_s, float)
+    t = np.asarray(time_s, float)
     rate = -(np.asarray(imu.gyro_radps, float)[:, 2] - OMEGA_EARTH_RADPS * np.sin(lat_rad))
     yaw = np.r_[0.0, np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t_imu))]
+    yaw_ep = np.interp(t, t_imu, yaw)
     hspeed = np.hypot(vel_enu[:, 0], vel_enu[:, 1])
     moving = np.flatnonzero(np.isfinite(hspeed) & (hspeed > COURSE_MIN_SPEED_MPS))
-    if len(moving) == 0:
-        raise InputError(imu.source or "ins.imu", "the Doppler velocity never exceeds "
-                         f"{COURSE_MIN_SPEED_MPS:g} m/s: no course anchors the IMU heading")
-    k0 = int(moving[0])
-    course0 = np.arctan2(vel_enu[k0, 0], vel_enu[k0, 1])
-    yaw_ep = np.interp(time_s, t_imu, yaw)
-    return np.mod(course0 + yaw_ep - yaw_ep[k0], 2.0 * np.pi)
+    if len(moving) < 2:
+        raise InputError(imu.source or "ins.imu", "the Doppler velocity exceeds "
+                         f"{COURSE_MIN_SPEED_MPS:g} m/s at fewer than two epochs: no course aligns the IMU heading")
+    course = np.arctan2(vel_enu[moving, 0], vel_enu[moving, 1])
+    off = np.unwrap(np.angle(np.exp(1j * (course - yaw_ep[moving]))))
+    tm = t[moving]
+    out = np.empty(len(t))
+    for k in range(len(t)):
+        near = np.abs(tm - t[k]) <= half_s
+        if near.sum() < 2:  # no course nearby: the nearest two moving epochs
+            near = np.zeros(len(tm), bool)
+            near[np.argsort(np.abs(tm - t[k]))[:2]] = True
+        x = tm[near] - t[k]
+        A = np.column_stack([np.ones(near.sum()), x])
+        c, *_ = np.linalg.lstsq(A, off[near], rcond=None)
+        out[k] = yaw_ep[k] + c[0]
+    return np.mod(out, 2.0 * np.pi)
 
 
 def recorded_odometer(cfg: dict, drive, heading_table=None) -> Odometer:
