@@ -231,8 +231,9 @@ def recorded_odometer(cfg: dict, drive, heading_table=None) -> Odometer:
     ENU frame, projected on the heading (lateral noise does not bias it);
     epochs without a Doppler solution take the speed interpolated in time.
     Heading: ``heading_table`` (the INS heading, :class:`fgnlos.io.recording.HeadingTable`)
-    when given, else the IMU yaw (:func:`imu_heading_rad`). A drive without
-    Doppler or without a heading source is a ConfigError on ``lidar.map_s``.
+    when given, else the IMU yaw (:func:`imu_heading_rad`). A drive with
+    Doppler at fewer than half its epochs is an InputError naming the obs
+    file, one without a heading source a ConfigError on ``lidar.map_s``.
     """
     from .rinex import previous_fixes
 
@@ -242,8 +243,9 @@ def recorded_odometer(cfg: dict, drive, heading_table=None) -> Odometer:
     vel = doppler_velocity_wls(drive.table, pos)
     solved = np.isfinite(vel).all(axis=1)
     if solved.sum() < max(2, 0.5 * len(t)):
-        raise ConfigError("lidar.map_s", f"needs a Doppler-derived speed, but only {int(solved.sum())} of {len(t)} epochs "
-                          f"of {obs_name} have {DOPPLER_MIN_ROWS}+ usable Doppler observations")
+        key = "lidar.map_s" if float((cfg.get("lidar") or {}).get("map_s") or 0) > 0 else "lidar.prior"
+        raise InputError(obs_name, f"only {int(solved.sum())} of {len(t)} epochs have {DOPPLER_MIN_ROWS}+ usable Doppler "
+                         f"observations: {key} needs a Doppler-derived speed for dead reckoning")
     venu = _ecef_to_enu_rows(vel, pos)
     if heading_table is not None:
         heading = heading_table.at(t)

@@ -72,3 +72,68 @@ def test_inmemory_and_recorded_bag_agree(tmp_path):
     assert bcfg["lidar"]["frames"].endswith("lidar/index.csv")  # the PCD folder bag2drive extracted
     assert bcfg["lidar"]["heading_file"] == str((tmp_path / "rec" / "heading.csv").resolve())
     _assert_same(_run(cfg), _run(bcfg))
+
+
+# ---------------------------------------------------------------------------- the facade map on a recording
+
+MAP_METHODS = ["wls", "wls_nc_reflector"]
+
+
+def _flags_by_row(res) -> dict:
+    """(epoch time, satellite) -> detected NLOS of ``wls_nc_reflector`` over the usable rows."""
+    t = res.extras["applied"]["reflector"].table
+    rows = np.flatnonzero(res.extras["drive"].table.usable)
+    return {(round(float(t.epoch_time_s[t.epoch_idx[r]]), 3), str(t.sat[r])): bool(t.nlos_flag[r]) for r in rows}
+
+
+def _recall_over_2m(flags: dict, sim) -> float:
+    r = sim.ranges
+    big = {(round(float(r.epoch_time_s[e]), 3), str(s)) for e, s, k, d in
+           zip(r.epoch_idx, r.sat, sim.labels.kind, sim.labels.delay_m) if k != 0 and d > 2.0}
+    hit = [flags[key] for key in big if key in flags]
+    return float(np.mean(hit))
+
+
+def _mismatch(a: dict, b: dict) -> float:
+    """Rows flagged by one run and not the other, over the rows flagged by either."""
+    keys = set(a) & set(b)
+    either = sum(a[k] or b[k] for k in keys)
+    return sum(a[k] != b[k] for k in keys) / max(either, 1)
+
+
+def test_recorded_facade_map_matches_inmemory(tmp_path, monkeypatch):
+    """The preset's facade map (lidar.map_s: 20) and window height prior run on the recording with its own
+    odometer (Doppler speed + heading.csv), and detect what the in-memory run detects with the simulator's
+    odometer; a recording whose odometer speed is zeroed does not."""
+    import dataclasses
+
+    import fgnlos.drives.odometry as odometry
+    from fgnlos.sim.record import record_drive
+
+    cfg = load_config(ROOT / "configs" / "sim_canyon1.yaml",
+                      ["sim.duration_s=60", "methods=" + ",".join(MAP_METHODS), "output.figures=false"])
+    assert float(cfg["lidar"]["map_s"]) == 20 and cfg["lidar"]["prior"] == "window"
+    rec = record_drive(cfg, tmp_path / "rec", progress=False)
+    rcfg = load_config(rec.config, ["methods=" + ",".join(MAP_METHODS)])
+    assert rcfg["lidar"]["map_s"] == 20 and rcfg["lidar"]["prior"] == "window"  # written again by record
+    from fgnlos.pipeline import run_config
+
+    mem = run_config(cfg, None, progress=False)
+    sim = mem.extras["drive"].source
+    f_mem = _flags_by_row(mem)
+    f_rec = _flags_by_row(run_config(rcfg, None, progress=False))
+    frame_cfg = load_config(rec.config, ["methods=" + ",".join(MAP_METHODS), "lidar.map_s=0", "lidar.prior=wls"])
+    f_frame = _flags_by_row(run_config(frame_cfg, None, progress=False))
+    real = odometry.recorded_odometer
+    monkeypatch.setattr(odometry, "recorded_odometer",
+                        lambda *a, **k: dataclasses.replace(real(*a, **k), speed_mps=np.zeros(sim.n_epochs)))
+    f_still = _flags_by_row(run_config(rcfg, None, progress=False))
+    r_mem, r_rec, r_frame, r_still = (_recall_over_2m(f, sim) for f in (f_mem, f_rec, f_frame, f_still))
+    m_rec, m_frame, m_still = _mismatch(f_mem, f_rec), _mismatch(f_mem, f_frame), _mismatch(f_mem, f_still)
+    print(f"recall_over_2m in-memory {r_mem:.4f} recorded {r_rec:.4f} frame-by-frame {r_frame:.4f} speed 0 {r_still:.4f}; "
+          f"mismatch recorded {m_rec:.4f} frame-by-frame {m_frame:.4f} speed 0 {m_still:.4f}")
+    # measured (this test's print, canyon1 seed 1, 60 s): recall 0.5726 in memory, 0.5685 recorded; mismatch 0.0056
+    # recorded, 0.2924 frame by frame, 0.2897 with the speed zeroed
+    assert abs(r_rec - r_mem) <= 0.01
+    assert m_rec <= 0.01
+    assert m_frame > 0.2 and m_still > 0.2  # the map changes the detections, and a still odometer breaks it
