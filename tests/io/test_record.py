@@ -230,8 +230,8 @@ def test_recording_on_real_broadcast_ephemerides(tmp_path, tst_dir):
 
 
 def test_a_recording_of_a_preset_runs_from_its_drive_yaml(tmp_path):
-    """The presets turn the facade map and the window height prior on, which need the simulator's
-    odometer: the recording's drive.yaml leaves them out, so `fgnlos run drive.yaml` is accepted."""
+    """The presets turn the facade map and the window height prior on: the recording's drive.yaml keeps
+    them (its odometer is its Doppler speed and heading.csv), and `fgnlos run drive.yaml` is accepted."""
     from fgnlos.run import validate_config
     from fgnlos.sim.record import record_drive
 
@@ -239,6 +239,6 @@ def test_a_recording_of_a_preset_runs_from_its_drive_yaml(tmp_path):
     assert float(cfg["lidar"]["map_s"]) > 0 and cfg["lidar"]["prior"] == "window"
     rec = record_drive(cfg, tmp_path / "rec", progress=False)
     dcfg = load_config(rec.config)
-    assert "map_s" not in dcfg["lidar"] and "prior" not in dcfg["lidar"]
+    assert dcfg["lidar"]["map_s"] == cfg["lidar"]["map_s"] and dcfg["lidar"]["prior"] == "window"
     job = validate_config(dcfg)
     assert "wls_nc_reflector" in [s.name for s in job.specs]

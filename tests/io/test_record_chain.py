@@ -18,8 +18,8 @@ from fgnlos.config import load_config
 ROOT = Path(__file__).resolve().parents[2]
 METHODS = ["wls", "wls_nc_reflector", "fgo_window_nc_reflector_huber", "fgo_window_ins_huber"]
 LEVER = [[1.0, 0.0, 0.0, 0.2], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.1], [0.0, 0.0, 0.0, 1.0]]
-# frame-by-frame perception with heights at the WLS fix: a recording carries no odometer for the
-# facade map (lidar.map_s) or the window prior, which the simulated presets turn on
+# frame-by-frame perception with heights at the WLS fix: the positions agree to the file resolutions (the
+# facade map and the window prior dead-reckon with different odometers: test_recorded_facade_map_matches_inmemory)
 SETS = ["sim.duration_s=20", "methods=" + ",".join(METHODS), f"ins.imu_T_antenna={LEVER}", "output.figures=false",
         "lidar.map_s=0", "lidar.prior=wls"]
 
