@@ -243,7 +243,9 @@ def recorded_odometer(cfg: dict, drive, heading_table=None) -> Odometer:
     vel = doppler_velocity_wls(drive.table, pos)
     solved = np.isfinite(vel).all(axis=1)
     if solved.sum() < max(2, 0.5 * len(t)):
-        key = "lidar.map_s" if float((cfg.get("lidar") or {}).get("map_s") or 0) > 0 else "lidar.prior"
+        lc = cfg.get("lidar") or {}
+        key = "lidar.map_s" if float(lc.get("map_s") or 0) > 0 else \
+            "lidar.prior: window" if lc.get("prior") == "window" else "lidar.heading: ins (the IMU yaw)"
         raise InputError(obs_name, f"only {int(solved.sum())} of {len(t)} epochs have {DOPPLER_MIN_ROWS}+ usable Doppler "
                          f"observations: {key} needs a Doppler-derived speed for dead reckoning")
     venu = _ecef_to_enu_rows(vel, pos)

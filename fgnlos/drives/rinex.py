@@ -124,18 +124,19 @@ def recorded_lidar_settings(cfg: dict):
     if st.source != "scan":
         raise ConfigError("lidar.source", "a recorded drive has only its scans (source: truth is the simulator's city)")
     if st.map_s > 0 or st.prior == "window":
-        from .odometry import heading_inputs
+        from . import available_inputs
 
         key = "lidar.map_s" if st.map_s > 0 else "lidar.prior"
-        if heading_inputs(cfg) is None:
+        if "odometer" not in available_inputs(cfg):  # Doppler is checked on reading (recorded_odometer)
             raise ConfigError(key, "needs a heading for dead reckoning: this drive has neither lidar.heading_file "
                                    "(an INS heading table) nor ins.imu")
         odo_keys = sorted(k for k in (lcfg.get("map") or {}) if k.startswith("odo_"))
         if odo_keys:
             raise ConfigError(f"lidar.map.{odo_keys[0]}", "is the simulator's odometer noise; a recorded drive's "
                                                          "odometer is its Doppler speed (no noise is added)")
-    if st.heading == "ins" and not lcfg.get("heading_file"):
-        raise ConfigError("lidar.heading", "is 'ins' but the drive has no INS heading table (set lidar.heading_file)")
+    if st.heading == "ins" and not lcfg.get("heading_file") and not _given_imu(cfg):
+        raise ConfigError("lidar.heading", "is 'ins' but the drive has no INS heading table (set lidar.heading_file) "
+                                           "and no IMU (ins.imu)")
     if st.heading in ("truth", "track") and not cfg["data"].get("truth"):
         raise ConfigError("lidar.heading", f"is '{st.heading}' but the drive has no truth file (data.truth)")
     if not lcfg.get("height_list"):
@@ -143,12 +144,20 @@ def recorded_lidar_settings(cfg: dict):
     return st
 
 
+def _given_imu(cfg: dict) -> bool:
+    from .odometry import heading_inputs
+
+    return heading_inputs({"ins": cfg.get("ins")}) == "ins.imu"
+
+
 def lidar_facades(cfg: dict, drive: Drive):
     """Facade provider of recorded LiDAR frames: Algorithms 1-2 on the frame nearest each epoch.
 
     Frames, heading table and height list are opened here (bad files fail
     before any method runs); the heading of ``lidar.heading: estimate`` is
-    the course of the drive's own WLS track. Heights are looked up at
+    the course of the drive's own WLS track, that of ``ins`` the heading
+    table (``lidar.heading_file``), else the IMU's yaw aligned to the Doppler
+    course (:func:`fgnlos.drives.odometry.imu_heading_rad`). Heights are looked up at
     ``lidar.prior`` (as the simulated drive, :func:`fgnlos.drives.sim.perceive_drive`):
     the previous WLS fix, or the previous epoch's ``fgo_window_huber`` fix
     moved by dead reckoning. ``lidar.map_s`` > 0 feeds detection the frame's
@@ -165,7 +174,9 @@ def lidar_facades(cfg: dict, drive: Drive):
     lcfg = cfg["lidar"]
     t = drive.table.epoch_time_s
     frames = open_frames(lcfg["frames"], lcfg.get("body_T_lidar"), lcfg.get("topic") or "/velodyne_points", gnss_span_s=(t[0], t[-1]))
-    heading = heading_source(st.heading, cfg["data"].get("truth"), lcfg.get("heading_file"))
+    # lidar.heading: ins without a heading table is the IMU's yaw (made in provide, with the Doppler course)
+    imu_yaw = st.heading == "ins" and not lcfg.get("heading_file")
+    heading = None if imu_yaw else heading_source(st.heading, cfg["data"].get("truth"), lcfg.get("heading_file"))
     # dead reckoning takes the INS heading table whatever lidar.heading is (never the truth's)
     ins_heading = heading_source("ins", None, lcfg["heading_file"]) if lcfg.get("heading_file") and st.heading != "ins" else None
     heights = load_height_list(lcfg["height_list"])
@@ -174,8 +185,18 @@ def lidar_facades(cfg: dict, drive: Drive):
     def provide(d: Drive, progress: bool = True):
         from fgnlos.gnss.geometry import ecef_to_geodetic_rad
 
+        from fgnlos.io.recording import HeadingTable
+
         wls = d.wls
         hd = heading
+        odo = None
+        if st.map_s > 0 or st.prior == "window" or imu_yaw:
+            from .odometry import recorded_odometer
+
+            odo = recorded_odometer(cfg, d, heading if st.heading == "ins" else ins_heading)
+            log.info("dead reckoning: %s, mean speed %.2f m/s", odo.source, float(np.mean(odo.speed_mps)))
+        if imu_yaw:
+            hd = HeadingTable(odo.time_s, odo.heading_rad, odo.source)
         if hd is None:  # estimate: the course over ground of the WLS fixes
             ok = wls.solved & np.isfinite(wls.pos_ecef_m).all(axis=1)
             la, lo = [], []
@@ -186,12 +207,6 @@ def lidar_facades(cfg: dict, drive: Drive):
             hd = heading_from_track(wls.epoch_time_s[ok], np.array(la), np.array(lo), "the WLS track (lidar.heading: estimate)")
         start = getattr(d.source, "approx_pos_ecef_m", None)  # the RINEX header's position, before the first fix
         priors = previous_fixes(wls, d.table, start)
-        odo = None
-        if st.map_s > 0 or st.prior == "window":
-            from .odometry import recorded_odometer
-
-            odo = recorded_odometer(cfg, d, heading if st.heading == "ins" else ins_heading)
-            log.info("dead reckoning: %s, mean speed %.2f m/s", odo.source, float(np.mean(odo.speed_mps)))
         if st.prior == "window":
             priors = window_priors(d, cfg, odo, priors)
         out = facades_per_epoch(frames, t, hd, priors, st.params, heights, st.max_age_s, workers, progress)

@@ -98,3 +98,14 @@ def test_doppler_speed_and_imu_heading_follow_the_simulated_drive(recording):
     assert abs(err_v.mean()) < 0.004 and err_v.std() < 0.011 and np.abs(err_v).max() < 0.028
     assert err_h.std() < 0.58 and np.abs(err_h).max() < 1.6
     assert np.abs(wrap(ins.heading_rad - sim.heading_meas_rad)).max() < 1e-9  # heading.csv as written
+
+
+def test_ins_heading_falls_back_to_the_imu(recording):
+    """lidar.heading: ins without heading.csv takes the IMU yaw; without an IMU either it is refused."""
+    from fgnlos.errors import ConfigError
+    from fgnlos.run import validate_config
+
+    validate_config(load_config(recording / "drive.yaml", ["methods=wls_nc_reflector", "lidar.heading_file="]))
+    with pytest.raises(ConfigError, match=r"'lidar.heading'.*no INS heading table.*and no IMU \(ins.imu\)"):
+        validate_config(load_config(recording / "drive.yaml", ["methods=wls_nc_reflector", "lidar.heading_file=",
+                                                               "ins.imu=", "lidar.map_s=0", "lidar.prior=wls"]))
