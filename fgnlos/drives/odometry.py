@@ -75,7 +75,7 @@ def read_odometry_csv(path):
 
 # --------------------------------------------------------------------------- dead-reckoning odometer
 
-DOPPLER_MIN_ROWS = 5  # velocity (3) + one clock drift per system: a single-system epoch needs 5 rows for one redundancy
+DOPPLER_MIN_ROWS = 5  # velocity (3) + the receiver clock drift, and one redundant row to check them
 DOPPLER_REJECT_MPS = 1.0  # a range-rate residual above this is a bad Doppler (cycle slip, wrong satellite velocity)
 COURSE_MIN_SPEED_MPS = 1.0  # below this the Doppler velocity's direction is no heading
 
@@ -84,10 +84,12 @@ def doppler_velocity_wls(table, pos_ecef_m, min_rows: int = DOPPLER_MIN_ROWS,
                          reject_mps: float = DOPPLER_REJECT_MPS) -> np.ndarray:
     """(E,3) receiver velocity [m/s, ECEF] per epoch from the Doppler rows alone; NaN where unsolved.
 
-    Model (GTSAM 4.3 ``DopplerFactor``'s, conventions.md), one clock drift
-    ``d_s`` [m/s] per constellation, equal weights::
+    Model (GTSAM 4.3 ``DopplerFactor``'s, conventions.md), equal weights, one
+    receiver clock drift ``d`` [m/s] for all constellations (one oscillator:
+    the inter-system biases are offsets in range, not in range rate; RTKLIB's
+    velocity estimate does the same), so 4 rows solve an epoch::
 
-        -lambda D = u.(v_sat - v) + w_e/c (vs_x r_y + s_x v_y - vs_y r_x - s_y v_x) + d_s - c drift_sat
+        -lambda D = u.(v_sat - v) + w_e/c (vs_x r_y + s_x v_y - vs_y r_x - s_y v_x) + d - c drift_sat
 
     with ``u`` the unit line of sight from ``pos_ecef_m[epoch]`` (the WLS
     fix: a 20 m position error turns ``u`` by 1e-6 rad, < 1 cm/s of range
@@ -105,7 +107,6 @@ def doppler_velocity_wls(table, pos_ecef_m, min_rows: int = DOPPLER_MIN_ROWS,
     ok = (table.usable & np.isfinite(table.doppler_hz) & np.isfinite(table.wavelength_m)
           & np.all(np.isfinite(table.sat_vel_ecef_mps), axis=1) & np.all(np.isfinite(table.sat_pos_ecef_m), axis=1))
     k_sag = OMEGA_EARTH_RADPS / SPEED_OF_LIGHT_MPS
-    system = table.system
     for k, rows in enumerate(table.epoch_rows()):
         rows = rows[ok[rows]]
         r = pos[k]
@@ -118,13 +119,9 @@ def doppler_velocity_wls(table, pos_ecef_m, min_rows: int = DOPPLER_MIN_ROWS,
         dr = np.where(np.isfinite(drift[rows]), drift[rows], 0.0)
         const = np.einsum("ij,ij->i", u, vs) + k_sag * (vs[:, 0] * r[1] - vs[:, 1] * r[0]) - SPEED_OF_LIGHT_MPS * dr
         rhs = -table.doppler_hz[rows] * table.wavelength_m[rows] - const
-        sys_r = system[rows]
         keep = np.ones(len(rows), bool)
         while True:
-            systems = sorted(set(sys_r[keep].tolist()))
-            if keep.sum() < 3 + len(systems) + 1:
-                break
-            A = np.hstack([A_v[keep]] + [(sys_r[keep] == g).astype(float)[:, None] for g in systems])
+            A = np.column_stack([A_v[keep], np.ones(int(keep.sum()))])
             x, *_ = np.linalg.lstsq(A, rhs[keep], rcond=None)
             res = np.abs(A @ x - rhs[keep])
             worst = int(np.argmax(res))

@@ -93,10 +93,10 @@ def test_doppler_speed_and_imu_heading_follow_the_simulated_drive(recording):
     err_h = wrap(imu.heading_rad - sim.heading_rad)
     print(f"speed error mean {err_v.mean():+.4f} sd {err_v.std():.4f} max {np.abs(err_v).max():.4f} m/s; "
           f"IMU heading error sd {err_h.std():.3f} max {np.abs(err_h).max():.3f} deg")
-    # measured (the print above, canyon1 seed 3, 40 s): speed error mean -0.0033, sd 0.0097, max 0.0250 m/s;
-    # IMU heading error sd 0.521, max 1.459 deg (at the drive's ends, where the course fit is one-sided)
-    assert abs(err_v.mean()) < 0.004 and err_v.std() < 0.011 and np.abs(err_v).max() < 0.028
-    assert err_h.std() < 0.58 and np.abs(err_h).max() < 1.6
+    # measured (the print above, canyon1 seed 3, 40 s): speed error mean -0.0031, sd 0.0096, max 0.0246 m/s;
+    # IMU heading error sd 0.472, max 1.343 deg (at the drive's ends, where the course fit is one-sided)
+    assert abs(err_v.mean()) < 0.0035 and err_v.std() < 0.0106 and np.abs(err_v).max() < 0.027
+    assert err_h.std() < 0.52 and np.abs(err_h).max() < 1.48
     assert np.abs(wrap(ins.heading_rad - sim.heading_meas_rad)).max() < 1e-9  # heading.csv as written
 
 
