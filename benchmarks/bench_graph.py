@@ -36,7 +36,7 @@ from fgnlos.gnss.wls import solve_wls
 from fgnlos.graph import estimators, run_graph
 from fgnlos.graph.engine import prepare
 from fgnlos.graph.params import resolve_params
-from fgnlos.graph.synthetic import simulate_drive
+from fgnlos.sim.synthetic_ranges import simulate_ranges
 
 
 def _median_time(fn, repeat):
@@ -130,7 +130,7 @@ def real_drive(repeat: int) -> None:
 
 def simulated(repeat: int, epochs: int) -> None:
     biases = [("G03", 100, 160, 50.0), ("C02", 400, 480, 30.0), ("G05", 900, 960, 80.0), ("C04", 1300, 1400, 25.0)]
-    d = simulate_drive(epochs, seed=1, n_sats=(9, 8), biases=biases)
+    d = simulate_ranges(epochs, seed=1, n_sats=(9, 8), biases=biases)
     t = d.table
     n_per = np.bincount(t.epoch_idx, minlength=t.n_epochs)
     print(f"simulated: {t.n_epochs} epochs, {len(t.epoch_idx)} rows, sats/epoch median {np.median(n_per):.0f} (min {n_per.min()}, max {n_per.max()})")
@@ -155,7 +155,7 @@ def simulated(repeat: int, epochs: int) -> None:
         err = np.linalg.norm(s.pos_ecef_m - d.pos_ecef_m, axis=1)
         print(f"{name:30s} {dt:9.3f} {t.n_epochs / dt:9.0f} {dt / t_wls:7.1f} {np.sqrt(np.nanmean(err**2)):8.2f}")
     # fixed-lag smoother choice: iSAM2 vs batch LM over the window, on 300 epochs
-    sub = simulate_drive(300, seed=1, n_sats=(9, 8))
+    sub = simulate_ranges(300, seed=1, n_sats=(9, 8))
     for sm in ("incremental", "batch"):
         dt, _ = _median_time(lambda: run_graph(sub.table, "fgo_window_huber", {"smoother": sm}), repeat)
         print(f"fgo_window_huber smoother={sm:11s}: {dt / 300 * 1e3:.2f} ms/epoch")

@@ -37,20 +37,20 @@ ROOT = Path(__file__).resolve().parents[1]
 CHILD = r"""
 import json, os, resource, sys, threading, time, tracemalloc
 import numpy as np
-from fgnlos.graph.synthetic import simulate_drive
+from fgnlos.sim.synthetic_ranges import simulate_ranges
 from fgnlos.gnss.wls import solve_wls
 method, n, top = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 PAGE = os.sysconf("SC_PAGE_SIZE")
 def rss():
     with open("/proc/self/statm") as f:
         return int(f.read().split()[1]) * PAGE
-d = simulate_drive(n_epochs=n, seed=3)
+d = simulate_ranges(n_epochs=n, seed=3)
 table = d.table
 table_mb = sum(v.nbytes for v in vars(table).values() if isinstance(v, np.ndarray)) / 1e6
 init = solve_wls(table) if method != "wls" else None
 if method != "wls":
     from fgnlos.graph import run_graph
-    run_graph(simulate_drive(n_epochs=30, seed=3).table, method, {}, init=None)  # warm imports
+    run_graph(simulate_ranges(n_epochs=30, seed=3).table, method, {}, init=None)  # warm imports
 run = (lambda: solve_wls(table)) if method == "wls" else (lambda: run_graph(table, method, {}, init=init))
 peak_rss = [0]
 stop = threading.Event()
@@ -79,7 +79,7 @@ print(json.dumps({"method": method, "epochs": n, "rows": int(len(table.sat)), "t
                   "peak_mb": (peak - base) / 1e6, "output_mb": out_mb, "solved": int(sol.solved.sum()),
                   "rss_growth_mb": max(peak_rss[0] - rss0, 0) / 1e6,
                   "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3, "wall_s": wall}))
-""".replace("from fgnlos.graph.synthetic", "from pathlib import Path\nfrom fgnlos.graph.synthetic")
+""".replace("from fgnlos.sim.synthetic_ranges", "from pathlib import Path\nfrom fgnlos.sim.synthetic_ranges")
 
 KEYS = ("peak_mb", "output_mb", "table_mb", "rss_growth_mb", "maxrss_mb", "wall_s", "solved")
 

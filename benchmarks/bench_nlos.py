@@ -89,12 +89,11 @@ def main():
     lab_ok = all(np.array_equal(detect_nlos(az[i], el[i], cn0[i], facs[i], p).flag, scalar_detect(az[i], el[i], cn0[i], facs[i], p)) for i in range(20))
 
     n = N_EPOCH * N_SAT
-    t = RangeTable(
+    t = RangeTable.build(
         epoch_time_s=np.arange(N_EPOCH, dtype=float), ref_pos_ecef_m=np.zeros((N_EPOCH, 3)),
         epoch_idx=np.repeat(np.arange(N_EPOCH), N_SAT), sat=np.array([f"G{i % 32 + 1:02d}" for i in range(n)]),
         pseudorange_m=np.full(n, 2.2e7), sat_pos_ecef_m=np.zeros((n, 3)), elev_rad=el.ravel(), azim_rad=az.ravel(),
-        cn0_dbhz=cn0.ravel(), sigma_m=np.full(n, 3.0), usable=np.ones(n, bool), nlos_delay_m=np.zeros(n),
-        nlos_flag=np.zeros(n, bool))
+        cn0_dbhz=cn0.ravel(), sigma_m=np.full(n, 3.0), usable=np.ones(n, bool))
     drive = {}
     for corr, mode in (("paper", "skyplot"), ("reflector", "skyplot"), ("reflector", "exact")):
         ts = []
@@ -102,7 +101,7 @@ def main():
             t0 = time.perf_counter()
             a = apply_nlos(t, facs, corr, p, mode)
             ts.append(time.perf_counter() - t0)
-        drive[(corr, mode)] = (1e6 * np.median(ts) / N_EPOCH, a.n_corrected.mean(), a.table.nlos_flag.sum() / N_EPOCH)
+        drive[(corr, mode)] = (1e6 * np.median(ts) / N_EPOCH, a.n_corrected.mean(), a.table.nlos.flag.sum() / N_EPOCH)
 
     print(f"{N_SAT} satellites x {N_FAC} facades per epoch, {N_EPOCH} epochs; mean NLOS per epoch {n_nlos:.1f}")
     print(f"detect_nlos skyplot        median {sky:8.1f} us/epoch   (scalar-loop baseline {base:9.1f} us: x{base / sky:.0f} faster; labels identical: {lab_ok})")

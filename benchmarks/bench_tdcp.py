@@ -26,7 +26,7 @@ import numpy as np
 
 from fgnlos.gnss.cycle_slip import detect_slips
 from fgnlos.graph import run_graph_detailed
-from fgnlos.graph.synthetic import simulate_drive
+from fgnlos.sim.synthetic_ranges import simulate_ranges
 
 
 def _median_time(fn, repeat):
@@ -50,7 +50,7 @@ def _load_baseline(folder: str):
 
 
 def speed(repeat: int, baseline: str | None = None) -> None:
-    sim = simulate_drive(n_epochs=600, seed=3, sigma0_m=3.0, phase_sigma_m=0.002)
+    sim = simulate_ranges(n_epochs=600, seed=3, sigma0_m=3.0, phase_sigma_m=0.002)
     t = sim.table
     wls = run_graph_detailed(t, "fgo_snapshot").solution
     E = t.n_epochs

@@ -48,13 +48,13 @@ def variance_factor(t, sol, w, used) -> np.ndarray:
 
 
 def simulated_wls() -> None:
-    """The same two covariances of WLS on a simulated drive whose noise is exactly ``sigma_m`` (graph.synthetic)."""
+    """The same two covariances of WLS on a simulated drive whose noise is exactly ``sigma_m`` (sim.synthetic_ranges)."""
     from fgnlos.evaluation.metrics import ErrorSeries
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad
     from fgnlos.gnss.wls import solve_wls
-    from fgnlos.graph.synthetic import simulate_drive
+    from fgnlos.sim.synthetic_ranges import simulate_ranges
 
-    d = simulate_drive(600, seed=3, n_sats=(9, 8))
+    d = simulate_ranges(600, seed=3, n_sats=(9, 8))
     t = d.table
     w = solve_wls(t)
     e = w.pos_ecef_m - d.pos_ecef_m

@@ -87,9 +87,9 @@ def run(canyons, seeds, kernel: str = "huber", maps=("exact", "noisy")) -> dict:
                     for name, sol in sols.items():
                         e = errors_against_truth(sol, sim.truth, 0.1).err_h_m
                         rec["err"].setdefault(name, []).append(e[np.isfinite(e)])
-                    det, tru = src.nlos & use, table.truth_nlos & use
+                    det, tru = src.nlos & use, table.truth.nlos & use
                     rec["tp"] += int(np.sum(det & tru)); rec["fp"] += int(np.sum(det & ~tru)); rec["fn"] += int(np.sum(~det & tru))
-                    big = tru & (np.nan_to_num(table.truth_delay_m) > 2.0)
+                    big = tru & (np.nan_to_num(table.truth.delay_m) > 2.0)
                     rec["tp2"] += int(np.sum(det & big)); rec["n2"] += int(np.sum(big))
     return out
 

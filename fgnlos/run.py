@@ -415,7 +415,7 @@ def run_drive(job: Job, progress: bool = True) -> tuple[RunResult, Drive]:
         rows = drive.table.usable
         truth_nlos = drive.nlos_truth.kind != 0
         for corr, a in applied.items():
-            nlos_labels[correction_name(corr)] = (a.table.nlos_flag[rows], truth_nlos[rows])
+            nlos_labels[correction_name(corr)] = (a.table.nlos.flag[rows], truth_nlos[rows])
     errors, metrics = evaluate(drive.name, sols, drive.truth, drive.truth_tolerance_s, nlos_labels)
     if drive.metrics_hook is not None:
         extra = drive.metrics_hook(drive, applied, cfg, pre)

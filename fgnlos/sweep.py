@@ -129,7 +129,7 @@ def run_job(job: SweepJob) -> JobResult:
         level_drive = replace(drive, facades=lambda d, progress=True, fac=fac: fac, facade_source="sim")
         sols, applied, _, _ = solve_drive(plan, level_drive, progress=False)
         a = applied["paper"]
-        detected.append(a.table.nlos_flag[rows].copy())
+        detected.append(a.table.nlos.flag[rows].copy())
         errs["wls_nc" if lv == 0.0 else f"wls_nc@{lv:g}"] = err(sols[1])
         if job.study == "tables-4-5":
             for lo, hi in BANDS_DEG:

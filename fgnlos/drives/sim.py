@@ -45,10 +45,6 @@ def _weighted(table: RangeTable, cfg: dict) -> RangeTable:
     t.sigma_m = np.sqrt(var)
     mask = np.radians(float(g["elev_mask_deg"]))
     t.usable = np.isfinite(t.pseudorange_m) & (t.elev_rad >= mask) & np.isin(t.system, list(g["systems"]))
-    if t.nlos_delay_m is None:
-        t.nlos_delay_m = np.zeros(len(t.epoch_idx))
-    if t.nlos_flag is None:
-        t.nlos_flag = np.zeros(len(t.epoch_idx), bool)
     return t
 
 
@@ -306,7 +302,7 @@ def _sim_metrics(drive: Drive, applied: dict, cfg: dict, preprocess_s: dict) -> 
     out: dict = {"nlos_extra": {}}
     for corr, a in applied.items():
         rows = drive.table.usable
-        out["nlos_extra"][correction_name(corr)] = label_stats(a.table.nlos_flag[rows], sim.labels.kind[rows], sim.labels.delay_m[rows])
+        out["nlos_extra"][correction_name(corr)] = label_stats(a.table.nlos.flag[rows], sim.labels.kind[rows], sim.labels.delay_m[rows])
     out["sim"] = {"stats": sim.stats(float(cfg["gnss"]["elev_mask_deg"])), "simulate_s": round(drive.preprocess_s["simulate_s"], 3),
                   "perception_s": round(preprocess_s.get("perception_s", 0.0), 3)}
     out["nlos_delay_error"] = _delay_errors(applied, sim, drive.table)
@@ -341,7 +337,7 @@ def _delay_errors(applied, sim, table) -> dict:
         if not rows.any():
             out[corr] = {"n": 0}
             continue
-        e = a.table.nlos_delay_m[rows] - truth[rows]
+        e = a.table.nlos.delay_m[rows] - truth[rows]
         out[corr] = {"n": int(rows.sum()), "mean_m": round(float(np.mean(e)), 3), "mae_m": round(float(np.mean(np.abs(e))), 3),
                      "rmse_m": round(float(np.sqrt(np.mean(e**2))), 3),
                      "by_kind": correction_errors(a, sim.labels.kind, truth)}
@@ -373,6 +369,6 @@ def keep_correction_in_band(applied, base: RangeTable, elev_lo_rad: float, elev_
     t.pseudorange_m[out] = base.pseudorange_m[out]
     t.sigma_m[out] = base.sigma_m[out]
     t.usable[out] = base.usable[out]
-    t.nlos_delay_m[out] = 0.0
-    t.nlos_flag[out] = False
+    t.nlos.delay_m[out] = 0.0
+    t.nlos.flag[out] = False
     return t

@@ -50,7 +50,7 @@ sees only the *change* of that delay between epochs (for a fixed reflector,
 cm to dm per second at urban speeds), not the delay itself. The phase is
 therefore not corrected by default; ``nlos='exclude'`` drops TDCP of rows
 flagged NLOS and ``nlos='correct'`` subtracts the change of the table's
-``nlos_delay_m`` (only meaningful when the correction models the geometry).
+``nlos.delay_m`` (only meaningful when the correction models the geometry).
 
 Hand-written in numpy: no library offers single-receiver TDCP screening; the
 per-pair systems are tiny (5-20 rows, 4-5 unknowns).
@@ -339,8 +339,8 @@ def detect_slips(table: RangeTable, params: SlipParams | None = None, ref_pos_ec
     mark(hk != hj, "half_cycle")
     if not p.use_half_cycle:
         mark(hk & hj, "half_cycle")
-    if p.nlos == "exclude" and t.nlos_flag is not None:
-        mark(t.nlos_flag[k] | t.nlos_flag[j], "nlos")
+    if p.nlos == "exclude":
+        mark(t.nlos.flag[k] | t.nlos.flag[j], "nlos")
     lam = np.asarray(t.wavelength_m, float)[k]
     ek = t.epoch_idx[k]
     dt = np.asarray(t.epoch_time_s, float)[ek] - np.asarray(t.epoch_time_s, float)[t.epoch_idx[j]]
@@ -349,8 +349,8 @@ def detect_slips(table: RangeTable, params: SlipParams | None = None, ref_pos_ec
         zero = lambda a: np.where(np.isfinite(a), a, 0.0) if a is not None else np.zeros(n)
         iono, tropo, sclk = zero(t.iono_m), zero(t.tropo_m), np.asarray(t.sat_clock_s, float)
         yy = lam * dphi + SPEED_OF_LIGHT_MPS * (sclk[k] - sclk[j]) + (iono[k] - iono[j]) - (tropo[k] - tropo[j])
-        if p.nlos == "correct" and t.nlos_delay_m is not None:
-            yy = yy - (zero(t.nlos_delay_m)[k] - zero(t.nlos_delay_m)[j])
+        if p.nlos == "correct":
+            yy = yy - (zero(t.nlos.delay_m)[k] - zero(t.nlos.delay_m)[j])
     sysk = t.system[k]
     # Doppler test, per epoch pair and constellation after removing the median (common clock steps)
     if p.doppler_test and t.doppler_hz is not None:

@@ -25,7 +25,7 @@ from fgnlos.errors import ConfigError
 from .constants import FREQ_B1I_HZ, FREQ_G1_BASE_HZ, FREQ_G1_STEP_HZ, FREQ_L1_HZ, SPEED_OF_LIGHT_MPS, SYSTEMS
 from .corrections import KLOBUCHAR_DEFAULT_ALPHA, KLOBUCHAR_DEFAULT_BETA, iono_scale, klobuchar_l1_m, saastamoinen_m
 from .geometry import ecef_to_geodetic_rad, elevation_azimuth
-from .types import ObsData, RangeTable
+from .types import NlosDecisions, ObsData, RangeTable
 from .weights import WeightParams, pseudorange_variance_m2
 from .wls import WlsParams, WlsResult, _solution, gauss_newton_batch
 
@@ -203,8 +203,7 @@ def build_range_table(
         wavelength_m=SPEED_OF_LIGHT_MPS / freq,
         sigma_m=np.sqrt(var),
         usable=usable & np.isfinite(pr),
-        nlos_delay_m=np.zeros(n),
-        nlos_flag=np.zeros(n, bool),
+        nlos=NlosDecisions.none(n),
         epoch_flag=obs.epoch_flag[keep_ep].astype(np.int8),
     )
     unsolved = ~np.all(np.isfinite(pos), axis=1) & (status == "")

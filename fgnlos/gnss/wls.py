@@ -280,7 +280,7 @@ def solve_wls(table: RangeTable, params: WlsParams | None = None, method: str = 
     t0 = time.perf_counter()
     order = np.argsort(table.epoch_idx, kind="stable")
     t = table.take(order)
-    pr = t.pseudorange_m  # NLOS corrections, if any, are already subtracted (RangeTable.nlos_delay_m)
+    pr = t.pseudorange_m  # NLOS corrections, if any, are already subtracted (RangeTable.nlos.delay_m)
     var = t.sigma_m**2
     usable = t.usable.copy()
 
@@ -308,12 +308,8 @@ def _solution(method, epoch_time_s, t, pos, clocks, status, used, sys_list, para
     pos[bad_dop] = np.nan
     cov = enu_covariance(t.epoch_idx, n_epochs, t.system, t.sat_pos_ecef_m, pos, used, sys_list, t.sigma_m)
     n_used = np.bincount(t.epoch_idx[used], minlength=n_epochs)
-    n_nlos = np.bincount(t.epoch_idx[used & t.nlos_flag], minlength=n_epochs) if t.nlos_flag is not None else None
-    n_corr = (
-        np.bincount(t.epoch_idx[used & t.nlos_flag & (t.nlos_delay_m > 0)], minlength=n_epochs)
-        if t.nlos_flag is not None and t.nlos_delay_m is not None
-        else None
-    )
+    n_nlos = np.bincount(t.epoch_idx[used & t.nlos.flag], minlength=n_epochs)
+    n_corr = np.bincount(t.epoch_idx[used & t.nlos.flag & (t.nlos.delay_m > 0)], minlength=n_epochs)
     return Solution(
         method=method,
         epoch_time_s=np.asarray(epoch_time_s, dtype=float),

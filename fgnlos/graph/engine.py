@@ -116,7 +116,7 @@ def prepare(table: RangeTable, params: GraphParams, init: Solution | None) -> Pr
             what = "the same time" if d[k] == 0 else "decreasing times"
             raise InputError(None, f"epochs {k} and {k + 1} have {what} ({times[k]:.3f} / {times[k + 1]:.3f} GPS s): the {params.mode} graph needs increasing epoch times")
     # RangeTable convention: an NLOS delay is already subtracted from pseudorange_m
-    # (nlos_delay_m only records it), as in fgnlos.gnss.wls.solve_wls.
+    # (nlos.delay_m only records it), as in fgnlos.gnss.wls.solve_wls.
     pr = np.asarray(t.pseudorange_m, dtype=float)
     with np.errstate(invalid="ignore"):
         valid = (
@@ -446,12 +446,8 @@ class Output:
             status[k] = "unsolved"
         used = self.row_used
         E = t.n_epochs
-        n_nlos = np.bincount(t.epoch_idx[used & t.nlos_flag], minlength=E) if t.nlos_flag is not None else None
-        n_corr = (
-            np.bincount(t.epoch_idx[used & t.nlos_flag & (np.nan_to_num(t.nlos_delay_m) > 0)], minlength=E)
-            if t.nlos_flag is not None and t.nlos_delay_m is not None
-            else None
-        )
+        n_nlos = np.bincount(t.epoch_idx[used & t.nlos.flag], minlength=E)
+        n_corr = np.bincount(t.epoch_idx[used & t.nlos.flag & (np.nan_to_num(t.nlos.delay_m) > 0)], minlength=E)
         clocks = self.clocks
         for v in clocks.values():
             v[~solved] = np.nan

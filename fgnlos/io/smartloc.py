@@ -239,7 +239,6 @@ def smartloc_range_table(inp: SmartLocInput, systems=None, elev_mask_deg: float 
     from fgnlos.gnss.wls import WlsParams, solve_wls
 
     times, epoch_idx = np.unique(inp.time_s, return_inverse=True)
-    n = len(inp.time_s)
     E = len(times)
     sysl = inp.sat.astype("<U1")
     usable = np.isfinite(inp.pseudorange_m) & np.all(np.isfinite(inp.sat_pos_ecef_m), axis=1) & (inp.var_m2 > 0)
@@ -248,15 +247,11 @@ def smartloc_range_table(inp: SmartLocInput, systems=None, elev_mask_deg: float 
     with np.errstate(invalid="ignore"):
         usable &= ~(inp.elev_rad < np.radians(elev_mask_deg)) & ~(inp.cn0_dbhz < cn0_mask_dbhz)
     x0 = _initial_guess(epoch_idx[usable], E, inp.sat_pos_ecef_m[usable])
-    nan = np.full(n, np.nan)
-    table = RangeTable(
+    # smartLoc gives corrected pseudoranges, satellite positions, elevation and C/N0 only; azimuth follows the WLS
+    table = RangeTable.build(
         epoch_time_s=times, ref_pos_ecef_m=x0.copy(), epoch_idx=epoch_idx.astype(int), sat=inp.sat.copy(),
         pseudorange_m=inp.pseudorange_m.copy(), raw_code_m=inp.pseudorange_m.copy(), sat_pos_ecef_m=inp.sat_pos_ecef_m.copy(),
-        sat_vel_ecef_mps=np.full((n, 3), np.nan), sat_clock_s=np.zeros(n), sat_clock_drift_sps=np.zeros(n),
-        iono_m=np.zeros(n), tropo_m=np.zeros(n), elev_rad=inp.elev_rad.copy(), azim_rad=nan.copy(),
-        cn0_dbhz=inp.cn0_dbhz.copy(), doppler_hz=nan.copy(), phase_cyc=nan.copy(), lli=np.zeros(n, dtype=int),
-        wavelength_m=nan.copy(), sigma_m=np.sqrt(inp.var_m2), usable=usable,
-        nlos_delay_m=np.zeros(n), nlos_flag=np.zeros(n, dtype=bool),
+        elev_rad=inp.elev_rad.copy(), cn0_dbhz=inp.cn0_dbhz.copy(), sigma_m=np.sqrt(inp.var_m2), usable=usable,
     )
     wls = solve_wls(table, WlsParams(max_gdop=float(max_gdop)), method="wls", x0_ecef_m=None)
     ok = wls.solved

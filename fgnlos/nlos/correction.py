@@ -17,7 +17,7 @@ import numpy as np
 
 from fgnlos.errors import ConfigError, InputError
 from fgnlos.frames import az_el_to_enu
-from fgnlos.gnss.types import RangeTable
+from fgnlos.gnss.types import NlosDecisions, RangeTable
 from fgnlos.lidar.types import Facades
 
 from .detection import MODES, _check_sats, _detect
@@ -194,8 +194,8 @@ class NlosApplied:
     """A RangeTable after NLOS handling, with what was done to each row.
 
     ``table`` is a copy in which ``pseudorange_m`` has the delay subtracted
-    (the frozen correction), ``nlos_delay_m`` holds that delay (so the
-    uncorrected value is ``pseudorange_m + nlos_delay_m``), ``nlos_flag`` the
+    (the frozen correction), ``nlos.delay_m`` holds that delay (so the
+    uncorrected value is ``pseudorange_m + nlos.delay_m``), ``nlos.flag`` the
     detection, ``usable`` is False for excluded rows and ``sigma_m`` is
     inflated for corrected (nlos_sigma_m) and down-weighted rows.
 
@@ -222,7 +222,7 @@ class NlosApplied:
 
     @property
     def n_nlos(self):
-        return self._per_epoch(self.table.nlos_flag)
+        return self._per_epoch(self.table.nlos.flag)
 
     @property
     def n_corrected(self):
@@ -297,7 +297,7 @@ def apply_nlos(
     facades_per_epoch : one Facades (antenna-local ENU) or None per epoch of
         ``table``; None or empty means no detection at that epoch.
     correction : one of CORRECTIONS (see ``correction_for_method``).
-    Only usable rows are labelled; the others keep nlos_flag False.
+    Only usable rows are labelled; the others keep nlos.flag False.
     """
     p = params or NlosParams()
     if correction not in CORRECTIONS:
@@ -307,8 +307,8 @@ def apply_nlos(
     if len(facades_per_epoch) != table.n_epochs:
         raise InputError(None, f"apply_nlos: {len(facades_per_epoch)} facade sets for a table of {table.n_epochs} epochs")
     n = len(table.epoch_idx)
-    if table.nlos_delay_m is not None and np.any(np.nan_to_num(table.nlos_delay_m) != 0):
-        raise ValueError("apply_nlos expects a table without NLOS corrections (nlos_delay_m must be 0)")
+    if np.any(np.nan_to_num(table.nlos.delay_m) != 0):
+        raise ValueError("apply_nlos expects a table without NLOS corrections (nlos.delay_m must be 0)")
     flag = np.zeros(n, bool)
     blocking = np.full(n, -1)
     refl = np.full(n, -1)
@@ -375,8 +375,7 @@ def apply_nlos(
     out = replace(
         table,
         pseudorange_m=table.pseudorange_m - delay,
-        nlos_delay_m=delay,
-        nlos_flag=flag,
+        nlos=NlosDecisions(flag=flag, delay_m=delay),
         usable=usable0 & ~excluded,
         sigma_m=sigma,
     )

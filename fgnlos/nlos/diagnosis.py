@@ -122,7 +122,7 @@ def correction_errors(applied: NlosApplied, kind, delay_true_m, reflector_id_tru
     k = np.asarray(kind)
     tru = np.asarray(delay_true_m, float)
     c = applied.corrected & applied.table.usable
-    e = applied.table.nlos_delay_m - tru
+    e = applied.table.nlos.delay_m - tru
     out = {}
     for kk, name in {0: "los", **KIND_NAMES}.items():
         m = c & (k == kk)

@@ -68,7 +68,7 @@ def row_status(applied: NlosApplied) -> np.ndarray:
     """(n,) STYLE key of each row of an NlosApplied."""
     t = applied.table
     st = np.full(len(t.epoch_idx), "los", dtype=object)
-    st[t.nlos_flag] = "nlos_kept"
+    st[t.nlos.flag] = "nlos_kept"
     st[applied.corrected] = "corrected"
     st[applied.downweighted] = "downweighted"
     st[applied.excluded] = "nlos"
@@ -79,7 +79,7 @@ def _epoch_axes(fig, ax, applied, facades_per_epoch, epoch, rows):
     t = applied.table
     rows = rows[t.usable[rows] | applied.excluded[rows]]
     st = row_status(applied)[rows]
-    title = f"GPS {t.epoch_time_s[epoch]:.0f} s  NLOS {int(t.nlos_flag[rows].sum())}/{len(rows)}"
+    title = f"GPS {t.epoch_time_s[epoch]:.0f} s  NLOS {int(t.nlos.flag[rows].sum())}/{len(rows)}"
     plot_skyplot(ax, t.azim_rad[rows], t.elev_rad[rows], st, facades_per_epoch[epoch], t.sat[rows], title)
 
 

@@ -147,7 +147,7 @@ def nlos_factor_inputs(rows: RangeTable, plane_point_ecef_m, plane_normal_ecef, 
     """Mirrored-satellite factor inputs for a RangeTable row subset with one reflector plane per row.
 
     rows : the NLOS rows (``table.take(idx)``); their uncorrected pseudorange
-        is ``pseudorange_m + nlos_delay_m`` (a frozen correction is undone)
+        is ``pseudorange_m + nlos.delay_m`` (a frozen correction is undone)
     plane_point_ecef_m, plane_normal_ecef : (m,3) reflector plane of each row
     rx_prior_ecef_m : (m,3) or (3,) where the Earth-rotation adjustment is
         evaluated; default each row's epoch ref_pos_ecef_m
@@ -156,8 +156,7 @@ def nlos_factor_inputs(rows: RangeTable, plane_point_ecef_m, plane_normal_ecef, 
     m_rows = len(rows.epoch_idx)
     prior = rows.ref_pos_ecef_m[rows.epoch_idx] if rx_prior_ecef_m is None else rx_prior_ecef_m
     m = mirror_satellites(rows.sat_pos_ecef_m, plane_point_ecef_m, plane_normal_ecef, prior)
-    delay = np.zeros(m_rows) if rows.nlos_delay_m is None else rows.nlos_delay_m
-    pr = rows.pseudorange_m + delay - m.range_adjust_m
+    pr = rows.pseudorange_m + rows.nlos.delay_m - m.range_adjust_m
     return NlosFactorRows(np.arange(m_rows), pr, m.pos_ecef_m, rows.sigma_m.astype(float).copy(), m.delay_m)
 
 

@@ -409,7 +409,7 @@ def _wls_shadow(table: RangeTable, wls: Solution, lab: MapLabeler, max_gdop: flo
         infl[rows[nl & ~e]] = True
         x0[k] = best
     sigma0 = table.sigma_m.astype(float)
-    t = replace(table, usable=table.usable & ~excl, sigma_m=np.where(infl, sigma0 * lab.p.inflate_factor, sigma0), nlos_flag=excl | infl)
+    t = replace(table, usable=table.usable & ~excl, sigma_m=np.where(infl, sigma0 * lab.p.inflate_factor, sigma0), nlos=replace(table.nlos, flag=excl | infl))
     sol = solve_wls(t, WlsParams(max_gdop=max_gdop), method="wls_ne", x0_ecef_m=x0)
     lost = wls.solved & ~sol.solved
     if lost.any():
@@ -458,7 +458,7 @@ def _wls_ne(table: RangeTable, wls: Solution, lab: MapLabeler, max_gdop: float) 
             break
         excl_prev = (excl, infl)
         t = replace(table, usable=table.usable & ~excl, sigma_m=np.where(infl, sigma0 * lab.p.inflate_factor, sigma0),
-                    nlos_flag=excl | infl)
+                    nlos=replace(table.nlos, flag=excl | infl))
         x0 = np.where(np.isfinite(pos), pos, 0.0)
         sol = solve_wls(t, WlsParams(max_gdop=max_gdop), method="wls_ne", x0_ecef_m=x0)
         # an epoch the labels made unsolvable keeps the plain fix's labels next round

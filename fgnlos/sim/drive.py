@@ -20,7 +20,7 @@ import pymap3d
 from fgnlos.frames import ecef_R_enu
 from fgnlos.gnss.constants import FREQ_B1I_HZ, FREQ_L1_HZ, SPEED_OF_LIGHT_MPS
 from fgnlos.gnss.geometry import elevation_azimuth, enu_to_ecef, geometric_range
-from fgnlos.gnss.types import RangeTable, Truth
+from fgnlos.gnss.types import RangeTable, RangeTruth, Truth
 from fgnlos.lidar.types import Facades
 
 from . import lidar as _lidar
@@ -296,16 +296,14 @@ def simulate_drive(params: SimParams | dict | None = None) -> SimDrive:
 
     r = np.flatnonzero(tracked)  # rows are epoch-major, satellites sorted within each epoch
     n = len(r)
-    nan = np.full(n, np.nan)
-    table = RangeTable(
-        epoch_time_s=t_ep, ref_pos_ecef_m=np.full((n_ep, 3), np.nan), epoch_idx=S_ep[r], sat=S_sat[r],
+    # no phase, no corrections applied (the atmosphere is simulated as an error), weights left to the drive
+    table = RangeTable.build(
+        epoch_time_s=t_ep, epoch_idx=S_ep[r], sat=S_sat[r],
         pseudorange_m=pseudorange[r], raw_code_m=pseudorange[r].copy(), sat_pos_ecef_m=st.pos_ecef_m[r],
-        sat_vel_ecef_mps=st.vel_ecef_mps[r], sat_clock_s=np.zeros(n), sat_clock_drift_sps=np.zeros(n),
-        iono_m=np.zeros(n), tropo_m=np.zeros(n), elev_rad=elev[r], azim_rad=azim[r], cn0_dbhz=cn0[r],
-        doppler_hz=doppler[r], phase_cyc=nan.copy(), lli=np.zeros(n, int), wavelength_m=wl[r],
-        sigma_m=nan.copy(), usable=(elev[r] >= np.deg2rad(pr.mask_deg)) & np.isfinite(pseudorange[r]),
-        nlos_delay_m=np.zeros(n), nlos_flag=np.zeros(n, bool), truth_nlos=kind[r] != KIND_LOS,
-        truth_delay_m=delay[r].copy())
+        sat_vel_ecef_mps=st.vel_ecef_mps[r], elev_rad=elev[r], azim_rad=azim[r], cn0_dbhz=cn0[r],
+        doppler_hz=doppler[r], wavelength_m=wl[r],
+        sigma_m=np.full(n, np.nan), usable=(elev[r] >= np.deg2rad(pr.mask_deg)) & np.isfinite(pseudorange[r]),
+        truth=RangeTruth(nlos=kind[r] != KIND_LOS, delay_m=delay[r].copy()))
     labels = SimLabels(kind[r], rid[r], rid2[r], delay[r], loss[r], point[r], mp[r], noise[r], atm[r])
 
     truth = Truth(t_ep, np.asarray(lat), np.asarray(lon), np.asarray(hgt), heading,

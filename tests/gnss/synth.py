@@ -37,7 +37,7 @@ def make_table(n_epochs=5, sats=None, clock_m=None, noise_m=0.0, seed=0, speed_m
             rows["sp"].append(sp)
             rows["pr"].append(r + clock_m[sid[0]] + noise_m * rng.standard_normal())
     n = len(rows["sat"])
-    table = RangeTable(
+    table = RangeTable.build(
         epoch_time_s=1.24e9 + np.arange(n_epochs, dtype=float),
         ref_pos_ecef_m=np.tile(o, (n_epochs, 1)),
         epoch_idx=np.array(rows["epoch_idx"]),
@@ -59,7 +59,5 @@ def make_table(n_epochs=5, sats=None, clock_m=None, noise_m=0.0, seed=0, speed_m
         wavelength_m=np.full(n, SPEED_OF_LIGHT_MPS / 1575.42e6),
         sigma_m=np.full(n, sigma_m),
         usable=np.ones(n, bool),
-        nlos_delay_m=np.zeros(n),
-        nlos_flag=np.zeros(n, bool),
     )
     return table, truth

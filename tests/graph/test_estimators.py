@@ -6,7 +6,7 @@ import pytest
 from fgnlos.errors import ConfigError, InputError
 from fgnlos.gnss.wls import solve_wls
 from fgnlos.graph import run_graph, run_graph_detailed
-from fgnlos.graph.synthetic import simulate_drive
+from fgnlos.sim.synthetic_ranges import simulate_ranges
 
 BIASES = [("G03", 10, 30, 50.0), ("C02", 45, 60, 30.0), ("G05", 70, 85, 80.0), ("C04", 95, 110, 20.0)]
 
@@ -17,7 +17,7 @@ def _err(sol, drive):
 
 @pytest.fixture(scope="module")
 def biased():
-    d = simulate_drive(130, seed=3, biases=BIASES)  # straight 60 s, 90 deg turn over 20 s, straight
+    d = simulate_ranges(130, seed=3, biases=BIASES)  # straight 60 s, 90 deg turn over 20 s, straight
     d.table.ref_pos_ecef_m = solve_wls(d.table).pos_ecef_m.copy()
     return d
 
@@ -43,7 +43,7 @@ def test_robust_window_downweights_the_biased_rows_and_beats_snapshot(biased):
     snap = np.sqrt(np.mean(_err(run_graph(t, "fgo_snapshot"), biased) ** 2))
     gauss = run_graph_detailed(t, "fgo_window")
     assert gauss.solution.n_downweighted.sum() == 0
-    biased_rows = t.truth_delay_m > 0
+    biased_rows = t.truth.delay_m > 0
     for kernel, max_rms in (("huber", 2.5), ("cauchy", 2.0)):
         r = run_graph_detailed(t, f"fgo_window_{kernel}")
         err = _err(r.solution, biased)
@@ -52,13 +52,13 @@ def test_robust_window_downweights_the_biased_rows_and_beats_snapshot(biased):
         assert rms < max_rms and rms < 0.2 * snap, (kernel, rms, snap)
         low = r.row_weight < 0.5
         assert low[biased_rows].mean() > 0.95  # nearly every biased row is down-weighted
-        assert (t.truth_delay_m[low] > 0).mean() > 0.6  # and most down-weighted rows are biased
+        assert (t.truth.delay_m[low] > 0).mean() > 0.6  # and most down-weighted rows are biased
         assert r.solution.n_downweighted.sum() == low.sum()
         assert np.array_equal(np.bincount(t.epoch_idx[low], minlength=t.n_epochs), r.solution.n_downweighted)
 
 
 def test_window_and_batch_beat_snapshot_on_gaussian_noise():
-    d = simulate_drive(100, seed=5)
+    d = simulate_ranges(100, seed=5)
     snap = _err(run_graph(d.table, "fgo_snapshot"), d)
     win = run_graph_detailed(d.table, "fgo_window")
     bat = run_graph_detailed(d.table, "fgo_batch")
@@ -74,11 +74,11 @@ def test_robust_batch_and_gnc(biased):
     for m in ("fgo_batch_huber", "fgo_batch_gnc"):
         r = run_graph_detailed(biased.table, m)
         assert np.sqrt(np.mean(_err(r.solution, biased) ** 2)) < 2.5
-        assert (r.row_weight[biased.table.truth_delay_m > 0] < 0.5).mean() > 0.95
+        assert (r.row_weight[biased.table.truth.delay_m > 0] < 0.5).mean() > 0.95
 
 
 def test_clock_jump_is_absorbed():
-    d = simulate_drive(60, seed=2, clock_jump_epoch=30)
+    d = simulate_ranges(60, seed=2, clock_jump_epoch=30)
     for m in ("fgo_window", "fgo_batch"):
         s = run_graph(d.table, m)
         assert s.solved.all()
@@ -88,7 +88,7 @@ def test_clock_jump_is_absorbed():
 
 def test_gap_longer_than_lag_restarts_and_outage_is_bridged():
     times = 1_240_000_000.0 + np.concatenate([np.arange(40.0), 70.0 + np.arange(40.0)])
-    d = simulate_drive(times_s=times, seed=4)
+    d = simulate_ranges(times_s=times, seed=4)
     t = d.table
     out = (t.epoch_idx >= 20) & (t.epoch_idx <= 22)  # three epochs without usable satellites
     t.usable[out] = False
@@ -106,7 +106,7 @@ def test_gap_longer_than_lag_restarts_and_outage_is_bridged():
 
 
 def test_bad_rows_are_dropped_not_propagated():
-    d = simulate_drive(40, seed=6)
+    d = simulate_ranges(40, seed=6)
     t = d.table
     rows0 = np.nonzero(t.epoch_idx == 5)[0]
     t.pseudorange_m[rows0[0]] = np.nan
@@ -121,7 +121,7 @@ def test_bad_rows_are_dropped_not_propagated():
 
 
 def test_too_few_satellites_at_start_and_duplicate_times():
-    d = simulate_drive(30, seed=7)
+    d = simulate_ranges(30, seed=7)
     t = d.table
     t.usable[t.epoch_idx == 0] = False
     t.usable[(t.epoch_idx == 1) & (np.arange(len(t.epoch_idx)) % 15 > 2)] = False

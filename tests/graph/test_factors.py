@@ -116,9 +116,9 @@ def test_recorded_weights_equal_gtsam_at_the_final_estimate():
     # the factor's own unwhitenedError -> mEstimator.weight at the reported values.
     import fgnlos.graph.engine as engine
     from fgnlos.graph.estimators import run_graph_detailed
-    from fgnlos.graph.synthetic import simulate_drive
+    from fgnlos.sim.synthetic_ranges import simulate_ranges
 
-    sim = simulate_drive(n_epochs=40, seed=5, sigma0_m=3.0)
+    sim = simulate_ranges(n_epochs=40, seed=5, sigma0_m=3.0)
     checked = []
     orig = engine.Output.record
 

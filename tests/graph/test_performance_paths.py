@@ -9,7 +9,7 @@ from fgnlos.gnss.wls import dops
 from fgnlos.graph import run_graph, run_graph_detailed
 from fgnlos.graph.engine import EpochRows
 from fgnlos.graph.sources import LinearRows, linear_factor
-from fgnlos.graph.synthetic import simulate_drive
+from fgnlos.sim.synthetic_ranges import simulate_ranges
 from fgnlos.graph.tdcp import TdcpSource, tdcp_clock_key
 from fgnlos.graph.params import parse_method
 
@@ -24,7 +24,7 @@ def test_group_median_equals_numpy_median():
 
 
 def test_epoch_rows_match_the_table_for_sorted_and_shuffled_tables():
-    t = simulate_drive(20, seed=2).table
+    t = simulate_ranges(20, seed=2).table
     valid = np.random.default_rng(1).random(len(t.epoch_idx)) > 0.2
     for shuffled, perm in ((False, np.arange(len(valid))), (True, np.random.default_rng(2).permutation(len(valid)))):
         tt = t.take(perm)
@@ -71,7 +71,7 @@ def test_eliminated_clock_change_equals_keeping_it_as_a_state():
 
 
 def test_tdcp_keys_match_gtsam_symbols_and_batched_slip_solve_matches_lstsq():
-    sim = simulate_drive(n_epochs=40, seed=1, sigma0_m=3.0, phase_sigma_m=0.002)
+    sim = simulate_ranges(n_epochs=40, seed=1, sigma0_m=3.0, phase_sigma_m=0.002)
     t = sim.table
     wls = run_graph_detailed(t, "fgo_snapshot").solution
     src = TdcpSource(t, parse_method("fgo_window_tdcp"), ref_pos_ecef_m=wls.pos_ecef_m)
@@ -94,7 +94,7 @@ def test_tdcp_keys_match_gtsam_symbols_and_batched_slip_solve_matches_lstsq():
 
 
 def test_chunked_dops_and_lean_output_give_the_detailed_solution():
-    d = simulate_drive(600, seed=4)
+    d = simulate_ranges(600, seed=4)
     t = d.table
     lean = run_graph(t, "fgo_window_huber")
     full = run_graph_detailed(t, "fgo_window_huber")

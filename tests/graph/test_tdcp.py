@@ -1,5 +1,7 @@
 """TDCP factors and cycle-slip detection on simulated drives with exact carrier phase."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -8,7 +10,7 @@ from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
 from fgnlos.gnss.cycle_slip import CAUSES, SlipParams, detect_slips
 from fgnlos.graph import parse_method, run_graph_detailed
 from fgnlos.graph.params import params_from_dict
-from fgnlos.graph.synthetic import simulate_drive
+from fgnlos.sim.synthetic_ranges import simulate_ranges
 
 TIGHT = {"tdcp_sigma_m": 0.003}  # the simulated phase noise: 2 mm per epoch, 2.8 mm per difference
 _CACHE: dict = {}
@@ -17,7 +19,7 @@ _CACHE: dict = {}
 def _drive(**kw):
     key = tuple(sorted(kw.items()))
     if key not in _CACHE:
-        sim = simulate_drive(n_epochs=120, seed=1, sigma0_m=3.0, phase_sigma_m=0.002, **kw)
+        sim = simulate_ranges(n_epochs=120, seed=1, sigma0_m=3.0, phase_sigma_m=0.002, **kw)
         wls = run_graph_detailed(sim.table, "fgo_snapshot").solution
         _CACHE[key] = (sim, wls)
     return _CACHE[key]
@@ -142,7 +144,7 @@ def test_phase_without_code_gives_no_factor():
 def test_nlos_flagged_rows_are_excluded_by_default():
     sim, wls = _drive()
     t = sim.table.take(np.arange(len(sim.table.epoch_idx)))
-    t.nlos_flag = (t.sat == "G02") & (t.epoch_idx == 15)
+    t.nlos = replace(t.nlos, flag=(t.sat == "G02") & (t.epoch_idx == 15))
     pairs = detect_slips(t, ref_pos_ecef_m=wls.pos_ecef_m)
     assert _cause(pairs, t, "G02", 15) == "nlos" and _cause(pairs, t, "G02", 16) == "nlos"
     assert _cause(detect_slips(t, SlipParams(nlos="keep"), wls.pos_ecef_m), t, "G02", 15) == "ok"

@@ -1,6 +1,6 @@
 """The estimators' own covariances against a simulated drive whose noise is known.
 
-simulate_drive draws every pseudorange with exactly its ``sigma_m`` (Gaussian,
+simulate_ranges draws every pseudorange with exactly its ``sigma_m`` (Gaussian,
 no bias), so the WLS covariance ``(H^T W H)^-1`` is the true error covariance:
 the horizontal NEES is chi-square with 2 degrees of freedom (mean 2), the 3D
 NEES chi-square 3 (mean 3), and 95% of the errors lie in the 95% ellipse.
@@ -14,14 +14,14 @@ from fgnlos.evaluation.metrics import CHI2_2_95, ErrorSeries, consistency_stats,
 from fgnlos.gnss.geometry import ecef_to_geodetic_rad
 from fgnlos.gnss.wls import solve_wls
 from fgnlos.graph import run_graph
-from fgnlos.graph.synthetic import simulate_drive
+from fgnlos.sim.synthetic_ranges import simulate_ranges
 
 N_EPOCHS = 600
 
 
 @pytest.fixture(scope="module")
 def sim():
-    d = simulate_drive(N_EPOCHS, seed=3, n_sats=(9, 8))
+    d = simulate_ranges(N_EPOCHS, seed=3, n_sats=(9, 8))
     w = solve_wls(d.table)
     d.table.ref_pos_ecef_m = w.pos_ecef_m.copy()
     return d, w
@@ -88,7 +88,7 @@ def test_robust_marginal_uses_the_effective_sigmas_of_the_robust_weights():
     from fgnlos.gnss.wls import enu_covariance
     from fgnlos.graph import run_graph_detailed
 
-    d = simulate_drive(60, seed=5, n_sats=(9, 8), biases=[("G03", 0, 60, 40.0), ("C02", 0, 60, 25.0)])
+    d = simulate_ranges(60, seed=5, n_sats=(9, 8), biases=[("G03", 0, 60, 40.0), ("C02", 0, 60, 25.0)])
     t = d.table
     w = solve_wls(t)
     r = run_graph_detailed(t, "fgo_snapshot_cauchy", {"thresholds": {"cauchy": 1.0}}, init=w)
@@ -106,7 +106,7 @@ def test_batch_fixed_lag_smoother_reports_the_same_covariance_as_isam2(sim):
     # the two smoothers solve the same window; their marginals of the reported key agree (both exact
     # for this nearly linear problem), so the covariance does not depend on the smoother choice
     d, w = sim
-    sub = simulate_drive(80, seed=3, n_sats=(9, 8))
+    sub = simulate_ranges(80, seed=3, n_sats=(9, 8))
     a = run_graph(sub.table, "fgo_window", {"smoother": "incremental"})
     b = run_graph(sub.table, "fgo_window", {"smoother": "batch"})
     assert np.all(np.isfinite(b.cov_enu_m2))

@@ -21,7 +21,7 @@ def exact_drive(duration_s=45.0, seed=1):
     t.pseudorange_m = t.pseudorange_m - np.nan_to_num(lab.delay_m) - lab.multipath_m - lab.noise_m - lab.atmosphere_m
     t.sigma_m = np.ones(len(t.epoch_idx))
     t.usable = t.elev_rad > np.deg2rad(15.0)
-    t.doppler_hz = None
+    t.doppler_hz = np.full(len(t.epoch_idx), np.nan)  # no Doppler
     return sim, t
 
 

@@ -1,4 +1,4 @@
-"""Small drives for the io tests (simulated with fgnlos.graph.synthetic)."""
+"""Small drives for the io tests (simulated with fgnlos.sim.synthetic_ranges)."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import pymap3d
 
 from fgnlos.gnss.types import Truth
 from fgnlos.gnss.wls import WlsParams, solve_wls
-from fgnlos.graph.synthetic import simulate_drive
+from fgnlos.sim.synthetic_ranges import simulate_ranges
 
 
 def small_drive(n_epochs: int = 40, seed: int = 3):
     """(drive, wls, truth): Doppler removed (the smartLoc format has none), ref_pos = WLS fix as in the RINEX path."""
-    d = simulate_drive(n_epochs=n_epochs, seed=seed)
+    d = simulate_ranges(n_epochs=n_epochs, seed=seed)
     d.table.doppler_hz[:] = np.nan
     wls = solve_wls(d.table, WlsParams())
     d.table.ref_pos_ecef_m[:] = wls.pos_ecef_m

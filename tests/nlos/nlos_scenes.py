@@ -42,7 +42,7 @@ def range_table(az_deg, el_deg, cn0, sats, epoch_idx, n_epochs, sigma_m=3.0, pr_
     from fgnlos.gnss.types import RangeTable
 
     n = len(az_deg)
-    return RangeTable(
+    return RangeTable.build(
         epoch_time_s=np.arange(n_epochs, dtype=float) + 1.2e9,
         ref_pos_ecef_m=np.tile([-2418000.0, 5385000.0, 2405000.0], (n_epochs, 1)),
         epoch_idx=np.asarray(epoch_idx),
@@ -54,6 +54,4 @@ def range_table(az_deg, el_deg, cn0, sats, epoch_idx, n_epochs, sigma_m=3.0, pr_
         cn0_dbhz=np.asarray(cn0, float),
         sigma_m=np.full(n, sigma_m),
         usable=np.ones(n, bool),
-        nlos_delay_m=np.zeros(n),
-        nlos_flag=np.zeros(n, bool),
     )

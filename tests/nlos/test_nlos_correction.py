@@ -102,7 +102,7 @@ ALPHA_W = np.hypot(10, 19)
 def test_apply_labels_and_exclusion(mode):
     t = canyon_table()
     a = apply_nlos(t, [CANYON, CANYON], "none", mode=mode)
-    assert np.flatnonzero(a.table.nlos_flag).tolist() == [2, 3, 9]
+    assert np.flatnonzero(a.table.nlos.flag).tolist() == [2, 3, 9]
     assert a.blocking_facade[[2, 3, 9]].tolist() == [1, 0, 1]
     assert np.array_equal(a.table.pseudorange_m, t.pseudorange_m)
     e = apply_nlos(t, [CANYON, CANYON], "exclude", mode=mode)
@@ -119,7 +119,7 @@ def test_apply_paper_and_reflector():
     p = apply_nlos(t, [CANYON, CANYON], "paper", mode="exact")
     want = {2: 2 * ALPHA_E * np.cos(deg(30)[0]), 3: 2 * ALPHA_W * np.cos(deg(25)[0]), 9: 2 * ALPHA_E * np.cos(deg(30)[0])}
     for row, d in want.items():
-        assert p.table.nlos_delay_m[row] == pytest.approx(d, abs=1e-9)
+        assert p.table.nlos.delay_m[row] == pytest.approx(d, abs=1e-9)
         assert p.table.pseudorange_m[row] == pytest.approx(2.2e7 - d, abs=1e-6)
         assert p.table.sigma_m[row] == pytest.approx(np.hypot(3.0, 0.1 * d), abs=1e-9)
     assert p.n_corrected.tolist() == [2, 1] and p.table.usable.all()
@@ -127,24 +127,24 @@ def test_apply_paper_and_reflector():
     r = apply_nlos(t, [CANYON, CANYON], "reflector", mode="exact")
     # G03 (az 90, el 30) reflects off the west wall (d=10, daz=0): 2*10*cos30; its leg clears the 15 m east wall
     assert r.reflector_idx[[2, 9]].tolist() == [0, 0]
-    assert r.table.nlos_delay_m[2] == pytest.approx(20 * np.cos(deg(30)[0]), abs=1e-9)
+    assert r.table.nlos.delay_m[2] == pytest.approx(20 * np.cos(deg(30)[0]), abs=1e-9)
     np.testing.assert_allclose(r.reflector_normal_enu[2], [1, 0, 0], atol=1e-12)
     np.testing.assert_allclose(r.reflector_point_enu_m[2], [-10, -30, 40], atol=1e-12)
     # G04 (az 270, el 25) could only reflect off the east wall, but that leg hits the 40 m west wall:
     # default policy: kept uncorrected, sigma x 3
-    assert r.reflector_idx[3] == -1 and r.table.nlos_delay_m[3] == 0 and r.downweighted[3]
+    assert r.reflector_idx[3] == -1 and r.table.nlos.delay_m[3] == 0 and r.downweighted[3]
     assert r.table.sigma_m[3] == pytest.approx(9.0) and r.table.usable[3]
     assert r.n_corrected.tolist() == [1, 1]
     x = apply_nlos(t, [CANYON, CANYON], "reflector", NlosParams(no_reflector="exclude"), mode="exact")
     assert not x.table.usable[3] and x.n_excluded.tolist() == [1, 0]
     f = apply_nlos(t, [CANYON, CANYON], "reflector", NlosParams(no_reflector="paper"), mode="exact")
-    assert f.table.nlos_delay_m[3] == pytest.approx(want[3], abs=1e-9) and f.n_corrected.tolist() == [2, 1]
+    assert f.table.nlos.delay_m[3] == pytest.approx(want[3], abs=1e-9) and f.n_corrected.tolist() == [2, 1]
 
 
 def test_apply_without_facades_and_bad_calls():
     t = canyon_table()
     a = apply_nlos(t, [None, Facades.empty()], "reflector")
-    assert not a.table.nlos_flag.any() and a.n_corrected.sum() == 0
+    assert not a.table.nlos.flag.any() and a.n_corrected.sum() == 0
     with pytest.raises(ConfigError, match="nlos.correction"):
         apply_nlos(t, [None, None], "wls_nc")
     with pytest.raises(ConfigError, match="nlos.mode"):
@@ -160,7 +160,7 @@ def test_unusable_rows_are_not_labelled():
     t.usable[2] = False
     t.elev_rad[2] = np.nan  # e.g. no ephemeris
     a = apply_nlos(t, [CANYON, CANYON], "paper", mode="exact")
-    assert not a.table.nlos_flag[2] and a.table.nlos_flag[3]
+    assert not a.table.nlos.flag[2] and a.table.nlos.flag[3]
 
 
 def test_sigma_and_method_names():

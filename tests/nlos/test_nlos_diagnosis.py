@@ -46,8 +46,8 @@ def test_missed_causes_in_order():
     az, el = [90, 21, 270, 0], [40, 40, 40, 40]
     t = range_table(az, el, [50, 35, 35, 35], ["G01", "G02", "G03", "G04"], np.zeros(4, int), 1)
     a = apply_nlos(t, [fac], "none", mode="exact")
-    assert not a.table.nlos_flag.any()
-    out = missed_causes(t, np.array([1, 1, 2, 3]), a.table.nlos_flag, [fac], NlosParams(), "exact", [truth])
+    assert not a.table.nlos.flag.any()
+    out = missed_causes(t, np.array([1, 1, 2, 3]), a.table.nlos.flag, [fac], NlosParams(), "exact", [truth])
     assert out["single"] == {"n_true": 2, "n_missed": 2, "cn0_rule": 1, "theta_margin": 1, "chord_vs_exact": 0,
                              "not_perceived": 0, "no_blocking_facade": 0}
     assert out["double"]["not_perceived"] == 1 and out["diffracted"]["no_blocking_facade"] == 1

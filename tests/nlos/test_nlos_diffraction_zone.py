@@ -29,7 +29,7 @@ def test_zone_rows_keep_their_pseudorange_and_sigma():
     t = range_table([90, 90], [71.0, 40.0], [35.0, 35.0], ["G01", "G02"], [0, 0], 1)
     off = apply_nlos(t, [SCENE], "reflector", NlosParams())
     on = apply_nlos(t, [SCENE], "reflector", NlosParams(diffraction_excess_m=0.3))
-    assert off.table.nlos_flag.tolist() == on.table.nlos_flag.tolist() == [True, True]
+    assert off.table.nlos.flag.tolist() == on.table.nlos.flag.tolist() == [True, True]
     assert off.corrected.tolist() == [True, True]  # both reflected off the west wall
     assert on.corrected.tolist() == [False, True]
     assert on.table.pseudorange_m[0] == t.pseudorange_m[0] and on.table.sigma_m[0] == t.sigma_m[0]

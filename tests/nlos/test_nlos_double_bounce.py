@@ -61,8 +61,8 @@ def test_apply_nlos_corrects_the_double_bounce_instead_of_down_weighting():
 
     t = range_table([90.0], [30.0], [30.0], ["G01"], [0], 1)
     on = apply_nlos(t, [street()], "reflector", NlosParams())
-    assert on.table.nlos_flag[0] and on.corrected[0] and not on.downweighted[0]
-    assert on.table.nlos_delay_m[0] == pytest.approx(40.0 * np.cos(np.deg2rad(30.0)), abs=1e-9)
+    assert on.table.nlos.flag[0] and on.corrected[0] and not on.downweighted[0]
+    assert on.table.nlos.delay_m[0] == pytest.approx(40.0 * np.cos(np.deg2rad(30.0)), abs=1e-9)
     assert on.reflector_idx[0] == -1  # frozen correction: no single mirror plane for the graph factor
     off = apply_nlos(t, [street()], "reflector", replace(NlosParams(), double_bounce=False))
-    assert off.downweighted[0] and not off.corrected[0] and off.table.nlos_delay_m[0] == 0.0
+    assert off.downweighted[0] and not off.corrected[0] and off.table.nlos.delay_m[0] == 0.0

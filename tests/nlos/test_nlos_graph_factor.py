@@ -120,13 +120,13 @@ def test_factor_rows_from_applied_table():
     pr = measurements()
     prior = enu_to_ecef([6.0, -19.0, 0.0], R_TRUE)
     n = len(pr)
-    t = RangeTable(
+    t = RangeTable.build(
         epoch_time_s=np.array([1.2e9]), ref_pos_ecef_m=prior[None], epoch_idx=np.zeros(n, int),
         sat=np.array([f"G{i + 1:02d}" for i in range(n)]), pseudorange_m=pr, sat_pos_ecef_m=SAT,
         elev_rad=np.radians(EL), azim_rad=np.radians(AZ), cn0_dbhz=np.full(n, 35.0), sigma_m=np.ones(n),
-        usable=np.ones(n, bool), nlos_delay_m=np.zeros(n), nlos_flag=np.zeros(n, bool))
+        usable=np.ones(n, bool))
     a = apply_nlos(t, [FAC], "reflector", mode="exact")
-    assert np.flatnonzero(a.table.nlos_flag).tolist() == list(range(N_LOS, n))
+    assert np.flatnonzero(a.table.nlos.flag).tolist() == list(range(N_LOS, n))
     assert a.reflector_idx[N_LOS:].tolist() == REFL
     rows = nlos_factor_rows(a, R_TRUE[None])
     assert rows.rows.tolist() == list(range(N_LOS, n))
@@ -134,7 +134,7 @@ def test_factor_rows_from_applied_table():
     m = mirror_satellites(SAT[N_LOS:], p0, nv, prior)
     np.testing.assert_allclose(rows.sat_pos_ecef_m, m.pos_ecef_m, atol=1e-6)
     np.testing.assert_allclose(rows.pseudorange_m, pr[N_LOS:] - m.range_adjust_m, atol=1e-9)
-    np.testing.assert_allclose(rows.sigma_m, np.hypot(1.0, 0.1 * a.table.nlos_delay_m[N_LOS:]))
+    np.testing.assert_allclose(rows.sigma_m, np.hypot(1.0, 0.1 * a.table.nlos.delay_m[N_LOS:]))
     # planes anchored at the true antenna: the mirrored factors and the frozen LiDAR correction both land on the truth
     sats = SAT.copy()
     sats[N_LOS:] = rows.sat_pos_ecef_m

@@ -15,11 +15,11 @@ from fgnlos.nlos.graph_source import MirroredNlosSource
 
 def table(pr, prior):
     n = len(pr)
-    return RangeTable(
+    return RangeTable.build(
         epoch_time_s=np.array([1.2e9]), ref_pos_ecef_m=prior[None], epoch_idx=np.zeros(n, int),
         sat=np.array([f"G{i + 1:02d}" for i in range(n)]), pseudorange_m=pr.copy(), sat_pos_ecef_m=SAT.copy(),
         elev_rad=np.zeros(n), azim_rad=np.zeros(n), cn0_dbhz=np.full(n, 35.0), sigma_m=np.ones(n),
-        usable=np.ones(n, bool), nlos_delay_m=np.zeros(n), nlos_flag=np.zeros(n, bool))
+        usable=np.ones(n, bool))
 
 
 def test_source_makes_graph_converge_where_frozen_is_off():
@@ -31,7 +31,7 @@ def test_source_makes_graph_converge_where_frozen_is_off():
     m_prior = mirror_satellites(SAT[nl], p0, nv, prior)
     t = table(pr, prior)
     t.pseudorange_m[nl] -= m_prior.delay_m  # frozen correction at the prior
-    t.nlos_delay_m[nl] = m_prior.delay_m
+    t.nlos.delay_m[nl] = m_prior.delay_m
     frozen = run_graph_detailed(t, "fgo_snapshot").solution
     assert np.linalg.norm(frozen.pos_ecef_m[0] - R_TRUE) > 10.0
     rows = nlos_factor_inputs(t.take(nl), p0, nv, prior)  # undoes the frozen delay itself

@@ -9,7 +9,7 @@ import pytest
 from fgnlos.evaluation.outputs import solution_csv_text
 from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
 from fgnlos.gnss.wls import WlsParams, solve_wls
-from fgnlos.graph.synthetic import simulate_drive
+from fgnlos.sim.synthetic_ranges import simulate_ranges
 from tests.gnss.synth import make_table
 
 
@@ -62,7 +62,7 @@ def test_one_azimuth_sector_is_flagged_by_gdop():
 
 
 def test_receiver_clock_jump_of_1ms():
-    d = simulate_drive(n_epochs=80, seed=1, clock_jump_epoch=40)
+    d = simulate_ranges(n_epochs=80, seed=1, clock_jump_epoch=40)
     sol = solve_wls(d.table)
     assert sol.solved.all() and set(sol.status) == {""}
     assert np.max(_err(sol, d.pos_ecef_m)) < 15.0 and np.mean(_err(sol, d.pos_ecef_m)) < 4.0
@@ -72,7 +72,7 @@ def test_receiver_clock_jump_of_1ms():
 
 def test_ten_minute_gap():
     t = 1.24e9 + np.r_[0:60, 660:720].astype(float)
-    d = simulate_drive(times_s=t, seed=1)
+    d = simulate_ranges(times_s=t, seed=1)
     sol = solve_wls(d.table)
     assert sol.solved.all() and np.mean(_err(sol, d.pos_ecef_m)) < 4.0
     np.testing.assert_array_equal(sol.epoch_time_s, t)
@@ -83,9 +83,9 @@ def test_fgo_window_survives_clock_jump_and_gap(case):
     from fgnlos.graph import run_graph
 
     if case == "clock_jump":
-        d = simulate_drive(n_epochs=80, seed=1, clock_jump_epoch=40)
+        d = simulate_ranges(n_epochs=80, seed=1, clock_jump_epoch=40)
     else:
-        d = simulate_drive(times_s=1.24e9 + np.r_[0:60, 660:720].astype(float), seed=1)
+        d = simulate_ranges(times_s=1.24e9 + np.r_[0:60, 660:720].astype(float), seed=1)
     wls = solve_wls(d.table)
     sol = run_graph(d.table, "fgo_window", {}, init=wls)
     e = _err(sol, d.pos_ecef_m)
@@ -104,7 +104,7 @@ def test_fgo_window_too_few_satellites_is_flagged():
     from fgnlos.graph import run_graph
     from fgnlos.graph.engine import BRIDGED
 
-    d = simulate_drive(n_epochs=40, seed=2)
+    d = simulate_ranges(n_epochs=40, seed=2)
     t = d.table
     keep_rows = np.ones(len(t.epoch_idx), bool)
     for e in range(10, 20):

@@ -24,8 +24,8 @@ def test_pseudorange_model_and_labels(drive):
     clk = np.where(t.system == "C", drive.clock_m["C"][t.epoch_idx], drive.clock_m["G"][t.epoch_idx])
     resid = t.pseudorange_m - rng_m - clk - lab.delay_m - lab.multipath_m - lab.noise_m - lab.atmosphere_m
     assert np.abs(resid).max() < 1e-6
-    assert np.array_equal(t.truth_nlos, lab.kind != KIND_LOS)
-    assert np.array_equal(t.truth_delay_m, lab.delay_m)
+    assert np.array_equal(t.truth.nlos, lab.kind != KIND_LOS)
+    assert np.array_equal(t.truth.delay_m, lab.delay_m)
     assert np.all(lab.delay_m[lab.kind != KIND_LOS] > 0) and np.all(lab.delay_m[lab.kind == KIND_LOS] == 0)
     assert np.all(np.isnan(t.ref_pos_ecef_m))
     assert np.all(t.elev_rad >= np.deg2rad(5.0) - 1e-9)

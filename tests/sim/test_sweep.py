@@ -34,11 +34,11 @@ def test_band_limited_correction_changes_only_rows_in_the_band(corrected):
     for f in ("pseudorange_m", "sigma_m", "usable"):
         assert np.array_equal(getattr(t, f)[out], getattr(base, f)[out]), f
         assert np.array_equal(getattr(t, f)[band], getattr(a.table, f)[band]), f
-    assert np.all(t.nlos_delay_m[out] == 0) and not t.nlos_flag[out].any()
+    assert np.all(t.nlos.delay_m[out] == 0) and not t.nlos.flag[out].any()
     # in the band the corrected pseudorange is the measured one minus the (positive) delay
     c = a.corrected & band
-    assert np.all(t.nlos_delay_m[c] > 0)
-    np.testing.assert_allclose(base.pseudorange_m[c] - t.pseudorange_m[c], t.nlos_delay_m[c], atol=1e-9)
+    assert np.all(t.nlos.delay_m[c] > 0)
+    np.testing.assert_allclose(base.pseudorange_m[c] - t.pseudorange_m[c], t.nlos.delay_m[c], atol=1e-9)
     # the input objects are untouched
     assert np.any(a.table.pseudorange_m[a.corrected & out] != base.pseudorange_m[a.corrected & out])
 

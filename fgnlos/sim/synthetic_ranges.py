@@ -1,7 +1,7 @@
-"""Simulated RangeTables with known truth, for the graph tests and benchmarks.
+"""Simulated RangeTables with known truth, for the estimator tests and benchmarks.
 
-Not a drive simulator (that is :mod:`fgnlos.sim`): just receiver motion in a
-local ENU frame (a straight line, then a turn), satellites on circular
+Not the city drive simulator (that is :mod:`fgnlos.sim.drive`: buildings,
+NLOS propagation, LiDAR): just receiver motion in a local ENU frame (a straight line, then a turn), satellites on circular
 orbits, and pseudoranges/Dopplers generated with exactly the range model of
 GTSAM's factors (:func:`fgnlos.gnss.geometry.geometric_range`, Sagnac
 included), so the estimators can be checked to millimetres and the effect
@@ -16,7 +16,7 @@ import numpy as np
 
 from fgnlos.gnss.constants import FREQ_B1I_HZ, FREQ_L1_HZ, OMEGA_EARTH_RADPS, SPEED_OF_LIGHT_MPS
 from fgnlos.gnss.geometry import elevation_azimuth, enu_to_ecef, geometric_range
-from fgnlos.gnss.types import RangeTable
+from fgnlos.gnss.types import RangeTable, RangeTruth
 
 ORIGIN_ECEF_M = np.array([-2418235.0, 5386096.0, 2405070.0])  # Hong Kong (TST), about 22.30 N 114.18 E
 _ORBIT_RADIUS_M = {"G": 26_559_700.0, "C": 27_906_100.0, "E": 29_600_000.0}
@@ -24,7 +24,7 @@ _WAVELENGTH_M = {"G": SPEED_OF_LIGHT_MPS / FREQ_L1_HZ, "C": SPEED_OF_LIGHT_MPS /
 
 
 @dataclass
-class SimDrive:
+class SimRanges:
     """A simulated table and its truth (per epoch of the table)."""
 
     table: RangeTable
@@ -77,7 +77,7 @@ def _orbits(rng, systems, n_sats, rx0):
     return sats, sys_of, np.array(p0), np.array(e2), np.array(w)
 
 
-def simulate_drive(
+def simulate_ranges(
     n_epochs: int = 120,
     seed: int = 0,
     systems: tuple[str, ...] = ("G", "C"),
@@ -93,8 +93,8 @@ def simulate_drive(
     elev_mask_rad: float = np.deg2rad(15.0),
     phase_sigma_m: float | None = None,
     slips: list[tuple[str, int, float]] | None = None,
-) -> SimDrive:
-    """Simulate a drive.
+) -> SimRanges:
+    """Simulate the pseudoranges, Dopplers and (optionally) carrier phases of a drive.
 
     Parameters
     ----------
@@ -163,31 +163,23 @@ def simulate_drive(
             phase[(sat_arr == sat) & (ep >= a)] += cyc
     keep = el > elev_mask_rad
     n = int(keep.sum())
-    table = RangeTable(
+    # no satellite clock, ionosphere or troposphere in the model, so none is applied
+    table = RangeTable.build(
         epoch_time_s=times.copy(),
-        ref_pos_ecef_m=np.full((n_ep, 3), np.nan),
         epoch_idx=ep[keep],
         sat=sat_arr[keep].astype("<U3"),
         pseudorange_m=pr[keep],
         raw_code_m=pr[keep].copy(),
         sat_pos_ecef_m=sat_pos[keep],
         sat_vel_ecef_mps=sat_vel[keep],
-        sat_clock_s=np.zeros(n),
-        sat_clock_drift_sps=np.zeros(n),
-        iono_m=np.zeros(n),
-        tropo_m=np.zeros(n),
         elev_rad=el[keep],
         azim_rad=az[keep],
         cn0_dbhz=np.full(n, 42.0),
         doppler_hz=doppler[keep],
         phase_cyc=phase[keep],
-        lli=np.zeros(n, dtype=int),
         wavelength_m=lam[keep],
         sigma_m=sigma[keep],
         usable=np.ones(n, dtype=bool),
-        nlos_delay_m=np.zeros(n),
-        nlos_flag=np.zeros(n, dtype=bool),
-        truth_nlos=bias[keep] > 0,
-        truth_delay_m=bias[keep],
+        truth=RangeTruth(nlos=bias[keep] > 0, delay_m=bias[keep]),
     )
-    return SimDrive(table=table, pos_ecef_m=rx, vel_ecef_mps=rx_vel, clock_s=clock, drift_sps=drift, bias_m=bias[keep])
+    return SimRanges(table=table, pos_ecef_m=rx, vel_ecef_mps=rx_vel, clock_s=clock, drift_sps=drift, bias_m=bias[keep])
