@@ -317,7 +317,7 @@ def detect_slips(table: RangeTable, params: SlipParams | None = None, ref_pos_ec
     dclk = {s: np.full(E, np.nan) for s in systems}
     code_dclk = {s: np.full(E, np.nan) for s in systems}
     out = TdcpPairs(prev, cause, y, sigma, weight, dpos, dclk, code_dclk, np.asarray(t.epoch_time_s, float))
-    if t.phase_cyc is None or n == 0:
+    if n == 0:
         return out
     k = np.nonzero(prev >= 0)[0]  # later rows of the pairs
     j = prev[k]
@@ -327,8 +327,8 @@ def detect_slips(table: RangeTable, params: SlipParams | None = None, ref_pos_ec
         c[(c == 0) & bad] = _C[name]
 
     phase = np.asarray(t.phase_cyc, float)
-    code = np.asarray(t.raw_code_m, float) if t.raw_code_m is not None else np.asarray(t.pseudorange_m, float)
-    lli = np.asarray(t.lli, int) if t.lli is not None else np.zeros(n, int)
+    code = np.asarray(t.raw_code_m, float)
+    lli = np.asarray(t.lli, int)
     pos_ok = np.all(np.isfinite(t.sat_pos_ecef_m), axis=1) & np.isfinite(np.asarray(t.sat_clock_s, float))
     usable = np.asarray(t.usable, bool) & pos_ok & np.isfinite(t.wavelength_m)
     mark(~(np.isfinite(phase[k]) & np.isfinite(phase[j])), "no_phase")
@@ -346,14 +346,14 @@ def detect_slips(table: RangeTable, params: SlipParams | None = None, ref_pos_ec
     dt = np.asarray(t.epoch_time_s, float)[ek] - np.asarray(t.epoch_time_s, float)[t.epoch_idx[j]]
     with np.errstate(invalid="ignore"):
         dphi = phase[k] - phase[j]
-        zero = lambda a: np.where(np.isfinite(a), a, 0.0) if a is not None else np.zeros(n)
+        zero = lambda a: np.where(np.isfinite(a), a, 0.0)
         iono, tropo, sclk = zero(t.iono_m), zero(t.tropo_m), np.asarray(t.sat_clock_s, float)
         yy = lam * dphi + SPEED_OF_LIGHT_MPS * (sclk[k] - sclk[j]) + (iono[k] - iono[j]) - (tropo[k] - tropo[j])
         if p.nlos == "correct":
             yy = yy - (zero(t.nlos.delay_m)[k] - zero(t.nlos.delay_m)[j])
     sysk = t.system[k]
     # Doppler test, per epoch pair and constellation after removing the median (common clock steps)
-    if p.doppler_test and t.doppler_hz is not None:
+    if p.doppler_test:
         dop = np.asarray(t.doppler_hz, float)
         have = (c == 0) & np.isfinite(dop[k]) & np.isfinite(dop[j])
         diff = dphi + 0.5 * (dop[k] + dop[j]) * dt
@@ -367,7 +367,7 @@ def detect_slips(table: RangeTable, params: SlipParams | None = None, ref_pos_ec
     # geometry at the reference positions (per-epoch WLS fixes)
     ref = ref_pos_ecef_m if ref_pos_ecef_m is not None else t.ref_pos_ecef_m
     ref = np.asarray(ref, float) if ref is not None else np.full((E, 3), np.nan)
-    el = np.asarray(t.elev_rad, float)[k] if t.elev_rad is not None else np.full(len(k), np.pi / 2)
+    el = np.asarray(t.elev_rad, float)[k]
     sig = p.sigma_m / np.sin(np.clip(np.where(np.isfinite(el), el, np.pi / 2), p.min_elev_rad, np.pi / 2))
     y[k] = yy
     thr = p.kernel_threshold if p.kernel_threshold is not None else DEFAULT_THRESHOLDS[p.kernel]
