@@ -46,7 +46,7 @@ def rss():
         return int(f.read().split()[1]) * PAGE
 d = simulate_ranges(n_epochs=n, seed=3)
 table = d.table
-table_mb = sum(v.nbytes for v in vars(table).values() if isinstance(v, np.ndarray)) / 1e6
+table_mb = sum(v.nbytes for o in (table, table.nlos, table.truth) if o is not None for v in vars(o).values() if isinstance(v, np.ndarray)) / 1e6
 init = solve_wls(table) if method != "wls" else None
 if method != "wls":
     from fgnlos.graph import run_graph

@@ -23,18 +23,19 @@ import numpy as np
 from fgnlos.errors import InputError
 
 
-def row_field(*trailing: int, default=MISSING):
+def row_field(*trailing: int, kinds: str = "", default=MISSING):
     """Field marker: an array of shape ``(n_rows, *trailing)``, one entry per measurement row.
 
+    ``kinds``: the numpy dtype kinds allowed ('b' bool, 'iu' integers; any when empty).
     Also marks a row container (:class:`NlosDecisions`, :class:`RangeTruth`),
     whose own rows are then checked and sliced with the table's.
     """
-    return field(default=default, metadata={"axis": "row", "shape": trailing})
+    return field(default=default, metadata={"axis": "row", "shape": trailing, "kinds": kinds})
 
 
-def epoch_field(*trailing: int, default=MISSING):
+def epoch_field(*trailing: int, kinds: str = "", default=MISSING):
     """Field marker: an array of shape ``(n_epochs, *trailing)``, one entry per epoch."""
-    return field(default=default, metadata={"axis": "epoch", "shape": trailing})
+    return field(default=default, metadata={"axis": "epoch", "shape": trailing, "kinds": kinds})
 
 
 def _take(obj, mask_or_idx):
@@ -77,6 +78,10 @@ def _check_axes(obj, n_rows: int, rows_of: str, n_epochs: int | None = None) -> 
         trailing = tuple(f.metadata["shape"])
         if tuple(shape[1:]) != trailing:
             raise InputError(None, f"{cls}.{f.name} has shape {shape}, expected {(want, *trailing)}")
+        kinds = f.metadata["kinds"]
+        if kinds and np.asarray(v).dtype.kind not in kinds:
+            want_kind = "bool" if kinds == "b" else "integer"
+            raise InputError(None, f"{cls}.{f.name} has dtype {np.asarray(v).dtype}, expected {want_kind}")
 
 
 def _n_rows(obj, first: str) -> int:
@@ -153,7 +158,7 @@ class NlosDecisions:
     was before the correction is ``pseudorange_m + delay_m``.
     """
 
-    flag: np.ndarray = row_field()  # (n,) bool: detected NLOS (excluded, corrected or down-weighted)
+    flag: np.ndarray = row_field(kinds="b")  # (n,) bool: detected NLOS (excluded, corrected or down-weighted)
     delay_m: np.ndarray = row_field()  # (n,) NLOS delay ALREADY SUBTRACTED from pseudorange_m, 0 = none [m]
 
     def __post_init__(self):
@@ -176,7 +181,7 @@ class NlosDecisions:
 class RangeTruth:
     """What a simulator knows about each row of a :class:`RangeTable` (absent on real drives)."""
 
-    nlos: np.ndarray = row_field()  # (n,) bool: the signal arrived by a reflected or diffracted path
+    nlos: np.ndarray = row_field(kinds="b")  # (n,) bool: the signal arrived by a reflected or diffracted path
     delay_m: np.ndarray = row_field()  # (n,) true extra path over the direct range, 0 for LOS, NaN when lost [m]
 
     def __post_init__(self):
@@ -219,9 +224,9 @@ class RangeTable:
     # per epoch
     epoch_time_s: np.ndarray = epoch_field()  # (n_epochs,) GPS seconds since the GPS epoch
     ref_pos_ecef_m: np.ndarray = epoch_field(3)  # (n_epochs,3) where elevation/corrections were evaluated, NaN unknown [m]
-    epoch_flag: np.ndarray = epoch_field()  # (n_epochs,) int RINEX epoch flag (1 = power failure before this epoch), 0 ok
+    epoch_flag: np.ndarray = epoch_field(kinds="iu")  # (n_epochs,) int RINEX epoch flag (1 = power failure before this epoch), 0 ok
     # per row: the measurement and its satellite
-    epoch_idx: np.ndarray = row_field()  # (n,) int index into the per-epoch arrays
+    epoch_idx: np.ndarray = row_field(kinds="iu")  # (n,) int index into the per-epoch arrays
     sat: np.ndarray = row_field()  # (n,) '<U3' RINEX 3 id, e.g. 'G02'
     pseudorange_m: np.ndarray = row_field()  # (n,) corrected (model above) [m]
     raw_code_m: np.ndarray = row_field()  # (n,) as measured, NaN unknown [m]
@@ -230,7 +235,7 @@ class RangeTable:
     cn0_dbhz: np.ndarray = row_field()  # (n,) carrier-to-noise density, NaN unknown [dB-Hz]
     doppler_hz: np.ndarray = row_field()  # (n,) NaN unknown [Hz]
     phase_cyc: np.ndarray = row_field()  # (n,) carrier phase, NaN unknown [cycles]
-    lli: np.ndarray = row_field()  # (n,) int RINEX loss-of-lock indicator of the phase, 0 none
+    lli: np.ndarray = row_field(kinds="iu")  # (n,) int RINEX loss-of-lock indicator of the phase, 0 none
     wavelength_m: np.ndarray = row_field()  # (n,) carrier wavelength, NaN unknown [m]
     # per row: corrections applied to pseudorange_m, and the geometry/weights at ref_pos_ecef_m
     sat_clock_s: np.ndarray = row_field()  # (n,) satellite clock applied, 0 none [s]
@@ -240,7 +245,7 @@ class RangeTable:
     elev_rad: np.ndarray = row_field()  # (n,) NaN unknown [rad]
     azim_rad: np.ndarray = row_field()  # (n,) clockwise from north, [0, 2pi), NaN unknown [rad]
     sigma_m: np.ndarray = row_field()  # (n,) pseudorange standard deviation from the weighting model [m]
-    usable: np.ndarray = row_field()  # (n,) bool: valid ephemeris, above the mask, finite
+    usable: np.ndarray = row_field(kinds="b")  # (n,) bool: valid ephemeris, above the mask, finite
     # per row: decisions and truth
     nlos: NlosDecisions = row_field()
     truth: RangeTruth | None = row_field(default=None)  # simulated drives only

@@ -82,10 +82,12 @@ def test_a_missing_required_field_is_named():
     ("ref_pos_ecef_m", np.zeros((2, 3)), "RangeTable.ref_pos_ecef_m has 2 epochs, epoch_time_s has 3"),
     ("epoch_flag", np.zeros(4, np.int8), "RangeTable.epoch_flag has 4 epochs, epoch_time_s has 3"),
     ("cn0_dbhz", 40.0, "RangeTable.cn0_dbhz is a scalar, expected one value per row"),
+    ("usable", np.ones(3), "RangeTable.usable has dtype float64, expected bool"),
+    ("epoch_idx", np.arange(3.0), "RangeTable.epoch_idx has dtype float64, expected integer"),
     ("nlos", NlosDecisions.none(2), "RangeTable.nlos has 2 rows, epoch_idx has 3"),
     ("truth", RangeTruth(nlos=np.zeros(4, bool), delay_m=np.zeros(4)), "RangeTable.truth has 4 rows, epoch_idx has 3"),
 ])
-def test_a_wrong_length_is_one_line_naming_the_field(name, value, message):
+def test_a_wrong_length_shape_or_dtype_is_one_line_naming_the_field(name, value, message):
     with pytest.raises(InputError, match=message) as err:
         replace(square_table(), **{name: value})
     assert "\n" not in str(err.value)
@@ -96,6 +98,8 @@ def test_decisions_check_their_own_rows_and_are_values():
         NlosDecisions(flag=np.zeros(3, bool), delay_m=np.zeros(2))
     with pytest.raises(InputError, match="RangeTruth.delay_m has 1 rows, nlos has 2"):
         RangeTruth(nlos=np.zeros(2, bool), delay_m=np.zeros(1))
+    with pytest.raises(InputError, match="NlosDecisions.flag has dtype float64, expected bool"):
+        NlosDecisions(flag=np.zeros(3), delay_m=np.zeros(3))
     t = square_table()
     u = replace(t, usable=~t.usable)  # shares the decisions ...
     with pytest.raises(AttributeError):
