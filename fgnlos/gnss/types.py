@@ -4,8 +4,8 @@ Everything is a dataclass of numpy arrays, flat over a whole drive where that
 keeps the hot loops vectorised: one row per (epoch, satellite) measurement,
 ``epoch_idx`` pointing into the per-epoch arrays. Units are in every name.
 
-Every array field of the row tables declares its axis (:func:`row_field`,
-:func:`epoch_field`): ``take`` slices the per-row ones and keeps the
+Every array field of the row tables declares its axis (:func:`_row_field`,
+:func:`_epoch_field`): ``take`` slices the per-row ones and keeps the
 per-epoch ones whole, and construction checks every length against
 ``epoch_idx`` (rows) or ``epoch_time_s`` (epochs), so nothing is inferred
 from array shapes.
@@ -23,7 +23,7 @@ import numpy as np
 from fgnlos.errors import InputError
 
 
-def row_field(*trailing: int, kinds: str = "", default=MISSING):
+def _row_field(*trailing: int, kinds: str = "", default=MISSING):
     """Field marker: an array of shape ``(n_rows, *trailing)``, one entry per measurement row.
 
     ``kinds``: the numpy dtype kinds allowed ('b' bool, 'iu' integers; any when empty).
@@ -33,7 +33,7 @@ def row_field(*trailing: int, kinds: str = "", default=MISSING):
     return field(default=default, metadata={"axis": "row", "shape": trailing, "kinds": kinds})
 
 
-def epoch_field(*trailing: int, kinds: str = "", default=MISSING):
+def _epoch_field(*trailing: int, kinds: str = "", default=MISSING):
     """Field marker: an array of shape ``(n_epochs, *trailing)``, one entry per epoch."""
     return field(default=default, metadata={"axis": "epoch", "shape": trailing, "kinds": kinds})
 
@@ -99,17 +99,17 @@ class ObsData:
     """
 
     path: str
-    epoch_time_s: np.ndarray = epoch_field(default=None)  # (n_epochs,) GPS seconds since GPS epoch
-    epoch_flag: np.ndarray = epoch_field(default=None)  # (n_epochs,) RINEX epoch flag (0 ok, 1 power failure ...)
-    epoch_line: np.ndarray = epoch_field(default=None)  # (n_epochs,) 1-based line of the epoch record
-    epoch_idx: np.ndarray = row_field(default=None)  # (n,) int
-    sat: np.ndarray = row_field(default=None)  # (n,) RINEX 3 id, '<U3', e.g. 'G02', 'C11'
-    code_m: np.ndarray = row_field(default=None)  # (n,) pseudorange [m]
-    phase_cyc: np.ndarray = row_field(default=None)  # (n,) carrier phase [cycles]
-    doppler_hz: np.ndarray = row_field(default=None)  # (n,) Doppler [Hz]
-    cn0_dbhz: np.ndarray = row_field(default=None)  # (n,) carrier-to-noise density [dB-Hz]
-    lli: np.ndarray = row_field(default=None)  # (n,) loss-of-lock indicator of the phase (0 when blank)
-    code_type: np.ndarray = row_field(default=None)  # (n,) RINEX obs code used for the pseudorange, e.g. 'C1C'
+    epoch_time_s: np.ndarray = _epoch_field(default=None)  # (n_epochs,) GPS seconds since GPS epoch
+    epoch_flag: np.ndarray = _epoch_field(default=None)  # (n_epochs,) RINEX epoch flag (0 ok, 1 power failure ...)
+    epoch_line: np.ndarray = _epoch_field(default=None)  # (n_epochs,) 1-based line of the epoch record
+    epoch_idx: np.ndarray = _row_field(default=None)  # (n,) int
+    sat: np.ndarray = _row_field(default=None)  # (n,) RINEX 3 id, '<U3', e.g. 'G02', 'C11'
+    code_m: np.ndarray = _row_field(default=None)  # (n,) pseudorange [m]
+    phase_cyc: np.ndarray = _row_field(default=None)  # (n,) carrier phase [cycles]
+    doppler_hz: np.ndarray = _row_field(default=None)  # (n,) Doppler [Hz]
+    cn0_dbhz: np.ndarray = _row_field(default=None)  # (n,) carrier-to-noise density [dB-Hz]
+    lli: np.ndarray = _row_field(default=None)  # (n,) loss-of-lock indicator of the phase (0 when blank)
+    code_type: np.ndarray = _row_field(default=None)  # (n,) RINEX obs code used for the pseudorange, e.g. 'C1C'
     glo_freq_num: dict = field(default_factory=dict)  # GLONASS slot -> frequency number (header)
     approx_pos_ecef_m: np.ndarray | None = None  # header APPROX POSITION XYZ
     warnings: list = field(default_factory=list)  # non-fatal problems, each one line naming file:line
@@ -158,8 +158,8 @@ class NlosDecisions:
     was before the correction is ``pseudorange_m + delay_m``.
     """
 
-    flag: np.ndarray = row_field(kinds="b")  # (n,) bool: detected NLOS (excluded, corrected or down-weighted)
-    delay_m: np.ndarray = row_field()  # (n,) NLOS delay ALREADY SUBTRACTED from pseudorange_m, 0 = none [m]
+    flag: np.ndarray = _row_field(kinds="b")  # (n,) bool: detected NLOS (excluded, corrected or down-weighted)
+    delay_m: np.ndarray = _row_field()  # (n,) NLOS delay ALREADY SUBTRACTED from pseudorange_m, 0 = none [m]
 
     def __post_init__(self):
         _check_axes(self, _n_rows(self, "flag"), "flag")
@@ -181,8 +181,8 @@ class NlosDecisions:
 class RangeTruth:
     """What a simulator knows about each row of a :class:`RangeTable` (absent on real drives)."""
 
-    nlos: np.ndarray = row_field(kinds="b")  # (n,) bool: the signal arrived by a reflected or diffracted path
-    delay_m: np.ndarray = row_field()  # (n,) true extra path over the direct range, 0 for LOS, NaN when lost [m]
+    nlos: np.ndarray = _row_field(kinds="b")  # (n,) bool: the signal arrived by a reflected or diffracted path
+    delay_m: np.ndarray = _row_field()  # (n,) true extra path over the direct range, 0 for LOS, NaN when lost [m]
 
     def __post_init__(self):
         _check_axes(self, _n_rows(self, "nlos"), "nlos")
@@ -222,33 +222,33 @@ class RangeTable:
     """
 
     # per epoch
-    epoch_time_s: np.ndarray = epoch_field()  # (n_epochs,) GPS seconds since the GPS epoch
-    ref_pos_ecef_m: np.ndarray = epoch_field(3)  # (n_epochs,3) where elevation/corrections were evaluated, NaN unknown [m]
-    epoch_flag: np.ndarray = epoch_field(kinds="iu")  # (n_epochs,) int RINEX epoch flag (1 = power failure before this epoch), 0 ok
+    epoch_time_s: np.ndarray = _epoch_field()  # (n_epochs,) GPS seconds since the GPS epoch
+    ref_pos_ecef_m: np.ndarray = _epoch_field(3)  # (n_epochs,3) where elevation/corrections were evaluated, NaN unknown [m]
+    epoch_flag: np.ndarray = _epoch_field(kinds="iu")  # (n_epochs,) int RINEX epoch flag (1 = power failure before this epoch), 0 ok
     # per row: the measurement and its satellite
-    epoch_idx: np.ndarray = row_field(kinds="iu")  # (n,) int index into the per-epoch arrays
-    sat: np.ndarray = row_field()  # (n,) '<U3' RINEX 3 id, e.g. 'G02'
-    pseudorange_m: np.ndarray = row_field()  # (n,) corrected (model above) [m]
-    raw_code_m: np.ndarray = row_field()  # (n,) as measured, NaN unknown [m]
-    sat_pos_ecef_m: np.ndarray = row_field(3)  # (n,3) at transmit time, ECEF of transmit time [m]
-    sat_vel_ecef_mps: np.ndarray = row_field(3)  # (n,3) NaN unknown [m/s]
-    cn0_dbhz: np.ndarray = row_field()  # (n,) carrier-to-noise density, NaN unknown [dB-Hz]
-    doppler_hz: np.ndarray = row_field()  # (n,) NaN unknown [Hz]
-    phase_cyc: np.ndarray = row_field()  # (n,) carrier phase, NaN unknown [cycles]
-    lli: np.ndarray = row_field(kinds="iu")  # (n,) int RINEX loss-of-lock indicator of the phase, 0 none
-    wavelength_m: np.ndarray = row_field()  # (n,) carrier wavelength, NaN unknown [m]
+    epoch_idx: np.ndarray = _row_field(kinds="iu")  # (n,) int index into the per-epoch arrays
+    sat: np.ndarray = _row_field()  # (n,) '<U3' RINEX 3 id, e.g. 'G02'
+    pseudorange_m: np.ndarray = _row_field()  # (n,) corrected (model above) [m]
+    raw_code_m: np.ndarray = _row_field()  # (n,) as measured, NaN unknown [m]
+    sat_pos_ecef_m: np.ndarray = _row_field(3)  # (n,3) at transmit time, ECEF of transmit time [m]
+    sat_vel_ecef_mps: np.ndarray = _row_field(3)  # (n,3) NaN unknown [m/s]
+    cn0_dbhz: np.ndarray = _row_field()  # (n,) carrier-to-noise density, NaN unknown [dB-Hz]
+    doppler_hz: np.ndarray = _row_field()  # (n,) NaN unknown [Hz]
+    phase_cyc: np.ndarray = _row_field()  # (n,) carrier phase, NaN unknown [cycles]
+    lli: np.ndarray = _row_field(kinds="iu")  # (n,) int RINEX loss-of-lock indicator of the phase, 0 none
+    wavelength_m: np.ndarray = _row_field()  # (n,) carrier wavelength, NaN unknown [m]
     # per row: corrections applied to pseudorange_m, and the geometry/weights at ref_pos_ecef_m
-    sat_clock_s: np.ndarray = row_field()  # (n,) satellite clock applied, 0 none [s]
-    sat_clock_drift_sps: np.ndarray = row_field()  # (n,) [s/s]
-    iono_m: np.ndarray = row_field()  # (n,) ionospheric delay applied, 0 none [m]
-    tropo_m: np.ndarray = row_field()  # (n,) tropospheric delay applied, 0 none [m]
-    elev_rad: np.ndarray = row_field()  # (n,) NaN unknown [rad]
-    azim_rad: np.ndarray = row_field()  # (n,) clockwise from north, [0, 2pi), NaN unknown [rad]
-    sigma_m: np.ndarray = row_field()  # (n,) pseudorange standard deviation from the weighting model [m]
-    usable: np.ndarray = row_field(kinds="b")  # (n,) bool: valid ephemeris, above the mask, finite
+    sat_clock_s: np.ndarray = _row_field()  # (n,) satellite clock applied, 0 none [s]
+    sat_clock_drift_sps: np.ndarray = _row_field()  # (n,) [s/s]
+    iono_m: np.ndarray = _row_field()  # (n,) ionospheric delay applied, 0 none [m]
+    tropo_m: np.ndarray = _row_field()  # (n,) tropospheric delay applied, 0 none [m]
+    elev_rad: np.ndarray = _row_field()  # (n,) NaN unknown [rad]
+    azim_rad: np.ndarray = _row_field()  # (n,) clockwise from north, [0, 2pi), NaN unknown [rad]
+    sigma_m: np.ndarray = _row_field()  # (n,) pseudorange standard deviation from the weighting model [m]
+    usable: np.ndarray = _row_field(kinds="b")  # (n,) bool: valid ephemeris, above the mask, finite
     # per row: decisions and truth
-    nlos: NlosDecisions = row_field()
-    truth: RangeTruth | None = row_field(default=None)  # simulated drives only
+    nlos: NlosDecisions = _row_field()
+    truth: RangeTruth | None = _row_field(default=None)  # simulated drives only
 
     def __post_init__(self):
         _check_axes(self, _n_rows(self, "epoch_idx"), "epoch_idx", _n_rows(self, "epoch_time_s"))
