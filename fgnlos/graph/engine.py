@@ -14,6 +14,8 @@ from fgnlos.gnss.geometry import geometric_range
 from fgnlos.gnss.types import RangeTable, Solution
 
 from .params import GraphParams
+from fgnlos.factors.base import FactorRows
+
 from .sources import DopplerSource, EpochContext, EpochKeys, MotionSource, PseudorangeSource, clock_key, drift_key, linear_factor, pos_key, vel_key
 
 C = SPEED_OF_LIGHT_MPS
@@ -315,19 +317,21 @@ class Output:
         self.cov_ecef = np.full((E, 3, 3), np.nan)  # marginal covariance of each epoch's position [m^2], ECEF
         self.row_weight = np.full(n, np.nan) if per_row else None
         self.doppler_weight = np.full(n, np.nan) if per_row else None
+        self.sources: dict = {}  # source name -> [rows reported, rows with weight < 0.5] over the run
 
     def covariance(self, k: int, cov) -> None:
         """Store the estimator's marginal covariance (3,3) [m^2, ECEF] of epoch k's position at its final estimate."""
         self.cov_ecef[k] = cov
 
     def record(self, ctx: EpochContext, state: State, values=None, weights=None) -> None:
-        """Store epoch ``ctx.k`` at its final estimate; robust weights from ``values``.
+        """Store epoch ``ctx.k`` at its final estimate; robust weights from the sources' diagnostics.
 
-        ``weights`` (index in the epoch's graph -> weight) overrides the
-        m-estimator weights (GNC). ``values`` may be :data:`FINAL_STATE`
-        (``state`` is the final estimate, no gtsam.Values built) when every
-        record's weight is computed with numpy: the PseudorangeSource's and
-        the linear Doppler rows (see ``estimators._needs_values``).
+        Each group of rows a source reported (``ctx.diagnostics``, the
+        :class:`fgnlos.factors.base.RowDiagnostics` interface; plus any
+        legacy ``ctx.records``) gives its weights at ``state``/``values``.
+        ``weights`` (index in the epoch's graph -> weight) overrides them
+        (GNC). ``values`` may be :data:`FINAL_STATE` (``state`` is the final
+        estimate, no gtsam.Values built) when no group ``needs_values``.
         """
         k = ctx.k
         self.pos[k] = state.pos
@@ -340,59 +344,31 @@ class Output:
         # Contract: '' = solved from measurements; a position kept from the
         # motion model alone is solved too, but says so.
         self.status[k] = "" if ctx.n_used else BRIDGED
-        recs = ctx.records
-        plain = getattr(ctx, "plain", None)  # other contexts (fgnlos.ins InsContext) have no such fields
-        lo = hi = 0  # the PseudorangeSource's records: weights vectorised below
-        if plain is not None and weights is None and len(plain.rows):
-            lo, hi = plain.start, plain.start + len(plain.rows)
         n_down = 0
-        if hi > lo:
-            rows = plain.rows
-            self.row_used[rows] = True
-            if plain.weight is None:
-                w = np.ones(len(rows))
-            elif values is not None:
-                # GTSAM PseudorangeFactor's residual (Sagnac inside, satellite clock 0) at the
-                # state read from ``values``: range + c*b - pr, whitened by sigma
-                rng, _ = geometric_range(self.prep.table.sat_pos_ecef_m[rows], np.asarray(state.pos, dtype=float))
-                b = np.array([state.clocks[s] for s in plain.system])
-                w = plain.weight((rng + C * b - self.prep.pr_m[rows]) / plain.sigma_m)
-            else:
-                w = np.full(len(rows), np.nan)
+        groups = ctx.diagnostics if not ctx.records else list(ctx.diagnostics) + FactorRows.of_records(ctx.records)
+        for g in groups:
+            rows = g.rows
+            if len(rows) == 0:
+                continue
+            w = np.asarray(weights, dtype=float)[g.index] if weights is not None else g.weights(state, values)
+            kind = g.kind
+            down = int(np.count_nonzero(w < 0.5))
+            st = self.sources.get(g.source)
+            if st is None:
+                st = self.sources[g.source] = [0, 0]
+            st[0] += len(rows)
+            st[1] += down
+            if kind == "doppler":
+                if self.doppler_weight is not None:
+                    self.doppler_weight[rows] = w
+                continue
+            if kind == "tdcp":  # carrier-phase rows: counted per source, no pseudorange weight
+                continue
+            if kind == "pseudorange":
+                self.row_used[rows] = True
             if self.row_weight is not None:
                 self.row_weight[rows] = w
-            n_down = int(np.count_nonzero(w < 0.5))
-        skip = [(lo, hi)] if hi > lo else []
-        lin_dop = getattr(ctx, "linear_doppler", None)
-        if lin_dop is not None and weights is None:
-            a, rows = lin_dop  # linear Gaussian rows: weight 1
-            if self.doppler_weight is not None:
-                self.doppler_weight[rows] = 1.0
-            skip.append((a, a + len(rows)))
-        todo, i = [], 0  # the other records, one by one
-        for a, b in sorted(skip):
-            todo.extend(range(i, a))
-            i = b
-        todo.extend(range(i, len(recs)))
-        for i in todo:
-            rec = recs[i]
-            if rec.kind == "pseudorange":
-                self.row_used[rec.row] = True
-            w = np.nan
-            if weights is not None:
-                w = float(weights[rec.index])
-            elif rec.estimator is not None and values is not None:
-                r = float(rec.factor.unwhitenedError(values)[0]) / rec.sigma
-                w = float(rec.estimator.weight(r))
-            elif rec.estimator is None:
-                w = 1.0
-            if rec.kind == "doppler":
-                if self.doppler_weight is not None:
-                    self.doppler_weight[rec.row] = w
-            else:
-                if self.row_weight is not None:
-                    self.row_weight[rec.row] = w
-                n_down += bool(w < 0.5)
+            n_down += down
         self.n_down[k] = n_down
 
     def _dops(self, pos: np.ndarray, chunk: int = 256):

@@ -188,15 +188,8 @@ class _WindowMarginals:
 
 
 def _needs_values(ctx) -> bool:
-    """True when Output.record must evaluate GTSAM factors of ``ctx`` (records beyond the numpy-weighted ones)."""
-    n = len(ctx.records)
-    plain = getattr(ctx, "plain", None)
-    if plain is not None:
-        n -= len(plain.rows)
-    lin_dop = getattr(ctx, "linear_doppler", None)
-    if lin_dop is not None:
-        n -= len(lin_dop[1])
-    return n > 0
+    """True when Output.record must evaluate GTSAM factors of ``ctx`` (a gtsam.Values of the estimate)."""
+    return bool(ctx.records) or any(g.needs_values for g in ctx.diagnostics)
 
 
 def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
@@ -325,6 +318,9 @@ def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             meas = set()
             for ctx, off in zip(ctxs, offsets):
                 meas.update(off + r.index for r in ctx.records if r.kind == "pseudorange")
+                for g in ctx.diagnostics:
+                    if g.kind == "pseudorange":
+                        meas.update((off + g.index).tolist())
             gp.setKnownInliers([i for i in range(graph.size()) if i not in meas])
             gnc = gtsam.GncLMOptimizer(graph, values, gp)
             # Inlier threshold: chi-square 99% of a 1-D residual (about 2.58 sigma).
@@ -400,7 +396,7 @@ def run_graph_detailed(
     sources = list(extra_sources)
     tdcp = None
     if p.use_tdcp:
-        from .tdcp import TdcpSource
+        from fgnlos.factors.tdcp import TdcpSource
 
         ref = prep.init_pos
         if not np.all(np.isfinite(ref)):

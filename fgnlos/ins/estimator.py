@@ -52,7 +52,7 @@ from fgnlos.gnss.geometry import ecef_to_geodetic_rad
 from fgnlos.gnss.types import RangeTable, Solution
 from fgnlos.graph.engine import BRIDGED, Output, State, median_clocks, prepare
 from fgnlos.graph.params import GraphParams
-from fgnlos.graph.sources import linear_factor
+from fgnlos.factors.base import linear_factor
 
 from .imu import ImuData, check_imu, normal_gravity_mps2
 from .params import InsParams, ins_params

@@ -118,7 +118,10 @@ def test_recorded_weights_equal_gtsam_at_the_final_estimate():
     from fgnlos.graph.estimators import run_graph_detailed
     from fgnlos.graph.synthetic import simulate_drive
 
+    from fgnlos.graph.robust import m_estimator
+
     sim = simulate_drive(n_epochs=40, seed=5, sigma0_m=3.0)
+    est = m_estimator("cauchy", 0.5)
     checked = []
     orig = engine.Output.record
 
@@ -129,10 +132,12 @@ def test_recorded_weights_equal_gtsam_at_the_final_estimate():
             values.insertPoint3(ctx.keys.x, state.pos)
             for s, key in ctx.keys.clocks.items():
                 values.insert(key, c=float(state.clocks[s]))
-        if values is not None and ctx.plain is not None and len(checked) < 400:
-            for rec in ctx.records[ctx.plain.start : ctx.plain.start + len(ctx.plain.rows)]:
-                r = float(rec.factor.unwhitenedError(values)[0]) / rec.sigma
-                checked.append((self.row_weight[rec.row], rec.estimator.weight(r), r))
+        plain = [g for g in ctx.diagnostics if g.source == "pseudorange"]
+        if values is not None and plain and len(checked) < 400:
+            g = plain[0]
+            for row, i, sigma in zip(g.rows, g.index, g.sigma_m):
+                r = float(ctx.graph.at(int(i)).unwhitenedError(values)[0]) / sigma
+                checked.append((self.row_weight[row], est.weight(r), r))
 
     engine.Output.record = spy
     try:

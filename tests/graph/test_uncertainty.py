@@ -133,11 +133,11 @@ def test_gnc_marginals_scale_each_factor_by_its_weight(sim):
     weights = np.ones(n)
     weights[0], weights[1] = 0.25, 0.0
     want = gtsam.NonlinearFactorGraph()
-    for rec in ctx.records:
-        if rec.index == 1:
+    (g,) = ctx.diagnostics  # the snapshot's pseudorange rows
+    for r, index, sigma in zip(g.rows.tolist(), g.index.tolist(), g.sigma_m.tolist()):
+        if index == 1:
             continue
-        s = rec.sigma / (0.5 if rec.index == 0 else 1.0)
-        r = rec.row
+        s = sigma / (0.5 if index == 0 else 1.0)
         want.add(gtsam.PseudorangeFactor(x, ctx.keys.clocks[t.sat[r][0]], float(t.pseudorange_m[r]), t.sat_pos_ecef_m[r], 0.0,
                                          gtsam.noiseModel.Isotropic.Sigma(1, s)))
     got = _batch_marginals(ctx.graph, res, weights).marginalCovariance(x)

@@ -1,0 +1,192 @@
+"""What every factor source shares: the source protocol, stacked linear rows, and per-row diagnostics.
+
+A *factor source* has a ``name`` and an ``add(ctx)`` method. Per epoch an
+estimator (:mod:`fgnlos.graph` for position/velocity/clock states,
+:mod:`fgnlos.ins` for NavState/bias states) builds a context holding the
+epoch's state keys, the keys of the previous epoch of the chain, the
+linearisation point and the table rows, and calls its sources. A source
+
+* appends native GTSAM factors to ``ctx.graph`` (initial values of states of
+  its own to ``ctx.values``, smoother timestamps to ``ctx.stamps``), or
+  linear rows to ``ctx.linear`` (:class:`LinearRows`; the estimator stacks
+  all of an epoch's rows into ONE native factor, :func:`linear_factor`),
+* marks the table rows it consumed in ``ctx.claimed`` (a later source skips
+  them) and counts pseudorange-type measurements in ``ctx.n_used``,
+* reports its rows through ``ctx.report(...)``: one :class:`RowDiagnostics`
+  per group of rows, which gives the robust weight of each row at the final
+  estimate. The estimator's output only calls that interface
+  (``kind``, ``rows``, ``index``, ``needs_values``, ``weights``); it knows
+  nothing of a particular source.
+
+The error model of a factor comes from :mod:`fgnlos.factors.error_models`
+(any model for any factor). No GTSAM import at module level.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+
+class FactorSource(Protocol):
+    """Adds one kind of factors to an epoch; see the module docstring."""
+
+    name: str
+
+    def add(self, ctx) -> None: ...
+
+
+@dataclass
+class LinearRows:
+    """Rows of a linear model ``sum_i A_i x_i = rhs`` with per-row sigma (not yet whitened).
+
+    ``blocks``: (key, A_i) pairs, at most three (the largest JacobianFactor
+    GTSAM's Python wrapper builds); A_i is (m, dim x_i).
+    """
+
+    blocks: list
+    rhs: np.ndarray  # (m,)
+    sigma: float  # same for every row
+
+
+@dataclass
+class FactorRecord:
+    """A measurement factor of one table row (for robust-weight diagnostics), kept in ``ctx.records``."""
+
+    row: int
+    factor: object
+    sigma: float
+    estimator: object  # gtsam mEstimator or None (Gaussian)
+    kind: str = "pseudorange"
+    index: int = -1  # position of the factor in its epoch's graph
+
+
+class RowDiagnostics(Protocol):
+    """One group of table rows a source put into an epoch, and how to weigh them at the final estimate.
+
+    ``kind``: 'pseudorange' (counted in the used rows), 'doppler' (reported
+    as Doppler weights) or any other measurement kind (reported as row
+    weights, not as used pseudoranges). ``index``: position of each row's
+    factor in the epoch's graph (where GNC reports its weights).
+    ``needs_values``: ``weights`` evaluates GTSAM factors, so it needs a
+    ``gtsam.Values`` of the estimate (else it works from the state alone).
+    """
+
+    source: str
+    kind: str
+    rows: np.ndarray
+    index: np.ndarray
+    needs_values: bool
+
+    def weights(self, state, values) -> np.ndarray: ...
+
+
+class FactorRows:
+    """Rows with one native GTSAM factor each: weight = m-estimator weight of the whitened residual at ``values``."""
+
+    def __init__(self, source: str, kind: str, rows, factors, sigma_m, estimator, index):
+        self.source, self.kind = source, kind
+        self.rows = np.asarray(rows, dtype=int)
+        self.factors, self.sigma_m, self.estimator = factors, np.asarray(sigma_m, dtype=float), estimator
+        self.index = np.asarray(index, dtype=int)
+        self.needs_values = estimator is not None
+
+    def weights(self, state, values) -> np.ndarray:
+        if self.estimator is None:
+            return np.ones(len(self.rows))
+        if values is None:
+            return np.full(len(self.rows), np.nan)
+        r = np.array([float(f.unwhitenedError(values)[0]) for f in self.factors]) / self.sigma_m
+        return np.array([float(self.estimator.weight(x)) for x in r])
+
+    @classmethod
+    def of_records(cls, records: list, source: str = "records") -> list:
+        """Groups of legacy :class:`FactorRecord` lists (one group per record: each has its own kind/estimator)."""
+        return [cls(source, r.kind, [r.row], [r.factor], [r.sigma], r.estimator, [r.index]) for r in records]
+
+
+class LinearRowDiagnostics:
+    """Rows in the epoch's stacked linear (Gaussian) factor: weight 1."""
+
+    needs_values = False
+
+    def __init__(self, source: str, kind: str, rows, index: int):
+        self.source, self.kind = source, kind
+        self.rows = np.asarray(rows, dtype=int)
+        self.index = np.full(len(self.rows), int(index))
+
+    def weights(self, state, values) -> np.ndarray:
+        return np.ones(len(self.rows))
+
+
+def linear_factor(items, lin, x0: dict, eliminate=()):
+    """One native factor for all linear rows of an epoch (see :class:`LinearRows`).
+
+    Each item is whitened by hand (A/sigma, b/sigma, unit noise) rather than
+    given a Diagonal noise model: Diagonal.Sigmas turns sigmas below about
+    1e-8 into hard constraints, and a clock sigma of 1 m is 3.3e-9 s (as a
+    constraint the clock chain was solved 0.1-1 m wrong). The items are
+    combined into a single JacobianFactor (GTSAM combines a
+    GaussianFactorGraph natively) wrapped in a LinearContainerFactor, which
+    keeps ``A (x - x0) - b`` with ``b = rhs - sum A_i x0_i``: exact for these
+    vector-space states at any linearisation point ``x0``. One factor per
+    epoch instead of one per model/Doppler row is what halves iSAM2's update
+    (benchmarks/bench_graph.py). ``lin`` is a gtsam.Values holding the keys,
+    ``x0`` their values there as arrays.
+
+    ``eliminate``: auxiliary keys that appear in these rows only (e.g. the
+    TDCP clock changes, :mod:`fgnlos.factors.tdcp`); GTSAM eliminates them
+    from the epoch's rows (exact marginalisation of a linear system), so
+    they never become smoother states, and the remaining factor may then
+    touch more than the three keys a wrapper-built JacobianFactor can. Their
+    ``x0`` must be given (any value: they are not in ``lin``). With them,
+    all rows go through ONE ``gtsam.EliminateQR`` (15 us): the result is
+    triangular, at most (columns + 1) rows (18 instead of about 40 for a
+    TDCP epoch), with the same least-squares error, its constant included
+    (tests/graph/test_performance_paths.py). Without ``eliminate`` the rows
+    are stacked as they are.
+    """
+    import gtsam
+
+    gfg = gtsam.GaussianFactorGraph()
+    for it in items:
+        w = 1.0 / float(it.sigma)
+        b = it.rhs
+        args = []
+        for key, A in it.blocks:
+            x = x0[key]
+            b = b - (A @ x if A.shape[1] > 1 else A[:, 0] * x)
+            args += (key, A * w if w != 1.0 else A)  # TDCP rows come whitened already (sigma 1)
+        gfg.add(gtsam.JacobianFactor(*args, b * w if w != 1.0 else b, _unit(len(b))))
+    if not eliminate:
+        return gtsam.LinearContainerFactor(gtsam.JacobianFactor(gfg) if gfg.size() > 1 else gfg.at(0), lin)
+    order = gtsam.Ordering()
+    for key in eliminate:
+        order.push_back(key)
+    # One dense Householder QR of all the epoch's rows (GTSAM's EliminateQR; QR, not Cholesky: the
+    # clock columns are c = 3e8 times the position columns): the ``eliminate`` columns first, whose
+    # conditional is dropped (exact marginalisation), and the rest triangularised, so the factor has
+    # at most (columns + 1) rows instead of one per row -- the same least-squares system, including
+    # its constant ||residual||^2 (the last row of R of [A | b]).
+    return gtsam.LinearContainerFactor(gtsam.EliminateQR(gfg, order)[1], lin)
+
+
+_UNIT: dict = {}
+
+
+def _unit(m: int):
+    """Cached unit noise model of dimension m (creating one per item cost 1-2 us each)."""
+    import gtsam
+
+    u = _UNIT.get(m)
+    if u is None:
+        u = _UNIT[m] = gtsam.noiseModel.Unit.Create(m)
+    return u
+
+
+ONE = np.ones((1, 1))
+I3 = np.eye(3)
+Z1 = np.zeros(1)
+Z3 = np.zeros(3)

@@ -1,0 +1,146 @@
+"""Doppler range-rate factors: GTSAM ``DopplerFactor``'s model, as native factors or stacked linear rows.
+
+GTSAM's model (checked numerically in tests/graph/test_factors.py):
+``-lambda*D = u.(v_sat - v_rx) + Sagnac rate + c*(b_k - b_{k-1})/dt - c*drift_sat``
+with ``u`` the line of sight from the (fixed) linearisation position, so
+the clock drift enters through the two bias states; the RINEX sign
+convention (positive Doppler for an approaching satellite) fits as is.
+No GTSAM import at module level.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fgnlos.gnss.constants import OMEGA_EARTH_RADPS, SPEED_OF_LIGHT_MPS
+from fgnlos.gnss.geometry import geometric_range
+
+from .base import FactorRows, LinearRowDiagnostics, LinearRows
+from .error_models import m_estimator, noise
+
+
+def doppler_rows(sat_pos_ecef_m, sat_vel_ecef_mps, lin_pos_ecef_m, lambda_doppler_mps, sat_drift_sps, dt_s, los=None):
+    """Linear Doppler model of GTSAM 4.3 ``DopplerFactor`` as rows ``A_v v + a (b_k - b_{k-1}) = rhs``.
+
+    Hand-written (vectorised) because the wrapper has no way to get many
+    factors' Jacobians in one call; tests/graph/test_factors.py checks it
+    against ``DopplerFactor.linearize``. Model::
+
+        u.(v_s - v) + w_e/c (vs_x r_y + s_x v_y - vs_y r_x - s_y v_x) + c (b_k - b_{k-1})/dt - c d_s = -lambda D
+
+    with ``u`` the unit line of sight (Sagnac-rotated, as
+    :func:`fgnlos.gnss.geometry.geometric_range`) from ``r`` =
+    ``lin_pos_ecef_m`` (``los``: that unit vector when already computed). Returns ``A_v`` (m,3) [-], ``a`` (m,) = c/dt
+    [m/s per s of clock], ``rhs`` (m,) [m/s].
+    """
+    s = np.asarray(sat_pos_ecef_m, dtype=float)
+    vs = np.asarray(sat_vel_ecef_mps, dtype=float)
+    r = np.asarray(lin_pos_ecef_m, dtype=float)
+    u = los if los is not None else geometric_range(s, np.broadcast_to(r, s.shape))[1]
+    k = OMEGA_EARTH_RADPS / SPEED_OF_LIGHT_MPS
+    A_v = -u + k * np.stack([-s[:, 1], s[:, 0], np.zeros(len(s))], axis=1)
+    const = np.einsum("ij,ij->i", u, vs) + k * (vs[:, 0] * r[1] - vs[:, 1] * r[0]) - SPEED_OF_LIGHT_MPS * np.asarray(sat_drift_sps, dtype=float)
+    rhs = -np.asarray(lambda_doppler_mps, dtype=float) - const
+    a = np.full(len(s), SPEED_OF_LIGHT_MPS / float(dt_s))
+    return A_v, a, rhs
+
+
+def _per_system(L, sys, v_key, prev_clocks, clocks, A_v, a_clk, rhs, sigma):
+    """One LinearRows per constellation (a row touches v, b_{k-1}^s, b_k^s: three keys)."""
+    for s in sorted(set(sys.tolist())):
+        m = sys == s
+        L.append(LinearRows([(v_key, A_v[m]), (prev_clocks[s], -a_clk[m][:, None]), (clocks[s], a_clk[m][:, None])], rhs[m], sigma))
+
+
+class DopplerSource:
+    """Doppler rows on ``(v_k, b_{k-1}, b_k)`` of the ECEF position/velocity/clock states.
+
+    Skipped at a chain start and for a constellation whose clock jumped.
+    With the Gaussian Doppler error model (default) the model is linear in
+    the states, so the rows are computed here with numpy, vectorised over
+    the epoch, and go into the epoch's single linear factor (tested equal to
+    ``DopplerFactor``'s linearisation): 15-20 native DopplerFactors per
+    epoch cost more in iSAM2 than all pseudoranges. A robust Doppler model
+    keeps one ``DopplerFactor`` per row (a robust model needs a nonlinear
+    factor). ``params``: ``doppler_kernel``, ``threshold(kernel)``,
+    ``doppler_sigma_mps``.
+    """
+
+    name = "doppler"
+
+    def __init__(self, params):
+        self.estimator = m_estimator(params.doppler_kernel, params.threshold(params.doppler_kernel))
+        self.sigma = float(params.doppler_sigma_mps)
+        self._model = noise(self.sigma, self.estimator) if self.estimator is not None else None
+
+    def add(self, ctx) -> None:
+        if ctx.prev is None or ctx.keys.v is None:
+            return
+        t = ctx.table
+        rows = ctx.rows[ctx.doppler_ok[ctx.rows]]
+        if len(rows) == 0:
+            return
+        sys = t.sat[rows].astype("<U1")
+        unlinked = [s for s in ctx.keys.clocks if not ctx.linked.get(s, False)]
+        if unlinked:
+            keep = ~np.isin(sys, unlinked)
+            rows, sys = rows[keep], sys[keep]
+        if len(rows) == 0:
+            return
+        dt = float(ctx.dt_s)
+        drift = t.sat_clock_drift_sps[rows]
+        drift = np.where(np.isfinite(drift), drift, 0.0)
+        if self.estimator is not None:
+            import gtsam
+
+            i0, factors = ctx.graph.size(), []
+            for r, s, dr in zip(rows.tolist(), sys.tolist(), drift.tolist()):
+                f = gtsam.DopplerFactor(
+                    ctx.keys.v, ctx.prev.clocks[s], ctx.keys.clocks[s], float(t.doppler_hz[r]), float(t.wavelength_m[r]),
+                    t.sat_pos_ecef_m[r], t.sat_vel_ecef_mps[r], ctx.lin_pos_ecef_m, dt, dr, self._model,
+                )
+                factors.append(f)
+                ctx.graph.add(f)
+            ctx.report(FactorRows(self.name, "doppler", rows, factors, np.full(len(rows), self.sigma), self.estimator,
+                                  np.arange(i0, i0 + len(rows))))
+            return
+        A_v, a_clk, rhs = doppler_rows(t.sat_pos_ecef_m[rows], t.sat_vel_ecef_mps[rows], ctx.lin_pos_ecef_m,
+                                       t.doppler_hz[rows] * t.wavelength_m[rows], drift, dt, ctx.los_at(rows))
+        _per_system(ctx.linear, sys, ctx.keys.v, ctx.prev.clocks, ctx.keys.clocks, A_v, a_clk, rhs, self.sigma)
+        # the epoch's linear factor, appended after all sources, is the next factor of the graph
+        ctx.report(LinearRowDiagnostics(self.name, "doppler", rows, ctx.graph.size()))
+
+
+class InsDopplerSource:
+    """Doppler rows on ``(V(k), b_{k-1}, b_k)`` of the NavState states: the linear model above at the antenna.
+
+    The antenna velocity is ``R_en (v + R_nb (w x l))``; the lever-arm term
+    uses the predicted attitude and the bias-corrected gyro sample at the
+    epoch (held fixed, a 1-2 cm/s effect at car turn rates), so the rows stay
+    linear in the states. Skipped at a chain start. Context: ``ctx.guess``
+    (pose, bias), ``ctx.imu``, ``ctx.R_ecef_nav``, ``ctx.antenna_ecef()``.
+    """
+
+    name = "doppler"
+
+    def add(self, ctx) -> None:
+        if ctx.start or not ctx.params.use_doppler:
+            return
+        t = ctx.table
+        rows = ctx.rows[ctx.doppler_ok[ctx.rows]]
+        if len(rows) == 0:
+            return
+        R_en = ctx.R_ecef_nav
+        R_nb = ctx.guess.pose.rotation().matrix()
+        i = max(int(np.searchsorted(ctx.imu.time_s, ctx.t_gps_s, side="right")) - 1, 0)
+        w = ctx.imu.gyro_radps[i] - np.asarray(ctx.guess.bias.gyroscope())
+        v_arm = R_en @ (R_nb @ np.cross(w, ctx.params.lever_arm_m))
+        drift = t.sat_clock_drift_sps[rows]
+        drift = np.where(np.isfinite(drift), drift, 0.0)
+        A_v, a_clk, rhs = doppler_rows(t.sat_pos_ecef_m[rows], t.sat_vel_ecef_mps[rows], ctx.antenna_ecef(),
+                                       t.doppler_hz[rows] * t.wavelength_m[rows], drift, float(ctx.dt_s))
+        rhs = rhs - A_v @ v_arm
+        A_nav = A_v @ R_en
+        sys = t.sat[rows].astype("<U1")
+        _per_system(ctx.linear, sys, ctx.keys.v, ctx.prev.clocks, ctx.keys.clocks, A_nav, a_clk, rhs, ctx.params.doppler_sigma_mps)
+        ctx.report(LinearRowDiagnostics(self.name, "doppler", rows, ctx.graph.size()))

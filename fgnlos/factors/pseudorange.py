@@ -1,0 +1,119 @@
+"""Pseudorange factors: GTSAM ``PseudorangeFactor`` (ECEF position + clock) and ``PseudorangeFactorArm`` (Pose3 + lever arm).
+
+GTSAM's model (docs/facts.md): ``range(sat, x) + Sagnac + c*b - pr`` with the
+receiver clock ``b`` in seconds and the satellite clock 0 (the table's
+pseudoranges are satellite-clock corrected). Noise sigma is the table's
+``sigma_m`` (eq. 12 weights) under the method's error model
+(:mod:`fgnlos.factors.error_models`). No GTSAM import at module level.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
+from fgnlos.gnss.geometry import geometric_range
+
+from .base import FactorRows
+from .error_models import m_estimator, noise, weight_fn
+
+C = SPEED_OF_LIGHT_MPS
+
+
+class PlainPseudoranges:
+    """Diagnostics of the rows :class:`PseudorangeSource` put into an epoch (robust weights in numpy).
+
+    Each factor is ``PseudorangeFactor`` on (``x``, ``clock[system]``), so
+    its residual at a state is ``range + Sagnac + c*b - pr``, computed with
+    numpy from the state alone (no ``gtsam.Values`` needed).
+    """
+
+    kind = "pseudorange"
+    needs_values = False
+
+    def __init__(self, source, rows, system, index, sat_pos_ecef_m, pr_m, sigma_m, weight):
+        self.source, self.rows, self.system, self.index = source, rows, system, index
+        self.sat_pos_ecef_m, self.pr_m, self.sigma_m, self.weight = sat_pos_ecef_m, pr_m, sigma_m, weight
+
+    def weights(self, state, values) -> np.ndarray:
+        if self.weight is None:
+            return np.ones(len(self.rows))
+        if values is None:
+            return np.full(len(self.rows), np.nan)
+        rng, _ = geometric_range(self.sat_pos_ecef_m, np.asarray(state.pos, dtype=float))
+        b = np.array([state.clocks[s] for s in self.system])
+        return self.weight((rng + C * b - self.pr_m) / self.sigma_m)
+
+
+class PseudorangeSource:
+    """GTSAM ``PseudorangeFactor`` per unclaimed row on the epoch's ``x`` (ECEF Point3) and clock keys.
+
+    ``params``: any object with ``kernel`` and ``threshold(kernel)`` (the
+    graph's GraphParams): the error model of every factor.
+    """
+
+    name = "pseudorange"
+
+    def __init__(self, params):
+        self.estimator = m_estimator(params.kernel, params.threshold(params.kernel))
+        self.weight = weight_fn(params.kernel, params.threshold(params.kernel))
+
+    def add(self, ctx) -> None:
+        import gtsam
+
+        t = ctx.table
+        rows = ctx.rows[~ctx.claimed[ctx.rows]]
+        sys = t.sat[rows].astype("<U1").tolist()
+        xk, clocks, est = ctx.keys.x, ctx.keys.clocks, self.estimator
+        sigma = t.sigma_m[rows]
+        sat = t.sat_pos_ecef_m[rows]  # one gather, not a view per row
+        pr = ctx.pr_m[rows]
+        graph = ctx.graph
+        i = graph.size()
+        for j, (s, sg, p) in enumerate(zip(sys, sigma.tolist(), pr.tolist())):
+            graph.add(gtsam.PseudorangeFactor(xk, clocks[s], p, sat[j], 0.0, noise(sg, est)))
+        ctx.report(PlainPseudoranges(self.name, rows, sys, np.arange(i, i + len(rows)), sat, pr, sigma, self.weight))
+        ctx.claimed[rows] = True
+        ctx.n_used += len(rows)
+
+
+class ArmPseudorangeSource:
+    """GTSAM 4.3 ``PseudorangeFactorArm`` per unclaimed row: antenna = ``ecef_T_nav * nav_T_imu * lever``.
+
+    The factor's range model is :func:`fgnlos.gnss.geometry.geometric_range`
+    (Sagnac inside), so the table's pseudoranges go in as they are; sigma
+    is the table's ``sigma_m``, the error model the method's. ``override``
+    (optional, e.g. NLOS rows as mirrored satellites in their lever-arm
+    form): an object with ``rows``, ``pseudorange_m``, ``sat_pos_ecef_m``,
+    ``sigma_m`` replacing those rows' measurement. Context: ``ctx.keys.x``
+    a Pose3 ``nav_T_imu``, ``ctx.ecef_T_nav``, ``ctx.params.lever_arm_m``.
+    """
+
+    name = "pseudorange_arm"
+
+    def __init__(self, params, override=None):
+        self.estimator = m_estimator(params.kernel, params.threshold())
+        self.override = None
+        if override is not None:
+            self.override = {int(r): (float(pr), np.asarray(sp, float), float(sg)) for r, pr, sp, sg in
+                             zip(override.rows, override.pseudorange_m, override.sat_pos_ecef_m, override.sigma_m)}
+
+    def add(self, ctx) -> None:
+        import gtsam
+
+        t = ctx.table
+        rows = ctx.rows[~ctx.claimed[ctx.rows]]
+        lever = ctx.params.lever_arm_m
+        i0 = ctx.graph.size()
+        factors, sigmas = [], []
+        for r, s in zip(rows.tolist(), t.sat[rows].astype("<U1").tolist()):
+            pr, sat, sigma = float(ctx.pr_m[r]), t.sat_pos_ecef_m[r], float(t.sigma_m[r])
+            if self.override is not None and r in self.override:
+                pr, sat, sigma = self.override[r]
+            f = gtsam.PseudorangeFactorArm(ctx.keys.x, ctx.keys.clocks[s], pr, sat, lever, ctx.ecef_T_nav, 0.0, noise(sigma, self.estimator))
+            factors.append(f)
+            sigmas.append(sigma)
+            ctx.graph.add(f)
+        ctx.report(FactorRows(self.name, "pseudorange", rows, factors, sigmas, self.estimator, np.arange(i0, i0 + len(rows))))
+        ctx.claimed[rows] = True
+        ctx.n_used += len(rows)
