@@ -129,3 +129,47 @@ def test_the_pipelines_are_imported_by_nothing_below_them():
 @pytest.mark.parametrize("mod", [m for _, m in _modules() if not m.endswith("__main__")])
 def test_every_module_imports(mod):
     importlib.import_module(mod)
+
+
+# The layers of the estimator core, bottom up (docs/extending.md, "The estimator core"):
+# error models < factors < estimators (graph, ins) < pipelines.
+GROUND = {"errors", "frames", "parsing", "units"}
+FACTOR_LAYER = {"factors", "error_models"}
+ESTIMATORS = {"graph", "ins"}
+PIPELINES = {"pipeline", "run", "batch", "demo", "cli", "sweep", "map_study", "facade_map_study", "lidar_command"}
+# measurement and model factors are built in fgnlos.factors only (not by an estimator loop)
+FACTOR_CLASSES = ("PseudorangeFactor", "PseudorangeFactorArm", "DopplerFactor", "CombinedImuFactor", "ImuFactor",
+                  "PriorFactorPose3", "PriorFactorVector", "PriorFactorConstantBias", "BetweenFactorPose3",
+                  "BetweenFactorPoint3", "BetweenFactorDouble", "CustomFactor")
+
+
+def _layer_violations(edges: dict, layer: set, allowed: set) -> list:
+    """(src, dst, first file) of every import (module level or deferred) from ``layer`` to a node outside ``allowed``."""
+    return sorted((a, b, files[0]) for (_, a, b), files in edges.items() if a in layer and b not in allowed)
+
+
+def test_factors_and_error_models_import_nothing_above_them():
+    edges = _edges()
+    # error models: numpy only (and the project's errors)
+    assert _layer_violations(edges, {"error_models"}, GROUND) == []
+    # factors: the measurements (gnss), the error models, the ground floor; no estimator, NLOS stage or pipeline
+    assert _layer_violations(edges, {"factors"}, GROUND | FACTOR_LAYER | {"gnss"}) == []
+
+
+def test_estimators_build_on_the_factors_and_pipelines_on_the_estimators():
+    edges = {(a, b) for (_, a, b) in _edges()}
+    for est in ESTIMATORS:
+        assert (est, "factors") in edges, f"{est} does not use fgnlos.factors"
+        assert not {b for a, b in edges if a == est} & PIPELINES
+    assert ("run", "graph") in edges and ("run", "ins") in edges
+    assert not {b for a, b in edges if a in FACTOR_LAYER} & (ESTIMATORS | PIPELINES)
+
+
+def test_no_estimator_module_builds_a_measurement_factor_itself():
+    bad = []
+    for pkg in ESTIMATORS:
+        for f in sorted((PKG / pkg).rglob("*.py")):
+            for n in ast.walk(ast.parse(f.read_text())):
+                if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute) and n.func.attr in FACTOR_CLASSES:
+                    bad.append(f"{f.relative_to(PKG)}:{n.lineno} {n.func.attr}")
+    assert not bad, f"factors built outside fgnlos.factors: {bad}"
