@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import time
-from collections import deque
 from dataclasses import dataclass
 
 import gtsam
@@ -13,6 +12,8 @@ from fgnlos.gnss.types import RangeTable, Solution
 
 from .engine import FINAL_STATE, C, Builder, Output, Prepared, State, median_clocks, prepare, read_state
 from .params import GraphParams, resolve_params
+from .smoother import first_line as _first_line
+from .smoother import fixed_lag
 
 
 @dataclass
@@ -28,12 +29,6 @@ class GraphResult:
     params: GraphParams
     tdcp: object = None  # fgnlos.gnss.cycle_slip.TdcpPairs of a '_tdcp' method (slip causes, weights)
     tdcp_rows: np.ndarray | None = None  # (E,) TDCP rows put into the graph per epoch
-
-
-def _first_line(e: Exception) -> str:
-    """First non-empty line of a GTSAM exception (its messages start with a newline), at most 80 characters."""
-    lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
-    return (lines[0] if lines else type(e).__name__)[:80]
 
 
 def lm_params(max_iterations: int = 50) -> gtsam.LevenbergMarquardtParams:
@@ -75,17 +70,6 @@ def _snapshot(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             continue
         out.record(ctx, read_state(res, ctx.keys), res)
         out.covariance(k, _marginal(lambda: gtsam.Marginals(ctx.graph, res), ctx.keys.x))
-
-
-class _Chain:
-    """A run of epochs tied by between-factors (ends at a gap or a long outage)."""
-
-    def __init__(self, t_s: float):
-        self.window: deque = deque()  # (ctx) still in the smoother
-        self.last_ctx = None
-        self.last_state: State | None = None
-        self.t_last = t_s
-        self.t_last_meas = t_s
 
 
 def _chain_start(prep: Prepared, p: GraphParams, k: int, sources) -> tuple[State | None, str]:
@@ -192,78 +176,56 @@ def _needs_values(ctx) -> bool:
     return bool(ctx.records) or any(g.needs_values for g in ctx.diagnostics)
 
 
+class GnssStates:
+    """State model of ``fgo_window*`` for :func:`fgnlos.graph.smoother.fixed_lag`: ECEF position, velocity, clocks, drift."""
+
+    def __init__(self, prep: Prepared, p: GraphParams, sources):
+        self.prep, self.p, self.sources = prep, p, sources
+        self.b = Builder(prep, p, sources)
+        self.lag_s, self.relin_iterations = p.lag_s, p.relin_iterations
+
+    def interrupt(self, k, chain):
+        if chain is None:
+            return False, ""
+        t, p = self.prep.t_s, self.p
+        if t[k] - t[chain.k_last] > p.gap_s:
+            return True, ""
+        if len(self.prep.rows[k]) == 0 and t[k] - t[chain.k_last_meas] > p.max_bridge_s:
+            return True, f"no usable satellites for more than {p.max_bridge_s:g} s"
+        return False, ""
+
+    def start(self, k):
+        state0, reason = _chain_start(self.prep, self.p, k, self.sources)
+        if state0 is None:
+            return None, reason
+        return self.b.epoch(k, state0)[0], ""
+
+    def step(self, k, chain):
+        dt = self.prep.t_s[k] - self.prep.t_s[chain.k_last]
+        last = chain.last_ctx
+        return self.b.epoch(k, chain.last_state.predict(dt), last.keys, dt, last.init_state, last.values)[0]
+
+    def new_smoother(self):
+        return _new_smoother(self.p)
+
+    def estimate(self, chain, ctx) -> State:
+        return _estimate_state(chain.smoother, ctx.keys)
+
+    def report(self, out: Output, chain, ctx) -> None:
+        if _needs_values(ctx):
+            values = chain.values()
+            out.record(ctx, read_state(values, ctx.keys), values)
+        else:
+            out.record(ctx, _estimate_state(chain.smoother, ctx.keys), FINAL_STATE)
+        # the covariance of the estimate being reported: this key's marginal in the smoother now
+        if chain.marginals is None:
+            chain.marginals = _WindowMarginals(chain.smoother)
+        out.covariance(ctx.k, _marginal(lambda: chain.marginals, ctx.keys.x))
+
+
 def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
     """Fixed-lag smoother; each epoch reports the estimate it has when it leaves the window."""
-    E = prep.table.n_epochs
-    b = Builder(prep, p, sources)
-    t = prep.t_s
-    chain: _Chain | None = None
-    smoother = marg = None
-
-    def flush(values=None):
-        nonlocal chain
-        if chain is not None and chain.window:
-            values = values if values is not None else smoother.calculateEstimate()
-            while chain.window:
-                ctx = chain.window.popleft()
-                out.record(ctx, read_state(values, ctx.keys), values)
-                out.covariance(ctx.k, _marginal(lambda: marg, ctx.keys.x))
-        chain = None
-
-    for k in range(E):
-        rows = prep.rows[k]
-        if chain is not None:
-            if t[k] - chain.t_last > p.gap_s:
-                flush()
-            elif len(rows) == 0 and t[k] - chain.t_last_meas > p.max_bridge_s:
-                flush()
-                out.fail(k, f"no usable satellites for more than {p.max_bridge_s:g} s")
-                continue
-        if chain is None:
-            state0, reason = _chain_start(prep, p, k, sources)
-            if state0 is None:
-                out.fail(k, reason)
-                continue
-            chain = _Chain(t[k])
-            smoother = _new_smoother(p)
-            marg = _WindowMarginals(smoother)
-            ctx, _ = b.epoch(k, state0)
-        else:
-            dt = t[k] - chain.t_last
-            ctx, _ = b.epoch(k, chain.last_state.predict(dt), chain.last_ctx.keys, dt, chain.last_ctx.init_state, chain.last_ctx.values)
-        try:
-            smoother.update(ctx.graph, ctx.values, ctx.stamps)
-            for _ in range(p.relin_iterations):
-                smoother.update()
-            marg.updated()
-            state = _estimate_state(smoother, ctx.keys)
-        except RuntimeError as e:
-            # The smoother is unusable: lose the un-reported epochs of this chain, restart.
-            msg = f"graph solve failed: {_first_line(e)}"
-            for c in list(chain.window) + [ctx]:
-                out.fail(c.k, msg)
-            chain = None
-            continue
-        chain.window.append(ctx)
-        chain.last_ctx = ctx
-        chain.last_state = state
-        chain.t_last = t[k]
-        if len(rows):
-            chain.t_last_meas = t[k]
-        # Report the epochs the next update will marginalise, with the value
-        # they have now (GTSAM drops keys with stamp < newest - lag).
-        t_next = t[k + 1] if k + 1 < E else np.inf
-        values = None
-        while chain.window and chain.window[0].t_s < t_next - p.lag_s:
-            c = chain.window.popleft()
-            if _needs_values(c):
-                values = values if values is not None else smoother.calculateEstimate()
-                out.record(c, read_state(values, c.keys), values)
-            else:
-                out.record(c, _estimate_state(smoother, c.keys), FINAL_STATE)
-            # the covariance of the estimate being reported: this key's marginal in the smoother now
-            out.covariance(c.k, _marginal(lambda: marg, c.keys.x))
-    flush()
+    fixed_lag(GnssStates(prep, p, sources), out, prep.table.n_epochs, prep.t_s)
 
 
 def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
