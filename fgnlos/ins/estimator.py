@@ -40,7 +40,6 @@ Frames and models:
 from __future__ import annotations
 
 import time
-from collections import deque
 from dataclasses import dataclass, replace
 
 import gtsam
@@ -50,8 +49,9 @@ from fgnlos.errors import InputError
 from fgnlos.frames import ecef_R_enu
 from fgnlos.gnss.geometry import ecef_to_geodetic_rad
 from fgnlos.gnss.types import RangeTable, Solution
-from fgnlos.graph.engine import BRIDGED, Output, State, median_clocks, prepare
+from fgnlos.graph.engine import BRIDGED, FINAL_STATE, Output, State, median_clocks, prepare
 from fgnlos.graph.params import GraphParams
+from fgnlos.graph.smoother import fixed_lag
 from fgnlos.factors.base import linear_factor
 
 from .imu import ImuData, check_imu, normal_gravity_mps2
@@ -195,89 +195,97 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     pparams = combined_params(p, origin)
     n_dop = np.bincount(table.epoch_idx[prep.doppler_ok], minlength=E) if E else np.zeros(0, int)
     align = _Align(pre, R_ne, origin, imu, p, n_dop >= 4)
-    systems = sorted(set(prep.system[prep.valid].tolist()))
-    sources = list(extra_sources) + builtin_sources(p)
-    claimed = np.zeros(len(prep.pr_m), bool)
-    lever = p.lever_arm_m
-    isam = gtsam.ISAM2Params()
-    isam.setRelinearizeThreshold(p.relinearize_threshold)
-    isam.relinearizeSkip = p.relinearize_skip
-    isam.findUnusedFactorSlots = True
+    model = InsStates(prep, p, pre, align, imu, pparams, ecef_T_nav, R_ne, list(extra_sources) + builtin_sources(p), res)
+    fixed_lag(model, out, E, prep.t_s)
+    return _result(out, res, p, t_wall, origin)
 
-    def read(values, keys) -> NavGuess:
-        return NavGuess(values.atPose3(keys.x), np.asarray(values.atVector(keys.v)), values.atConstantBias(keys.b),
-                        {s: values.atDouble(key) for s, key in keys.clocks.items()}, float(values.atVector(keys.d)[0]),
-                        {s: float(values.atVector(key)[0]) for s, key in keys.isb.items()})
 
-    def record(ctx, values):
-        g = read(values, ctx.keys)
-        ant = np.asarray(ecef_T_nav.transformFrom(g.pose.transformFrom(lever)))
-        out.record(ctx, State(ant, g.clocks, R_ne @ g.vel, g.drift), values)
-        k = ctx.k
-        res["pos"][k] = g.pose.translation()
-        res["vel"][k] = g.vel
-        ypr = g.pose.rotation().ypr()
-        res["yaw"][k], res["pitch"][k], res["roll"][k] = ypr
-        res["ba"][k] = g.bias.accelerometer()
-        res["bg"][k] = g.bias.gyroscope()
+class InsStates:
+    """State model of ``fgo_window_ins*`` for :func:`fgnlos.graph.smoother.fixed_lag` (see the module docstring).
 
-    window: deque = deque()
-    smoother = None
-    last = None  # (ctx, NavGuess estimate)
-    t_last_meas = -np.inf
-    covered = (times >= imu.time_s[0]) & (times <= imu.time_s[-1] + 1.0 / max(imu.rate_hz, 1e-9))
+    States per epoch: Pose3 ``nav_T_imu``, velocity, IMU bias, clocks, drift,
+    inter-system biases (:mod:`fgnlos.ins.sources`). An epoch is reported
+    at the antenna with the marginal covariance of the antenna position,
+    ``J P J^T`` from the pose marginal ``P`` (GTSAM's Pose3 tangent:
+    rotation, then translation, both in the body frame), with
+    ``J = R_en [-R_nb [l]x, R_nb]`` for the lever arm ``l``.
+    """
 
-    def flush(values=None):
-        nonlocal last
-        if window:
-            values = values if values is not None else smoother.calculateEstimate()
-            while window:
-                record(window.popleft(), values)
-        last = None
+    def __init__(self, prep, p: InsParams, pre, align, imu, pparams, ecef_T_nav, R_ne, sources, res):
+        self.prep, self.p, self.pre, self.align, self.imu = prep, p, pre, align, imu
+        self.pparams, self.ecef_T_nav, self.R_ne, self.sources, self.res = pparams, ecef_T_nav, R_ne, sources, res
+        self.table = prep.table
+        self.times = np.asarray(prep.table.epoch_time_s, float)
+        self.ok = pre.solution.solved
+        self.systems = sorted(set(prep.system[prep.valid].tolist()))
+        self.claimed = np.zeros(len(prep.pr_m), bool)
+        self.lever = p.lever_arm_m
+        self.lag_s, self.relin_iterations = p.lag_s, 0
+        isam = gtsam.ISAM2Params()
+        isam.setRelinearizeThreshold(p.relinearize_threshold)
+        isam.relinearizeSkip = p.relinearize_skip
+        isam.findUnusedFactorSlots = True
+        self.isam = isam
+        self.covered = (self.times >= imu.time_s[0]) & (self.times <= imu.time_s[-1] + 1.0 / max(imu.rate_hz, 1e-9))
 
-    for k in range(E):
-        rows = prep.rows[k]
-        if not covered[k]:
-            flush()
-            out.fail(k, "no IMU data at this epoch")
-            continue
-        if last is not None and len(rows) == 0 and times[k] - t_last_meas > p.max_bridge_s:
-            flush()
-            out.fail(k, f"no usable satellites for more than {p.max_bridge_s:g} s")
-            continue
+    def interrupt(self, k, chain):
+        if not self.covered[k]:
+            return True, "no IMU data at this epoch"
+        p = self.p
+        if chain is not None and len(self.prep.rows[k]) == 0 and self.times[k] - self.times[chain.k_last_meas] > p.max_bridge_s:
+            return True, f"no usable satellites for more than {p.max_bridge_s:g} s"
+        return False, ""
+
+    def new_smoother(self):
+        return gtsam.IncrementalFixedLagSmoother(self.p.lag_s, self.isam)
+
+    def _context(self, k, keys, guess, params, prev=None, prev_guess=None, dt=None, pim=None) -> InsContext:
+        prep, times = self.prep, self.times
+        return InsContext(
+            table=self.table, params=params, k=k, t_s=float(prep.t_s[k]), dt_s=dt, rows=prep.rows[k], pr_m=prep.pr_m,
+            doppler_ok=prep.doppler_ok, keys=keys, prev=prev, guess=guess, prev_guess=prev_guess, ecef_T_nav=self.ecef_T_nav,
+            imu=self.imu, t_gps_s=float(times[k]), t_prev_gps_s=None if prev is None else float(times[prev.k]),
+            preintegration=self.pparams, claimed=self.claimed, pim=pim,
+        )
+
+    def start(self, k):
+        p, align, systems = self.p, self.align, self.systems
+        if not self.ok[k] or len(self.prep.rows[k]) == 0:
+            return None, self.pre.solution.status[k] or "no GNSS fix to start the INS"
         keys = ins_keys(k, systems, p.isb_sigma_m is not None)
-        if last is None:
-            if not ok[k] or len(rows) == 0:
-                out.fail(k, pre.solution.status[k] or "no GNSS fix to start the INS")
-                continue
-            yaw, yaw_sigma = align.yaw_at(k)
-            R = gtsam.Rot3.Yaw(yaw)
-            pose = gtsam.Pose3(R, align.pos[k] - R.matrix() @ lever)
-            clocks = median_clocks(prep, k, pre.solution.pos_ecef_m[k])
-            clocks = {s: clocks.get(s, 0.0) for s in systems}
-            guess = NavGuess(pose, align.vel[k].copy(), gtsam.imuBias.ConstantBias(), clocks, float(np.nan_to_num(align.drift[k])),
-                             {s: clocks[s] - clocks[systems[0]] for s in keys.isb})
-            tilt_sigma = p.init_tilt_sigma_rad
-            if p.level:
-                rp = align.level(k, yaw, pparams)
-                if rp is not None:
-                    R = gtsam.Rot3.Ypr(yaw, rp[1], rp[0])
-                    pose = gtsam.Pose3(R, align.pos[k] - R.matrix() @ lever)
-                    tilt_sigma = p.level_sigma_rad
-            guess.pose = pose
-            p0 = replace(p, init_yaw_sigma_rad=float(yaw_sigma), init_tilt_sigma_rad=float(tilt_sigma))
-            ctx = InsContext(table, p0, k, float(prep.t_s[k]), None, rows, prep.pr_m, prep.doppler_ok, keys, None, guess, None,
-                             ecef_T_nav, imu, float(times[k]), None, pparams, claimed)
-            smoother = gtsam.IncrementalFixedLagSmoother(p.lag_s, isam)
-        else:
-            pctx, pest = last
-            dt = float(times[k] - times[pctx.k])
-            pim = preintegrate(imu, float(times[pctx.k]), float(times[k]), pparams, pest.bias)  # once: prediction and factor
-            nav = pim.predict(gtsam.NavState(pest.pose, pest.vel), pest.bias)
-            guess = NavGuess(nav.pose(), np.asarray(nav.velocity()), pest.bias, {s: b + pest.drift * dt for s, b in pest.clocks.items()}, pest.drift,
-                             dict(pest.isb))
-            ctx = InsContext(table, p, k, float(prep.t_s[k]), dt, rows, prep.pr_m, prep.doppler_ok, keys, pctx.keys, guess, pest,
-                             ecef_T_nav, imu, float(times[k]), float(times[pctx.k]), pparams, claimed, pim)
+        lever = self.lever
+        yaw, yaw_sigma = align.yaw_at(k)
+        R = gtsam.Rot3.Yaw(yaw)
+        pose = gtsam.Pose3(R, align.pos[k] - R.matrix() @ lever)
+        clocks = median_clocks(self.prep, k, self.pre.solution.pos_ecef_m[k])
+        clocks = {s: clocks.get(s, 0.0) for s in systems}
+        guess = NavGuess(pose, align.vel[k].copy(), gtsam.imuBias.ConstantBias(), clocks, float(np.nan_to_num(align.drift[k])),
+                         {s: clocks[s] - clocks[systems[0]] for s in keys.isb})
+        tilt_sigma = p.init_tilt_sigma_rad
+        if p.level:
+            rp = align.level(k, yaw, self.pparams)
+            if rp is not None:
+                R = gtsam.Rot3.Ypr(yaw, rp[1], rp[0])
+                pose = gtsam.Pose3(R, align.pos[k] - R.matrix() @ lever)
+                tilt_sigma = p.level_sigma_rad
+        guess.pose = pose
+        p0 = replace(p, init_yaw_sigma_rad=float(yaw_sigma), init_tilt_sigma_rad=float(tilt_sigma))
+        return self._build(self._context(k, keys, guess, p0)), ""
+
+    def step(self, k, chain):
+        pctx, pest = chain.last_ctx, chain.last_state
+        times = self.times
+        keys = ins_keys(k, self.systems, self.p.isb_sigma_m is not None)
+        dt = float(times[k] - times[pctx.k])
+        pim = preintegrate(self.imu, float(times[pctx.k]), float(times[k]), self.pparams, pest.bias)  # once: prediction and factor
+        nav = pim.predict(gtsam.NavState(pest.pose, pest.vel), pest.bias)
+        guess = NavGuess(nav.pose(), np.asarray(nav.velocity()), pest.bias, {s: b + pest.drift * dt for s, b in pest.clocks.items()},
+                         pest.drift, dict(pest.isb))
+        return self._build(self._context(k, keys, guess, self.p, pctx.keys, pest, dt, pim))
+
+    def _build(self, ctx: InsContext) -> InsContext:
+        """Initial values, the sources' factors and the epoch's one linear factor."""
+        keys, guess = ctx.keys, ctx.guess
         v = ctx.values
         v.insert(keys.x, guess.pose)
         v.insert(keys.v, np.asarray(guess.vel, float))
@@ -290,44 +298,66 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
         for s, key in keys.isb.items():
             v.insert(key, np.array([guess.isb[s]]))
             ctx.x0[key] = np.array([guess.isb[s]])
+        pg = ctx.prev_guess
         if ctx.prev is not None:
-            ctx.x0.update({ctx.prev.d: ctx.prev_guess.drift, ctx.prev.v: ctx.prev_guess.vel})
-            ctx.x0.update({ctx.prev.clocks[s]: ctx.prev_guess.clocks[s] for s in systems})
-            ctx.x0.update({key: np.array([ctx.prev_guess.isb[s]]) for s, key in ctx.prev.isb.items()})
+            ctx.x0.update({ctx.prev.d: pg.drift, ctx.prev.v: pg.vel})
+            ctx.x0.update({ctx.prev.clocks[s]: pg.clocks[s] for s in self.systems})
+            ctx.x0.update({key: np.array([pg.isb[s]]) for s, key in ctx.prev.isb.items()})
         ctx.stamps.update({key: ctx.t_s for key in [keys.x, keys.v, keys.b, keys.d, *keys.clocks.values(), *keys.isb.values()]})
-        for src in sources:
+        for src in self.sources:
             src.add(ctx)
         if ctx.linear:
             lin = gtsam.Values(v)
             if ctx.prev is not None:
                 prev_vals = gtsam.Values()
-                prev_vals.insert(ctx.prev.d, np.array([ctx.prev_guess.drift]))
-                prev_vals.insert(ctx.prev.v, np.asarray(ctx.prev_guess.vel, float))
-                for s in systems:
-                    prev_vals.insert(ctx.prev.clocks[s], float(ctx.prev_guess.clocks[s]))
+                prev_vals.insert(ctx.prev.d, np.array([pg.drift]))
+                prev_vals.insert(ctx.prev.v, np.asarray(pg.vel, float))
+                for s in self.systems:
+                    prev_vals.insert(ctx.prev.clocks[s], float(pg.clocks[s]))
                 for s, key in ctx.prev.isb.items():
-                    prev_vals.insert(key, np.array([ctx.prev_guess.isb[s]]))
+                    prev_vals.insert(key, np.array([pg.isb[s]]))
                 lin.insert(prev_vals)
             ctx.graph.add(linear_factor(ctx.linear, lin, ctx.x0))
+        return ctx
+
+    def estimate(self, chain, ctx) -> NavGuess:
+        """The epoch's states from the smoother, key by key (no Values of the whole window)."""
+        sm, keys = chain.smoother, ctx.keys
+        return NavGuess(sm.calculateEstimatePose3(keys.x), np.asarray(sm.calculateEstimateVector(keys.v)),
+                        sm.calculateEstimateConstantBias(keys.b), {s: sm.calculateEstimateDouble(key) for s, key in keys.clocks.items()},
+                        float(sm.calculateEstimateVector(keys.d)[0]),
+                        {s: float(sm.calculateEstimateVector(key)[0]) for s, key in keys.isb.items()})
+
+    def report(self, out: Output, chain, ctx) -> None:
+        g = self.estimate(chain, ctx)
+        R_nb = g.pose.rotation().matrix()
+        ant = np.asarray(self.ecef_T_nav.transformFrom(g.pose.transformFrom(self.lever)))
+        values = chain.values() if any(d.needs_values for d in ctx.diagnostics) else FINAL_STATE
+        out.record(ctx, State(ant, g.clocks, self.R_ne @ g.vel, g.drift), values)
+        k, res = ctx.k, self.res
+        res["pos"][k] = g.pose.translation()
+        res["vel"][k] = g.vel
+        res["yaw"][k], res["pitch"][k], res["roll"][k] = g.pose.rotation().ypr()
+        res["ba"][k] = g.bias.accelerometer()
+        res["bg"][k] = g.bias.gyroscope()
         try:
-            smoother.update(ctx.graph, v, ctx.stamps)
-            values = smoother.calculateEstimate()
-        except RuntimeError as e:
-            msg = f"graph solve failed: {str(e).strip().splitlines()[0][:80] if str(e).strip() else type(e).__name__}"
-            for c in list(window) + [ctx]:
-                out.fail(c.k, msg)
-            window.clear()
-            last = None
-            continue
-        window.append(ctx)
-        last = (ctx, read(values, keys))
-        if len(rows):
-            t_last_meas = times[k]
-        t_next = prep.t_s[k + 1] if k + 1 < E else np.inf
-        while window and window[0].t_s < t_next - p.lag_s:
-            record(window.popleft(), values)
-    flush()
-    return _result(out, res, p, t_wall, origin)
+            P = np.asarray(chain.smoother.marginalCovariance(ctx.keys.x), dtype=float)
+        except RuntimeError:  # indeterminant or not positive definite
+            out.covariance(k, np.full((3, 3), np.nan))
+            return
+        J = antenna_jacobian(self.R_ne, R_nb, self.lever)
+        out.covariance(k, J @ P @ J.T)
+
+
+def antenna_jacobian(R_ecef_nav: np.ndarray, R_nav_imu: np.ndarray, lever_m) -> np.ndarray:
+    """(3,6) d antenna_ecef / d (Pose3 tangent [rotation, translation], body frame) of ``nav_T_imu``.
+
+    Antenna ``t + R l``; a perturbation ``exp(w), v`` moves it by
+    ``R (w x l) + R v = -R [l]x w + R v``, rotated to ECEF by ``R_ecef_nav``.
+    """
+    x, y, z = np.asarray(lever_m, dtype=float)
+    skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return R_ecef_nav @ np.hstack([-R_nav_imu @ skew, R_nav_imu])
 
 
 def _result(out: Output, res: dict, p: InsParams, t_wall: float, origin) -> InsResult:
@@ -335,4 +365,4 @@ def _result(out: Output, res: dict, p: InsParams, t_wall: float, origin) -> InsR
     return InsResult(sol, res["pos"], res["vel"], res["yaw"], res["roll"], res["pitch"], res["ba"], res["bg"], np.asarray(origin), p)
 
 
-__all__ = ["BRIDGED", "InsResult", "run_ins", "combined_params"]
+__all__ = ["BRIDGED", "InsResult", "InsStates", "antenna_jacobian", "combined_params", "run_ins"]
