@@ -9,11 +9,11 @@ Configurations, selected by method name (:func:`parse_method`):
 * ``fgo_batch[_<kernel>|_gnc]``: the whole drive in one graph (LM or GNC).
 * ``_tdcp`` in a window or batch name (``fgo_window_tdcp_cauchy``,
   ``fgo_batch_tdcp``): time-differenced carrier-phase rows between consecutive
-  epochs after cycle-slip screening (:mod:`fgnlos.graph.tdcp`,
+  epochs after cycle-slip screening (:mod:`fgnlos.factors.tdcp`,
   :mod:`fgnlos.gnss.cycle_slip`).
 
 Entry point: :func:`run_graph`. A new factor type is a
-:class:`~fgnlos.graph.sources.FactorSource` (see that module's docstring)
+:class:`~fgnlos.factors.base.FactorSource` (see that module's docstring)
 passed to :func:`run_graph_detailed` as ``extra_sources``.
 
 GTSAM is imported only when an estimator runs: ``parse_method`` and the

@@ -7,7 +7,7 @@ validate names and keys without loading GTSAM.
 Names follow the one grammar of :mod:`fgnlos.methods`:
 ``fgo_{snapshot|window|batch}[_nc|_nc_reflector|_ne][_tdcp][_<kernel>|_gnc]``;
 ``_tdcp`` (window and batch only) adds time-differenced carrier-phase factors
-between consecutive epochs (:mod:`fgnlos.graph.tdcp`), e.g.
+between consecutive epochs (:mod:`fgnlos.factors.tdcp`), e.g.
 ``fgo_window_tdcp_cauchy``, ``fgo_batch_tdcp``.
 
 ``<kernel>`` is one of :data:`KERNELS`; it applies to the pseudorange
@@ -75,7 +75,7 @@ class GraphParams:
     clock_jump_m: float = 1000.0  # clock prediction error taken as a receiver clock jump [m]
     use_doppler: bool = True
     doppler_sigma_mps: float = 0.5  # Doppler range-rate sigma [m/s]
-    # carrier phase (the '_tdcp' methods; see fgnlos.gnss.cycle_slip and fgnlos.graph.tdcp)
+    # carrier phase (the '_tdcp' methods; see fgnlos.gnss.cycle_slip and fgnlos.factors.tdcp)
     use_tdcp: bool = False
     tdcp_sigma_m: float = 0.03  # TDCP sigma at zenith [m], / sin(elev)
     tdcp_kernel: str = "auto"  # 'auto' = the method's kernel
