@@ -29,6 +29,7 @@ class GraphResult:
     params: GraphParams
     tdcp: object = None  # fgnlos.gnss.cycle_slip.TdcpPairs of a '_tdcp' method (slip causes, weights)
     tdcp_rows: np.ndarray | None = None  # (E,) TDCP rows put into the graph per epoch
+    sources: dict | None = None  # factor source name -> [rows reported, rows with robust weight < 0.5] over the run
 
 
 def lm_params(max_iterations: int = 50) -> gtsam.LevenbergMarquardtParams:
@@ -370,7 +371,7 @@ def run_graph_detailed(
     _RUNNERS[p.mode](prep, p, out, sources)
     sol = out.solution(p.method, time.perf_counter() - t0, p.max_gdop if p.mode == "snapshot" else None)
     return GraphResult(sol, out.row_used, out.row_weight, out.doppler_weight, out.vel, out.drift, p,
-                       tdcp.pairs if tdcp else None, tdcp.n_rows if tdcp else None)
+                       tdcp.pairs if tdcp else None, tdcp.n_rows if tdcp else None, out.sources)
 
 
 def run_graph(table: RangeTable, method: str, params: dict | None = None, init: Solution | None = None) -> Solution:
