@@ -34,7 +34,7 @@ def run_graph(table, method, params=None, init=None):
 run_graph.__doc__ = "See :func:`fgnlos.graph.estimators.run_graph` (imports GTSAM lazily)."
 
 
-def run_graph_detailed(table, method, params=None, init=None, extra_sources=()):
+def run_graph_detailed(table, method, params=None, init=None, extra_sources=(), per_row=True, covariance=True):
     from .estimators import run_graph_detailed as _run
 
-    return _run(table, method, params, init, extra_sources)
+    return _run(table, method, params, init, extra_sources, per_row, covariance)

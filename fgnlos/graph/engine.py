@@ -303,9 +303,10 @@ class Output:
     the Solution without copies (call it once, at the end).
     """
 
-    def __init__(self, prep: Prepared, per_row: bool = True):
+    def __init__(self, prep: Prepared, per_row: bool = True, covariance: bool = True):
         E, n = prep.table.n_epochs, len(prep.pr_m)
         self.prep = prep
+        self.want_covariance = covariance  # False: the estimators skip the marginals (cov_ecef stays NaN)
         self.pos = np.full((E, 3), np.nan)
         self.vel = np.full((E, 3), np.nan) if per_row else None
         self.drift = np.full(E, np.nan) if per_row else None

@@ -70,7 +70,8 @@ def _snapshot(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             out.fail(k, f"graph solve failed: {_first_line(e)}")
             continue
         out.record(ctx, read_state(res, ctx.keys), res)
-        out.covariance(k, _marginal(lambda: gtsam.Marginals(ctx.graph, res), ctx.keys.x))
+        if out.want_covariance:
+            out.covariance(k, _marginal(lambda: gtsam.Marginals(ctx.graph, res), ctx.keys.x))
 
 
 def _chain_start(prep: Prepared, p: GraphParams, k: int, sources) -> tuple[State | None, str]:
@@ -219,6 +220,8 @@ class GnssStates:
         else:
             out.record(ctx, _estimate_state(chain.smoother, ctx.keys), FINAL_STATE)
         # the covariance of the estimate being reported: this key's marginal in the smoother now
+        if not out.want_covariance:
+            return
         if chain.marginals is None:
             chain.marginals = _WindowMarginals(chain.smoother)
         out.covariance(ctx.k, _marginal(lambda: chain.marginals, ctx.keys.x))
@@ -298,7 +301,7 @@ def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
         for ctx in ctxs:
             out.fail(ctx.k, msg)
         return
-    marg = _batch_marginals(graph, res, weights)
+    marg = _batch_marginals(graph, res, weights) if out.want_covariance else None
     for ctx, off in zip(ctxs, offsets):
         w = weights[off : off + ctx.graph.size()] if weights is not None else None
         out.record(ctx, read_state(res, ctx.keys), res, w)
@@ -343,19 +346,20 @@ _RUNNERS = {"snapshot": _snapshot, "window": _window, "batch": _batch}
 
 def run_graph_detailed(
     table: RangeTable, method: str, params: dict | GraphParams | None = None, init: Solution | None = None, extra_sources=(),
-    per_row: bool = True,
+    per_row: bool = True, covariance: bool = True,
 ) -> GraphResult:
     """Like :func:`run_graph`, also returning per-row weights and the velocity/drift states.
 
     ``extra_sources`` are :class:`fgnlos.graph.sources.FactorSource` objects
     run before the built-in ones at every epoch. ``per_row=False`` leaves
     ``row_weight``/``doppler_weight`` None (:func:`run_graph` does not need
-    them: 16 bytes per table row less).
+    them: 16 bytes per table row less). ``covariance=False`` skips the
+    per-epoch marginal covariances (a pre-pass that only needs the states).
     """
     p = resolve_params(method, params)
     t0 = time.perf_counter()
     prep = prepare(table, p, init)
-    out = Output(prep, per_row)
+    out = Output(prep, per_row, covariance)
     sources = list(extra_sources)
     tdcp = None
     if p.use_tdcp:

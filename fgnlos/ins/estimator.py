@@ -180,7 +180,8 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     times = np.asarray(table.epoch_time_s, float)
     if E and (imu.time_s[0] > times[-1] or imu.time_s[-1] < times[0]):
         raise InputError(imu.source or None, f"IMU data ({imu.time_s[0]:.1f}-{imu.time_s[-1]:.1f} GPS s) does not overlap the GNSS epochs ({times[0]:.1f}-{times[-1]:.1f} GPS s)")
-    pre = run_graph_detailed(table, "fgo_window" + ("" if p.kernel == "none" else "_" + p.kernel), gp, init)
+    # the GNSS-only pre-pass: states for the alignment only (no covariances)
+    pre = run_graph_detailed(table, "fgo_window" + ("" if p.kernel == "none" else "_" + p.kernel), gp, init, covariance=False)
     ok = pre.solution.solved
     out = Output(prep)
     res = dict(pos=np.full((E, 3), np.nan), vel=np.full((E, 3), np.nan), yaw=np.full(E, np.nan), roll=np.full(E, np.nan), pitch=np.full(E, np.nan), ba=np.full((E, 3), np.nan), bg=np.full((E, 3), np.nan))
@@ -287,16 +288,17 @@ class InsStates:
         """Initial values, the sources' factors and the epoch's one linear factor."""
         keys, guess = ctx.keys, ctx.guess
         v = ctx.values
-        v.insert(keys.x, guess.pose)
-        v.insert(keys.v, np.asarray(guess.vel, float))
-        v.insert(keys.b, guess.bias)
-        v.insert(keys.d, np.array([guess.drift]))
+        # keyword inserts pick pybind11's overload by name (half the time of trying the 45 typed ones)
+        v.insert(keys.x, pose3=guess.pose)
+        v.insert(keys.v, vector=np.asarray(guess.vel, float))
+        v.insert(keys.b, constant_bias=guess.bias)
+        v.insert(keys.d, vector=np.array([guess.drift]))
         ctx.x0.update({keys.d: guess.drift, keys.v: np.asarray(guess.vel, float)})
         for s, key in keys.clocks.items():
-            v.insert(key, float(guess.clocks[s]))
+            v.insert(key, c=float(guess.clocks[s]))
             ctx.x0[key] = guess.clocks[s]
         for s, key in keys.isb.items():
-            v.insert(key, np.array([guess.isb[s]]))
+            v.insert(key, vector=np.array([guess.isb[s]]))
             ctx.x0[key] = np.array([guess.isb[s]])
         pg = ctx.prev_guess
         if ctx.prev is not None:
@@ -309,14 +311,12 @@ class InsStates:
         if ctx.linear:
             lin = gtsam.Values(v)
             if ctx.prev is not None:
-                prev_vals = gtsam.Values()
-                prev_vals.insert(ctx.prev.d, np.array([pg.drift]))
-                prev_vals.insert(ctx.prev.v, np.asarray(pg.vel, float))
+                lin.insert(ctx.prev.d, vector=np.array([pg.drift]))
+                lin.insert(ctx.prev.v, vector=np.asarray(pg.vel, float))
                 for s in self.systems:
-                    prev_vals.insert(ctx.prev.clocks[s], float(pg.clocks[s]))
+                    lin.insert(ctx.prev.clocks[s], c=float(pg.clocks[s]))
                 for s, key in ctx.prev.isb.items():
-                    prev_vals.insert(key, np.array([pg.isb[s]]))
-                lin.insert(prev_vals)
+                    lin.insert(key, vector=np.array([pg.isb[s]]))
             ctx.graph.add(linear_factor(ctx.linear, lin, ctx.x0))
         return ctx
 
