@@ -36,7 +36,6 @@ from fgnlos.gnss.wls import solve_wls
 from fgnlos.graph import estimators, run_graph
 from fgnlos.graph.engine import prepare
 from fgnlos.graph.params import resolve_params
-from fgnlos.graph.synthetic import simulate_drive
 
 
 def _median_time(fn, repeat):
@@ -97,6 +96,148 @@ def bare_fixed_lag(table, wls, method: str, params: dict):
     return pos
 
 
+def bare_same_factors(table, wls, method: str, params: dict, tdcp: bool = False, covariance: bool = False):
+    """A bare native loop over the same factors and states as ``fgo_window[_tdcp]_cauchy``; (E,3) positions.
+
+    Per epoch: states x, v (Point3), d (1-vector), one clock [s] per
+    constellation; one robust ``PseudorangeFactor`` per usable row; ONE
+    ``LinearContainerFactor`` of the linear rows (constant velocity, velocity,
+    drift, clock per constellation, Doppler per constellation; priors on v,
+    d at the start) with the method's sigmas; with ``tdcp`` the pair's TDCP
+    rows (slip screening by the library's ``detect_slips``, done inside the
+    timed call as the method does) with one clock change per constellation
+    eliminated by one ``EliminateQR``. A clock that jumped is not tied. No gaps, no
+    diagnostics, no outputs; ``covariance`` adds the iSAM2 marginal of the
+    epoch leaving the window. Initial values: the WLS fix at the start, then
+    the prediction from the previous estimate (as the method).
+    """
+    from fgnlos.factors.doppler import doppler_rows
+    from fgnlos.gnss.cycle_slip import detect_slips, range_jacobian
+    from fgnlos.gnss.geometry import geometric_range
+    from fgnlos.factors.tdcp import slip_params
+
+    p = resolve_params(method, params)
+    prep = prepare(table, p, wls)
+    isam = gtsam.ISAM2Params()
+    isam.setRelinearizeThreshold(0.01)
+    isam.relinearizeSkip = 10
+    isam.findUnusedFactorSlots = True
+    sm = gtsam.IncrementalFixedLagSmoother(p.lag_s, isam)
+    est = gtsam.noiseModel.mEstimator.Cauchy.Create(p.threshold(p.kernel))
+    c = SPEED_OF_LIGHT_MPS
+    sats, vsat = table.sat_pos_ecef_m, table.sat_vel_ecef_mps
+    lam_d = table.doppler_hz * table.wavelength_m
+    drift_s = np.nan_to_num(table.sat_clock_drift_sps)
+    sysrow = table.sat.astype("<U1")
+    systems = sorted(set(sysrow.tolist()))
+    pairs = detect_slips(table, slip_params(p), prep.init_pos) if tdcp else None
+    E = table.n_epochs
+    pos = np.full((E, 3), np.nan)
+    I3, one = np.eye(3), np.ones((1, 1))
+    prev = None  # (k, keys, x0 dict of its initial values, Values of them, estimate (v, d, clocks))
+    window = []
+    for k in range(E):
+        rows = prep.rows[k]
+        if len(rows) < 3 + len(systems) or not np.all(np.isfinite(prep.init_pos[k])):
+            continue
+        t_k = float(prep.t_s[k])
+        X, V, D = gtsam.symbol("x", k), gtsam.symbol("v", k), gtsam.symbol("d", k)
+        B = {s: gtsam.symbol(s, k) for s in systems}
+        vel, drift, clk, x_est = (prev[4] if prev is not None else (np.zeros(3), 0.0, {}, None))
+        dt = float(prep.t_s[k] - prep.t_s[prev[0]]) if prev is not None else 0.0
+        xk = prep.init_pos[k] if prev is None else x_est + vel * dt  # the fix at the start, else the prediction
+        rng, los = geometric_range(sats[rows], xk)
+        res_m = prep.pr_m[rows] - rng
+        sr = sysrow[rows]
+        measured = {s: float(np.median(res_m[sr == s]) / c) if np.any(sr == s) else np.nan for s in systems}
+        # a receiver clock jump (measured clock far from the prediction): that clock starts afresh
+        linked = {s: prev is not None and abs(measured[s] - (clk[s] + drift * dt)) * c <= p.clock_jump_m for s in systems}
+        clocks = {s: clk[s] + drift * dt if linked[s] else (measured[s] if np.isfinite(measured[s]) else 0.0) for s in systems}
+        v = gtsam.Values()
+        v.insertPoint3(X, xk)
+        v.insertPoint3(V, vel)
+        v.insert(D, np.array([drift]))
+        x0 = {X: xk, V: vel, D: np.array([drift])}
+        for s in systems:
+            v.insert(B[s], c=clocks[s])
+            x0[B[s]] = clocks[s]
+        g = gtsam.NonlinearFactorGraph()
+        for r, s in zip(rows.tolist(), sr.tolist()):
+            nm = gtsam.noiseModel.Robust.Create(est, gtsam.noiseModel.Isotropic.Sigma(1, float(table.sigma_m[r])))
+            g.add(gtsam.PseudorangeFactor(X, B[s], float(prep.pr_m[r]), sats[r], 0.0, nm))
+        items = []  # (blocks, rhs, sigma)
+        elim = []
+        if prev is None:
+            items += [([(V, I3)], np.zeros(3), p.vel_prior_sigma_mps), ([(D, one)], np.zeros(1), p.drift_prior_sigma_mps / c)]
+        else:
+            kp, pk, px0 = prev[0], prev[1], prev[2]
+            x0.update(px0)
+            items.append(([(pk["x"], -I3), (X, I3), (V, -dt * I3)], np.zeros(3), p.accel_sigma_mps2 * dt * dt / 2 + p.pos_sigma_floor_m * np.sqrt(dt)))
+            items.append(([(pk["v"], -I3), (V, I3)], np.zeros(3), p.accel_sigma_mps2 * dt))
+            items.append(([(pk["d"], -one), (D, one)], np.zeros(1), p.drift_sigma_mps * np.sqrt(dt) / c))
+            for s in systems:
+                if linked[s]:
+                    items.append(([(pk["b"][s], -one), (B[s], one), (D, -dt * one)], np.zeros(1), p.clock_sigma_m * np.sqrt(dt) / c))
+            dop = rows[prep.doppler_ok[rows] & np.isin(sysrow[rows], [s for s in systems if linked[s]])]
+            if len(dop):
+                A_v, a_clk, rhs = doppler_rows(sats[dop], vsat[dop], xk, lam_d[dop], drift_s[dop], dt)
+                sd = sysrow[dop]
+                for s in systems:
+                    m = sd == s
+                    if m.any():
+                        items.append(([(V, A_v[m]), (pk["b"][s], -a_clk[m][:, None]), (B[s], a_clk[m][:, None])], rhs[m], p.doppler_sigma_mps))
+            if tdcp and kp == k - 1:
+                tr = rows[pairs.valid[rows]]
+                jr = pairs.prev_row[tr]
+                if len(tr):
+                    _, los_j = geometric_range(sats[jr], pk["x0"])
+                    _, los_k = geometric_range(sats[tr], xk)
+                    w = 1.0 / pairs.sigma_m[tr]
+                    Jk = range_jacobian(sats[tr], los_k) * w[:, None]
+                    Jj = range_jacobian(sats[jr], los_j) * w[:, None]
+                    rng_j, _ = geometric_range(sats[jr], pk["x0"])
+                    rng_k, _ = geometric_range(sats[tr], xk)
+                    rhs = (pairs.y_m[tr] - rng_k + rng_j) * w + Jk @ xk - Jj @ pk["x0"]
+                    st = sysrow[tr]
+                    for s in systems:
+                        m = st == s
+                        if m.sum() >= 2 and linked[s]:
+                            key = gtsam.symbol("t", 8 * k + "GCERJISL".index(s))
+                            elim.append(key)
+                            x0[key] = 0.0
+                            items.append(([(X, Jk[m]), (pk["x"], -Jj[m]), (key, w[m][:, None])], rhs[m], 1.0))
+        gfg = gtsam.GaussianFactorGraph()
+        for blocks, rhs, sigma in items:
+            wt = 1.0 / sigma
+            b = rhs - sum(A @ np.atleast_1d(x0[key]) for key, A in blocks)
+            args = []
+            for key, A in blocks:
+                args += (key, A * wt)
+            gfg.add(gtsam.JacobianFactor(*args, b * wt, gtsam.noiseModel.Unit.Create(len(b))))
+        lin = gtsam.Values(v)
+        if prev is not None:
+            lin.insert(prev[3])
+        if elim:
+            order = gtsam.Ordering()
+            for key in elim:
+                order.push_back(key)
+            g.add(gtsam.LinearContainerFactor(gtsam.EliminateQR(gfg, order)[1], lin))
+        else:
+            g.add(gtsam.LinearContainerFactor(gtsam.JacobianFactor(gfg), lin))
+        stamps = {key: t_k for key in [X, V, D, *B.values()]}
+        sm.update(g, v, stamps)
+        pos[k] = sm.calculateEstimatePoint3(X)
+        est_state = (sm.calculateEstimatePoint3(V), float(sm.calculateEstimateVector(D)[0]), {s: sm.calculateEstimateDouble(B[s]) for s in systems}, pos[k])
+        window.append((t_k, X))
+        t_next = float(prep.t_s[k + 1]) if k + 1 < E else np.inf
+        while window and window[0][0] < t_next - p.lag_s:
+            _, key = window.pop(0)
+            if covariance:
+                sm.marginalCovariance(key)
+        prev = (k, {"x": X, "v": V, "d": D, "b": B, "x0": xk}, {X: xk, V: vel, D: np.array([drift]), **{B[s]: clocks[s] for s in systems}}, v, est_state)
+    return pos
+
+
 def real_drive(repeat: int) -> None:
     from fgnlos.config import load_config
     from fgnlos.datasets import TST_2019, shared_data_dir
@@ -111,24 +252,41 @@ def real_drive(repeat: int) -> None:
     n_per = np.bincount(table.epoch_idx[table.usable], minlength=E)
     print(f"real TST drive: {E} epochs, usable satellites per epoch median {np.median(n_per):.0f}, lag {over['lag_s']:g} s")
     t_bare, pos_bare = _median_time(lambda: bare_fixed_lag(table, wls, "fgo_window_cauchy", over), repeat)
-    rows = [("bare native IncrementalFixedLagSmoother loop", t_bare)]
-    for m in ("fgo_window_cauchy", "fgo_window_tdcp_cauchy"):
-        dt, _ = _median_time(lambda: run_graph(table, m, over, init=wls), repeat)
-        rows.append((m, dt))
+    bare = {
+        "window": _median_time(lambda: bare_same_factors(table, wls, "fgo_window_cauchy", over), repeat),
+        "window+cov": _median_time(lambda: bare_same_factors(table, wls, "fgo_window_cauchy", over, covariance=True), repeat),
+        "tdcp": _median_time(lambda: bare_same_factors(table, wls, "fgo_window_tdcp_cauchy", over, tdcp=True), repeat),
+        "tdcp+cov": _median_time(lambda: bare_same_factors(table, wls, "fgo_window_tdcp_cauchy", over, tdcp=True, covariance=True), repeat),
+    }
+    ours = {m: _median_time(lambda: run_graph(table, m, over, init=wls), repeat) for m in ("fgo_window_cauchy", "fgo_window_tdcp_cauchy")}
     orig = estimators._marginal
     estimators._marginal = lambda make, key: None  # covariance off: what the per-epoch marginal costs
     try:
-        dt, _ = _median_time(lambda: run_graph(table, "fgo_window_cauchy", over, init=wls), repeat)
+        nocov = {m: _median_time(lambda: run_graph(table, m, over, init=wls), repeat)[0] for m in ("fgo_window_cauchy", "fgo_window_tdcp_cauchy")}
     finally:
         estimators._marginal = orig
-    rows.append(("fgo_window_cauchy without covariance", dt))
-    print(f"{'loop':48s} {'ms/epoch':>9s} {'x bare':>7s}")
-    for name, dt in rows:
-        print(f"{name:48s} {dt / E * 1e3:9.3f} {dt / t_bare:7.2f}")
-    print(f"(bare loop solved {int(np.all(np.isfinite(pos_bare), axis=1).sum())} epochs)")
+    ms = lambda t: t / E * 1e3  # noqa: E731
+    print(f"{'loop (ms/epoch)':58s} {'ms':>7s}")
+    print(f"{'A bare minimal loop (x, clocks; pseudoranges + between)':58s} {ms(t_bare):7.3f}")
+    for name, (t, _) in bare.items():
+        print(f"{'B bare, same factors and states: ' + name:58s} {ms(t):7.3f}")
+    for m, (t, _) in ours.items():
+        print(f"{m:58s} {ms(t):7.3f}")
+        print(f"{m + ' without covariance':58s} {ms(nocov[m]):7.3f}")
+    w, td = ours["fgo_window_cauchy"][0], ours["fgo_window_tdcp_cauchy"][0]
+    print("ratios (targets: window <= 1.5x, tdcp <= 1.8x the bare loop):")
+    print(f"  fgo_window_cauchy      / A minimal      {w / t_bare:5.2f}x")
+    print(f"  fgo_window_cauchy      / B same+cov     {w / bare['window+cov'][0]:5.2f}x   (both without covariance: {nocov['fgo_window_cauchy'] / bare['window'][0]:.2f}x)")
+    print(f"  fgo_window_tdcp_cauchy / B tdcp+cov     {td / bare['tdcp+cov'][0]:5.2f}x   (both without covariance: {nocov['fgo_window_tdcp_cauchy'] / bare['tdcp'][0]:.2f}x)")
+    sol = ours["fgo_window_cauchy"][1]
+    d = np.linalg.norm(bare["window"][1] - sol.pos_ecef_m, axis=1)
+    print(f"(bare loops solved {int(np.all(np.isfinite(pos_bare), axis=1).sum())} / {int(np.isfinite(bare['window'][1][:, 0]).sum())} epochs;"
+          f" B vs fgo_window_cauchy positions: median {np.nanmedian(d):.2f} m apart, same factors; the bare loop has no bridging of thin epochs)")
 
 
 def simulated(repeat: int, epochs: int) -> None:
+    from fgnlos.graph.synthetic import simulate_drive
+
     biases = [("G03", 100, 160, 50.0), ("C02", 400, 480, 30.0), ("G05", 900, 960, 80.0), ("C04", 1300, 1400, 25.0)]
     d = simulate_drive(epochs, seed=1, n_sats=(9, 8), biases=biases)
     t = d.table

@@ -1,6 +1,6 @@
 """GNSS/INS (issue 7): speed of fgo_window_ins and the comparison on both simulated canyons.
 
-    .venv/bin/python benchmarks/bench_ins.py [--duration 240] [--seeds 1] [--repeats 3]
+    .venv/bin/python benchmarks/bench_ins.py [--duration 240] [--seeds 1] [--repeats 3] [--speed-only]
 
 Per canyon preset: a simulated drive (NLOS, multipath, noise) whose
 RangeTable keeps only the 2 highest satellites from t = 100 s for
@@ -98,23 +98,42 @@ def canyon(preset: str, seed: int, duration: float, outage: float):
 
 
 def speed(sim, table, imu, ins, wls, repeats: int):
+    """fgo_window_ins_huber against fgo_window_huber in this process (target: at most 2x), with and without covariances."""
+    import fgnlos.graph.estimators as estimators
+    import fgnlos.ins.estimator as ins_estimator
     from fgnlos.graph import run_graph
     from fgnlos.ins import run_ins
 
-    res = {}
-    for name, fn in [("fgo_window", lambda: run_graph(table, "fgo_window", {"lag_s": 10.0}, init=wls)),
-                     ("fgo_window_ins", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, "lag_s": 10.0}, init=wls, nav_origin_ecef_m=sim.origin_ecef_m))]:
+    def timed(fn):
         ts = []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             fn()
-            ts.append(time.perf_counter() - t0)
-        res[name] = float(np.median(ts))
+            ts.append(time.process_time() - t0)
+        return float(np.median(ts))
+
+    o = sim.origin_ecef_m
+    runs = [("fgo_window", lambda: run_graph(table, "fgo_window", {"lag_s": 10.0}, init=wls)),
+            ("fgo_window_huber", lambda: run_graph(table, "fgo_window_huber", {"lag_s": 10.0}, init=wls)),
+            ("fgo_window_ins", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, "lag_s": 10.0}, init=wls, nav_origin_ecef_m=o)),
+            ("fgo_window_ins_huber", lambda: run_ins(table, "fgo_window_ins_huber", imu, {**ins, "lag_s": 10.0}, init=wls, nav_origin_ecef_m=o))]
+    res = {name: timed(fn) for name, fn in runs}
+    # covariances off (both loops): the per-epoch iSAM2 marginals' share
+    orig_g, orig_i = estimators._marginal, ins_estimator.InsStates.covariance
+    estimators._marginal = lambda make, key: None
+    ins_estimator.InsStates.covariance = lambda self, chain, ctx, R_nb: None
+    try:
+        nocov = {name: timed(fn) for name, fn in runs if name.endswith("huber")}
+    finally:
+        estimators._marginal, ins_estimator.InsStates.covariance = orig_g, orig_i
     E = sim.n_epochs
-    print(f"\nspeed, lag 10 s, {E} epochs, IMU {imu.rate_hz:.0f} Hz (median of {repeats}):")
+    print(f"\nspeed, lag 10 s, {E} epochs, IMU {imu.rate_hz:.0f} Hz (process CPU s, median of {repeats}):")
     for name, t in res.items():
-        print(f"  {name:16s} {t:6.2f} s  {E / t:7.1f} epochs/s")
-    print(f"  ratio fgo_window_ins / fgo_window: {res['fgo_window_ins'] / res['fgo_window']:.1f}x (fgo_window_ins includes its GNSS-only fgo_window pre-pass)")
+        print(f"  {name:22s} {t:6.3f} s  {E / t:7.1f} epochs/s" + (f"   without covariances {nocov[name]:6.3f} s" if name in nocov else ""))
+    print(f"  ratio fgo_window_ins_huber / fgo_window_huber: {res['fgo_window_ins_huber'] / res['fgo_window_huber']:.2f}x (target <= 2x;"
+          f" without covariances {nocov['fgo_window_ins_huber'] / nocov['fgo_window_huber']:.2f}x)")
+    print(f"  ratio fgo_window_ins / fgo_window: {res['fgo_window_ins'] / res['fgo_window']:.2f}x"
+          " (fgo_window_ins includes its GNSS-only fgo_window pre-pass, run without covariances)")
 
 
 def main():
@@ -123,7 +142,12 @@ def main():
     ap.add_argument("--outage", type=float, default=25.0)
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--speed-only", action="store_true", help="canyon1 seed 1 only, then the speed ratios")
     a = ap.parse_args()
+    if a.speed_only:
+        last, _ = canyon("canyon1", 1, a.duration, a.outage)
+        speed(*last, a.repeats)
+        return
     last, allrows = None, {}
     for preset in ("canyon1", "canyon2"):
         for seed in range(1, a.seeds + 1):

@@ -14,7 +14,6 @@ import numpy as np
 from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
 from fgnlos.gnss.geometry import geometric_range
 
-from .base import FactorRows
 from .error_models import m_estimator, noise, weight_fn
 
 C = SPEED_OF_LIGHT_MPS
@@ -87,12 +86,15 @@ class ArmPseudorangeSource:
     form): an object with ``rows``, ``pseudorange_m``, ``sat_pos_ecef_m``,
     ``sigma_m`` replacing those rows' measurement. Context: ``ctx.keys.x``
     a Pose3 ``nav_T_imu``, ``ctx.ecef_T_nav``, ``ctx.params.lever_arm_m``.
+    Its rows are reported as :class:`PlainPseudoranges`: the state given to
+    ``weights`` is the antenna's (ECEF position and clocks).
     """
 
     name = "pseudorange_arm"
 
     def __init__(self, params, override=None):
         self.estimator = m_estimator(params.kernel, params.threshold())
+        self.weight = weight_fn(params.kernel, params.threshold())
         self.override = None
         if override is not None:
             self.override = {int(r): (float(pr), np.asarray(sp, float), float(sg)) for r, pr, sp, sg in
@@ -105,15 +107,14 @@ class ArmPseudorangeSource:
         rows = ctx.rows[~ctx.claimed[ctx.rows]]
         lever = ctx.params.lever_arm_m
         i0 = ctx.graph.size()
-        factors, sigmas = [], []
-        for r, s in zip(rows.tolist(), t.sat[rows].astype("<U1").tolist()):
-            pr, sat, sigma = float(ctx.pr_m[r]), t.sat_pos_ecef_m[r], float(t.sigma_m[r])
+        sys = t.sat[rows].astype("<U1").tolist()
+        prs, sats, sigmas = ctx.pr_m[rows].copy(), t.sat_pos_ecef_m[rows].copy(), t.sigma_m[rows].astype(float)
+        for j, (r, s) in enumerate(zip(rows.tolist(), sys)):
             if self.override is not None and r in self.override:
-                pr, sat, sigma = self.override[r]
-            f = gtsam.PseudorangeFactorArm(ctx.keys.x, ctx.keys.clocks[s], pr, sat, lever, ctx.ecef_T_nav, 0.0, noise(sigma, self.estimator))
-            factors.append(f)
-            sigmas.append(sigma)
-            ctx.graph.add(f)
-        ctx.report(FactorRows(self.name, "pseudorange", rows, factors, sigmas, self.estimator, np.arange(i0, i0 + len(rows))))
+                prs[j], sats[j], sigmas[j] = self.override[r]
+            ctx.graph.add(gtsam.PseudorangeFactorArm(ctx.keys.x, ctx.keys.clocks[s], float(prs[j]), sats[j], lever, ctx.ecef_T_nav, 0.0,
+                                                     noise(float(sigmas[j]), self.estimator)))
+        # the factor's residual is PseudorangeFactor's at the antenna: weights in numpy from the antenna state
+        ctx.report(PlainPseudoranges(self.name, rows, sys, np.arange(i0, i0 + len(rows)), sats, prs, sigmas, self.weight))
         ctx.claimed[rows] = True
         ctx.n_used += len(rows)

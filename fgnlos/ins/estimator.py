@@ -340,13 +340,18 @@ class InsStates:
         res["yaw"][k], res["pitch"][k], res["roll"][k] = g.pose.rotation().ypr()
         res["ba"][k] = g.bias.accelerometer()
         res["bg"][k] = g.bias.gyroscope()
+        cov = self.covariance(chain, ctx, R_nb)
+        if cov is not None:
+            out.covariance(k, cov)
+
+    def covariance(self, chain, ctx, R_nb) -> np.ndarray:
+        """(3,3) ECEF covariance [m^2] of the antenna of ``ctx``'s epoch now (NaN when GTSAM cannot give it)."""
         try:
             P = np.asarray(chain.smoother.marginalCovariance(ctx.keys.x), dtype=float)
         except RuntimeError:  # indeterminant or not positive definite
-            out.covariance(k, np.full((3, 3), np.nan))
-            return
+            return np.full((3, 3), np.nan)
         J = antenna_jacobian(self.R_ne, R_nb, self.lever)
-        out.covariance(k, J @ P @ J.T)
+        return J @ P @ J.T
 
 
 def antenna_jacobian(R_ecef_nav: np.ndarray, R_nav_imu: np.ndarray, lever_m) -> np.ndarray:
