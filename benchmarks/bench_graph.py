@@ -1,16 +1,18 @@
 """Speed of the graph estimators: the real TST drive against a bare native GTSAM loop, and a simulated drive.
 
 Part 1 (real UrbanNav TST 2019-04-28 drive, 485 epochs, GPS+BeiDou, needs
-../shared/data): ``fgo_window_cauchy`` per epoch against a bare fixed-lag
-loop written directly on GTSAM in this process: one
+../shared/data): ``fgo_window_cauchy`` and ``fgo_window_tdcp_cauchy`` per
+epoch against two bare fixed-lag loops written directly on GTSAM in this
+process. B (:func:`bare_same_factors`) builds the same states and factors
+as the method (and gives its positions); A, the minimal loop, is: one
 ``IncrementalFixedLagSmoother`` (the same iSAM2 settings and lag), per epoch
 one native ``PseudorangeFactor`` per usable row with the same Cauchy
 noise model, a ``BetweenFactorPoint3`` on the position and a
 ``BetweenFactorDouble`` per clock to the previous epoch, initial values at
 the WLS fix, one ``update`` and one estimate read. It is the floor: no
 Doppler/velocity/drift states, no per-row weights, no covariances, no
-outputs. Printed: ms/epoch of both, their ratio, and fgo_window_cauchy with
-its per-epoch marginal covariance switched off (what the covariance costs).
+outputs. Printed: ms/epoch of all, the ratios, and the methods with their
+per-epoch marginal covariance switched off (what the covariance costs).
 
 Part 2 (simulated 1,760-epoch drive): epochs/s of the graph methods, their
 ratio to the vectorised WLS run in the same process, and the 3D RMS error
@@ -105,11 +107,13 @@ def bare_same_factors(table, wls, method: str, params: dict, tdcp: bool = False,
     drift, clock per constellation, Doppler per constellation; priors on v,
     d at the start) with the method's sigmas; with ``tdcp`` the pair's TDCP
     rows (slip screening by the library's ``detect_slips``, done inside the
-    timed call as the method does) with one clock change per constellation
-    eliminated by one ``EliminateQR``. A clock that jumped is not tied. No gaps, no
-    diagnostics, no outputs; ``covariance`` adds the iSAM2 marginal of the
-    epoch leaving the window. Initial values: the WLS fix at the start, then
-    the prediction from the previous estimate (as the method).
+    timed call as the method does) with one clock change per constellation,
+    tied to the clocks, eliminated by one ``EliminateQR``. A clock that jumped is not tied. No gaps, no
+    diagnostics, no outputs but the position of each epoch as it leaves the
+    window; ``covariance`` adds the iSAM2 marginal of that epoch. Initial
+    values: the WLS fix at the start, then the prediction from the previous
+    estimate (as the method). On the TST drive both give the method's
+    positions (the largest difference is printed).
     """
     from fgnlos.factors.doppler import doppler_rows
     from fgnlos.gnss.cycle_slip import detect_slips, range_jacobian
@@ -130,7 +134,12 @@ def bare_same_factors(table, wls, method: str, params: dict, tdcp: bool = False,
     drift_s = np.nan_to_num(table.sat_clock_drift_sps)
     sysrow = table.sat.astype("<U1")
     systems = sorted(set(sysrow.tolist()))
+    E = table.n_epochs
     pairs = detect_slips(table, slip_params(p), prep.init_pos) if tdcp else None
+    if tdcp:
+        t_rows = np.flatnonzero(pairs.valid)
+        t_rows = t_rows[np.argsort(table.epoch_idx[t_rows], kind="stable")]
+        t_bounds = np.searchsorted(table.epoch_idx[t_rows], np.arange(E + 1))
     E = table.n_epochs
     pos = np.full((E, 3), np.nan)
     I3, one = np.eye(3), np.ones((1, 1))
@@ -187,7 +196,7 @@ def bare_same_factors(table, wls, method: str, params: dict, tdcp: bool = False,
                     if m.any():
                         items.append(([(V, A_v[m]), (pk["b"][s], -a_clk[m][:, None]), (B[s], a_clk[m][:, None])], rhs[m], p.doppler_sigma_mps))
             if tdcp and kp == k - 1:
-                tr = rows[pairs.valid[rows]]
+                tr = t_rows[t_bounds[k] : t_bounds[k + 1]]
                 jr = pairs.prev_row[tr]
                 if len(tr):
                     _, los_j = geometric_range(sats[jr], pk["x0"])
@@ -201,11 +210,14 @@ def bare_same_factors(table, wls, method: str, params: dict, tdcp: bool = False,
                     st = sysrow[tr]
                     for s in systems:
                         m = st == s
-                        if m.sum() >= 2 and linked[s]:
+                        if m.sum() >= 2:
                             key = gtsam.symbol("t", 8 * k + "GCERJISL".index(s))
                             elim.append(key)
                             x0[key] = 0.0
                             items.append(([(X, Jk[m]), (pk["x"], -Jj[m]), (key, w[m][:, None])], rhs[m], 1.0))
+                            # the tie delta_s = c (b_k - b_{k-1}) where phase and code clock changes agree
+                            if p.tdcp_clock_tie and linked[s] and abs(pairs.dclock_m[s][k] - pairs.code_dclock_m[s][k]) < p.clock_jump_m:
+                                items.append(([(key, one), (B[s], -c * one), (pk["b"][s], c * one)], np.zeros(1), p.tdcp_clock_tie_sigma_m))
         gfg = gtsam.GaussianFactorGraph()
         for blocks, rhs, sigma in items:
             wt = 1.0 / sigma
@@ -226,12 +238,13 @@ def bare_same_factors(table, wls, method: str, params: dict, tdcp: bool = False,
             g.add(gtsam.LinearContainerFactor(gtsam.JacobianFactor(gfg), lin))
         stamps = {key: t_k for key in [X, V, D, *B.values()]}
         sm.update(g, v, stamps)
-        pos[k] = sm.calculateEstimatePoint3(X)
-        est_state = (sm.calculateEstimatePoint3(V), float(sm.calculateEstimateVector(D)[0]), {s: sm.calculateEstimateDouble(B[s]) for s in systems}, pos[k])
-        window.append((t_k, X))
+        est_state = (sm.calculateEstimatePoint3(V), float(sm.calculateEstimateVector(D)[0]), {s: sm.calculateEstimateDouble(B[s]) for s in systems},
+                     sm.calculateEstimatePoint3(X))
+        window.append((t_k, k, X))
         t_next = float(prep.t_s[k + 1]) if k + 1 < E else np.inf
-        while window and window[0][0] < t_next - p.lag_s:
-            _, key = window.pop(0)
+        while window and (window[0][0] < t_next - p.lag_s or k + 1 == E):  # an epoch is reported as it leaves the window
+            _, kk, key = window.pop(0)
+            pos[kk] = sm.calculateEstimatePoint3(key)
             if covariance:
                 sm.marginalCovariance(key)
         prev = (k, {"x": X, "v": V, "d": D, "b": B, "x0": xk}, {X: xk, V: vel, D: np.array([drift]), **{B[s]: clocks[s] for s in systems}}, v, est_state)
@@ -278,10 +291,10 @@ def real_drive(repeat: int) -> None:
     print(f"  fgo_window_cauchy      / A minimal      {w / t_bare:5.2f}x")
     print(f"  fgo_window_cauchy      / B same+cov     {w / bare['window+cov'][0]:5.2f}x   (both without covariance: {nocov['fgo_window_cauchy'] / bare['window'][0]:.2f}x)")
     print(f"  fgo_window_tdcp_cauchy / B tdcp+cov     {td / bare['tdcp+cov'][0]:5.2f}x   (both without covariance: {nocov['fgo_window_tdcp_cauchy'] / bare['tdcp'][0]:.2f}x)")
-    sol = ours["fgo_window_cauchy"][1]
-    d = np.linalg.norm(bare["window"][1] - sol.pos_ecef_m, axis=1)
+    d = np.linalg.norm(bare["window"][1] - ours["fgo_window_cauchy"][1].pos_ecef_m, axis=1)
+    d_t = np.linalg.norm(bare["tdcp"][1] - ours["fgo_window_tdcp_cauchy"][1].pos_ecef_m, axis=1)
     print(f"(bare loops solved {int(np.all(np.isfinite(pos_bare), axis=1).sum())} / {int(np.isfinite(bare['window'][1][:, 0]).sum())} epochs;"
-          f" B vs fgo_window_cauchy positions: median {np.nanmedian(d):.2f} m apart, same factors; the bare loop has no bridging of thin epochs)")
+          f" B vs the methods' positions: max {np.nanmax(d):.1e} m (window), {np.nanmax(d_t):.1e} m (tdcp))")
 
 
 def simulated(repeat: int, epochs: int) -> None:
