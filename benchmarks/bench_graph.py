@@ -20,8 +20,8 @@ against the simulated truth (the accuracy column: a speed change must not
 move it).
 
 Times are process CPU seconds (``time.process_time``, one core), medians of
-``--repeat`` runs; on the shared machine absolute numbers drift with the
-load, so quote the ratios of one run.
+``--repeat`` runs (part 1: interleaved rounds); on the shared machine
+absolute numbers drift with the load, so quote the ratios of one run.
 Run: .venv/bin/python benchmarks/bench_graph.py [--repeat N] [--skip-real] [--skip-sim]
 """
 
@@ -264,20 +264,39 @@ def real_drive(repeat: int) -> None:
     over = {"lag_s": 10.0}
     n_per = np.bincount(table.epoch_idx[table.usable], minlength=E)
     print(f"real TST drive: {E} epochs, usable satellites per epoch median {np.median(n_per):.0f}, lag {over['lag_s']:g} s")
-    t_bare, pos_bare = _median_time(lambda: bare_fixed_lag(table, wls, "fgo_window_cauchy", over), repeat)
-    bare = {
-        "window": _median_time(lambda: bare_same_factors(table, wls, "fgo_window_cauchy", over), repeat),
-        "window+cov": _median_time(lambda: bare_same_factors(table, wls, "fgo_window_cauchy", over, covariance=True), repeat),
-        "tdcp": _median_time(lambda: bare_same_factors(table, wls, "fgo_window_tdcp_cauchy", over, tdcp=True), repeat),
-        "tdcp+cov": _median_time(lambda: bare_same_factors(table, wls, "fgo_window_tdcp_cauchy", over, tdcp=True, covariance=True), repeat),
+    def no_cov(fn):
+        def run():
+            orig = estimators._marginal
+            estimators._marginal = lambda make, key: None  # covariance off: what the per-epoch marginal costs
+            try:
+                return fn()
+            finally:
+                estimators._marginal = orig
+        return run
+
+    runs = {
+        "A": lambda: bare_fixed_lag(table, wls, "fgo_window_cauchy", over),
+        "window": lambda: bare_same_factors(table, wls, "fgo_window_cauchy", over),
+        "window+cov": lambda: bare_same_factors(table, wls, "fgo_window_cauchy", over, covariance=True),
+        "tdcp": lambda: bare_same_factors(table, wls, "fgo_window_tdcp_cauchy", over, tdcp=True),
+        "tdcp+cov": lambda: bare_same_factors(table, wls, "fgo_window_tdcp_cauchy", over, tdcp=True, covariance=True),
+        "fgo_window_cauchy": lambda: run_graph(table, "fgo_window_cauchy", over, init=wls),
+        "fgo_window_tdcp_cauchy": lambda: run_graph(table, "fgo_window_tdcp_cauchy", over, init=wls),
     }
-    ours = {m: _median_time(lambda: run_graph(table, m, over, init=wls), repeat) for m in ("fgo_window_cauchy", "fgo_window_tdcp_cauchy")}
-    orig = estimators._marginal
-    estimators._marginal = lambda make, key: None  # covariance off: what the per-epoch marginal costs
-    try:
-        nocov = {m: _median_time(lambda: run_graph(table, m, over, init=wls), repeat)[0] for m in ("fgo_window_cauchy", "fgo_window_tdcp_cauchy")}
-    finally:
-        estimators._marginal = orig
+    runs["nocov fgo_window_cauchy"] = no_cov(runs["fgo_window_cauchy"])
+    runs["nocov fgo_window_tdcp_cauchy"] = no_cov(runs["fgo_window_tdcp_cauchy"])
+    # interleaved rounds (every loop once per round), medians: the shared machine's load drifts between rounds
+    times, outs = {name: [] for name in runs}, {}
+    for _ in range(repeat):
+        for name, fn in runs.items():
+            t0 = time.process_time()
+            outs[name] = fn()
+            times[name].append(time.process_time() - t0)
+    med = {name: float(np.median(ts)) for name, ts in times.items()}
+    t_bare, pos_bare = med["A"], outs["A"]
+    bare = {name: (med[name], outs[name]) for name in ("window", "window+cov", "tdcp", "tdcp+cov")}
+    ours = {m: (med[m], outs[m]) for m in ("fgo_window_cauchy", "fgo_window_tdcp_cauchy")}
+    nocov = {m: med["nocov " + m] for m in ours}
     ms = lambda t: t / E * 1e3  # noqa: E731
     print(f"{'loop (ms/epoch)':58s} {'ms':>7s}")
     print(f"{'A bare minimal loop (x, clocks; pseudoranges + between)':58s} {ms(t_bare):7.3f}")
