@@ -33,3 +33,12 @@ def test_a_user_source_reports_through_the_same_interface(drive):
     table, wls, _ = drive
     res = run_graph_detailed(table, "fgo_window", None, init=wls, extra_sources=[Marker()])
     assert res.sources["marker"] == [2 * res.solution.solved.sum(), 0]
+
+
+def test_covariance_off_changes_no_position(drive):
+    # the INS pre-pass runs its window without marginals: same states, no covariance
+    table, wls, _ = drive
+    on = run_graph_detailed(table, "fgo_window_cauchy", None, init=wls).solution
+    off = run_graph_detailed(table, "fgo_window_cauchy", None, init=wls, covariance=False).solution
+    np.testing.assert_array_equal(on.pos_ecef_m, off.pos_ecef_m)
+    assert np.isfinite(on.cov_enu_m2[on.solved]).all() and np.isnan(off.cov_enu_m2).all()
