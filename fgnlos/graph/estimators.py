@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import time
-from collections import deque
 from dataclasses import dataclass
 
 import gtsam
@@ -13,6 +12,8 @@ from fgnlos.gnss.types import RangeTable, Solution
 
 from .engine import FINAL_STATE, C, Builder, Output, Prepared, State, median_clocks, prepare, read_state
 from .params import GraphParams, resolve_params
+from .smoother import first_line as _first_line
+from .smoother import fixed_lag
 
 
 @dataclass
@@ -28,12 +29,7 @@ class GraphResult:
     params: GraphParams
     tdcp: object = None  # fgnlos.gnss.cycle_slip.TdcpPairs of a '_tdcp' method (slip causes, weights)
     tdcp_rows: np.ndarray | None = None  # (E,) TDCP rows put into the graph per epoch
-
-
-def _first_line(e: Exception) -> str:
-    """First non-empty line of a GTSAM exception (its messages start with a newline), at most 80 characters."""
-    lines = [ln.strip() for ln in str(e).splitlines() if ln.strip()]
-    return (lines[0] if lines else type(e).__name__)[:80]
+    sources: dict | None = None  # factor source name -> [rows reported, rows with robust weight < 0.5] over the run
 
 
 def lm_params(max_iterations: int = 50) -> gtsam.LevenbergMarquardtParams:
@@ -74,18 +70,8 @@ def _snapshot(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             out.fail(k, f"graph solve failed: {_first_line(e)}")
             continue
         out.record(ctx, read_state(res, ctx.keys), res)
-        out.covariance(k, _marginal(lambda: gtsam.Marginals(ctx.graph, res), ctx.keys.x))
-
-
-class _Chain:
-    """A run of epochs tied by between-factors (ends at a gap or a long outage)."""
-
-    def __init__(self, t_s: float):
-        self.window: deque = deque()  # (ctx) still in the smoother
-        self.last_ctx = None
-        self.last_state: State | None = None
-        self.t_last = t_s
-        self.t_last_meas = t_s
+        if out.want_covariance:
+            out.covariance(k, _marginal(lambda: gtsam.Marginals(ctx.graph, res), ctx.keys.x))
 
 
 def _chain_start(prep: Prepared, p: GraphParams, k: int, sources) -> tuple[State | None, str]:
@@ -188,89 +174,62 @@ class _WindowMarginals:
 
 
 def _needs_values(ctx) -> bool:
-    """True when Output.record must evaluate GTSAM factors of ``ctx`` (records beyond the numpy-weighted ones)."""
-    n = len(ctx.records)
-    plain = getattr(ctx, "plain", None)
-    if plain is not None:
-        n -= len(plain.rows)
-    lin_dop = getattr(ctx, "linear_doppler", None)
-    if lin_dop is not None:
-        n -= len(lin_dop[1])
-    return n > 0
+    """True when Output.record must evaluate GTSAM factors of ``ctx`` (a gtsam.Values of the estimate)."""
+    return bool(ctx.records) or any(g.needs_values for g in ctx.diagnostics)
+
+
+class GnssStates:
+    """State model of ``fgo_window*`` for :func:`fgnlos.graph.smoother.fixed_lag`: ECEF position, velocity, clocks, drift."""
+
+    def __init__(self, prep: Prepared, p: GraphParams, sources):
+        self.prep, self.p, self.sources = prep, p, sources
+        self.b = Builder(prep, p, sources)
+        self.lag_s, self.relin_iterations = p.lag_s, p.relin_iterations
+
+    def interrupt(self, k, chain):
+        if chain is None:
+            return False, ""
+        t, p = self.prep.t_s, self.p
+        if t[k] - t[chain.k_last] > p.gap_s:
+            return True, ""
+        if len(self.prep.rows[k]) == 0 and t[k] - t[chain.k_last_meas] > p.max_bridge_s:
+            return True, f"no usable satellites for more than {p.max_bridge_s:g} s"
+        return False, ""
+
+    def start(self, k):
+        state0, reason = _chain_start(self.prep, self.p, k, self.sources)
+        if state0 is None:
+            return None, reason
+        return self.b.epoch(k, state0)[0], ""
+
+    def step(self, k, chain):
+        dt = self.prep.t_s[k] - self.prep.t_s[chain.k_last]
+        last = chain.last_ctx
+        return self.b.epoch(k, chain.last_state.predict(dt), last.keys, dt, last.init_state, last.values)[0]
+
+    def new_smoother(self):
+        return _new_smoother(self.p)
+
+    def estimate(self, chain, ctx) -> State:
+        return _estimate_state(chain.smoother, ctx.keys)
+
+    def report(self, out: Output, chain, ctx) -> None:
+        if _needs_values(ctx):
+            values = chain.values()
+            out.record(ctx, read_state(values, ctx.keys), values)
+        else:
+            out.record(ctx, _estimate_state(chain.smoother, ctx.keys), FINAL_STATE)
+        # the covariance of the estimate being reported: this key's marginal in the smoother now
+        if not out.want_covariance:
+            return
+        if chain.marginals is None:
+            chain.marginals = _WindowMarginals(chain.smoother)
+        out.covariance(ctx.k, _marginal(lambda: chain.marginals, ctx.keys.x))
 
 
 def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
     """Fixed-lag smoother; each epoch reports the estimate it has when it leaves the window."""
-    E = prep.table.n_epochs
-    b = Builder(prep, p, sources)
-    t = prep.t_s
-    chain: _Chain | None = None
-    smoother = marg = None
-
-    def flush(values=None):
-        nonlocal chain
-        if chain is not None and chain.window:
-            values = values if values is not None else smoother.calculateEstimate()
-            while chain.window:
-                ctx = chain.window.popleft()
-                out.record(ctx, read_state(values, ctx.keys), values)
-                out.covariance(ctx.k, _marginal(lambda: marg, ctx.keys.x))
-        chain = None
-
-    for k in range(E):
-        rows = prep.rows[k]
-        if chain is not None:
-            if t[k] - chain.t_last > p.gap_s:
-                flush()
-            elif len(rows) == 0 and t[k] - chain.t_last_meas > p.max_bridge_s:
-                flush()
-                out.fail(k, f"no usable satellites for more than {p.max_bridge_s:g} s")
-                continue
-        if chain is None:
-            state0, reason = _chain_start(prep, p, k, sources)
-            if state0 is None:
-                out.fail(k, reason)
-                continue
-            chain = _Chain(t[k])
-            smoother = _new_smoother(p)
-            marg = _WindowMarginals(smoother)
-            ctx, _ = b.epoch(k, state0)
-        else:
-            dt = t[k] - chain.t_last
-            ctx, _ = b.epoch(k, chain.last_state.predict(dt), chain.last_ctx.keys, dt, chain.last_ctx.init_state, chain.last_ctx.values)
-        try:
-            smoother.update(ctx.graph, ctx.values, ctx.stamps)
-            for _ in range(p.relin_iterations):
-                smoother.update()
-            marg.updated()
-            state = _estimate_state(smoother, ctx.keys)
-        except RuntimeError as e:
-            # The smoother is unusable: lose the un-reported epochs of this chain, restart.
-            msg = f"graph solve failed: {_first_line(e)}"
-            for c in list(chain.window) + [ctx]:
-                out.fail(c.k, msg)
-            chain = None
-            continue
-        chain.window.append(ctx)
-        chain.last_ctx = ctx
-        chain.last_state = state
-        chain.t_last = t[k]
-        if len(rows):
-            chain.t_last_meas = t[k]
-        # Report the epochs the next update will marginalise, with the value
-        # they have now (GTSAM drops keys with stamp < newest - lag).
-        t_next = t[k + 1] if k + 1 < E else np.inf
-        values = None
-        while chain.window and chain.window[0].t_s < t_next - p.lag_s:
-            c = chain.window.popleft()
-            if _needs_values(c):
-                values = values if values is not None else smoother.calculateEstimate()
-                out.record(c, read_state(values, c.keys), values)
-            else:
-                out.record(c, _estimate_state(smoother, c.keys), FINAL_STATE)
-            # the covariance of the estimate being reported: this key's marginal in the smoother now
-            out.covariance(c.k, _marginal(lambda: marg, c.keys.x))
-    flush()
+    fixed_lag(GnssStates(prep, p, sources), out, prep.table.n_epochs, prep.t_s)
 
 
 def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
@@ -325,6 +284,9 @@ def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
             meas = set()
             for ctx, off in zip(ctxs, offsets):
                 meas.update(off + r.index for r in ctx.records if r.kind == "pseudorange")
+                for g in ctx.diagnostics:
+                    if g.kind == "pseudorange":
+                        meas.update((off + g.index).tolist())
             gp.setKnownInliers([i for i in range(graph.size()) if i not in meas])
             gnc = gtsam.GncLMOptimizer(graph, values, gp)
             # Inlier threshold: chi-square 99% of a 1-D residual (about 2.58 sigma).
@@ -339,7 +301,7 @@ def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
         for ctx in ctxs:
             out.fail(ctx.k, msg)
         return
-    marg = _batch_marginals(graph, res, weights)
+    marg = _batch_marginals(graph, res, weights) if out.want_covariance else None
     for ctx, off in zip(ctxs, offsets):
         w = weights[off : off + ctx.graph.size()] if weights is not None else None
         out.record(ctx, read_state(res, ctx.keys), res, w)
@@ -384,23 +346,24 @@ _RUNNERS = {"snapshot": _snapshot, "window": _window, "batch": _batch}
 
 def run_graph_detailed(
     table: RangeTable, method: str, params: dict | GraphParams | None = None, init: Solution | None = None, extra_sources=(),
-    per_row: bool = True,
+    per_row: bool = True, covariance: bool = True,
 ) -> GraphResult:
     """Like :func:`run_graph`, also returning per-row weights and the velocity/drift states.
 
     ``extra_sources`` are :class:`fgnlos.graph.sources.FactorSource` objects
     run before the built-in ones at every epoch. ``per_row=False`` leaves
     ``row_weight``/``doppler_weight`` None (:func:`run_graph` does not need
-    them: 16 bytes per table row less).
+    them: 16 bytes per table row less). ``covariance=False`` skips the
+    per-epoch marginal covariances (a pre-pass that only needs the states).
     """
     p = resolve_params(method, params)
     t0 = time.perf_counter()
     prep = prepare(table, p, init)
-    out = Output(prep, per_row)
+    out = Output(prep, per_row, covariance)
     sources = list(extra_sources)
     tdcp = None
     if p.use_tdcp:
-        from .tdcp import TdcpSource
+        from fgnlos.factors.tdcp import TdcpSource
 
         ref = prep.init_pos
         if not np.all(np.isfinite(ref)):
@@ -412,7 +375,7 @@ def run_graph_detailed(
     _RUNNERS[p.mode](prep, p, out, sources)
     sol = out.solution(p.method, time.perf_counter() - t0, p.max_gdop if p.mode == "snapshot" else None)
     return GraphResult(sol, out.row_used, out.row_weight, out.doppler_weight, out.vel, out.drift, p,
-                       tdcp.pairs if tdcp else None, tdcp.n_rows if tdcp else None)
+                       tdcp.pairs if tdcp else None, tdcp.n_rows if tdcp else None, out.sources)
 
 
 def run_graph(table: RangeTable, method: str, params: dict | None = None, init: Solution | None = None) -> Solution:
