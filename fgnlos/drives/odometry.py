@@ -100,10 +100,8 @@ def doppler_velocity_wls(table, pos_ecef_m, min_rows: int = DOPPLER_MIN_ROWS,
 
     n_ep = table.n_epochs
     out = np.full((n_ep, 3), np.nan)
-    if table.doppler_hz is None or table.sat_vel_ecef_mps is None or table.wavelength_m is None:
-        return out
     pos = np.asarray(pos_ecef_m, float)
-    drift = table.sat_clock_drift_sps if table.sat_clock_drift_sps is not None else np.zeros(len(table.epoch_idx))
+    drift = table.sat_clock_drift_sps
     ok = (table.usable & np.isfinite(table.doppler_hz) & np.isfinite(table.wavelength_m)
           & np.all(np.isfinite(table.sat_vel_ecef_mps), axis=1) & np.all(np.isfinite(table.sat_pos_ecef_m), axis=1))
     k_sag = OMEGA_EARTH_RADPS / SPEED_OF_LIGHT_MPS

@@ -83,7 +83,7 @@ def _flags_by_row(res) -> dict:
     """(epoch time, satellite) -> detected NLOS of ``wls_nc_reflector`` over the usable rows."""
     t = res.extras["applied"]["reflector"].table
     rows = np.flatnonzero(res.extras["drive"].table.usable)
-    return {(round(float(t.epoch_time_s[t.epoch_idx[r]]), 3), str(t.sat[r])): bool(t.nlos_flag[r]) for r in rows}
+    return {(round(float(t.epoch_time_s[t.epoch_idx[r]]), 3), str(t.sat[r])): bool(t.nlos.flag[r]) for r in rows}
 
 
 def _recall_over_2m(flags: dict, sim) -> float:
