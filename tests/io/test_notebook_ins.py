@@ -26,6 +26,6 @@ def test_notebook_source_is_the_documented_one():
     import json
 
     nb = json.loads((Path(__file__).resolve().parents[2] / "notebooks" / "ins_extension_height_factor.ipynb").read_text())
-    doc = re.search(r"```python\n(.*?)```", DOCS.read_text(), re.S).group(1)
-    cls = doc[doc.index("class HeightSource"):doc.index("# usage")].strip()
+    doc = next(b for b in re.findall(r"```python\n(.*?)```", DOCS.read_text(), re.S) if "class InsHeightSource" in b)
+    cls = doc[doc.index("class InsHeightSource"):].strip()
     assert any(cls in "".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code")
