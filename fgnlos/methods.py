@@ -6,8 +6,8 @@ Grammar (docs/conventions.md)::
     fgo_{snapshot|window|batch}[_ins][_nc|_nc_reflector|_ne][_tdcp][_<kernel>|_gnc]
 
 in this order, ``<kernel>`` one of :data:`KERNEL_NAMES`. Restrictions:
-``_ins`` (tightly coupled GNSS/INS, :mod:`fgnlos.ins`) runs only in the
-window and takes neither ``_tdcp`` nor ``_gnc``; ``_tdcp`` links epochs, so
+``_ins`` (tightly coupled GNSS/INS, :mod:`fgnlos.ins`) runs in the window
+or the batch, not in a snapshot, and takes neither ``_tdcp`` nor ``_gnc``; ``_tdcp`` links epochs, so
 not in a snapshot; ``_gnc`` is an optimiser of the whole drive, so batch only.
 
 The NLOS part names the correction the estimator's input table carries
@@ -119,8 +119,8 @@ def parse_method(name) -> MethodSpec:
         return False
 
     if take("ins"):
-        if mode != "window":
-            raise _err(name, "the GNSS/INS smoother (_ins) runs in the window only: fgo_window_ins...")
+        if mode == "snapshot":
+            raise _err(name, "the GNSS/INS smoother (_ins) links epochs by the IMU: fgo_window_ins... or fgo_batch_ins...")
         kw["estimator"] = "ins"
     if take("nc"):
         kw["nlos"] = "reflector" if take("reflector") else "paper"
@@ -137,6 +137,8 @@ def parse_method(name) -> MethodSpec:
         if tok == "gnc":
             if mode != "batch":
                 raise _err(name, "_gnc (graduated non-convexity) is a batch optimiser: fgo_batch..._gnc")
+            if kw["estimator"] == "ins":
+                raise _err(name, "the GNSS/INS batch takes a robust kernel, not _gnc: fgo_batch_ins[_<kernel>]")
             kw["gnc"] = True
             i += 1
         elif tok in KERNEL_NAMES:

@@ -13,7 +13,7 @@ from fgnlos.gnss.types import RangeTable, Solution
 from .engine import FINAL_STATE, C, Builder, Output, Prepared, State, median_clocks, prepare, read_state
 from .params import GraphParams, resolve_params
 from .smoother import first_line as _first_line
-from .smoother import fixed_lag
+from .smoother import batch, batch_marginals, fixed_lag
 
 
 @dataclass
@@ -210,13 +210,54 @@ class GnssStates:
     def new_smoother(self):
         return _new_smoother(self.p)
 
+    def initial(self, ctx) -> State:
+        return ctx.init_state
+
+    def batch_step(self, k, chain):
+        """Epoch k of a whole-drive graph: initial values from the per-epoch fix; velocity and drift by differences."""
+        prep, p = self.prep, self.p
+        dt = prep.t_s[k] - prep.t_s[chain.k_last]
+        last, last_state = chain.last_ctx, chain.last_state
+        guess = last_state.predict(dt)
+        fix = prep.init_pos[k]
+        if np.all(np.isfinite(fix)) and len(prep.rows[k]):
+            guess = State(fix.copy(), guess.clocks, (fix - last_state.pos) / dt, guess.drift)
+            measured = median_clocks(prep, k, fix)
+            common = [s for s in measured if s in last_state.clocks and abs(measured[s] - guess.clocks[s]) * C < p.clock_jump_m]
+            if common:
+                guess.drift = (measured[common[0]] - last_state.clocks[common[0]]) / dt
+                guess.clocks = {s: b + (guess.drift - last_state.drift) * dt for s, b in guess.clocks.items()}
+        return self.b.epoch(k, guess, last.keys, dt, last_state, last.values)[0]
+
+    def optimize(self, graph, values, ctxs, offsets):
+        """LM over the whole drive, or GNC (its inliers: every factor but the pseudoranges); (values, GNC weights or None)."""
+        p = self.p
+        if not p.gnc:
+            return gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(100)).optimize(), None
+        gp = gtsam.GncLMParams(lm_params(100))
+        gp.setAllowNonNoiseModelFactors(True)  # the LinearContainerFactor motion/clock models
+        gp.setLossType(gtsam.GncLossType.GM if p.gnc_loss == "gm" else gtsam.GncLossType.TLS)
+        meas = set()
+        for ctx, off in zip(ctxs, offsets):
+            meas.update(off + r.index for r in ctx.records if r.kind == "pseudorange")
+            for g in ctx.diagnostics:
+                if g.kind == "pseudorange":
+                    meas.update((off + g.index).tolist())
+        gp.setKnownInliers([i for i in range(graph.size()) if i not in meas])
+        gnc = gtsam.GncLMOptimizer(graph, values, gp)
+        # Inlier threshold: chi-square 99% of a 1-D residual (about 2.58 sigma).
+        gnc.setInlierCostThresholdsAtProbability(0.99)
+        res = gnc.optimize()
+        return res, np.asarray(gnc.getWeights())
+
     def estimate(self, chain, ctx) -> State:
         return _estimate_state(chain.smoother, ctx.keys)
 
     def report(self, out: Output, chain, ctx) -> None:
-        if _needs_values(ctx):
+        w = chain.factor_weights(ctx)
+        if w is not None or _needs_values(ctx):
             values = chain.values()
-            out.record(ctx, read_state(values, ctx.keys), values)
+            out.record(ctx, read_state(values, ctx.keys), values, w)
         else:
             out.record(ctx, _estimate_state(chain.smoother, ctx.keys), FINAL_STATE)
         # the covariance of the estimate being reported: this key's marginal in the smoother now
@@ -233,112 +274,11 @@ def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
 
 
 def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
-    """Whole drive in one graph: LM, or GncLMOptimizer (pseudoranges Gaussian inside GNC)."""
-    E = prep.table.n_epochs
-    b = Builder(prep, p, sources)
-    t = prep.t_s
-    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    ctxs, offsets = [], []
-    last_ctx, last_state, t_last, t_last_meas = None, None, None, None
-    for k in range(E):
-        rows = prep.rows[k]
-        if last_ctx is not None and (t[k] - t_last > p.gap_s or (len(rows) == 0 and t[k] - t_last_meas > p.max_bridge_s)):
-            last_ctx = None
-            if len(rows) == 0:
-                out.fail(k, f"no usable satellites for more than {p.max_bridge_s:g} s")
-                continue
-        if last_ctx is None:
-            state0, reason = _chain_start(prep, p, k, sources)
-            if state0 is None:
-                out.fail(k, reason)
-                continue
-            ctx, init = b.epoch(k, state0)
-            t_last_meas = t[k]
-        else:
-            dt = t[k] - t_last
-            guess = last_state.predict(dt)
-            fix = prep.init_pos[k]
-            if np.all(np.isfinite(fix)) and len(rows):
-                # Initial values from the per-epoch fixes; velocity and drift by differences.
-                guess = State(fix.copy(), guess.clocks, (fix - last_state.pos) / dt, guess.drift)
-                measured = median_clocks(prep, k, fix)
-                common = [s for s in measured if s in last_state.clocks and abs(measured[s] - guess.clocks[s]) * C < p.clock_jump_m]
-                if common:
-                    guess.drift = (measured[common[0]] - last_state.clocks[common[0]]) / dt
-                    guess.clocks = {s: b + (guess.drift - last_state.drift) * dt for s, b in guess.clocks.items()}
-            ctx, init = b.epoch(k, guess, last_ctx.keys, dt, last_state, last_ctx.values)
-        offsets.append(graph.size())
-        graph.push_back(ctx.graph)
-        values.insert(ctx.values)
-        ctxs.append(ctx)
-        last_ctx, last_state, t_last = ctx, init, t[k]
-        if len(rows):
-            t_last_meas = t[k]
-    if not ctxs:
-        return
-    try:
-        if p.gnc:
-            gp = gtsam.GncLMParams(lm_params(100))
-            gp.setAllowNonNoiseModelFactors(True)  # the LinearContainerFactor motion/clock models
-            gp.setLossType(gtsam.GncLossType.GM if p.gnc_loss == "gm" else gtsam.GncLossType.TLS)
-            meas = set()
-            for ctx, off in zip(ctxs, offsets):
-                meas.update(off + r.index for r in ctx.records if r.kind == "pseudorange")
-                for g in ctx.diagnostics:
-                    if g.kind == "pseudorange":
-                        meas.update((off + g.index).tolist())
-            gp.setKnownInliers([i for i in range(graph.size()) if i not in meas])
-            gnc = gtsam.GncLMOptimizer(graph, values, gp)
-            # Inlier threshold: chi-square 99% of a 1-D residual (about 2.58 sigma).
-            gnc.setInlierCostThresholdsAtProbability(0.99)
-            res = gnc.optimize()
-            weights = np.asarray(gnc.getWeights())
-        else:
-            res = gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(100)).optimize()
-            weights = None
-    except RuntimeError as e:
-        msg = f"graph solve failed: {_first_line(e)}"
-        for ctx in ctxs:
-            out.fail(ctx.k, msg)
-        return
-    marg = _batch_marginals(graph, res, weights) if out.want_covariance else None
-    for ctx, off in zip(ctxs, offsets):
-        w = weights[off : off + ctx.graph.size()] if weights is not None else None
-        out.record(ctx, read_state(res, ctx.keys), res, w)
-        if marg is not None:
-            out.covariance(ctx.k, _marginal(lambda: marg, ctx.keys.x))
+    """Whole drive in one graph (:func:`fgnlos.graph.smoother.batch`): LM, or GncLMOptimizer (pseudoranges Gaussian inside GNC)."""
+    batch(GnssStates(prep, p, sources), out, prep.table.n_epochs, prep.t_s)
 
 
-def _batch_marginals(graph, res, weights):
-    """gtsam.Marginals of the whole-drive graph at ``res``; None when GTSAM cannot factor it.
-
-    With GNC ``weights`` (one per factor, the pseudorange ones in [0, 1])
-    the marginals are those of the graph GNC converged to: each factor's
-    linearisation scaled by sqrt(w), a weight-0 factor left out (GNC's own
-    weighted graph; its factors are Gaussian inside GNC).
-    """
-    try:
-        if weights is None:
-            return gtsam.Marginals(graph, res)
-        lin = graph.linearize(res)
-        dims = res.dims()
-        gfg = gtsam.GaussianFactorGraph()
-        for i in range(lin.size()):
-            w = float(weights[i])
-            f = lin.at(i)
-            if w >= 1.0:
-                gfg.push_back(f)
-            elif w > 0.0:  # a pseudorange factor (two keys: the JacobianFactor wrapper takes at most three)
-                A, b = f.jacobian()
-                sw = np.sqrt(w)
-                args, c0 = [], 0
-                for key in f.keys():
-                    args += [key, sw * A[:, c0 : c0 + dims[key]]]
-                    c0 += dims[key]
-                gfg.add(gtsam.JacobianFactor(*args, sw * b, gtsam.noiseModel.Unit.Create(len(b))))
-        return gtsam.Marginals(gfg, res)
-    except RuntimeError:
-        return None
+_batch_marginals = batch_marginals
 
 
 _RUNNERS = {"snapshot": _snapshot, "window": _window, "batch": _batch}

@@ -55,6 +55,11 @@ class Chain:
         self.k_last_meas = k  # last epoch with measurements
         self._values = None
         self.marginals = None  # set by the state model (its covariance source), reset per update
+        self.weights: dict | None = None  # batch with GNC: epoch -> its factors' weights
+
+    def factor_weights(self, ctx):
+        """GNC's weights of ``ctx``'s factors (in its graph's order), None without GNC."""
+        return None if self.weights is None else self.weights[ctx.k]
 
     def updated(self) -> None:
         self._values = None
@@ -116,3 +121,140 @@ def fixed_lag(model, out, n_epochs: int, t_s: np.ndarray) -> None:
         while chain.window and chain.window[0].t_s < t_next - model.lag_s:
             model.report(out, chain, chain.window.popleft())
     flush()
+
+
+class Solved:
+    """A solved whole-drive graph behind the smoother calls a state model's ``report`` makes.
+
+    ``calculateEstimate*`` read the optimiser's Values; ``marginalCovariance``
+    comes from one ``gtsam.Marginals`` of the whole graph, built on the
+    first request (:func:`batch_marginals`).
+    """
+
+    def __init__(self, graph, values, weights=None):
+        self.graph, self.values, self.weights = graph, values, weights
+        self._marg = None
+
+    def calculateEstimate(self):
+        return self.values
+
+    def calculateEstimatePoint3(self, key):
+        return self.values.atPoint3(key)
+
+    def calculateEstimatePose3(self, key):
+        return self.values.atPose3(key)
+
+    def calculateEstimateDouble(self, key):
+        return self.values.atDouble(key)
+
+    def calculateEstimateVector(self, key):
+        return self.values.atVector(key)
+
+    def calculateEstimateConstantBias(self, key):
+        return self.values.atConstantBias(key)
+
+    def marginalCovariance(self, key):
+        if self._marg is None:
+            self._marg = batch_marginals(self.graph, self.values, self.weights) or False
+        if self._marg is False:
+            raise RuntimeError("the whole-drive graph cannot be factored for marginals")
+        return self._marg.marginalCovariance(key)
+
+
+def batch_marginals(graph, res, weights=None):
+    """gtsam.Marginals of the whole-drive graph at ``res``; None when GTSAM cannot factor it.
+
+    With GNC ``weights`` (one per factor, the pseudorange ones in [0, 1])
+    the marginals are those of the graph GNC converged to: each factor's
+    linearisation scaled by sqrt(w), a weight-0 factor left out (GNC's own
+    weighted graph; its factors are Gaussian inside GNC).
+    """
+    import gtsam
+
+    try:
+        if weights is None:
+            return gtsam.Marginals(graph, res)
+        lin = graph.linearize(res)
+        dims = res.dims()
+        gfg = gtsam.GaussianFactorGraph()
+        for i in range(lin.size()):
+            w = float(weights[i])
+            f = lin.at(i)
+            if w >= 1.0:
+                gfg.push_back(f)
+            elif w > 0.0:  # a pseudorange factor (two keys: the JacobianFactor wrapper takes at most three)
+                A, b = f.jacobian()
+                sw = np.sqrt(w)
+                args, c0 = [], 0
+                for key in f.keys():
+                    args += [key, sw * A[:, c0 : c0 + dims[key]]]
+                    c0 += dims[key]
+                gfg.add(gtsam.JacobianFactor(*args, sw * b, gtsam.noiseModel.Unit.Create(len(b))))
+        return gtsam.Marginals(gfg, res)
+    except RuntimeError:
+        return None
+
+
+def batch(model, out, n_epochs: int, t_s: np.ndarray) -> None:
+    """Run ``model`` over epochs 0..n_epochs-1 as one whole-drive graph into ``out``.
+
+    The same chains, interrupts and per-epoch graphs as :func:`fixed_lag`
+    (``interrupt``, ``start``), but a later epoch's initial values come from
+    ``model.batch_step(k, chain)`` (there is no smoother estimate to predict
+    from: ``chain.last_state`` is the previous epoch's initial state,
+    ``model.initial(ctx)``). All epochs' factors go into one graph, solved
+    once by ``model.optimize(graph, values, ctxs, offsets) -> (values,
+    weights)`` (``weights``: one per factor, or None); each epoch is then
+    reported with ``model.report`` through a chain whose ``smoother`` is the
+    solved graph (:class:`Solved`). A GTSAM failure fails every epoch.
+    """
+    import gtsam
+
+    chain: Chain | None = None
+    chains: list[Chain] = []
+    for k in range(n_epochs):
+        end, reason = model.interrupt(k, chain)
+        if end:
+            chain = None
+        if reason:
+            out.fail(k, reason)
+            continue
+        if chain is None:
+            ctx, reason = model.start(k)
+            if ctx is None:
+                out.fail(k, reason)
+                continue
+            chain = Chain(None, k)
+            chains.append(chain)
+        else:
+            ctx = model.batch_step(k, chain)
+        chain.window.append(ctx)
+        chain.last_ctx, chain.last_state, chain.k_last = ctx, model.initial(ctx), k
+        if len(ctx.rows):
+            chain.k_last_meas = k
+    ctxs = [c for ch in chains for c in ch.window]
+    if not ctxs:
+        return
+    graph, values, offsets = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
+    for ctx in ctxs:
+        offsets.append(graph.size())
+        graph.push_back(ctx.graph)
+        values.insert(ctx.values)
+    try:
+        res, weights = model.optimize(graph, values, ctxs, offsets)
+    except RuntimeError as e:
+        msg = f"graph solve failed: {first_line(e)}"
+        for ctx in ctxs:
+            out.fail(ctx.k, msg)
+        return
+    solved = Solved(graph, res, weights)
+    off = iter(offsets)
+    for ch in chains:
+        ch.smoother = solved
+        if weights is not None:
+            ch.weights = {}
+            for ctx in ch.window:
+                o = next(off)
+                ch.weights[ctx.k] = weights[o : o + ctx.graph.size()]
+        for ctx in ch.window:
+            model.report(out, ch, ctx)

@@ -51,7 +51,7 @@ from fgnlos.gnss.geometry import ecef_to_geodetic_rad
 from fgnlos.gnss.types import RangeTable, Solution
 from fgnlos.graph.engine import BRIDGED, FINAL_STATE, Output, State, median_clocks, prepare
 from fgnlos.graph.params import GraphParams
-from fgnlos.graph.smoother import fixed_lag
+from fgnlos.graph.smoother import batch, fixed_lag
 from fgnlos.factors.base import linear_factor
 
 from .imu import ImuData, check_imu, normal_gravity_mps2
@@ -197,7 +197,7 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     n_dop = np.bincount(table.epoch_idx[prep.doppler_ok], minlength=E) if E else np.zeros(0, int)
     align = _Align(pre, R_ne, origin, imu, p, n_dop >= 4)
     model = InsStates(prep, p, pre, align, imu, pparams, ecef_T_nav, R_ne, list(extra_sources) + builtin_sources(p), res)
-    fixed_lag(model, out, E, prep.t_s)
+    (batch if p.mode == "batch" else fixed_lag)(model, out, E, prep.t_s)
     return _result(out, res, p, t_wall, origin)
 
 
@@ -274,7 +274,17 @@ class InsStates:
         return self._build(self._context(k, keys, guess, p0)), ""
 
     def step(self, k, chain):
-        pctx, pest = chain.last_ctx, chain.last_state
+        return self._next(k, chain.last_ctx, chain.last_state)
+
+    def _next(self, k, pctx, pest, fix: bool = False):
+        """Epoch k after ``pctx`` (state ``pest``): the IMU prediction from ``pest`` as its initial values.
+
+        ``fix``: a whole-drive graph's initial values, where ``pest`` is the
+        previous epoch's initial state: where the GNSS pre-pass solved epoch
+        k, the antenna position, velocity, clocks and drift come from it
+        (the predicted attitude kept), so that dead reckoning does not drift
+        across the drive; elsewhere the prediction.
+        """
         times = self.times
         keys = ins_keys(k, self.systems, self.p.isb_sigma_m is not None)
         dt = float(times[k] - times[pctx.k])
@@ -282,7 +292,30 @@ class InsStates:
         nav = pim.predict(gtsam.NavState(pest.pose, pest.vel), pest.bias)
         guess = NavGuess(nav.pose(), np.asarray(nav.velocity()), pest.bias, {s: b + pest.drift * dt for s, b in pest.clocks.items()},
                          pest.drift, dict(pest.isb))
+        if fix and self.ok[k] and len(self.prep.rows[k]):
+            a = self.align
+            R = guess.pose.rotation()
+            guess.pose = gtsam.Pose3(R, a.pos[k] - R.matrix() @ self.lever)
+            if np.all(np.isfinite(a.vel[k])):
+                guess.vel = a.vel[k].copy()
+            if np.isfinite(a.drift[k]):
+                guess.drift = float(a.drift[k])
+            clocks = median_clocks(self.prep, k, self.pre.solution.pos_ecef_m[k])
+            guess.clocks = {s: clocks.get(s, b) for s, b in guess.clocks.items()}
         return self._build(self._context(k, keys, guess, self.p, pctx.keys, pest, dt, pim))
+
+    def initial(self, ctx) -> NavGuess:
+        """The initial state of ``ctx`` (a whole-drive graph predicts the next epoch from it)."""
+        return ctx.guess
+
+    def batch_step(self, k, chain):
+        return self._next(k, chain.last_ctx, chain.last_state, fix=True)
+
+    def optimize(self, graph, values, ctxs, offsets):
+        """LM over the whole drive (robust kernels inside the factors); (values, None)."""
+        from fgnlos.graph.estimators import lm_params
+
+        return gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(100)).optimize(), None
 
     def _build(self, ctx: InsContext) -> InsContext:
         """Initial values, the sources' factors and the epoch's one linear factor."""

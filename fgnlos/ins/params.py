@@ -1,6 +1,6 @@
 """Configuration of the GNSS/INS smoother (the YAML ``ins:`` section) and its method names.
 
-Names: ``fgo_window_ins[_nc|_nc_reflector|_ne][_<kernel>]``, parsed by
+Names: ``fgo_{window|batch}_ins[_nc|_nc_reflector|_ne][_<kernel>]``, parsed by
 :mod:`fgnlos.methods` (``<kernel>``: robust kernel of the pseudorange
 factors). The NLOS part means "run on the corrected table"; the run loop
 picks the table, the estimator only records the flag. No GTSAM import.
@@ -31,6 +31,7 @@ class InsParams:
     """
 
     method: str = PREFIX
+    mode: str = "window"  # 'window': fixed-lag smoother; 'batch': one graph of the whole drive
     kernel: str = "none"
     nlos_correction: bool = False
     thresholds: dict = field(default_factory=dict)  # kernel -> threshold [sigma]
@@ -75,13 +76,13 @@ class InsParams:
 
 
 def parse_ins_method(name: str) -> InsParams:
-    """``fgo_window_ins[_nc|_nc_reflector|_ne][_<kernel>]`` -> default :class:`InsParams` (grammar: :mod:`fgnlos.methods`)."""
+    """``fgo_{window|batch}_ins[_nc|_nc_reflector|_ne][_<kernel>]`` -> default :class:`InsParams` (grammar: :mod:`fgnlos.methods`)."""
     from fgnlos.methods import parse_method
 
     spec = parse_method(name)
     if spec.estimator != "ins":
-        raise ConfigError("methods", f"'{name}' is not an INS method (expected {PREFIX}[_nc][_<kernel>])")
-    return InsParams(method=str(name), kernel=spec.kernel, nlos_correction=spec.nlos != "none")
+        raise ConfigError("methods", f"'{name}' is not an INS method (expected fgo_{{window|batch}}_ins[_nc][_<kernel>])")
+    return InsParams(method=str(name), mode=spec.mode, kernel=spec.kernel, nlos_correction=spec.nlos != "none")
 
 
 SIM_IMU_KEYS = {"rate_hz": 100.0, "seed_offset": 0, "perfect": False, "earth_rotation": True}
@@ -124,6 +125,9 @@ def _matrix4(value, key: str) -> np.ndarray:
     return m
 
 
+_FROM_NAME = ("method", "mode", "kernel", "nlos_correction")  # set by the method name, not by config keys
+
+
 def ins_params(method: str, section: dict | None = None, prefix: str = "ins") -> InsParams:
     """Method name plus the ``ins:`` config section -> validated :class:`InsParams`.
 
@@ -140,8 +144,8 @@ def ins_params(method: str, section: dict | None = None, prefix: str = "ins") ->
     kw = {}
     for key, value in section.items():
         full = f"{prefix}.{key}"
-        if key not in known or key in ("method", "kernel", "nlos_correction"):
-            raise ConfigError(full, f"unknown key (known: {', '.join(sorted(k for k in known if k not in ('method', 'kernel', 'nlos_correction')))})")
+        if key not in known or key in _FROM_NAME:
+            raise ConfigError(full, f"unknown key (known: {', '.join(sorted(k for k in known if k not in _FROM_NAME))})")
         default = getattr(p, key)
         if key == "imu_T_antenna":
             kw[key] = _matrix4(value, full)
