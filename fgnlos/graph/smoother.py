@@ -1,4 +1,4 @@
-"""The one fixed-lag smoother loop, parameterised by a state model.
+"""The one fixed-lag smoother loop and the one whole-drive batch, parameterised by a state model.
 
 The loop owns what every windowed estimator does: chains of epochs tied by
 between-epoch factors, one smoother per chain, one ``update`` per epoch,
@@ -28,6 +28,11 @@ State model protocol (duck-typed):
 
 A ctx has ``k``, ``t_s`` (seconds since the first epoch), ``rows``,
 ``graph``, ``values`` and ``stamps``.
+
+:func:`batch` (``fgo_batch*``, ``fgo_batch_ins*``) needs three more:
+``batch_step(k, chain) -> ctx`` (a later epoch with initial values for a
+whole-drive graph), ``initial(ctx)`` (the state the next epoch predicts
+from) and ``optimize(graph, values, ctxs, offsets) -> (values, weights)``.
 """
 
 from __future__ import annotations

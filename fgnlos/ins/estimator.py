@@ -1,4 +1,4 @@
-"""``fgo_window_ins``: tightly coupled GNSS/INS in an iSAM2 fixed-lag smoother.
+"""``fgo_window_ins``: tightly coupled GNSS/INS in an iSAM2 fixed-lag smoother; ``fgo_batch_ins``: the same graph solved whole.
 
 Per GNSS epoch k the graph gains the states of :mod:`fgnlos.ins.sources`
 and, between k-1 and k, one ``CombinedImuFactor`` (preintegrated IMU,
@@ -6,7 +6,10 @@ bias random walk), the clock model, lever-arm pseudoranges
 (``PseudorangeFactorArm``, robust kernel of the method) and Doppler rows.
 An epoch with no usable satellite is carried by the IMU alone (status
 "bridged"), up to ``max_bridge_s``; each epoch reports the estimate it has
-when it leaves the ``lag_s`` window (as ``fgo_window``).
+when it leaves the ``lag_s`` window (as ``fgo_window``). ``fgo_batch_ins``
+puts the same epochs' factors into one graph of the whole drive
+(:func:`fgnlos.graph.smoother.batch`), initial values from the GNSS
+pre-pass where it has a fix, one LM, marginals of the whole graph.
 
 Frames and models:
 
@@ -160,7 +163,7 @@ class _Align:
 
 def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsParams | None = None,
             init: Solution | None = None, extra_sources=(), nav_origin_ecef_m=None) -> InsResult:
-    """Run ``fgo_window_ins[_nc][_<kernel>]`` on ``table`` with ``imu`` (see module docstring).
+    """Run ``fgo_{window|batch}_ins[_nc][_<kernel>]`` on ``table`` with ``imu`` (see module docstring).
 
     ``params``: the ``ins:`` config section (``imu_T_antenna`` required) or
     an :class:`InsParams`. ``init``: per-epoch fixes for the GNSS pre-pass
@@ -202,7 +205,7 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
 
 
 class InsStates:
-    """State model of ``fgo_window_ins*`` for :func:`fgnlos.graph.smoother.fixed_lag` (see the module docstring).
+    """State model of ``fgo_window_ins*`` / ``fgo_batch_ins*`` for :func:`fgnlos.graph.smoother.fixed_lag` / ``batch``.
 
     States per epoch: Pose3 ``nav_T_imu``, velocity, IMU bias, clocks, drift,
     inter-system biases (:mod:`fgnlos.ins.sources`). An epoch is reported

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import gtsam
 import numpy as np
+import pytest
 
 from fgnlos.graph import run_graph_detailed
 from fgnlos.ins import run_ins
@@ -52,10 +53,11 @@ class _InsHeight:
         ctx.graph.add(gtsam.CustomFactor(self.model, [ctx.keys.x], error))
 
 
-def test_a_user_source_reaches_the_ins_smoother():
+@pytest.mark.parametrize("method", ["fgo_window_ins", "fgo_batch_ins"])
+def test_a_user_source_reaches_the_ins_smoother(method):
     sim, table = exact_drive(20.0)
     imu, _ = sim_imu(sim, imu_T_antenna(), noise=None, flat_gravity=True)
     p = {"imu_T_antenna": imu_T_antenna(), "use_doppler": False}
     wrong_h = float(sim.pos_enu_m[0, 2]) + 5.0
-    r = run_ins(table, "fgo_window_ins", imu, p, nav_origin_ecef_m=sim.origin_ecef_m, extra_sources=[_InsHeight(wrong_h, 0.05)])
+    r = run_ins(table, method, imu, p, nav_origin_ecef_m=sim.origin_ecef_m, extra_sources=[_InsHeight(wrong_h, 0.05)])
     assert np.median(_up_errors(r.solution, sim)) > 1.0

@@ -15,6 +15,7 @@ from fgnlos.methods import KERNEL_NAMES, MethodSpec, check_methods, parse_method
     ("fgo_window_nc_reflector_huber", ("graph", "window", "reflector", False, "huber", False)),
     ("fgo_window_ins_nc_huber", ("ins", "window", "paper", False, "huber", False)),
     ("fgo_window_ins", ("ins", "window", "none", False, "none", False)),
+    ("fgo_batch_ins_nc_huber", ("ins", "batch", "paper", False, "huber", False)),
     ("fgo_batch_ne_tdcp_gnc", ("graph", "batch", "exclude", True, "none", True)),
     ("fgo_window_tdcp_cauchy", ("graph", "window", "none", True, "cauchy", False)),
 ])
@@ -28,6 +29,7 @@ def test_estimator_name_drops_only_the_nlos_part():
     assert parse_method("fgo_window_nc_reflector_huber").graph_method == "fgo_window_huber"
     assert parse_method("fgo_batch_ne_tdcp_gnc").graph_method == "fgo_batch_tdcp_gnc"
     assert parse_method("fgo_window_ins_nc_cauchy").graph_method == "fgo_window_ins_cauchy"
+    assert parse_method("fgo_batch_ins_ne_huber").graph_method == "fgo_batch_ins_huber"
     assert parse_method("wls_nc").graph_method == "wls"
     for k in KERNEL_NAMES:
         assert parse_method(f"fgo_window_nc_{k}").kernel == k
@@ -44,7 +46,8 @@ def test_needs():
     ("fgo_window_tdcp_ins", "out of order"),
     ("fgo_window_nc_nc", "out of order"),
     ("fgo_window_huber_cauchy", "out of order"),
-    ("fgo_batch_ins", "window only"),
+    ("fgo_snapshot_ins", "links epochs by the IMU"),
+    ("fgo_batch_ins_gnc", "not _gnc"),
     ("fgo_snapshot_tdcp", "link epochs"),
     ("fgo_window_gnc", "batch optimiser"),
     ("fgo_window_ins_tdcp", "no tdcp"),
@@ -85,6 +88,7 @@ def test_other_parsers_are_users_of_the_grammar():
     p = graph_parse("fgo_batch_tdcp_gnc")
     assert (p.mode, p.use_tdcp, p.gnc, p.kernel) == ("batch", True, True, "none")
     assert parse_ins_method("fgo_window_ins_nc_tukey").kernel == "tukey"
+    assert (parse_ins_method("fgo_batch_ins_huber").mode, parse_ins_method("fgo_window_ins").mode) == ("batch", "window")
     assert correction_for_method("fgo_window_ins_nc_reflector_huber") == "reflector"
     for bad in ("fgo_window_huber_tdcp", "fgo_window_ins_huber"):  # out of order; not a graph method
         with pytest.raises(ConfigError):
