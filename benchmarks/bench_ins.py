@@ -6,7 +6,8 @@ Per canyon preset: a simulated drive (NLOS, multipath, noise) whose
 RangeTable keeps only the 2 highest satellites from t = 100 s for
 ``--outage`` seconds (a stretch with < 4 satellites), a noisy MEMS IMU at
 100 Hz from the drive's trajectory (lever arm 0.8, -0.4, 1.2 m), and
-``fgo_window`` vs ``fgo_window_ins`` vs ``fgo_window_ins_nc_huber`` (NLOS
+``fgo_window`` vs ``fgo_window_ins[_huber]`` vs ``fgo_batch_ins_huber`` (the
+same INS graph solved whole) vs ``fgo_window_ins_nc_huber`` (NLOS
 correction of the paper, Algorithm 3 with the city's true facades, so that
 perception errors are not mixed in). Prints horizontal/3D RMSE, the error
 during the outage and epochs solved, then the speed (median of repeats,
@@ -23,7 +24,7 @@ import numpy as np
 LEVER = np.array([0.8, -0.4, 1.2])
 # the settings of the first INS pass (independent clocks, no ZUPT, no levelling, Doppler 0.5 m/s), for comparison
 FIRST_PASS = {"zupt": False, "level": False, "isb_sigma_m": None, "doppler_sigma_mps": 0.5}
-METHODS = ("fgo_window", "fgo_window_ins", "fgo_window_ins_huber", "fgo_window_ins_nc_huber", "fgo_window_ins (first pass)",
+METHODS = ("fgo_window", "fgo_window_ins", "fgo_window_ins_huber", "fgo_batch_ins_huber", "fgo_window_ins_nc_huber", "fgo_window_ins (first pass)",
            "fgo_window_ins (no Earth rate)")
 
 
@@ -80,6 +81,7 @@ def canyon(preset: str, seed: int, duration: float, outage: float):
         ("fgo_window", lambda: run_graph(table, "fgo_window", {}, init=wls)),
         ("fgo_window_ins", lambda: run_ins(table, "fgo_window_ins", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
         ("fgo_window_ins_huber", lambda: run_ins(table, "fgo_window_ins_huber", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
+        ("fgo_batch_ins_huber", lambda: run_ins(table, "fgo_batch_ins_huber", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
         ("fgo_window_ins_nc_huber", lambda: run_ins(nc, "fgo_window_ins_huber", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
         ("fgo_window_ins (first pass)", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, **FIRST_PASS}, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
         ("fgo_window_ins (no Earth rate)", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, "earth_rotation": False}, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
@@ -116,14 +118,15 @@ def speed(sim, table, imu, ins, wls, repeats: int):
     runs = [("fgo_window", lambda: run_graph(table, "fgo_window", {"lag_s": 10.0}, init=wls)),
             ("fgo_window_huber", lambda: run_graph(table, "fgo_window_huber", {"lag_s": 10.0}, init=wls)),
             ("fgo_window_ins", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, "lag_s": 10.0}, init=wls, nav_origin_ecef_m=o)),
-            ("fgo_window_ins_huber", lambda: run_ins(table, "fgo_window_ins_huber", imu, {**ins, "lag_s": 10.0}, init=wls, nav_origin_ecef_m=o))]
+            ("fgo_window_ins_huber", lambda: run_ins(table, "fgo_window_ins_huber", imu, {**ins, "lag_s": 10.0}, init=wls, nav_origin_ecef_m=o)),
+            ("fgo_batch_ins_huber", lambda: run_ins(table, "fgo_batch_ins_huber", imu, ins, init=wls, nav_origin_ecef_m=o))]
     res = {name: timed(fn) for name, fn in runs}
     # covariances off (both loops): the per-epoch iSAM2 marginals' share
     orig_g, orig_i = estimators._marginal, ins_estimator.InsStates.covariance
     estimators._marginal = lambda make, key: None
     ins_estimator.InsStates.covariance = lambda self, chain, ctx, R_nb: None
     try:
-        nocov = {name: timed(fn) for name, fn in runs if name.endswith("huber")}
+        nocov = {name: timed(fn) for name, fn in runs if name.endswith("huber") and "batch" not in name}
     finally:
         estimators._marginal, ins_estimator.InsStates.covariance = orig_g, orig_i
     E = sim.n_epochs
@@ -132,6 +135,8 @@ def speed(sim, table, imu, ins, wls, repeats: int):
         print(f"  {name:22s} {t:6.3f} s  {E / t:7.1f} epochs/s" + (f"   without covariances {nocov[name]:6.3f} s" if name in nocov else ""))
     print(f"  ratio fgo_window_ins_huber / fgo_window_huber: {res['fgo_window_ins_huber'] / res['fgo_window_huber']:.2f}x (target <= 2x;"
           f" without covariances {nocov['fgo_window_ins_huber'] / nocov['fgo_window_huber']:.2f}x)")
+    print(f"  ratio fgo_batch_ins_huber / fgo_window_ins_huber: {res['fgo_batch_ins_huber'] / res['fgo_window_ins_huber']:.2f}x"
+          " (one LM over the whole drive and its marginals, instead of the window's updates)")
     print(f"  ratio fgo_window_ins / fgo_window: {res['fgo_window_ins'] / res['fgo_window']:.2f}x"
           " (fgo_window_ins includes its GNSS-only fgo_window pre-pass, run without covariances)")
 

@@ -13,7 +13,7 @@ from fgnlos.gnss.types import RangeTable, Solution
 from .engine import FINAL_STATE, C, Builder, Output, Prepared, State, median_clocks, prepare, read_state
 from .params import GraphParams, resolve_params
 from .smoother import first_line as _first_line
-from .smoother import batch, batch_marginals, fixed_lag
+from .smoother import LAG_TOLERANCE_S, batch, batch_marginals, fixed_lag
 
 
 @dataclass
@@ -100,7 +100,7 @@ def _snapshot_one(prep, k):
 
 def _new_smoother(p: GraphParams):
     if p.smoother == "batch":
-        return gtsam.BatchFixedLagSmoother(p.lag_s, lm_params(20))
+        return gtsam.BatchFixedLagSmoother(p.lag_s + LAG_TOLERANCE_S, lm_params(20))
     isam = gtsam.ISAM2Params()
     # Positions relinearise when they move 1 cm; a clock (in seconds) enters
     # the pseudorange linearly, so its own threshold never matters.
@@ -116,7 +116,7 @@ def _new_smoother(p: GraphParams):
     auto = 1 if p.kernel in ("tukey", "gemanmcclure", "dcs") else 10
     isam.relinearizeSkip = p.relinearize_skip or auto
     isam.findUnusedFactorSlots = True  # the fixed-lag smoother removes factors: reuse their slots
-    return gtsam.IncrementalFixedLagSmoother(p.lag_s, isam)
+    return gtsam.IncrementalFixedLagSmoother(p.lag_s + LAG_TOLERANCE_S, isam)
 
 
 def _estimate_state(smoother, keys) -> State:

@@ -21,7 +21,7 @@ State model protocol (duck-typed):
 * ``start(k) -> (ctx, reason)``: the first epoch of a chain (ctx None: fail
   k with ``reason``); ``step(k, chain) -> ctx``: a later epoch, from
   ``chain.last_ctx`` and ``chain.last_state``;
-* ``new_smoother()``; ``estimate(chain, ctx)``: the newest epoch's state
+* ``new_smoother()`` (a GTSAM fixed-lag smoother of lag ``lag_s + LAG_TOLERANCE_S``); ``estimate(chain, ctx)``: the newest epoch's state
   after the update (what the next prediction starts from);
 * ``report(out, chain, ctx)``: store an epoch that leaves the window (or the
   chain ends) into the estimator's Output.
@@ -40,6 +40,15 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+
+# Slack of the window boundary [s]. Receivers put epochs on whole seconds (or
+# a few ms off them, as the TST drive's x.997 s); a time read or steered with
+# 1e-7 s of jitter must not move an epoch exactly one lag older than the next
+# in or out of the window (the window would change by one epoch). The
+# smoother is given the same slack (``lag_s + LAG_TOLERANCE_S``), so GTSAM
+# drops exactly the keys the loop has reported. Far below any epoch interval
+# (50 ms at 20 Hz).
+LAG_TOLERANCE_S = 1e-3
 
 
 def first_line(e: Exception) -> str:
@@ -121,9 +130,9 @@ def fixed_lag(model, out, n_epochs: int, t_s: np.ndarray) -> None:
         if len(ctx.rows):
             chain.k_last_meas = k
         # Report the epochs the next update will marginalise, with the value
-        # they have now (GTSAM drops keys with stamp < newest - lag).
+        # they have now (GTSAM drops keys with stamp < newest - its lag, model.lag_s + LAG_TOLERANCE_S).
         t_next = t_s[k + 1] if k + 1 < n_epochs else np.inf
-        while chain.window and chain.window[0].t_s < t_next - model.lag_s:
+        while chain.window and chain.window[0].t_s < t_next - model.lag_s - LAG_TOLERANCE_S:
             model.report(out, chain, chain.window.popleft())
     flush()
 

@@ -54,7 +54,7 @@ from fgnlos.gnss.geometry import ecef_to_geodetic_rad
 from fgnlos.gnss.types import RangeTable, Solution
 from fgnlos.graph.engine import BRIDGED, FINAL_STATE, Output, State, median_clocks, prepare
 from fgnlos.graph.params import GraphParams
-from fgnlos.graph.smoother import batch, fixed_lag
+from fgnlos.graph.smoother import LAG_TOLERANCE_S, batch, fixed_lag
 from fgnlos.factors.base import linear_factor
 
 from .imu import ImuData, check_imu, normal_gravity_mps2
@@ -241,7 +241,7 @@ class InsStates:
         return False, ""
 
     def new_smoother(self):
-        return gtsam.IncrementalFixedLagSmoother(self.p.lag_s, self.isam)
+        return gtsam.IncrementalFixedLagSmoother(self.p.lag_s + LAG_TOLERANCE_S, self.isam)
 
     def _context(self, k, keys, guess, params, prev=None, prev_guess=None, dt=None, pim=None) -> InsContext:
         prep, times = self.prep, self.times

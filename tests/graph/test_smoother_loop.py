@@ -9,7 +9,7 @@ chain is reported at its end, so they are the chain's least-squares solution.
 import gtsam
 import numpy as np
 
-from fgnlos.graph.smoother import fixed_lag
+from fgnlos.graph.smoother import LAG_TOLERANCE_S, fixed_lag
 
 R_SIGMA, Q_SIGMA = 2.0, 0.5
 
@@ -47,7 +47,7 @@ class RandomWalk:
         return self._ctx(k, chain.last_ctx)
 
     def new_smoother(self):
-        return gtsam.IncrementalFixedLagSmoother(self.lag_s, gtsam.ISAM2Params())
+        return gtsam.IncrementalFixedLagSmoother(self.lag_s + LAG_TOLERANCE_S, gtsam.ISAM2Params())
 
     def estimate(self, chain, ctx):
         return float(chain.smoother.calculateEstimateVector(ctx.key)[0])
