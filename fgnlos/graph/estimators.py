@@ -13,7 +13,7 @@ from fgnlos.gnss.types import RangeTable, Solution
 from .engine import FINAL_STATE, C, Builder, Output, Prepared, State, median_clocks, prepare, read_state
 from .params import GraphParams, resolve_params
 from .smoother import first_line as _first_line
-from .smoother import LAG_TOLERANCE_S, batch, batch_marginals, fixed_lag
+from .smoother import LAG_TOLERANCE_S, batch, batch_marginals, fixed_lag, fixed_lag_steps
 
 
 @dataclass
@@ -271,6 +271,51 @@ class GnssStates:
 def _window(prep: Prepared, p: GraphParams, out: Output, sources) -> None:
     """Fixed-lag smoother; each epoch reports the estimate it has when it leaves the window."""
     fixed_lag(GnssStates(prep, p, sources), out, prep.table.n_epochs, prep.t_s)
+
+
+class WindowSteps:
+    """``fgo_window*`` run only as far as asked: :meth:`need` runs the loop until epoch j is final.
+
+    For a consumer that needs a few epochs' states, not the whole run (the
+    INS alignment needs those near each chain start). ``pos``/``vel``
+    [m, m/s, ECEF] and ``drift`` [s/s] hold, at every epoch :meth:`need`
+    was called for, the numbers :func:`run_graph_detailed` gives (the same
+    loop, paused); no covariances, DOPs or Solution are made.
+    """
+
+    def __init__(self, table: RangeTable, method: str, params=None, init: Solution | None = None):
+        p = resolve_params(method, params)
+        if p.mode != "window" or p.use_tdcp:
+            raise ValueError(f"WindowSteps runs fgo_window[_<kernel>], not {p.method}")
+        prep = prepare(table, p, init)
+        self.n_epochs = E = table.n_epochs
+        self.out = out = Output(prep, per_row=True, covariance=False)
+        self.pos, self.vel, self.drift = out.pos, out.vel, out.drift
+        self._steps = fixed_lag_steps(GnssStates(prep, p, []), out, E, prep.t_s)
+        self._k, self._chain, self._done = -1, None, E == 0
+
+    def _final(self, j: int) -> bool:
+        if self._done:
+            return True
+        ch = self._chain
+        return self._k >= j and (ch is None or not ch.window or ch.window[0].k > j)
+
+    def need(self, j: int) -> None:
+        """Run until epoch j is reported or failed."""
+        while not self._final(j):
+            try:
+                self._k, self._chain = next(self._steps)
+            except StopIteration:
+                self._done = True
+
+    def solved(self, j: int) -> bool:
+        self.need(j)
+        return bool(np.all(np.isfinite(self.pos[j])))
+
+    def status(self, j: int) -> str:
+        """Why epoch j is unsolved ('' when solved), as the Solution's status."""
+        self.need(j)
+        return self.out.status[j] or ("" if self.solved(j) else "unsolved")
 
 
 def _batch(prep: Prepared, p: GraphParams, out: Output, sources) -> None:

@@ -89,6 +89,16 @@ class Chain:
 
 def fixed_lag(model, out, n_epochs: int, t_s: np.ndarray) -> None:
     """Run ``model`` over epochs 0..n_epochs-1 (times ``t_s`` [s]) into ``out`` (see the module docstring)."""
+    for _ in fixed_lag_steps(model, out, n_epochs, t_s):
+        pass
+
+
+def fixed_lag_steps(model, out, n_epochs: int, t_s: np.ndarray):
+    """:func:`fixed_lag` one epoch at a time: yields ``(k, chain)`` after epoch k (``chain`` None when none runs).
+
+    An epoch j <= k is final in ``out`` (reported or failed) unless it is
+    still in ``chain.window``; after the last yield every epoch is.
+    """
     chain: Chain | None = None
 
     def flush():
@@ -102,11 +112,13 @@ def fixed_lag(model, out, n_epochs: int, t_s: np.ndarray) -> None:
             chain = None
         if reason:
             out.fail(k, reason)
+            yield k, chain
             continue
         if chain is None:
             ctx, reason = model.start(k)
             if ctx is None:
                 out.fail(k, reason)
+                yield k, chain
                 continue
             chain = Chain(model.new_smoother(), k)
         else:
@@ -124,6 +136,7 @@ def fixed_lag(model, out, n_epochs: int, t_s: np.ndarray) -> None:
             for c in list(chain.window) + [ctx]:
                 out.fail(c.k, msg)
             chain = None
+            yield k, chain
             continue
         chain.window.append(ctx)
         chain.last_ctx, chain.last_state, chain.k_last = ctx, state, k
@@ -134,8 +147,11 @@ def fixed_lag(model, out, n_epochs: int, t_s: np.ndarray) -> None:
         t_next = t_s[k + 1] if k + 1 < n_epochs else np.inf
         while chain.window and chain.window[0].t_s < t_next - model.lag_s - LAG_TOLERANCE_S:
             model.report(out, chain, chain.window.popleft())
+        if k + 1 < n_epochs:
+            yield k, chain
     flush()
-
+    if n_epochs:
+        yield n_epochs - 1, None
 
 class Solved:
     """A solved whole-drive graph behind the smoother calls a state model's ``report`` makes.

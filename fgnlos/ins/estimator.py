@@ -101,29 +101,51 @@ def _yaw_of(v_nav: np.ndarray) -> float:
 
 
 class _Align:
-    """Initial states from the GNSS-only pre-pass (see module docstring)."""
+    """Initial states from the GNSS-only pre-pass (see module docstring), epoch by epoch.
 
-    def __init__(self, pre, R_ne: np.ndarray, origin: np.ndarray, imu: ImuData, p: InsParams, doppler: np.ndarray):
-        self.pos = (pre.solution.pos_ecef_m - origin) @ R_ne  # antenna, nav frame
-        self.vel = pre.vel_ecef_mps @ R_ne
-        self.drift = pre.drift_sps
-        self.t = pre.solution.epoch_time_s
+    ``pre`` is a :class:`fgnlos.graph.estimators.WindowSteps`: the pre-pass
+    runs only as far as the epochs asked for (a chain start, its first fast
+    epoch, the levelling span), not over the whole drive.
+    """
+
+    def __init__(self, pre, R_ne: np.ndarray, origin: np.ndarray, times: np.ndarray, imu: ImuData, p: InsParams, doppler: np.ndarray):
+        self.pre, self.R_ne, self.origin = pre, R_ne, origin
+        self.t = times
         self.imu, self.p = imu, p
         self.doppler = doppler  # (E,) bool: the epoch has Doppler rows (velocity measured, not only differenced)
-        speed = np.hypot(self.vel[:, 0], self.vel[:, 1])
-        self.fast = np.flatnonzero(np.isfinite(speed) & (speed >= p.align_speed_mps))
+
+    def pos(self, k: int) -> np.ndarray:
+        """Antenna position [m, nav] of the pre-pass at epoch k."""
+        self.pre.need(k)
+        return ((self.pre.pos[k : k + 1] - self.origin) @ self.R_ne)[0]
+
+    def vel(self, k: int) -> np.ndarray:
+        """Velocity [m/s, nav] of the pre-pass at epoch k."""
+        self.pre.need(k)
+        return (self.pre.vel[k : k + 1] @ self.R_ne)[0]
+
+    def drift(self, k: int) -> float:
+        self.pre.need(k)
+        return float(self.pre.drift[k])
 
     def yaw_at(self, k: int) -> tuple[float, float]:
         """(yaw [rad, ENU], sigma) at epoch k: GNSS heading now or later, carried back by the gyro."""
-        later = self.fast[self.fast >= k]
-        if len(later) == 0:
+        k1 = next((j for j in range(k, len(self.t)) if self._fast(j)), None)
+        if k1 is None:
             return 0.0, np.pi  # no motion seen: heading unknown
-        k1 = int(later[0])
-        yaw1 = _yaw_of(self.vel[k1])
+        yaw1 = _yaw_of(self.vel(k1))
         if k1 == k:
             return yaw1, self.p.init_yaw_sigma_rad
         _, gyr, dt = self.imu.between(self.t[k], self.t[k1])
         return yaw1 - float(gyr[:, 2] @ dt), self.p.init_yaw_sigma_rad
+
+    def _fast(self, j: int) -> bool:
+        v = self.vel(j)
+        speed = np.hypot(v[0], v[1])
+        return bool(np.isfinite(speed) and speed >= self.p.align_speed_mps)
+
+    def _good(self, j: int) -> bool:
+        return bool(self.doppler[j] and np.all(np.isfinite(self.vel(j))))
 
     def level(self, k: int, yaw: float, pparams) -> tuple[float, float] | None:
         """(roll, pitch) [rad] at epoch k from the accelerometers over ``level_window_s``, None without data.
@@ -140,18 +162,18 @@ class _Align:
 
         # start one epoch later: the chain-start velocity of the pre-pass is its least determined (1 m/s off at a
         # standing start); the tilt change over that second (gyro x/y) is neglected
-        good = self.doppler & np.all(np.isfinite(self.vel), 1)
         i = k + 1
-        if i >= len(self.t) or not good[i]:
+        if i >= len(self.t) or not self._good(i):
             return None
         t0 = self.t[i]
-        ok = np.flatnonzero((self.t > t0) & (self.t <= t0 + self.p.level_window_s + 1e-6) & good)
+        span = np.flatnonzero((self.t > t0) & (self.t <= t0 + self.p.level_window_s + 1e-6))
+        ok = [int(j) for j in span if self._good(int(j))]
         if len(ok) == 0 or self.imu.time_s[-1] < self.t[ok[-1]]:
             return None
-        j = int(ok[-1])
+        j = ok[-1]
         pim = preintegrate(self.imu, float(t0), float(self.t[j]), pparams, gtsam.imuBias.ConstantBias())
         T = float(self.t[j] - t0)
-        u = self.vel[j] - self.vel[i] - np.asarray(pparams.n_gravity).ravel() * T
+        u = self.vel(j) - self.vel(i) - np.asarray(pparams.n_gravity).ravel() * T
         c, s = np.cos(yaw), np.sin(yaw)
         u_h = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ u  # heading frame (yaw removed)
         dv = np.asarray(pim.deltaVij(), float)
@@ -172,7 +194,7 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     Returns an :class:`InsResult`; ``solution`` reports the antenna.
     Bad IMU data (order, gaps, rate) raises :class:`InputError`.
     """
-    from fgnlos.graph import run_graph_detailed
+    from fgnlos.graph.estimators import WindowSteps
 
     p = params if isinstance(params, InsParams) else ins_params(method, params)
     t_wall = time.perf_counter()
@@ -183,22 +205,22 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     times = np.asarray(table.epoch_time_s, float)
     if E and (imu.time_s[0] > times[-1] or imu.time_s[-1] < times[0]):
         raise InputError(imu.source or None, f"IMU data ({imu.time_s[0]:.1f}-{imu.time_s[-1]:.1f} GPS s) does not overlap the GNSS epochs ({times[0]:.1f}-{times[-1]:.1f} GPS s)")
-    # the GNSS-only pre-pass: states for the alignment only (no covariances)
-    pre = run_graph_detailed(table, "fgo_window" + ("" if p.kernel == "none" else "_" + p.kernel), gp, init, covariance=False)
-    ok = pre.solution.solved
+    # the GNSS-only pre-pass: states for the alignment only (no covariances), run as far as asked
+    pre = WindowSteps(table, "fgo_window" + ("" if p.kernel == "none" else "_" + p.kernel), gp, init)
     out = Output(prep)
     res = dict(pos=np.full((E, 3), np.nan), vel=np.full((E, 3), np.nan), yaw=np.full(E, np.nan), roll=np.full(E, np.nan), pitch=np.full(E, np.nan), ba=np.full((E, 3), np.nan), bg=np.full((E, 3), np.nan))
-    if not ok.any():
+    first = next((k for k in range(E) if pre.solved(k)), None)
+    if first is None:
         for k in range(E):
-            out.fail(k, pre.solution.status[k] or "no GNSS fix to start the INS")
+            out.fail(k, pre.status(k) or "no GNSS fix to start the INS")
         return _result(out, res, p, t_wall, np.full(3, np.nan))
-    origin = np.asarray(nav_origin_ecef_m if nav_origin_ecef_m is not None else pre.solution.pos_ecef_m[np.flatnonzero(ok)[0]], float)
+    origin = np.asarray(nav_origin_ecef_m if nav_origin_ecef_m is not None else pre.pos[first], float)
     lat, lon, _ = ecef_to_geodetic_rad(origin)
     R_ne = ecef_R_enu(float(lat), float(lon))
     ecef_T_nav = gtsam.Pose3(gtsam.Rot3(R_ne), origin)
     pparams = combined_params(p, origin)
     n_dop = np.bincount(table.epoch_idx[prep.doppler_ok], minlength=E) if E else np.zeros(0, int)
-    align = _Align(pre, R_ne, origin, imu, p, n_dop >= 4)
+    align = _Align(pre, R_ne, origin, times, imu, p, n_dop >= 4)
     model = InsStates(prep, p, pre, align, imu, pparams, ecef_T_nav, R_ne, list(extra_sources) + builtin_sources(p), res)
     (batch if p.mode == "batch" else fixed_lag)(model, out, E, prep.t_s)
     return _result(out, res, p, t_wall, origin)
@@ -220,7 +242,6 @@ class InsStates:
         self.pparams, self.ecef_T_nav, self.R_ne, self.sources, self.res = pparams, ecef_T_nav, R_ne, sources, res
         self.table = prep.table
         self.times = np.asarray(prep.table.epoch_time_s, float)
-        self.ok = pre.solution.solved
         self.systems = sorted(set(prep.system[prep.valid].tolist()))
         self.claimed = np.zeros(len(prep.pr_m), bool)
         self.lever = p.lever_arm_m
@@ -254,23 +275,23 @@ class InsStates:
 
     def start(self, k):
         p, align, systems = self.p, self.align, self.systems
-        if not self.ok[k] or len(self.prep.rows[k]) == 0:
-            return None, self.pre.solution.status[k] or "no GNSS fix to start the INS"
+        if not self.pre.solved(k) or len(self.prep.rows[k]) == 0:
+            return None, self.pre.status(k) or "no GNSS fix to start the INS"
         keys = ins_keys(k, systems, p.isb_sigma_m is not None)
         lever = self.lever
         yaw, yaw_sigma = align.yaw_at(k)
         R = gtsam.Rot3.Yaw(yaw)
-        pose = gtsam.Pose3(R, align.pos[k] - R.matrix() @ lever)
-        clocks = median_clocks(self.prep, k, self.pre.solution.pos_ecef_m[k])
+        pose = gtsam.Pose3(R, align.pos(k) - R.matrix() @ lever)
+        clocks = median_clocks(self.prep, k, self.pre.pos[k])
         clocks = {s: clocks.get(s, 0.0) for s in systems}
-        guess = NavGuess(pose, align.vel[k].copy(), gtsam.imuBias.ConstantBias(), clocks, float(np.nan_to_num(align.drift[k])),
+        guess = NavGuess(pose, align.vel(k), gtsam.imuBias.ConstantBias(), clocks, float(np.nan_to_num(align.drift(k))),
                          {s: clocks[s] - clocks[systems[0]] for s in keys.isb})
         tilt_sigma = p.init_tilt_sigma_rad
         if p.level:
             rp = align.level(k, yaw, self.pparams)
             if rp is not None:
                 R = gtsam.Rot3.Ypr(yaw, rp[1], rp[0])
-                pose = gtsam.Pose3(R, align.pos[k] - R.matrix() @ lever)
+                pose = gtsam.Pose3(R, align.pos(k) - R.matrix() @ lever)
                 tilt_sigma = p.level_sigma_rad
         guess.pose = pose
         p0 = replace(p, init_yaw_sigma_rad=float(yaw_sigma), init_tilt_sigma_rad=float(tilt_sigma))
@@ -295,15 +316,16 @@ class InsStates:
         nav = pim.predict(gtsam.NavState(pest.pose, pest.vel), pest.bias)
         guess = NavGuess(nav.pose(), np.asarray(nav.velocity()), pest.bias, {s: b + pest.drift * dt for s, b in pest.clocks.items()},
                          pest.drift, dict(pest.isb))
-        if fix and self.ok[k] and len(self.prep.rows[k]):
+        if fix and self.pre.solved(k) and len(self.prep.rows[k]):
             a = self.align
             R = guess.pose.rotation()
-            guess.pose = gtsam.Pose3(R, a.pos[k] - R.matrix() @ self.lever)
-            if np.all(np.isfinite(a.vel[k])):
-                guess.vel = a.vel[k].copy()
-            if np.isfinite(a.drift[k]):
-                guess.drift = float(a.drift[k])
-            clocks = median_clocks(self.prep, k, self.pre.solution.pos_ecef_m[k])
+            guess.pose = gtsam.Pose3(R, a.pos(k) - R.matrix() @ self.lever)
+            vel, drift = a.vel(k), a.drift(k)
+            if np.all(np.isfinite(vel)):
+                guess.vel = vel
+            if np.isfinite(drift):
+                guess.drift = drift
+            clocks = median_clocks(self.prep, k, self.pre.pos[k])
             guess.clocks = {s: clocks.get(s, b) for s, b in guess.clocks.items()}
         return self._build(self._context(k, keys, guess, self.p, pctx.keys, pest, dt, pim))
 
