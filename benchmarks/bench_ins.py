@@ -138,7 +138,7 @@ def speed(sim, table, imu, ins, wls, repeats: int):
     print(f"  ratio fgo_batch_ins_huber / fgo_window_ins_huber: {res['fgo_batch_ins_huber'] / res['fgo_window_ins_huber']:.2f}x"
           " (one LM over the whole drive and its marginals, instead of the window's updates)")
     print(f"  ratio fgo_window_ins / fgo_window: {res['fgo_window_ins'] / res['fgo_window']:.2f}x"
-          " (fgo_window_ins includes its GNSS-only fgo_window pre-pass, run without covariances)")
+          " (fgo_window_ins includes its GNSS-only fgo_window pre-pass over the epochs its alignment reads, without covariances)")
 
 
 def main():

@@ -25,7 +25,8 @@ Frames and models:
   received. What switching the Earth rate off costs is measured in
   tests/ins/test_estimator.py and benchmarks/bench_ins.py.
 * initial alignment: position and velocity from a GNSS-only ``fgo_window``
-  pre-pass; heading from the GNSS velocity at the first epoch faster than
+  pre-pass (run only as far as the epochs the alignment reads: a window
+  run epoch by epoch, :class:`fgnlos.graph.estimators.WindowSteps`); heading from the GNSS velocity at the first epoch faster than
   ``align_speed_mps``, carried back to the chain start by the integrated
   gyro; roll/pitch from the accelerometers (:meth:`_Align.level`, with the
   pre-pass's Doppler velocities removing the car's own acceleration) with
