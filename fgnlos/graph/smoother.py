@@ -1,4 +1,4 @@
-"""The one fixed-lag smoother loop, parameterised by a state model.
+"""The one fixed-lag smoother loop and the one whole-drive batch, parameterised by a state model.
 
 The loop owns what every windowed estimator does: chains of epochs tied by
 between-epoch factors, one smoother per chain, one ``update`` per epoch,
@@ -21,13 +21,18 @@ State model protocol (duck-typed):
 * ``start(k) -> (ctx, reason)``: the first epoch of a chain (ctx None: fail
   k with ``reason``); ``step(k, chain) -> ctx``: a later epoch, from
   ``chain.last_ctx`` and ``chain.last_state``;
-* ``new_smoother()``; ``estimate(chain, ctx)``: the newest epoch's state
+* ``new_smoother()`` (a GTSAM fixed-lag smoother of lag ``lag_s + LAG_TOLERANCE_S``); ``estimate(chain, ctx)``: the newest epoch's state
   after the update (what the next prediction starts from);
 * ``report(out, chain, ctx)``: store an epoch that leaves the window (or the
   chain ends) into the estimator's Output.
 
 A ctx has ``k``, ``t_s`` (seconds since the first epoch), ``rows``,
 ``graph``, ``values`` and ``stamps``.
+
+:func:`batch` (``fgo_batch*``, ``fgo_batch_ins*``) needs three more:
+``batch_step(k, chain) -> ctx`` (a later epoch with initial values for a
+whole-drive graph), ``initial(ctx)`` (the state the next epoch predicts
+from) and ``optimize(graph, values, ctxs, offsets) -> (values, weights)``.
 """
 
 from __future__ import annotations
@@ -35,6 +40,15 @@ from __future__ import annotations
 from collections import deque
 
 import numpy as np
+
+# Slack of the window boundary [s]. Receivers put epochs on whole seconds (or
+# a few ms off them, as the TST drive's x.997 s); a time read or steered with
+# 1e-7 s of jitter must not move an epoch exactly one lag older than the next
+# in or out of the window (the window would change by one epoch). The
+# smoother is given the same slack (``lag_s + LAG_TOLERANCE_S``), so GTSAM
+# drops exactly the keys the loop has reported. Far below any epoch interval
+# (50 ms at 20 Hz).
+LAG_TOLERANCE_S = 1e-3
 
 
 def first_line(e: Exception) -> str:
@@ -55,6 +69,11 @@ class Chain:
         self.k_last_meas = k  # last epoch with measurements
         self._values = None
         self.marginals = None  # set by the state model (its covariance source), reset per update
+        self.weights: dict | None = None  # batch with GNC: epoch -> its factors' weights
+
+    def factor_weights(self, ctx):
+        """GNC's weights of ``ctx``'s factors (in its graph's order), None without GNC."""
+        return None if self.weights is None else self.weights[ctx.k]
 
     def updated(self) -> None:
         self._values = None
@@ -70,6 +89,16 @@ class Chain:
 
 def fixed_lag(model, out, n_epochs: int, t_s: np.ndarray) -> None:
     """Run ``model`` over epochs 0..n_epochs-1 (times ``t_s`` [s]) into ``out`` (see the module docstring)."""
+    for _ in fixed_lag_steps(model, out, n_epochs, t_s):
+        pass
+
+
+def fixed_lag_steps(model, out, n_epochs: int, t_s: np.ndarray):
+    """:func:`fixed_lag` one epoch at a time: yields ``(k, chain)`` after epoch k (``chain`` None when none runs).
+
+    An epoch j <= k is final in ``out`` (reported or failed) unless it is
+    still in ``chain.window``; after the last yield every epoch is.
+    """
     chain: Chain | None = None
 
     def flush():
@@ -83,11 +112,13 @@ def fixed_lag(model, out, n_epochs: int, t_s: np.ndarray) -> None:
             chain = None
         if reason:
             out.fail(k, reason)
+            yield k, chain
             continue
         if chain is None:
             ctx, reason = model.start(k)
             if ctx is None:
                 out.fail(k, reason)
+                yield k, chain
                 continue
             chain = Chain(model.new_smoother(), k)
         else:
@@ -105,14 +136,155 @@ def fixed_lag(model, out, n_epochs: int, t_s: np.ndarray) -> None:
             for c in list(chain.window) + [ctx]:
                 out.fail(c.k, msg)
             chain = None
+            yield k, chain
             continue
         chain.window.append(ctx)
         chain.last_ctx, chain.last_state, chain.k_last = ctx, state, k
         if len(ctx.rows):
             chain.k_last_meas = k
         # Report the epochs the next update will marginalise, with the value
-        # they have now (GTSAM drops keys with stamp < newest - lag).
+        # they have now (GTSAM drops keys with stamp < newest - its lag, model.lag_s + LAG_TOLERANCE_S).
         t_next = t_s[k + 1] if k + 1 < n_epochs else np.inf
-        while chain.window and chain.window[0].t_s < t_next - model.lag_s:
+        while chain.window and chain.window[0].t_s < t_next - model.lag_s - LAG_TOLERANCE_S:
             model.report(out, chain, chain.window.popleft())
+        if k + 1 < n_epochs:
+            yield k, chain
     flush()
+    if n_epochs:
+        yield n_epochs - 1, None
+
+class Solved:
+    """A solved whole-drive graph behind the smoother calls a state model's ``report`` makes.
+
+    ``calculateEstimate*`` read the optimiser's Values; ``marginalCovariance``
+    comes from one ``gtsam.Marginals`` of the whole graph, built on the
+    first request (:func:`batch_marginals`).
+    """
+
+    def __init__(self, graph, values, weights=None):
+        self.graph, self.values, self.weights = graph, values, weights
+        self._marg = None
+
+    def calculateEstimate(self):
+        return self.values
+
+    def calculateEstimatePoint3(self, key):
+        return self.values.atPoint3(key)
+
+    def calculateEstimatePose3(self, key):
+        return self.values.atPose3(key)
+
+    def calculateEstimateDouble(self, key):
+        return self.values.atDouble(key)
+
+    def calculateEstimateVector(self, key):
+        return self.values.atVector(key)
+
+    def calculateEstimateConstantBias(self, key):
+        return self.values.atConstantBias(key)
+
+    def marginalCovariance(self, key):
+        if self._marg is None:
+            self._marg = batch_marginals(self.graph, self.values, self.weights) or False
+        if self._marg is False:
+            raise RuntimeError("the whole-drive graph cannot be factored for marginals")
+        return self._marg.marginalCovariance(key)
+
+
+def batch_marginals(graph, res, weights=None):
+    """gtsam.Marginals of the whole-drive graph at ``res``; None when GTSAM cannot factor it.
+
+    With GNC ``weights`` (one per factor, the pseudorange ones in [0, 1])
+    the marginals are those of the graph GNC converged to: each factor's
+    linearisation scaled by sqrt(w), a weight-0 factor left out (GNC's own
+    weighted graph; its factors are Gaussian inside GNC).
+    """
+    import gtsam
+
+    try:
+        if weights is None:
+            return gtsam.Marginals(graph, res)
+        lin = graph.linearize(res)
+        dims = res.dims()
+        gfg = gtsam.GaussianFactorGraph()
+        for i in range(lin.size()):
+            w = float(weights[i])
+            f = lin.at(i)
+            if w >= 1.0:
+                gfg.push_back(f)
+            elif w > 0.0:  # a pseudorange factor (two keys: the JacobianFactor wrapper takes at most three)
+                A, b = f.jacobian()
+                sw = np.sqrt(w)
+                args, c0 = [], 0
+                for key in f.keys():
+                    args += [key, sw * A[:, c0 : c0 + dims[key]]]
+                    c0 += dims[key]
+                gfg.add(gtsam.JacobianFactor(*args, sw * b, gtsam.noiseModel.Unit.Create(len(b))))
+        return gtsam.Marginals(gfg, res)
+    except RuntimeError:
+        return None
+
+
+def batch(model, out, n_epochs: int, t_s: np.ndarray) -> None:
+    """Run ``model`` over epochs 0..n_epochs-1 as one whole-drive graph into ``out``.
+
+    The same chains, interrupts and per-epoch graphs as :func:`fixed_lag`
+    (``interrupt``, ``start``), but a later epoch's initial values come from
+    ``model.batch_step(k, chain)`` (there is no smoother estimate to predict
+    from: ``chain.last_state`` is the previous epoch's initial state,
+    ``model.initial(ctx)``). All epochs' factors go into one graph, solved
+    once by ``model.optimize(graph, values, ctxs, offsets) -> (values,
+    weights)`` (``weights``: one per factor, or None); each epoch is then
+    reported with ``model.report`` through a chain whose ``smoother`` is the
+    solved graph (:class:`Solved`). A GTSAM failure fails every epoch.
+    """
+    import gtsam
+
+    chain: Chain | None = None
+    chains: list[Chain] = []
+    for k in range(n_epochs):
+        end, reason = model.interrupt(k, chain)
+        if end:
+            chain = None
+        if reason:
+            out.fail(k, reason)
+            continue
+        if chain is None:
+            ctx, reason = model.start(k)
+            if ctx is None:
+                out.fail(k, reason)
+                continue
+            chain = Chain(None, k)
+            chains.append(chain)
+        else:
+            ctx = model.batch_step(k, chain)
+        chain.window.append(ctx)
+        chain.last_ctx, chain.last_state, chain.k_last = ctx, model.initial(ctx), k
+        if len(ctx.rows):
+            chain.k_last_meas = k
+    ctxs = [c for ch in chains for c in ch.window]
+    if not ctxs:
+        return
+    graph, values, offsets = gtsam.NonlinearFactorGraph(), gtsam.Values(), []
+    for ctx in ctxs:
+        offsets.append(graph.size())
+        graph.push_back(ctx.graph)
+        values.insert(ctx.values)
+    try:
+        res, weights = model.optimize(graph, values, ctxs, offsets)
+    except RuntimeError as e:
+        msg = f"graph solve failed: {first_line(e)}"
+        for ctx in ctxs:
+            out.fail(ctx.k, msg)
+        return
+    solved = Solved(graph, res, weights)
+    off = iter(offsets)
+    for ch in chains:
+        ch.smoother = solved
+        if weights is not None:
+            ch.weights = {}
+            for ctx in ch.window:
+                o = next(off)
+                ch.weights[ctx.k] = weights[o : o + ctx.graph.size()]
+        for ctx in ch.window:
+            model.report(out, ch, ctx)

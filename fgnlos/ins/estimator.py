@@ -1,4 +1,4 @@
-"""``fgo_window_ins``: tightly coupled GNSS/INS in an iSAM2 fixed-lag smoother.
+"""``fgo_window_ins``: tightly coupled GNSS/INS in an iSAM2 fixed-lag smoother; ``fgo_batch_ins``: the same graph solved whole.
 
 Per GNSS epoch k the graph gains the states of :mod:`fgnlos.ins.sources`
 and, between k-1 and k, one ``CombinedImuFactor`` (preintegrated IMU,
@@ -6,7 +6,10 @@ bias random walk), the clock model, lever-arm pseudoranges
 (``PseudorangeFactorArm``, robust kernel of the method) and Doppler rows.
 An epoch with no usable satellite is carried by the IMU alone (status
 "bridged"), up to ``max_bridge_s``; each epoch reports the estimate it has
-when it leaves the ``lag_s`` window (as ``fgo_window``).
+when it leaves the ``lag_s`` window (as ``fgo_window``). ``fgo_batch_ins``
+puts the same epochs' factors into one graph of the whole drive
+(:func:`fgnlos.graph.smoother.batch`), initial values from the GNSS
+pre-pass where it has a fix, one LM, marginals of the whole graph.
 
 Frames and models:
 
@@ -22,7 +25,8 @@ Frames and models:
   received. What switching the Earth rate off costs is measured in
   tests/ins/test_estimator.py and benchmarks/bench_ins.py.
 * initial alignment: position and velocity from a GNSS-only ``fgo_window``
-  pre-pass; heading from the GNSS velocity at the first epoch faster than
+  pre-pass (run only as far as the epochs the alignment reads: a window
+  run epoch by epoch, :class:`fgnlos.graph.estimators.WindowSteps`); heading from the GNSS velocity at the first epoch faster than
   ``align_speed_mps``, carried back to the chain start by the integrated
   gyro; roll/pitch from the accelerometers (:meth:`_Align.level`, with the
   pre-pass's Doppler velocities removing the car's own acceleration) with
@@ -51,7 +55,7 @@ from fgnlos.gnss.geometry import ecef_to_geodetic_rad
 from fgnlos.gnss.types import RangeTable, Solution
 from fgnlos.graph.engine import BRIDGED, FINAL_STATE, Output, State, median_clocks, prepare
 from fgnlos.graph.params import GraphParams
-from fgnlos.graph.smoother import fixed_lag
+from fgnlos.graph.smoother import LAG_TOLERANCE_S, batch, fixed_lag
 from fgnlos.factors.base import linear_factor
 
 from .imu import ImuData, check_imu, normal_gravity_mps2
@@ -98,29 +102,51 @@ def _yaw_of(v_nav: np.ndarray) -> float:
 
 
 class _Align:
-    """Initial states from the GNSS-only pre-pass (see module docstring)."""
+    """Initial states from the GNSS-only pre-pass (see module docstring), epoch by epoch.
 
-    def __init__(self, pre, R_ne: np.ndarray, origin: np.ndarray, imu: ImuData, p: InsParams, doppler: np.ndarray):
-        self.pos = (pre.solution.pos_ecef_m - origin) @ R_ne  # antenna, nav frame
-        self.vel = pre.vel_ecef_mps @ R_ne
-        self.drift = pre.drift_sps
-        self.t = pre.solution.epoch_time_s
+    ``pre`` is a :class:`fgnlos.graph.estimators.WindowSteps`: the pre-pass
+    runs only as far as the epochs asked for (a chain start, its first fast
+    epoch, the levelling span), not over the whole drive.
+    """
+
+    def __init__(self, pre, R_ne: np.ndarray, origin: np.ndarray, times: np.ndarray, imu: ImuData, p: InsParams, doppler: np.ndarray):
+        self.pre, self.R_ne, self.origin = pre, R_ne, origin
+        self.t = times
         self.imu, self.p = imu, p
         self.doppler = doppler  # (E,) bool: the epoch has Doppler rows (velocity measured, not only differenced)
-        speed = np.hypot(self.vel[:, 0], self.vel[:, 1])
-        self.fast = np.flatnonzero(np.isfinite(speed) & (speed >= p.align_speed_mps))
+
+    def pos(self, k: int) -> np.ndarray:
+        """Antenna position [m, nav] of the pre-pass at epoch k."""
+        self.pre.need(k)
+        return ((self.pre.pos[k : k + 1] - self.origin) @ self.R_ne)[0]
+
+    def vel(self, k: int) -> np.ndarray:
+        """Velocity [m/s, nav] of the pre-pass at epoch k."""
+        self.pre.need(k)
+        return (self.pre.vel[k : k + 1] @ self.R_ne)[0]
+
+    def drift(self, k: int) -> float:
+        self.pre.need(k)
+        return float(self.pre.drift[k])
 
     def yaw_at(self, k: int) -> tuple[float, float]:
         """(yaw [rad, ENU], sigma) at epoch k: GNSS heading now or later, carried back by the gyro."""
-        later = self.fast[self.fast >= k]
-        if len(later) == 0:
+        k1 = next((j for j in range(k, len(self.t)) if self._fast(j)), None)
+        if k1 is None:
             return 0.0, np.pi  # no motion seen: heading unknown
-        k1 = int(later[0])
-        yaw1 = _yaw_of(self.vel[k1])
+        yaw1 = _yaw_of(self.vel(k1))
         if k1 == k:
             return yaw1, self.p.init_yaw_sigma_rad
         _, gyr, dt = self.imu.between(self.t[k], self.t[k1])
         return yaw1 - float(gyr[:, 2] @ dt), self.p.init_yaw_sigma_rad
+
+    def _fast(self, j: int) -> bool:
+        v = self.vel(j)
+        speed = np.hypot(v[0], v[1])
+        return bool(np.isfinite(speed) and speed >= self.p.align_speed_mps)
+
+    def _good(self, j: int) -> bool:
+        return bool(self.doppler[j] and np.all(np.isfinite(self.vel(j))))
 
     def level(self, k: int, yaw: float, pparams) -> tuple[float, float] | None:
         """(roll, pitch) [rad] at epoch k from the accelerometers over ``level_window_s``, None without data.
@@ -137,18 +163,18 @@ class _Align:
 
         # start one epoch later: the chain-start velocity of the pre-pass is its least determined (1 m/s off at a
         # standing start); the tilt change over that second (gyro x/y) is neglected
-        good = self.doppler & np.all(np.isfinite(self.vel), 1)
         i = k + 1
-        if i >= len(self.t) or not good[i]:
+        if i >= len(self.t) or not self._good(i):
             return None
         t0 = self.t[i]
-        ok = np.flatnonzero((self.t > t0) & (self.t <= t0 + self.p.level_window_s + 1e-6) & good)
+        span = np.flatnonzero((self.t > t0) & (self.t <= t0 + self.p.level_window_s + 1e-6))
+        ok = [int(j) for j in span if self._good(int(j))]
         if len(ok) == 0 or self.imu.time_s[-1] < self.t[ok[-1]]:
             return None
-        j = int(ok[-1])
+        j = ok[-1]
         pim = preintegrate(self.imu, float(t0), float(self.t[j]), pparams, gtsam.imuBias.ConstantBias())
         T = float(self.t[j] - t0)
-        u = self.vel[j] - self.vel[i] - np.asarray(pparams.n_gravity).ravel() * T
+        u = self.vel(j) - self.vel(i) - np.asarray(pparams.n_gravity).ravel() * T
         c, s = np.cos(yaw), np.sin(yaw)
         u_h = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ u  # heading frame (yaw removed)
         dv = np.asarray(pim.deltaVij(), float)
@@ -160,7 +186,7 @@ class _Align:
 
 def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsParams | None = None,
             init: Solution | None = None, extra_sources=(), nav_origin_ecef_m=None) -> InsResult:
-    """Run ``fgo_window_ins[_nc][_<kernel>]`` on ``table`` with ``imu`` (see module docstring).
+    """Run ``fgo_{window|batch}_ins[_nc][_<kernel>]`` on ``table`` with ``imu`` (see module docstring).
 
     ``params``: the ``ins:`` config section (``imu_T_antenna`` required) or
     an :class:`InsParams`. ``init``: per-epoch fixes for the GNSS pre-pass
@@ -169,7 +195,7 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     Returns an :class:`InsResult`; ``solution`` reports the antenna.
     Bad IMU data (order, gaps, rate) raises :class:`InputError`.
     """
-    from fgnlos.graph import run_graph_detailed
+    from fgnlos.graph.estimators import WindowSteps
 
     p = params if isinstance(params, InsParams) else ins_params(method, params)
     t_wall = time.perf_counter()
@@ -180,29 +206,29 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     times = np.asarray(table.epoch_time_s, float)
     if E and (imu.time_s[0] > times[-1] or imu.time_s[-1] < times[0]):
         raise InputError(imu.source or None, f"IMU data ({imu.time_s[0]:.1f}-{imu.time_s[-1]:.1f} GPS s) does not overlap the GNSS epochs ({times[0]:.1f}-{times[-1]:.1f} GPS s)")
-    # the GNSS-only pre-pass: states for the alignment only (no covariances)
-    pre = run_graph_detailed(table, "fgo_window" + ("" if p.kernel == "none" else "_" + p.kernel), gp, init, covariance=False)
-    ok = pre.solution.solved
+    # the GNSS-only pre-pass: states for the alignment only (no covariances), run as far as asked
+    pre = WindowSteps(table, "fgo_window" + ("" if p.kernel == "none" else "_" + p.kernel), gp, init)
     out = Output(prep)
     res = dict(pos=np.full((E, 3), np.nan), vel=np.full((E, 3), np.nan), yaw=np.full(E, np.nan), roll=np.full(E, np.nan), pitch=np.full(E, np.nan), ba=np.full((E, 3), np.nan), bg=np.full((E, 3), np.nan))
-    if not ok.any():
+    first = next((k for k in range(E) if pre.solved(k)), None)
+    if first is None:
         for k in range(E):
-            out.fail(k, pre.solution.status[k] or "no GNSS fix to start the INS")
+            out.fail(k, pre.status(k) or "no GNSS fix to start the INS")
         return _result(out, res, p, t_wall, np.full(3, np.nan))
-    origin = np.asarray(nav_origin_ecef_m if nav_origin_ecef_m is not None else pre.solution.pos_ecef_m[np.flatnonzero(ok)[0]], float)
+    origin = np.asarray(nav_origin_ecef_m if nav_origin_ecef_m is not None else pre.pos[first], float)
     lat, lon, _ = ecef_to_geodetic_rad(origin)
     R_ne = ecef_R_enu(float(lat), float(lon))
     ecef_T_nav = gtsam.Pose3(gtsam.Rot3(R_ne), origin)
     pparams = combined_params(p, origin)
     n_dop = np.bincount(table.epoch_idx[prep.doppler_ok], minlength=E) if E else np.zeros(0, int)
-    align = _Align(pre, R_ne, origin, imu, p, n_dop >= 4)
+    align = _Align(pre, R_ne, origin, times, imu, p, n_dop >= 4)
     model = InsStates(prep, p, pre, align, imu, pparams, ecef_T_nav, R_ne, list(extra_sources) + builtin_sources(p), res)
-    fixed_lag(model, out, E, prep.t_s)
+    (batch if p.mode == "batch" else fixed_lag)(model, out, E, prep.t_s)
     return _result(out, res, p, t_wall, origin)
 
 
 class InsStates:
-    """State model of ``fgo_window_ins*`` for :func:`fgnlos.graph.smoother.fixed_lag` (see the module docstring).
+    """State model of ``fgo_window_ins*`` / ``fgo_batch_ins*`` for :func:`fgnlos.graph.smoother.fixed_lag` / ``batch``.
 
     States per epoch: Pose3 ``nav_T_imu``, velocity, IMU bias, clocks, drift,
     inter-system biases (:mod:`fgnlos.ins.sources`). An epoch is reported
@@ -217,7 +243,6 @@ class InsStates:
         self.pparams, self.ecef_T_nav, self.R_ne, self.sources, self.res = pparams, ecef_T_nav, R_ne, sources, res
         self.table = prep.table
         self.times = np.asarray(prep.table.epoch_time_s, float)
-        self.ok = pre.solution.solved
         self.systems = sorted(set(prep.system[prep.valid].tolist()))
         self.claimed = np.zeros(len(prep.pr_m), bool)
         self.lever = p.lever_arm_m
@@ -238,7 +263,7 @@ class InsStates:
         return False, ""
 
     def new_smoother(self):
-        return gtsam.IncrementalFixedLagSmoother(self.p.lag_s, self.isam)
+        return gtsam.IncrementalFixedLagSmoother(self.p.lag_s + LAG_TOLERANCE_S, self.isam)
 
     def _context(self, k, keys, guess, params, prev=None, prev_guess=None, dt=None, pim=None) -> InsContext:
         prep, times = self.prep, self.times
@@ -251,30 +276,40 @@ class InsStates:
 
     def start(self, k):
         p, align, systems = self.p, self.align, self.systems
-        if not self.ok[k] or len(self.prep.rows[k]) == 0:
-            return None, self.pre.solution.status[k] or "no GNSS fix to start the INS"
+        if not self.pre.solved(k) or len(self.prep.rows[k]) == 0:
+            return None, self.pre.status(k) or "no GNSS fix to start the INS"
         keys = ins_keys(k, systems, p.isb_sigma_m is not None)
         lever = self.lever
         yaw, yaw_sigma = align.yaw_at(k)
         R = gtsam.Rot3.Yaw(yaw)
-        pose = gtsam.Pose3(R, align.pos[k] - R.matrix() @ lever)
-        clocks = median_clocks(self.prep, k, self.pre.solution.pos_ecef_m[k])
+        pose = gtsam.Pose3(R, align.pos(k) - R.matrix() @ lever)
+        clocks = median_clocks(self.prep, k, self.pre.pos[k])
         clocks = {s: clocks.get(s, 0.0) for s in systems}
-        guess = NavGuess(pose, align.vel[k].copy(), gtsam.imuBias.ConstantBias(), clocks, float(np.nan_to_num(align.drift[k])),
+        guess = NavGuess(pose, align.vel(k), gtsam.imuBias.ConstantBias(), clocks, float(np.nan_to_num(align.drift(k))),
                          {s: clocks[s] - clocks[systems[0]] for s in keys.isb})
         tilt_sigma = p.init_tilt_sigma_rad
         if p.level:
             rp = align.level(k, yaw, self.pparams)
             if rp is not None:
                 R = gtsam.Rot3.Ypr(yaw, rp[1], rp[0])
-                pose = gtsam.Pose3(R, align.pos[k] - R.matrix() @ lever)
+                pose = gtsam.Pose3(R, align.pos(k) - R.matrix() @ lever)
                 tilt_sigma = p.level_sigma_rad
         guess.pose = pose
         p0 = replace(p, init_yaw_sigma_rad=float(yaw_sigma), init_tilt_sigma_rad=float(tilt_sigma))
         return self._build(self._context(k, keys, guess, p0)), ""
 
     def step(self, k, chain):
-        pctx, pest = chain.last_ctx, chain.last_state
+        return self._next(k, chain.last_ctx, chain.last_state)
+
+    def _next(self, k, pctx, pest, fix: bool = False):
+        """Epoch k after ``pctx`` (state ``pest``): the IMU prediction from ``pest`` as its initial values.
+
+        ``fix``: a whole-drive graph's initial values, where ``pest`` is the
+        previous epoch's initial state: where the GNSS pre-pass solved epoch
+        k, the antenna position, velocity, clocks and drift come from it
+        (the predicted attitude kept), so that dead reckoning does not drift
+        across the drive; elsewhere the prediction.
+        """
         times = self.times
         keys = ins_keys(k, self.systems, self.p.isb_sigma_m is not None)
         dt = float(times[k] - times[pctx.k])
@@ -282,7 +317,31 @@ class InsStates:
         nav = pim.predict(gtsam.NavState(pest.pose, pest.vel), pest.bias)
         guess = NavGuess(nav.pose(), np.asarray(nav.velocity()), pest.bias, {s: b + pest.drift * dt for s, b in pest.clocks.items()},
                          pest.drift, dict(pest.isb))
+        if fix and self.pre.solved(k) and len(self.prep.rows[k]):
+            a = self.align
+            R = guess.pose.rotation()
+            guess.pose = gtsam.Pose3(R, a.pos(k) - R.matrix() @ self.lever)
+            vel, drift = a.vel(k), a.drift(k)
+            if np.all(np.isfinite(vel)):
+                guess.vel = vel
+            if np.isfinite(drift):
+                guess.drift = drift
+            clocks = median_clocks(self.prep, k, self.pre.pos[k])
+            guess.clocks = {s: clocks.get(s, b) for s, b in guess.clocks.items()}
         return self._build(self._context(k, keys, guess, self.p, pctx.keys, pest, dt, pim))
+
+    def initial(self, ctx) -> NavGuess:
+        """The initial state of ``ctx`` (a whole-drive graph predicts the next epoch from it)."""
+        return ctx.guess
+
+    def batch_step(self, k, chain):
+        return self._next(k, chain.last_ctx, chain.last_state, fix=True)
+
+    def optimize(self, graph, values, ctxs, offsets):
+        """LM over the whole drive (robust kernels inside the factors); (values, None)."""
+        from fgnlos.graph.estimators import lm_params
+
+        return gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(100)).optimize(), None
 
     def _build(self, ctx: InsContext) -> InsContext:
         """Initial values, the sources' factors and the epoch's one linear factor."""
