@@ -21,26 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-
-def noisy_geojson(src: Path, dst: Path, seed: int, offset_m=(1.0, 2.0), height_sigma_m: float = 3.0, missing: float = 0.1) -> Path:
-    """A copy of a footprint GeoJSON with the issue's map errors (own random stream of ``seed``)."""
-    rng = np.random.default_rng([seed, 14])
-    doc = json.loads(Path(src).read_text())
-    feats = []
-    for f in doc["features"]:
-        if rng.random() < missing:
-            continue
-        ring = np.asarray(f["geometry"]["coordinates"][0], float)
-        d, a = rng.uniform(*offset_m), rng.uniform(0, 2 * np.pi)
-        lat = np.radians(ring[:, 1].mean())
-        ring[:, 0] += d * np.sin(a) / (111320.0 * np.cos(lat))
-        ring[:, 1] += d * np.cos(a) / 110540.0
-        f["geometry"]["coordinates"] = [ring.tolist()]
-        f["properties"]["height_m"] = max(1.0, float(f["properties"]["height_m"]) + rng.normal(0.0, height_sigma_m))
-        feats.append(f)
-    doc["features"] = feats
-    Path(dst).write_text(json.dumps(doc))
-    return Path(dst)
+from fgnlos.maps.noise import noisy_geojson  # noqa: F401  (the study's noisy map; public here too)
 
 
 def run(canyons, seeds, kernel: str = "huber", maps=("exact", "noisy")) -> dict:

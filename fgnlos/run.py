@@ -142,6 +142,10 @@ def validate_config(cfg: dict) -> Job:
             recorded_lidar_settings(cfg)
         if facade_source_name(cfg) == "map":
             _check_map_specs(cfg, specs)
+        elif facade_source_name(cfg) == "lidar+map":
+            from fgnlos.nlos.lidar_map import check_lidar_map_config
+
+            check_lidar_map_config(cfg)
     if kind == "sim":
         from fgnlos.sim.params import SimParams
 
@@ -363,10 +367,12 @@ def solve_drive(job: Job, drive: Drive, progress: bool = True, map_cache: dict |
             sol.n_corrected = a.n_corrected.astype(int)
             # nothing silently wrong: an epoch whose NLOS could not be checked says so
             missing = np.array([f is None for f in facades])
-            if missing.any():
+            if missing.any() or drive.facade_status:
                 status = np.asarray(sol.status, dtype=object)
                 for k in np.nonzero(missing & (status == ""))[0]:
                     status[k] = NO_FRAME_STATUS
+                if drive.facade_status:  # the provider fell back (a map that does not reach the drive ...)
+                    status[status == ""] = drive.facade_status
                 sol.status = status
         log.info("method %s: %d/%d epochs solved in %.3f s", spec.name, int(sol.solved.sum()), len(sol.solved), sol.wall_s)
         sols.append(sol)
@@ -428,6 +434,8 @@ def run_drive(job: Job, progress: bool = True) -> tuple[RunResult, Drive]:
         from fgnlos.nlos.map_methods import map_subsets
 
         metrics["subsets"] = map_subsets(cfg, drive.table, drive.truth, sols, errors, metrics["epochs_truth"], map_cache)
+    if facades is not None:  # which facade provider the NLOS methods ran on (it may have fallen back)
+        metrics["facade_source"] = {"name": drive.facade_source, **drive.facade_info}
     metrics["preprocess_s"] = {k: round(v, 3) for k, v in pre.items()}
     result = RunResult(drive.name, sols, errors, metrics, drive.table, drive.truth,
                        extras={"drive": drive, "applied": applied, "facades": facades, **map_cache})

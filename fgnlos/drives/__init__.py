@@ -53,7 +53,7 @@ class Drive:
     wls : the WLS of ``table`` (the graphs' initial values, and method ``wls``)
     x0_ecef_m : starting point of the WLS on the NLOS-handled tables (None: the table's reference)
     facades : callable ``(drive, progress) -> list[Facades | None]`` per epoch, or None
-    facade_source : its name in :data:`FACADE_SOURCES`
+    facade_source : its name in :data:`FACADE_SOURCES` (the provider may fall back, e.g. 'lidar+map' -> 'lidar')
     facade_anchor_ecef_m : (E,3) antenna positions at which world-fixed facades were expressed
         (``nlos.position_dependent``); None when the facades are measured relative to the antenna
     imu : callable ``(ins_params) -> ImuData``, or None
@@ -72,6 +72,8 @@ class Drive:
     facades: Callable | None = None
     facade_source: str = ""
     facade_anchor_ecef_m: np.ndarray | None = None
+    facade_status: str = ""  # set by the provider: every NLOS method's epochs say it in status (e.g. a map not used)
+    facade_info: dict = field(default_factory=dict)  # the provider's own statistics (metrics.json "facade_source")
     imu: Callable | None = None
     odometry: object | None = None
     nav_origin_ecef_m: np.ndarray | None = None
@@ -94,10 +96,11 @@ def _lidar_factory(cfg, drive):
     return lidar_facades(cfg, drive)
 
 
-# The 'sim' source is set by the simulator source itself (fgnlos.drives.sim.load_sim). A building
-# map (map.buildings) is no per-epoch provider: the loop's map methods query it at the estimator's
-# own linearisation point (fgnlos.run, fgnlos.nlos.map_methods).
-FACADE_SOURCES: dict[str, Callable | None] = {"lidar": _lidar_factory, "sim": None}
+# The 'sim' and 'lidar+map' sources are set by the simulator source itself (fgnlos.drives.sim.load_sim;
+# 'lidar+map': simulated scans completed and aligned with map.buildings, fgnlos.nlos.lidar_map). A
+# building map alone (map.buildings) is no per-epoch provider: the loop's map methods query it at
+# the estimator's own linearisation point (fgnlos.run, fgnlos.nlos.map_methods).
+FACADE_SOURCES: dict[str, Callable | None] = {"lidar": _lidar_factory, "sim": None, "lidar+map": None}
 
 
 def register_facade_source(name: str, factory: Callable) -> None:
@@ -121,6 +124,9 @@ def facade_source_name(cfg: dict) -> str | None:
     """Which facade source the config gives the NLOS methods, or None."""
     kind = cfg.get("kind", "rinex")
     if _given((cfg.get("map") or {}).get("buildings")):
+        # simulated scans and a map: both (fgnlos.nlos.lidar_map); otherwise the map alone
+        if kind == "sim" and (cfg.get("lidar") or {}).get("source", "scan") == "scan":
+            return "lidar+map"
         return "map"
     if kind == "sim":
         return "sim"

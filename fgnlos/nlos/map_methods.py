@@ -466,7 +466,8 @@ def _wls_ne(table: RangeTable, wls: Solution, lab: MapLabeler, max_gdop: float) 
     return sol, excl_prev[0] | excl_prev[1] if excl_prev is not None else np.zeros(len(table.epoch_idx), bool)
 
 
-MAP_FILE_KEYS = ("buildings", "height_datum", "ground_height_m")
+# keys of the map: section that are no MapNlosParams (files, datum; the LiDAR+map source's own, fgnlos.nlos.lidar_map)
+MAP_FILE_KEYS = ("buildings", "height_datum", "ground_height_m", "sim_noise", "lidar")
 
 
 def map_params(cfg: dict, bmap: BuildingMap) -> MapNlosParams:
@@ -507,6 +508,8 @@ def check_map_methods(cfg: dict) -> None:
 
         dataclass_from_dict(MapNlosParams, {k: v for k, v in m.items() if k not in MAP_FILE_KEYS}, "map")
         files = m["buildings"] if isinstance(m["buildings"], list) else str(m["buildings"]).split(",")
+        if any(str(f).strip() == "sim" for f in files):
+            raise ConfigError("map.buildings", "'sim' (the simulated city) is a map for the LiDAR+map source: kind: sim with lidar.source: scan")
         for f in files:
             if not Path(str(f).strip()).exists():
                 raise InputError(str(f).strip(), "does not exist (config key 'map.buildings')")
