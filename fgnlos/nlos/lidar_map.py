@@ -64,6 +64,25 @@ class LidarMapParams:
     cover_dist_m, cover_margin_m : a LiDAR facade covers a map edge (parallel) within this distance
         of its line, over its extent plus this margin at each end [m]
     min_piece_m : uncovered map-edge pieces shorter than this are dropped [m]
+    snap_m : a map-facade end within this of a LiDAR facade end is moved onto it [m], so that the
+        outline is continuous there (a joint of Algorithm 3, ``nlos.joint_gap_m``) and not a free end
+        with its theta_thres margin; the map is 1-2 m off, the LiDAR end is the measured one
+    all_edges : every footprint edge within range is a facade, also the ones facing away from the
+        antenna: a prism blocks a ray wherever it crosses a wall below the roof, and a building's
+        far walls end its front walls at its corners (joints, not free ends with a theta_thres gap:
+        a map's corners are known to its 1-2 m, not uncertain like a scanned surface's cut end)
+    track_gain : the prior of epoch k is the aligned position of k-1 moved by dead reckoning,
+        pulled toward the smoothed GNSS position by this share (1: the GNSS prior alone each
+        epoch). Tracking keeps the registration locked where a GNSS prior 10 m off would match the
+        wrong walls; the pull bounds a wrong lock and lets GNSS fix the along-street position
+        that walls along the street cannot
+    search_radius_m, search_step_m : where no registration is tracked (the first epoch, or the
+        tracked one matched fewer than ``min_inlier_share`` of the LiDAR facades), the start of
+        the registration is the best of a grid of candidate positions within this radius of the
+        prior (outside footprints, scored by the truncated point-to-edge distances), not the prior
+        itself: in a canyon the smoothed GNSS position is 10-20 m off across the street for
+        minutes, farther than any association gate reaches
+    min_inlier_share : share of LiDAR facades a tracked registration must match
     antenna_height_m : antenna above the street [m] (the map facades' bottom and tops)
     """
 
@@ -76,17 +95,29 @@ class LidarMapParams:
     min_matched: int = 1
     max_range_m: float = 100.0
     cover_dist_m: float = 3.0
-    cover_margin_m: float = 1.0
+    cover_margin_m: float = 0.5
     min_piece_m: float = 3.0
+    snap_m: float = 2.0
+    all_edges: bool = True
+    track_gain: float = 0.1
+    search_radius_m: float = 20.0
+    search_step_m: float = 2.0
+    min_inlier_share: float = 0.5
     antenna_height_m: float = 2.0
 
     def __post_init__(self):
-        for k in ("prior_sigma_m", "heading_sigma_deg", "huber_m", "match_angle_deg", "sample_m", "max_range_m",
+        if not (isinstance(self.track_gain, (int, float)) and 0.0 < self.track_gain <= 1.0):
+            raise ConfigError("map.lidar.track_gain", f"must be in (0, 1], got {self.track_gain!r}")
+        if not (0.0 <= self.min_inlier_share <= 1.0 and self.search_step_m > 0):
+            raise ConfigError("map.lidar.min_inlier_share", "must be in [0, 1] (and search_step_m > 0)")
+        for k in ("search_radius_m", "prior_sigma_m", "heading_sigma_deg", "huber_m", "match_angle_deg", "sample_m", "max_range_m",
                   "cover_dist_m", "cover_margin_m", "min_piece_m", "antenna_height_m"):
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise ConfigError(f"map.lidar.{k}", f"must be a finite number >= 0, got {v!r}")
         g = self.gates_m
+        if not isinstance(self.all_edges, (bool, np.bool_)):
+            raise ConfigError("map.lidar.all_edges", f"must be true or false, got {self.all_edges!r}")
         if not (isinstance(g, (list, tuple)) and len(g) >= 1 and all(isinstance(x, (int, float)) and x > 0 for x in g)):
             raise ConfigError("map.lidar.gates_m", f"must be a list of positive distances [m], got {g!r}")
 
@@ -174,6 +205,43 @@ def _associate(fac: Facades, edges: _Edges, cand: np.ndarray, pos_xy, theta: flo
     return out
 
 
+def coarse_start(fac: Facades, edges: _Edges, prior_xy, p: LidarMapParams) -> np.ndarray:
+    """The best start of the registration on a grid around the prior (``search_radius_m``, see the params).
+
+    Score of a candidate antenna position c: over the points sampled along the LiDAR top
+    edges, placed at c, the sum of min(d, g)^2 with d the distance to the nearest map edge
+    parallel to the point's facade and facing c the same way, g the last association gate.
+    Candidates inside a footprint are skipped (a car is not inside a building).
+    """
+    from fgnlos.maps.candidates import disc_offsets
+
+    prior_xy = np.asarray(prior_xy, float)
+    cands = prior_xy + disc_offsets(p.search_radius_m, p.search_step_m)
+    cands = cands[~edges.map.inside(cands)]
+    ecand = edges.near(prior_xy, p.max_range_m + p.search_radius_m)
+    if len(cands) == 0 or len(ecand) == 0 or fac.n == 0:
+        return prior_xy
+    pts, owner = _samples(fac, p.sample_m)
+    nl = fac.normal_enu[:, :2] / np.maximum(np.linalg.norm(fac.normal_enu[:, :2], axis=1, keepdims=True), 1e-12)
+    a, u, m, L = edges.a[ecand], edges.u[ecand], edges.m[ecand], edges.length[ecand]
+    cos_tol = np.cos(np.radians(p.match_angle_deg))
+    nm = nl[owner] @ m.T  # (P,M) cosine with the edge's normal m (either sign)
+    par = np.abs(nm) >= cos_tol
+    g = float(p.gates_m[-1])
+    score = np.empty(len(cands))
+    for i, c in enumerate(cands):
+        side = np.sign(np.einsum("ij,ij->i", c[None] - a, m))  # which side of each edge c is on
+        ok = par & (nm * side[None] > 0)  # the LiDAR normal points from the wall toward c: same side
+        w = pts + c
+        rel = w[:, None, :] - a[None]  # (P,M,2)
+        d = np.abs(np.einsum("pmj,mj->pm", rel, m))
+        sa = np.einsum("pmj,mj->pm", rel, u)
+        ok &= (sa >= -1.0) & (sa <= L[None] + 1.0)
+        dmin = np.where(ok, d, np.inf).min(axis=1)
+        score[i] = np.sum(np.minimum(dmin, g) ** 2)
+    return cands[int(np.argmin(score))]
+
+
 def align_to_map(fac: Facades, edges: _Edges, prior_xy, p: LidarMapParams) -> Alignment:
     """Register the LiDAR facades (antenna ENU) against the map edges near the prior (module doc, step 2)."""
     from scipy.optimize import least_squares
@@ -253,9 +321,10 @@ def map_facades_at(edges: _Edges, pos_xy, antenna_z_m: float, lidar: Facades | N
     if not outside:
         return Facades.empty()
     mt = m * np.where(side >= 0, 1.0, -1.0)[:, None]
-    # outer side: a point just in front of the edge's midpoint (toward the antenna) lies outside its footprint
-    probe = a + 0.5 * L[:, None] * u + 0.2 * mt
-    keep &= ~edges.map.inside(probe)
+    if not p.all_edges:
+        # outer side only: a point just in front of the edge's midpoint (toward the antenna) lies outside its footprint
+        probe = a + 0.5 * L[:, None] * u + 0.2 * mt
+        keep &= ~edges.map.inside(probe)
     cuts: list = [[] for _ in range(len(cand))]
     if lidar is not None and lidar.n:
         e = lidar.e_enu_m[:, :2] + pos_xy
@@ -282,10 +351,21 @@ def map_facades_at(edges: _Edges, pos_xy, antenna_z_m: float, lidar: Facades | N
         return Facades.empty()
     idx = np.asarray(idx)
     E, F = np.asarray(E) - pos_xy, np.asarray(F) - pos_xy
+    if lidar is not None and lidar.n and p.snap_m > 0:
+        ends = np.vstack([lidar.e_enu_m[:, :2], lidar.f_enu_m[:, :2]])
+        for X in (E, F):
+            d = np.linalg.norm(X[:, None, :] - ends[None], axis=-1)
+            j = np.argmin(d, axis=1)
+            near = d[np.arange(len(X)), j] <= p.snap_m
+            X[near] = ends[j[near]]
     ej = cand[idx]
     top = edges.roof[ej] - antenna_z_m
-    n3 = np.column_stack([mt[idx], np.zeros(len(idx))])
-    dist = np.abs(np.einsum("ij,ij->i", E, mt[idx]))
+    # the plane through the (snapped) top edge, its normal toward the antenna
+    dv = F - E
+    nrm = np.column_stack([dv[:, 1], -dv[:, 0]]) / np.maximum(np.linalg.norm(dv, axis=1, keepdims=True), 1e-12)
+    nrm *= np.where(np.einsum("ij,ij->i", E, nrm) > 0, -1.0, 1.0)[:, None]
+    n3 = np.column_stack([nrm, np.zeros(len(idx))])
+    dist = np.abs(np.einsum("ij,ij->i", E, nrm))
     bottom = np.full(len(idx), -p.antenna_height_m)
     mid = 0.5 * (E + F)
     alpha = np.sqrt(np.einsum("ij,ij->i", mid, mid) + (0.5 * (top + bottom)) ** 2)
@@ -344,11 +424,14 @@ class LidarMapResult:
                 "matched_mean": round(float(np.mean(self.n_matched[ok])), 2) if ok.any() else 0.0}
 
 
-def combine(frames: list, priors_ecef_m: np.ndarray, bmap, p: LidarMapParams, antenna_z_m: float) -> LidarMapResult:
+def combine(frames: list, priors_ecef_m: np.ndarray, bmap, p: LidarMapParams, antenna_z_m: float,
+            dr_xy_m: np.ndarray | None = None) -> LidarMapResult:
     """Steps 2-3 of the module doc over a drive: per epoch align the LiDAR facades at the prior, add the map's.
 
     ``frames``: per-epoch LiDAR facades (antenna ENU; None: no frame, stays None);
-    ``priors_ecef_m``: (E,3) smoothed positions; ``antenna_z_m``: antenna height in the map frame.
+    ``priors_ecef_m``: (E,3) smoothed positions; ``antenna_z_m``: antenna height in the map frame;
+    ``dr_xy_m``: (E,2) dead-reckoning positions (odometer and heading) for the tracking of
+    ``track_gain``; None aligns every epoch at its GNSS prior.
     """
     n = len(frames)
     edges = _Edges(bmap)
@@ -357,12 +440,24 @@ def combine(frames: list, priors_ecef_m: np.ndarray, bmap, p: LidarMapParams, an
     head = np.full(n, np.nan)
     nm, nl, nmap = np.zeros(n, int), np.zeros(n, int), np.zeros(n, int)
     aligned = np.full((n, 3), np.nan)
+    track = None  # (aligned position, epoch) of the last registered epoch
     for k, fac in enumerate(frames):
         if fac is None or not np.all(np.isfinite(priors_ecef_m[k])):
             continue
         prior = bmap.enu(priors_ecef_m[k])[0][:2]
-        al = align_to_map(fac, edges, prior, p)
-        pos = prior + al.offset_m
+        al = None
+        if track is not None and dr_xy_m is not None:
+            pred = track[0] + (dr_xy_m[k] - dr_xy_m[track[1]])
+            start = pred + p.track_gain * (prior - pred)
+            al = align_to_map(fac, edges, start, p)
+            if al.n_matched < max(p.min_matched, p.min_inlier_share * fac.n):
+                al = None  # lost: search again around the GNSS prior
+        if al is None:
+            start = coarse_start(fac, edges, prior, p) if p.search_radius_m > 0 else prior
+            al = align_to_map(fac, edges, start, p)
+        pos = start + al.offset_m
+        al.offset_m = pos - prior  # the correction of the GNSS prior, whatever the start
+        track = (pos, k) if al.n_matched >= max(p.min_matched, 1) else None
         lid = rotate_facades(fac, al.heading_rad)
         mf = map_facades_at(edges, pos, antenna_z_m, lid, p)
         out[k] = concat_facades(lid, mf)
@@ -496,7 +591,12 @@ def sim_provider(sim, cfg: dict, drive):
         if st.map_s > 0:
             frames = [Facades.empty() if f is None else f for f in frames]
             frames = map_facades(frames, sim.epoch_time_s, sim.speed_mps, sim.heading_meas_rad, st.mparams, sim.params.seed)
-        r = combine(frames, priors, bmap, p, ground_m + p.antenna_height_m)
+        from .facade_map import dead_reckon, noisy_odometer
+
+        mp = st.mparams
+        v = noisy_odometer(sim.speed_mps, sim.params.seed, mp.odo_scale_sigma, mp.odo_white_sigma_mps, mp.odo_seed)
+        dr = dead_reckon(sim.epoch_time_s, v, sim.heading_meas_rad)
+        r = combine(frames, priors, bmap, p, ground_m + p.antenna_height_m, dr)
         d.facade_info = {"map": bmap.sources, "n_buildings": len(bmap.buildings), **r.summary()}
         d.facade_info["aligned_error_m"] = _aligned_error(r, priors, sim, bmap)
         return r.facades
