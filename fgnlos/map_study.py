@@ -89,9 +89,10 @@ def main():
     ap.add_argument("--kernel", default="huber")
     ap.add_argument("--lidar", action="store_true", help="LiDAR-only vs LiDAR + noisy map (configs/sim_<canyon>[_map].yaml)")
     ap.add_argument("--set", action="append", default=[], help="config overrides of the --lidar runs (key=value)")
+    ap.add_argument("--sources", default="lidar,lidar+map", help="facade sources of --lidar (lidar, lidar+map)")
     a = ap.parse_args()
     if a.lidar:
-        print_lidar(run_lidar(a.canyons.split(","), [int(s) for s in a.seeds.split(",")], a.set))
+        print_lidar(run_lidar(a.canyons.split(","), [int(s) for s in a.seeds.split(",")], a.set, sources=a.sources.split(",")))
         return
     res = run(a.canyons.split(","), [int(s) for s in a.seeds.split(",")], a.kernel)
     k = a.kernel
@@ -108,7 +109,7 @@ def main():
 LIDAR_METHODS = ("wls", "wls_nc_reflector", "fgo_window_huber", "fgo_window_ne_huber", "fgo_window_nc_reflector_huber")
 
 
-def run_lidar(canyons, seeds, sets=(), progress: bool = False) -> dict:
+def run_lidar(canyons, seeds, sets=(), progress: bool = False, sources=("lidar", "lidar+map")) -> dict:
     """LiDAR-only (configs/sim_<canyon>.yaml) against LiDAR + noisy map (configs/sim_<canyon>_map.yaml), per seed.
 
     Returns {(canyon, source): {seed: row}}, a row holding the NLOS labels' precision and
@@ -123,6 +124,8 @@ def run_lidar(canyons, seeds, sets=(), progress: bool = False) -> dict:
     out: dict = {}
     for canyon in canyons:
         for source, name in (("lidar", f"sim_{canyon}.yaml"), ("lidar+map", f"sim_{canyon}_map.yaml")):
+            if source not in sources:
+                continue
             for seed in seeds:
                 cfg = load_config(root / name, [f"sim.seed={seed}", f"methods=[{','.join(LIDAR_METHODS)}]", *sets])
                 res = run_config(cfg, None, progress=progress)

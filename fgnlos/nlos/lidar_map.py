@@ -286,6 +286,36 @@ def rotate_facades(fac: Facades, theta: float) -> Facades:
     return Facades(e, f, fac.bottom_z_m.copy(), n, fac.normal_distance_m.copy(), fac.alpha_m.copy(), fac.truncated.copy(), fac.ids)
 
 
+def extend_heights(fac: Facades, match: np.ndarray, edges: _Edges, heights, llh) -> Facades:
+    """Algorithm 2's height extension with the map as the height list, at the aligned position.
+
+    A LiDAR facade takes the larger of the height (above its ground) of the building whose
+    edge the registration matched it to and of the tallest map building behind it
+    (``PointHeightList.lookup`` with its scanned extent, at ``llh`` = the aligned antenna: a
+    tower set back on the matched podium bounds the sky above the podium's facade), never
+    below its scanned top (a lower map entry is a neighbour, as in
+    :mod:`fgnlos.lidar.perception`). A facade that finds no height keeps its scanned one and
+    its ``truncated`` flag.
+    """
+    if fac.n == 0:
+        return fac
+    h = np.full(fac.n, np.nan)
+    has = match >= 0
+    h[has] = edges.roof[match[has]] - edges.ground[match[has]]
+    if heights is not None:
+        # the tallest building behind (a tower set back on the matched podium bounds the sky above it)
+        c = np.column_stack([0.5 * (fac.e_enu_m[:, :2] + fac.f_enu_m[:, :2]), fac.bottom_z_m])
+        half = 0.5 * np.linalg.norm(fac.f_enu_m[:, :2] - fac.e_enu_m[:, :2], axis=1)
+        h = np.fmax(h, heights.lookup(c, fac.normal_enu, llh, half_length_m=half))
+    ok = np.isfinite(h)
+    e, f = fac.e_enu_m.copy(), fac.f_enu_m.copy()
+    scanned_e, scanned_f = e[:, 2] - fac.bottom_z_m, f[:, 2] - fac.bottom_z_m
+    e[ok, 2] = fac.bottom_z_m[ok] + np.fmax(h[ok], scanned_e[ok])
+    f[ok, 2] = fac.bottom_z_m[ok] + np.fmax(h[ok], scanned_f[ok])
+    return Facades(e, f, fac.bottom_z_m.copy(), fac.normal_enu.copy(), fac.normal_distance_m.copy(), fac.alpha_m.copy(),
+                   fac.truncated & ~ok, fac.ids)
+
+
 def _subtract(lo: float, hi: float, cuts: list) -> list:
     """[lo, hi] minus the union of intervals ``cuts``: the remaining pieces."""
     pieces = [(lo, hi)]
@@ -425,14 +455,18 @@ class LidarMapResult:
 
 
 def combine(frames: list, priors_ecef_m: np.ndarray, bmap, p: LidarMapParams, antenna_z_m: float,
-            dr_xy_m: np.ndarray | None = None) -> LidarMapResult:
+            dr_xy_m: np.ndarray | None = None, heights=None) -> LidarMapResult:
     """Steps 2-3 of the module doc over a drive: per epoch align the LiDAR facades at the prior, add the map's.
 
     ``frames``: per-epoch LiDAR facades (antenna ENU; None: no frame, stays None);
     ``priors_ecef_m``: (E,3) smoothed positions; ``antenna_z_m``: antenna height in the map frame;
     ``dr_xy_m``: (E,2) dead-reckoning positions (odometer and heading) for the tracking of
-    ``track_gain``; None aligns every epoch at its GNSS prior.
+    ``track_gain``; None aligns every epoch at its GNSS prior. ``heights``: the map as a height
+    list (:func:`map_height_list`) for :func:`extend_heights` at the aligned position; None
+    keeps the frames' heights (extended by perception already).
     """
+    import pymap3d
+
     n = len(frames)
     edges = _Edges(bmap)
     out: list = [None] * n
@@ -459,6 +493,9 @@ def combine(frames: list, priors_ecef_m: np.ndarray, bmap, p: LidarMapParams, an
         al.offset_m = pos - prior  # the correction of the GNSS prior, whatever the start
         track = (pos, k) if al.n_matched >= max(p.min_matched, 1) else None
         lid = rotate_facades(fac, al.heading_rad)
+        if heights is not None:
+            llh = pymap3d.ecef2geodetic(*bmap.ecef(np.r_[pos, antenna_z_m])[0])
+            lid = extend_heights(lid, al.matched_edge, edges, heights, tuple(float(v) for v in llh))
         mf = map_facades_at(edges, pos, antenna_z_m, lid, p)
         out[k] = concat_facades(lid, mf)
         off[k], head[k], nm[k], nl[k], nmap[k] = al.offset_m, al.heading_rad, al.n_matched, fac.n, mf.n
@@ -584,7 +621,8 @@ def sim_provider(sim, cfg: dict, drive):
         for k in epochs:
             la, lo, hh = ecef_to_geodetic_rad(priors[k])
             jobs.append((int(k_scan[k]), float(heading[k]), (float(np.degrees(la)), float(np.degrees(lo)), float(hh))))
-        res = perceive_frames(sim.lidar_scan, sim.body_T_lidar, jobs, st.params, heights, st.workers, progress)
+        # scanned heights here: the map's are looked up at the aligned position (extend_heights)
+        res = perceive_frames(sim.lidar_scan, sim.body_T_lidar, jobs, st.params, None, st.workers, progress)
         frames: list = [None] * sim.n_epochs
         for k, fac in zip(epochs, res):
             frames[int(k)] = fac
@@ -596,7 +634,7 @@ def sim_provider(sim, cfg: dict, drive):
         mp = st.mparams
         v = noisy_odometer(sim.speed_mps, sim.params.seed, mp.odo_scale_sigma, mp.odo_white_sigma_mps, mp.odo_seed)
         dr = dead_reckon(sim.epoch_time_s, v, sim.heading_meas_rad)
-        r = combine(frames, priors, bmap, p, ground_m + p.antenna_height_m, dr)
+        r = combine(frames, priors, bmap, p, ground_m + p.antenna_height_m, dr, heights)
         d.facade_info = {"map": bmap.sources, "n_buildings": len(bmap.buildings), **r.summary()}
         d.facade_info["aligned_error_m"] = _aligned_error(r, priors, sim, bmap)
         return r.facades

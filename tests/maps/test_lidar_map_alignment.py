@@ -87,3 +87,32 @@ def test_map_adds_unseen_facades_and_lidar_takes_precedence():
     assert np.all(np.einsum("ij,ij->i", added.e_enu_m[:, :2], added.normal_enu[:, :2]) < 0)
     assert np.all(added.e_enu_m[:, 2] >= 30.0 - ANT_Z - 1e-9)
     assert added.n >= 2
+
+
+def test_height_extension_takes_the_matched_map_building():
+    from fgnlos.nlos.lidar_map import extend_heights, map_height_list
+
+    truth = np.array([2.0, -5.0])
+    city = _city((1.2, 0.0))
+    edges = _Edges(city)
+    lidar = _lidar(truth)
+    # the scan saw 4 m of every wall (the top beam cut it), no list yet
+    lidar.e_enu_m[:, 2] = lidar.bottom_z_m + 4.0
+    lidar.f_enu_m[:, 2] = lidar.bottom_z_m + 4.0
+    lidar.truncated[:] = True
+    al = align_to_map(lidar, edges, truth + np.array([2.0, 1.0]), LidarMapParams())
+    pos = truth + np.array([2.0, 1.0]) + al.offset_m
+    import pymap3d
+
+    llh = pymap3d.enu2geodetic(pos[0], pos[1], ANT_Z, city.origin_lat_deg, city.origin_lon_deg, 0.0)
+    out = extend_heights(lidar, al.matched_edge, edges, map_height_list(city), llh)
+    has = al.matched_edge >= 0
+    assert has.sum() >= 4
+    want = edges.roof[al.matched_edge[has]] - edges.ground[al.matched_edge[has]]
+    assert np.allclose(out.e_enu_m[has, 2] - out.bottom_z_m[has], want)
+    assert not out.truncated[has].any()
+    # each LiDAR facade got the building it lies on: the one whose footprint edge is nearest its midpoint
+    mid = 0.5 * (lidar.e_enu_m[has, :2] + lidar.f_enu_m[has, :2]) + pos
+    for (x, y), j in zip(mid, al.matched_edge[has]):
+        d = abs((np.array([x, y]) - edges.a[j]) @ edges.m[j])
+        assert d < 0.5
