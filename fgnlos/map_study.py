@@ -22,7 +22,6 @@ median error of the aligned position.
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 from pathlib import Path
 

@@ -609,7 +609,7 @@ def sim_provider(sim, cfg: dict, drive):
                    f"{p.max_range_m:g} m of any fix); the NLOS methods use the LiDAR facades alone")
             print(f"warning: {msg}")
             d.warnings.append(msg)
-            d.facade_source, d.facade_status = "lidar", LIDAR_MAP_STATUS
+            d.facade_source, d.facade_status = "sim", LIDAR_MAP_STATUS  # the LiDAR-only provider's name
             return perceive_drive(sim, d.wls, cfg, progress)[0]
         st = perception_settings(cfg.get("lidar") or {})
         heights = map_height_list(bmap)
