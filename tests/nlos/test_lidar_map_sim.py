@@ -1,8 +1,11 @@
 """The LiDAR+map facade source on a simulated canyon (configs/sim_canyon1_map.yaml, noisy map) against
 the LiDAR-only source (configs/sim_canyon1.yaml), and its fallback when the map does not reach the drive.
 
-Bounds ~10% beside the figures measured by the tests' own runs (90 s of canyon 1, seed 1):
-  PYTHONPATH=. .venv/bin/python -m fgnlos.map_study --lidar --seeds 1 --canyons canyon1 --set sim.duration_s=90
+Bounds ~10% beside the figures measured by the test's own runs (60 s of canyon 1, seed 1):
+  PYTHONPATH=. .venv/bin/python -m fgnlos.map_study --lidar --seeds 1 --canyons canyon1 --set sim.duration_s=60
+(recall over rows with > 2 m extra path 0.573 -> 0.827 at precision 1.000 -> 1.000, 248 rows;
+fgo_window_nc_reflector_huber 13.85 -> 8.29 m mean 2D; aligned position 0.68 m from the truth
+(median) where the smoothed prior is 26.3 m off).
 """
 
 from __future__ import annotations
@@ -27,20 +30,21 @@ def _run(name, *sets):
 
 
 def test_map_raises_recall_over_lidar_alone():
-    sets = ("sim.duration_s=90",)
+    sets = ("sim.duration_s=60",)
     lidar = _run("sim_canyon1.yaml", *sets).metrics
     both = _run("sim_canyon1_map.yaml", *sets).metrics
-    assert lidar["facade_source"]["name"] == "lidar" or lidar["facade_source"]["name"] == "sim"
+    assert lidar["facade_source"]["name"] == "sim"  # no map: today's LiDAR-only source
     assert both["facade_source"]["name"] == "lidar+map"
     r0, r1 = lidar["nlos"]["wls_nc_reflector"], both["nlos"]["wls_nc_reflector"]
-    # measured: recall over rows with > 2 m extra path MEASURE_R0 -> MEASURE_R1, precision MEASURE_P1
-    assert r1["recall_over_2m"] >= r0["recall_over_2m"] + MARGIN
-    assert r1["precision"] >= PREC
-    # the aligned position is nearer the truth than the smoothed prior it started from
+    assert r1["recall_over_2m"] >= r0["recall_over_2m"] + 0.22  # measured +0.254
+    assert r1["precision"] >= 0.97  # measured 1.000
+    # the registered position is far nearer the truth than the smoothed prior it started from
     al = both["facade_source"]["aligned_error_m"]
-    assert al["aligned_median_m"] <= ALIGN_RATIO * al["prior_median_m"]
+    assert al["aligned_median_m"] <= 0.75  # measured 0.68 m
+    assert al["prior_median_m"] >= 20.0  # measured 26.3 m: the case the registration is for
     m0, m1 = lidar["methods"], both["methods"]
-    assert m1["fgo_window_nc_reflector_huber"]["h_mean_m"] <= WIN_RATIO * m0["fgo_window_nc_reflector_huber"]["h_mean_m"]
+    # measured 8.29 / 13.85 = 0.60
+    assert m1["fgo_window_nc_reflector_huber"]["h_mean_m"] <= 0.66 * m0["fgo_window_nc_reflector_huber"]["h_mean_m"]
 
 
 def test_map_that_does_not_reach_the_drive_falls_back_to_lidar_alone(tmp_path, capsys):
@@ -53,12 +57,13 @@ def test_map_that_does_not_reach_the_drive_falls_back_to_lidar_alone(tmp_path, c
     far = tmp_path / "far.geojson"
     far.write_text(json.dumps({"type": "FeatureCollection", "features": [
         {"type": "Feature", "properties": {"height_m": 40.0}, "geometry": {"type": "Polygon", "coordinates": [ring]}}]}))
-    sets = ("sim.duration_s=20", f"map.buildings={far}", "map.height_datum=ellipsoid", "map.ground_height_m=5")
+    sets = ("sim.duration_s=20", f"map.buildings={far}", "map.sim_noise=exact", "map.height_datum=ellipsoid",
+            "map.ground_height_m=5")
     res = _run("sim_canyon1_map.yaml", *sets)
     out = capsys.readouterr().out
     warn = [line for line in out.splitlines() if "does not reach the drive" in line]
     assert len(warn) == 1 and str(far) in warn[0] and warn[0].startswith("warning: ")
-    assert res.metrics["facade_source"]["name"] == "lidar"
+    assert res.metrics["facade_source"]["name"] == "sim"  # the LiDAR-only provider
     sol = {s.method: s for s in res.solutions}
     assert set(sol["wls_nc_reflector"].status.tolist()) == {LIDAR_MAP_STATUS}
     assert set(sol["wls"].status.tolist()) != {LIDAR_MAP_STATUS}  # a method without facades is not touched
