@@ -10,6 +10,9 @@ from fgnlos.pipeline import run_config
 LEVER = "ins.imu_T_antenna=[[1,0,0,0.8],[0,1,0,-0.4],[0,0,1,1.2],[0,0,0,1]]"
 
 
+SLOW_S = 1.5  # far above any method's own wall time on the 8 s drive (< 0.3 s measured), so a loaded machine does not fail it
+
+
 def test_wall_s_excludes_shared_preprocessing(monkeypatch):
     import fgnlos.drives.sim as ds
     import fgnlos.sim.imu as simu
@@ -17,14 +20,14 @@ def test_wall_s_excludes_shared_preprocessing(monkeypatch):
     real_perceive, real_imu = ds.perceive_drive, simu.simulate_imu
 
     def slow_perceive(*a, **k):
-        time.sleep(0.6)
+        time.sleep(SLOW_S)
         return real_perceive(*a, **k)
 
     calls = []
 
     def slow_imu(*a, **k):
         calls.append(1)
-        time.sleep(0.6)
+        time.sleep(SLOW_S)
         return real_imu(*a, **k)
 
     monkeypatch.setattr(ds, "perceive_drive", slow_perceive)
@@ -34,10 +37,10 @@ def test_wall_s_excludes_shared_preprocessing(monkeypatch):
     m = run_config(cfg, None, progress=False).metrics
     pre = m["preprocess_s"]
     assert set(pre) == {"simulate_s", "perception_s", "apply_nlos_s", "imu_s"}
-    assert pre["perception_s"] >= 0.6 and pre["imu_s"] >= 0.6
+    assert pre["perception_s"] >= SLOW_S and pre["imu_s"] >= SLOW_S
     assert len(calls) == 1  # one IMU for both INS methods (same lever arm and noise)
     for name, v in m["methods"].items():
-        assert v["wall_s"] < 0.6, (name, v["wall_s"])
+        assert v["wall_s"] < SLOW_S, (name, v["wall_s"])
     assert m["sim"]["perception_s"] == round(pre["perception_s"], 3)
 
 
