@@ -7,7 +7,11 @@ Prints medians:
   2. the same against the 81 candidates of the 10 m / 2 m disc the map methods use;
   3. on the shared TST drive (if present): fgo_window_tdcp_cauchy and
      fgo_window_ne_tdcp_cauchy in the same process, and their time ratio
-     (target: the map-aided window at least half as fast, ratio <= 2).
+     (target: the map-aided window at least half as fast, ratio <= 2);
+  4. LiDAR + noisy map on a simulated canyon 1 drive (60 s): what the map adds to the LiDAR
+     facades per epoch (registration, Algorithm 2's map heights, the map's walls;
+     ``metrics.json`` ``facade_source.combine_ms_per_epoch``) against the per-frame
+     perception of the same run.
 """
 
 from __future__ import annotations
@@ -65,6 +69,7 @@ def main():
     print(f"map: {len(m.buildings)} buildings, {len(m.ax)} edges within 100 m; 20 satellites per epoch")
     print(f"  ray test at one position (STRtree + azimuth-span test): median {median_us(one, 200):.0f} us per epoch (target <= 100 us)")
     print(f"  ray test over {len(off)} candidates (10 m disc, 2 m grid): median {median_us(disc, 200):.0f} us per epoch")
+    lidar_map(args.repeat)
     try:
         from fgnlos.config import load_config
         from fgnlos.pipeline import load_rinex_drive
@@ -92,6 +97,26 @@ def main():
     print(f"  fgo_window_tdcp_cauchy     {a:.3f} s ({E / a:.0f} epochs/s)")
     print(f"  fgo_window_ne_tdcp_cauchy  {b:.3f} s ({E / b:.0f} epochs/s)")
     print(f"  map-aided / plain time ratio {b / a:.2f} (target <= 2.0)")
+
+
+def lidar_map(repeat: int) -> None:
+    """Part 4 of the module docstring: medians over ``repeat`` seeds."""
+    from pathlib import Path
+
+    from fgnlos.config import load_config
+    from fgnlos.pipeline import run_config
+
+    comb, perc = [], []
+    for seed in range(1, repeat + 1):
+        cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "sim_canyon1_map.yaml",
+                          [f"sim.seed={seed}", "sim.duration_s=60", "methods=wls_nc_reflector", "output.figures=false"])
+        m = run_config(cfg, None, progress=False).metrics
+        n = m["facade_source"]["epochs_aligned"] or 1
+        comb.append(m["facade_source"]["combine_ms_per_epoch"])
+        perc.append(1e3 * m["preprocess_s"]["perception_s"] / n)
+    c, q = float(np.median(comb)), float(np.median(perc))
+    print(f"LiDAR + noisy map, canyon 1, 60 s, seeds 1-{repeat}: the map's part {c:.2f} ms per epoch (CPU), "
+          f"whole facade provider {q:.1f} ms per epoch (wall), map share {c / q:.0%}")
 
 
 if __name__ == "__main__":

@@ -634,8 +634,13 @@ def sim_provider(sim, cfg: dict, drive):
         mp = st.mparams
         v = noisy_odometer(sim.speed_mps, sim.params.seed, mp.odo_scale_sigma, mp.odo_white_sigma_mps, mp.odo_seed)
         dr = dead_reckon(sim.epoch_time_s, v, sim.heading_meas_rad)
+        import time
+
+        t0 = time.process_time()
         r = combine(frames, priors, bmap, p, ground_m + p.antenna_height_m, dr, heights)
-        d.facade_info = {"map": bmap.sources, "n_buildings": len(bmap.buildings), **r.summary()}
+        combine_s = time.process_time() - t0
+        d.facade_info = {"map": bmap.sources, "n_buildings": len(bmap.buildings), **r.summary(),
+                         "combine_ms_per_epoch": round(1e3 * combine_s / max(len(epochs), 1), 3)}
         d.facade_info["aligned_error_m"] = _aligned_error(r, priors, sim, bmap)
         return r.facades
 
