@@ -68,6 +68,18 @@ class PerceptionParams:
         building behind its scanned extent (a tower set back on a podium
         bounds the sky above the podium's facade), not the one nearest a probe
         point (``heights.PointHeightList.skyline``); False: the nearest.
+    Uncertainty handed to Algorithm 3 (``Facades.end_sigma_m`` / ``top_sigma_m``)
+      end_sigma_m 0.3: an end is the last raw point reached through gaps below
+        end_step_m (0.6 m: uniform, std 0.17 m) of a wall voxelised at 0.3 m;
+        their sum rounds to the voxel size.
+      beam_spacing_deg 1.333: a top seen by the scan lies between its highest
+        return and the next beam up, a gap of r (tan(el + spacing) - tan(el))
+        at horizontal distance r; uniform, so std gap / sqrt(12). A top cut by
+        the top beam and not completed is a lower bound of the real top, so the
+        wall surely reaches it: the same std.
+      top_sigma_list_m 3.0: a top completed from the height list is only as good
+        as the lookup: the list entry picked at a position 5-10 m off (the
+        smoothed prior) may be the neighbouring block's (story heights 3 m).
     """
 
     min_range_m: float = 2.5
@@ -96,6 +108,9 @@ class PerceptionParams:
     fov_margin_deg: float = 0.6
     min_cut_fraction: float = 0.5
     skyline_heights: bool = True
+    end_sigma_m: float = 0.3
+    beam_spacing_deg: float = 1.333
+    top_sigma_list_m: float = 3.0
     seed: int = 0
 
     def __post_init__(self):
@@ -290,6 +305,14 @@ def _edges(kept: list[Segment], pose: SensorPose, p: PerceptionParams) -> dict:
                 box_centre_enu=pose.lidar_to_enu(centre_l))
 
 
+def _beam_top_sigma_m(g: dict, p: PerceptionParams) -> np.ndarray:
+    """Std [m] of a scanned top: uniform between the highest return and the next beam up."""
+    r = np.maximum(np.linalg.norm(0.5 * (g["left"] + g["right"]), axis=1), 1.0)
+    el = np.arctan2(g["top"], r)
+    up = np.minimum(el + np.radians(p.beam_spacing_deg), np.radians(89.0))
+    return r * (np.tan(up) - np.tan(el)) / np.sqrt(12.0)
+
+
 def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParams, source: str):
     k = len(kept)
     if k == 0:
@@ -317,7 +340,9 @@ def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParam
     alpha_l = np.linalg.norm(g["centre_l"], axis=1)
     e_az, e_el = enu_to_az_el(e_e)
     f_az, f_el = enu_to_az_el(f_e)
-    facades = Facades(e_e, f_e, bottom_u, n_e, dist, alpha, truncated, np.arange(k))
+    end_sigma = np.full((k, 2), p.end_sigma_m)
+    top_sigma = np.where(has & (ext_h > scanned_h), p.top_sigma_list_m, _beam_top_sigma_m(g, p))
+    facades = Facades(e_e, f_e, bottom_u, n_e, dist, alpha, truncated, np.arange(k), end_sigma, top_sigma)
     recs = []
     for i, s in enumerate(kept):
         box = oriented_box(cl.points_m[s.idx])  # eq. 1 of the scanned part

@@ -26,10 +26,20 @@ class Facades:
     alpha_m: np.ndarray  # (k,) eq. 2: distance antenna -> facade centre (the paper's alpha)
     truncated: np.ndarray  # (k,) bool: height not extended and the scan reached the top of the FOV
     ids: np.ndarray | None = None  # (k,) facade ids (city ids in simulation)
+    # How well the facade is known (perception and the facade map fill these; None: unknown, and
+    # Algorithm 3 uses its fixed theta_thres / S_threshold; see ``fgnlos.nlos.detection``):
+    end_sigma_m: np.ndarray | None = None  # (k,2) std of E's and F's horizontal position along the wall [m]
+    top_sigma_m: np.ndarray | None = None  # (k,) std of the top edge's height [m]
 
     def __post_init__(self):
         if self.ids is None:
             self.ids = np.arange(len(self.bottom_z_m))
+        if (self.end_sigma_m is None) != (self.top_sigma_m is None):
+            raise ValueError("Facades: end_sigma_m and top_sigma_m are given together or not at all")
+
+    @property
+    def has_sigma(self) -> bool:
+        return self.end_sigma_m is not None
 
     @property
     def n(self) -> int:

@@ -117,6 +117,54 @@ def joint_elevation_rad(facades: Facades, gap_m: float, end_el_rad=None):
     return out[:k], out[k:]
 
 
+def facade_margins(facades: Facades, p: NlosParams, end_az_el_rad=None):
+    """Per-facade margins of Algorithm 3: (theta_e_rad (k,), theta_f_rad (k,), s_threshold_deg2 (k,)).
+
+    ``end_az_el_rad``: (e_az, e_el, f_az, f_el) when already computed.
+
+    Facades without uncertainty (``Facades.has_sigma`` False: the city's truth, a
+    building map) get Table 1's fixed theta_thres and S_threshold. With it
+    (perception, the facade map), each end gets the angle its position error
+    subtends, and the top edge an elevation margin from its height error:
+
+        theta_end = max(theta_min, atan(z sigma_end / r_end))
+        S_thr     = S_threshold + |EF| * degrees(z sigma_top r_mid / (r_mid^2 + H^2))
+
+    r_end the end's horizontal distance (an end moved by d along the wall turns
+    by at most d / r_end at O), r_mid and H the top edge midpoint's horizontal
+    distance and height (the top's elevation moves by r / (r^2 + H^2) rad per
+    metre of height), z =
+    ``margin_z`` (a satellite within z sigma of an end or of the top is not
+    judged by that edge), theta_min = ``theta_min_deg`` (the plane's and the
+    heading's angular error, which no distance shrinks). S = |EF| h for a satellite
+    h degrees beyond the chord EF (``NlosParams.s_threshold_deg2``), so
+    the top margin is an area. Why not one theta: Table 1's 5 deg is the angle
+    of a ~1.7 m end error at 20 m, right for one frame's bounding box at mid
+    range but 2-10 x too wide for a wall whose end was seen sharply or many
+    times, and too narrow for an end 5 m away; the same for a top seen by a
+    beam (decimetres) against one taken from a height list (metres).
+    """
+    k = facades.n
+    if not p.facade_margins or not facades.has_sigma:
+        return (np.full(k, np.radians(p.theta_thres_deg)), np.full(k, np.radians(p.theta_thres_deg)),
+                np.full(k, p.s_threshold_deg2))
+    e_az, e_el, f_az, f_el = facades.top_edge_az_el() if end_az_el_rad is None else end_az_el_rad
+    e = np.asarray(facades.e_enu_m, float)
+    f = np.asarray(facades.f_enu_m, float)
+    sig = np.asarray(facades.end_sigma_m, float).reshape(k, 2)
+    r_e = np.maximum(np.linalg.norm(e[:, :2], axis=1), 1e-3)
+    r_f = np.maximum(np.linalg.norm(f[:, :2], axis=1), 1e-3)
+    t_min = np.radians(p.theta_min_deg)
+    thr_e = np.maximum(t_min, np.arctan2(p.margin_z * sig[:, 0], r_e))
+    thr_f = np.maximum(t_min, np.arctan2(p.margin_z * sig[:, 1], r_f))
+    r_mid = np.maximum(np.linalg.norm(0.5 * (e[:, :2] + f[:, :2]), axis=1), 1e-3)
+    # elevation of a top at height H and horizontal distance r moves by r / (r^2 + H^2) rad per metre
+    H = 0.5 * (e[:, 2] + f[:, 2])
+    h_deg = np.degrees(p.margin_z * np.asarray(facades.top_sigma_m, float) * r_mid / (r_mid**2 + H**2))
+    chord_deg = np.linalg.norm(skyplot_xy_deg(e_az, e_el) - skyplot_xy_deg(f_az, f_el), axis=1)
+    return thr_e, thr_f, p.s_threshold_deg2 + chord_deg * h_deg
+
+
 def _check_sats(sat_az_rad, sat_el_rad, cn0_dbhz):
     az = np.atleast_1d(np.asarray(sat_az_rad, dtype=float))
     el = np.atleast_1d(np.asarray(sat_el_rad, dtype=float))
@@ -172,13 +220,13 @@ def _detect(az, el, cn0, facades: Facades, geom: FacadeGeometry, p: NlosParams, 
     theta1 = _angle(e_xy, s_xy)  # angle EOS
     theta2 = _angle(f_xy, s_xy)  # angle FOS
     eof = _angle(e_xy, f_xy)  # angle EOF
-    theta_thr = np.radians(p.theta_thres_deg)
+    thr_e, thr_f, s_thr = facade_margins(facades, p, (e_az, e_el, f_az, f_el))
     strong = cn0 > p.snr_threshold_dbhz  # NaN -> False
     # theta_thres is the uncertainty of an edge END; where another facade continues the
     # outline from that end (a joint), a satellite below both tops there is not near an end
     j_e, j_f = joint_elevation_rad(facades, p.joint_gap_m, (e_el, f_el))
-    end_e_ok = (theta1 >= theta_thr) | (el[:, None] < j_e[None, :])
-    end_f_ok = (theta2 >= theta_thr) | (el[:, None] < j_f[None, :])
+    end_e_ok = (theta1 >= thr_e[None, :]) | (el[:, None] < j_e[None, :])
+    end_f_ok = (theta2 >= thr_f[None, :]) | (el[:, None] < j_f[None, :])
     eligible = (~strong & (el >= 0.0))[:, None] & end_e_ok & end_f_ok & geom.valid
 
     if mode == "skyplot":
@@ -189,7 +237,7 @@ def _detect(az, el, cn0, facades: Facades, geom: FacadeGeometry, p: NlosParams, 
         s_eof = 0.5 * np.abs(_cross2(e_xy, f_xy))
         area = s_seo + s_sfo + s_sef - s_eof
         in_sector = (theta1 + theta2 <= eof + _SECTOR_TOL_RAD) & (eof < np.pi - _SECTOR_TOL_RAD)
-        blocks = eligible & in_sector & (area > p.s_threshold_deg2)
+        blocks = eligible & in_sector & (area > s_thr[None, :])
         rank = np.where(blocks, np.asarray(facades.alpha_m, dtype=float)[None, :], np.inf)
     else:
         t = ray_hits(np.zeros(3), az_el_to_enu(az, el), geom, top_margin_m=1e-9)  # (n,k), unit direction so t is metres

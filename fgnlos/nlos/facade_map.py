@@ -134,6 +134,9 @@ class FacadeMap:
         self.e_z, self.f_z, self.bottom_z, self.centre_z2 = z, z.copy(), z.copy(), z.copy()
         self.n_obs, self.last_s = z.copy(), z.copy()
         self.truncated = np.zeros(0, bool)
+        # uncertainty (``Facades.end_sigma_m`` / ``top_sigma_m``; NaN when the frame had none) and
+        # the DR position at which each facade was last seen (dead-reckoning drift since then)
+        self.end_sig, self.top_sig, self.seen_xy = z2.copy(), z.copy(), z2.copy()
 
     @property
     def n(self) -> int:
@@ -168,6 +171,8 @@ class FacadeMap:
         a wall now cut by a bus or by the field of view keeps the ends seen before). Plane,
         tops and alpha stay the frame's own."""
         e, f = fac.e_enu_m.copy(), fac.f_enu_m.copy()
+        es, ts = _sigmas(fac)
+        es = es.copy()
         for i, j in pairs:
             d = f[i, :2] - e[i, :2]
             length = float(np.linalg.norm(d))
@@ -176,13 +181,18 @@ class FacadeMap:
             u = d / length
             s = np.array([(self.e_xy[j] - pos - e[i, :2]) @ u, (self.f_xy[j] - pos - e[i, :2]) @ u])
             lo, hi = min(0.0, float(s.min())), max(length, float(s.max()))
+            # each end: the frame's own, or the map's when the map reaches farther (its merged
+            # sigma, the map's E or F whichever is that end)
+            m_lo, m_hi = (0, 1) if s[0] <= s[1] else (1, 0)
+            es[i] = [self.end_sig[j, m_lo] if lo < 0.0 else es[i, 0], self.end_sig[j, m_hi] if hi > length else es[i, 1]]
             e0 = e[i, :2].copy()
             e[i, :2], f[i, :2] = e0 + lo * u, e0 + hi * u
         return Facades(e, f, fac.bottom_z_m, fac.normal_enu, fac.normal_distance_m, fac.alpha_m, fac.truncated,
-                       fac.ids)
+                       fac.ids, *_out_sigmas(es, ts))
 
     def _select(self, m):
-        for name in ("e_xy", "f_xy", "normal", "e_z", "f_z", "bottom_z", "centre_z2", "n_obs", "last_s", "truncated"):
+        for name in ("e_xy", "f_xy", "normal", "e_z", "f_z", "bottom_z", "centre_z2", "n_obs", "last_s", "truncated",
+                     "end_sig", "top_sig", "seen_xy"):
             setattr(self, name, getattr(self, name)[m])
 
     def _match(self, fac: Facades, i: int, pos) -> int:
@@ -229,6 +239,14 @@ class FacadeMap:
         if sign < 0:
             sb, zs[2:] = sb[::-1], zs[2:][::-1]
         lo, hi = min(sa[0], sb[0]), max(sa[1], sb[1])
+        es_new, ts_new = _sigmas(fac)
+        es_new = es_new[i] if sign > 0 else es_new[i][::-1]
+        es_map = np.hypot(self.end_sig[j], self._drift_m(j, pos))
+        self.end_sig[j] = [_end_sigma(sa[0], sb[0], es_map[0], es_new[0], w0, -1.0),
+                           _end_sigma(sa[1], sb[1], es_map[1], es_new[1], w0, 1.0)]
+        # a top's error is mostly the height lookup's, shared by the frames: no 1/sqrt(n)
+        self.top_sig[j] = np.fmin(self.top_sig[j], ts_new[i])
+        self.seen_xy[j] = pos
         top_lo = (w0 * zs[0] + zs[2]) / w
         top_hi = (w0 * zs[1] + zs[3]) / w
         base = c * n
@@ -257,6 +275,10 @@ class FacadeMap:
         self.n_obs = np.r_[self.n_obs, np.ones(len(rows))]
         self.last_s = np.r_[self.last_s, np.full(len(rows), float(t_s))]
         self.truncated = np.r_[self.truncated, np.asarray(fac.truncated[rows], bool)]
+        es, ts = _sigmas(fac)
+        self.end_sig = np.vstack([self.end_sig, es[rows]])
+        self.top_sig = np.r_[self.top_sig, ts[rows]]
+        self.seen_xy = np.vstack([self.seen_xy, np.broadcast_to(pos, (len(rows), 2))])
 
     def _facades_at(self, pos, idx) -> Facades:
         """Map facades ``idx`` in the antenna ENU frame at DR position ``pos``, range-filtered."""
@@ -281,7 +303,15 @@ class FacadeMap:
         f3 = np.c_[f, self.f_z[idx]]
         mid = 0.5 * (e + f)
         alpha = np.sqrt(np.einsum("ij,ij->i", mid, mid) + self.centre_z2[idx])
-        return Facades(e3, f3, self.bottom_z[idx].copy(), np.c_[n, np.zeros(len(n))], dist, alpha, self.truncated[idx].copy(), MAP_ID_OFFSET + idx)
+        drift = self._drift_m(idx, pos)
+        es = np.hypot(self.end_sig[idx], drift[:, None])
+        return Facades(e3, f3, self.bottom_z[idx].copy(), np.c_[n, np.zeros(len(n))], dist, alpha, self.truncated[idx].copy(),
+                       MAP_ID_OFFSET + idx, *_out_sigmas(es, self.top_sig[idx].copy()))
+
+    def _drift_m(self, idx, pos):
+        """Dead-reckoning error [m] accumulated since facade(s) ``idx`` were last seen: the
+        odometer's scale error times the distance driven (straight-line bound of the path)."""
+        return self.p.odo_scale_sigma * np.linalg.norm(np.asarray(pos, float) - self.seen_xy[idx], axis=-1)
 
 
 def _centre_z2(fac: Facades, i: int) -> float:
@@ -294,15 +324,46 @@ def _centre_z2(fac: Facades, i: int) -> float:
     return max(float(fac.alpha_m[i]) ** 2 - float(mid @ mid), 0.0)
 
 
+def _sigmas(fac: Facades):
+    """(end_sigma (k,2), top_sigma (k,)) of a frame's facades, NaN when it carries none."""
+    if fac.has_sigma:
+        return np.asarray(fac.end_sigma_m, float).reshape(fac.n, 2), np.asarray(fac.top_sigma_m, float).reshape(fac.n)
+    return np.full((fac.n, 2), np.nan), np.full(fac.n, np.nan)
+
+
+def _out_sigmas(es, ts):
+    """Sigmas to hand detection: none at all when any is unknown (NaN)."""
+    if not (np.all(np.isfinite(es)) and np.all(np.isfinite(ts))):
+        return None, None
+    return es, ts
+
+
+def _end_sigma(s_map, s_new, sig_map, sig_new, w0, direction) -> float:
+    """Sigma of one end of a merged facade.
+
+    ``direction`` -1 for the low end, +1 for the high one. When the two
+    observations put the end at the same place (within 2 sigma of each other)
+    the merged end is their count-weighted mean (w0 : 1), whose error, for
+    independent frames, is sqrt(w0^2 sig_map^2 + sig_new^2) / (w0 + 1);
+    otherwise the observation reaching farther defines it and keeps its sigma.
+    """
+    if abs(s_map - s_new) <= 2.0 * np.hypot(sig_map, sig_new):
+        return float(np.hypot(w0 * sig_map, sig_new) / (w0 + 1.0))
+    return float(sig_new if direction * (s_new - s_map) > 0 else sig_map)
+
+
 def _concat(a: Facades, b: Facades) -> Facades:
     if b.n == 0:
         return a
     if a.n == 0:
         return b
+    sig = (None, None)
+    if a.has_sigma and b.has_sigma:
+        sig = (np.vstack([a.end_sigma_m, b.end_sigma_m]), np.r_[a.top_sigma_m, b.top_sigma_m])
     return Facades(np.vstack([a.e_enu_m, b.e_enu_m]), np.vstack([a.f_enu_m, b.f_enu_m]),
                    np.r_[a.bottom_z_m, b.bottom_z_m], np.vstack([a.normal_enu, b.normal_enu]),
                    np.r_[a.normal_distance_m, b.normal_distance_m], np.r_[a.alpha_m, b.alpha_m],
-                   np.r_[a.truncated, b.truncated], np.r_[a.ids, b.ids])
+                   np.r_[a.truncated, b.truncated], np.r_[a.ids, b.ids], *sig)
 
 
 def map_facades(frames: list, t_s, speed_mps, heading_rad, params: FacadeMapParams, seed: int) -> list:

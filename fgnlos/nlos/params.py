@@ -63,6 +63,17 @@ class NlosParams:
         flagged row: with 0.3 m on the tuning drives (seed 11, both presets) the
         wls_nc_reflector error rose (10.6 -> 13.2 m, 26.5 -> 27.4 m), since the
         reflected rows just behind an edge lose their correction too.
+    facade_margins : facades that carry their uncertainty (``Facades.end_sigma_m``,
+        ``top_sigma_m``: perception and the facade map) get per-end theta and a
+        per-facade S_threshold from it (``detection.facade_margins``); facades
+        without (truth, building maps) keep theta_thres and s_threshold_deg2.
+        False: the fixed Table 1 margins everywhere.
+    margin_z : a satellite within margin_z standard deviations of an edge's end
+        or top is not judged by that edge. 2 (95 % of a normal error):
+        set by reasoning; on tuning seeds 11-13 it was checked, not fitted.
+    theta_min_deg : floor of the per-end theta [deg]: the angular error of the
+        wall's azimuth that no distance shrinks (plane fit ~0.3 deg on a 10 m
+        wall, the heading's error, the facade map's dead reckoning).
     double_bounce : ``wls_nc_reflector`` corrects an NLOS satellite that no single
         facade reflects with the shortest unobstructed double reflection between
         two facades (``correction.double_bounce``), before ``no_reflector``
@@ -81,10 +92,13 @@ class NlosParams:
     delay_sigma_frac: float = 0.1
     diffraction_excess_m: float = 0.0
     double_bounce: bool = True
+    facade_margins: bool = True
+    margin_z: float = 2.0
+    theta_min_deg: float = 1.0
 
     def __post_init__(self):
         for name in ("s_threshold_deg2", "theta_thres_deg", "joint_gap_m", "no_reflector_sigma_scale", "delay_sigma_frac",
-                     "diffraction_excess_m"):
+                     "diffraction_excess_m", "margin_z", "theta_min_deg"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0):
                 raise ConfigError(f"nlos.{name}", f"must be a finite number >= 0, got {v!r}")
@@ -106,7 +120,7 @@ class NlosParams:
                 raise ConfigError(f"{prefix}.{key}", f"unknown key (known: {', '.join(sorted(known))})")
         out = {}
         for key, v in d.items():
-            if key == "double_bounce":
+            if key in ("double_bounce", "facade_margins"):
                 b = {"true": True, "1": True, "yes": True, "on": True, "false": False, "0": False, "no": False, "off": False}
                 if not isinstance(v, bool) and str(v).strip().lower() not in b:
                     raise ConfigError(f"{prefix}.{key}", f"must be true or false, got {v!r}")
