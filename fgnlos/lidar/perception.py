@@ -69,14 +69,21 @@ class PerceptionParams:
         bounds the sky above the podium's facade), not the one nearest a probe
         point (``heights.PointHeightList.skyline``); False: the nearest.
     Uncertainty handed to Algorithm 3 (``Facades.end_sigma_m`` / ``top_sigma_m``)
-      end_sigma_m 0.3: an end is the last raw point reached through gaps below
-        end_step_m (0.6 m: uniform, std 0.17 m) of a wall voxelised at 0.3 m;
-        their sum rounds to the voxel size.
+      end_sigma_m 0.5: an end is the last raw point reached through gaps below
+        end_step_m (0.6 m: uniform, std 0.17 m) of a wall voxelised at 0.3 m,
+        and the wall's plane carries its own fit error to the end: measured
+        against the city's true ends on tuning seeds 11-13 (canyon 1 11, 12,
+        canyon 2 13), the rms error of a frame's ends is 0.37-0.58 m.
       beam_spacing_deg 1.333: a top seen by the scan lies between its highest
         return and the next beam up, a gap of r (tan(el + spacing) - tan(el))
         at horizontal distance r; uniform, so std gap / sqrt(12). A top cut by
         the top beam and not completed is a lower bound of the real top, so the
         wall surely reaches it: the same std.
+      yaw_sigma_deg 0: the heading's error turns the whole frame, moving an end
+        r_end from the antenna by r_end * sigma_yaw across the line of sight;
+        it adds in quadrature to end_sigma_m. 0 fits the simulation's presets,
+        whose INS yaw is exact (sim.noise.yaw_deg 0); the yaw sweep (Table 7)
+        sets it to the level's sigma, a recorded drive to its INS's.
       top_sigma_list_m 3.0: a top completed from the height list is only as good
         as the lookup: the list entry picked at a position 5-10 m off (the
         smoothed prior) may be the neighbouring block's (story heights 3 m).
@@ -108,9 +115,10 @@ class PerceptionParams:
     fov_margin_deg: float = 0.6
     min_cut_fraction: float = 0.5
     skyline_heights: bool = True
-    end_sigma_m: float = 0.3
+    end_sigma_m: float = 0.5
     beam_spacing_deg: float = 1.333
     top_sigma_list_m: float = 3.0
+    yaw_sigma_deg: float = 0.0
     seed: int = 0
 
     def __post_init__(self):
@@ -118,6 +126,8 @@ class PerceptionParams:
             if k == "skyline_heights":
                 if not isinstance(v, (bool, np.bool_)):
                     raise ConfigError("lidar.params.skyline_heights", f"must be true or false, got {v!r}")
+                continue
+            if k == "yaw_sigma_deg" and np.isfinite(v) and v >= 0:
                 continue
             if not np.isfinite(v) or (v <= 0 and k not in ("seed",)):
                 raise ConfigError(f"lidar.{k}", f"must be a positive number, got {v!r}")
@@ -340,7 +350,8 @@ def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParam
     alpha_l = np.linalg.norm(g["centre_l"], axis=1)
     e_az, e_el = enu_to_az_el(e_e)
     f_az, f_el = enu_to_az_el(f_e)
-    end_sigma = np.full((k, 2), p.end_sigma_m)
+    r_ends = np.c_[np.linalg.norm(e_e[:, :2], axis=1), np.linalg.norm(f_e[:, :2], axis=1)]
+    end_sigma = np.hypot(p.end_sigma_m, r_ends * np.radians(p.yaw_sigma_deg))
     top_sigma = np.where(has & (ext_h > scanned_h), p.top_sigma_list_m, _beam_top_sigma_m(g, p))
     facades = Facades(e_e, f_e, bottom_u, n_e, dist, alpha, truncated, np.arange(k), end_sigma, top_sigma)
     recs = []

@@ -50,16 +50,16 @@ def test_a_sharp_end_gets_a_narrower_theta_than_table_1():
     assert not detect_nlos(sat_az, sat_el, [WEAK], sharp, NlosParams(facade_margins=False)).flag[0]
 
 
-def test_the_map_shrinks_an_end_seen_twice_and_grows_a_remembered_one_with_the_drive():
+def test_the_map_keeps_an_end_seen_twice_and_grows_a_remembered_one_with_the_drive():
     m = FacadeMap(FacadeMapParams(odo_scale_sigma=0.01))
     wall = with_sigma(walls(((12, -20), (12, 30), 40.0)), 0.3, 0.05)
     m.update(0.0, np.zeros(2), wall)
     out = m.update(1.0, np.zeros(2), wall)  # the same wall again, ends at the same place
     assert out.n == 1
     np.testing.assert_allclose(out.end_sigma_m, 0.3)  # the frame facade keeps its own ends (not extended)
-    np.testing.assert_allclose(m.end_sig[0], np.hypot(0.3, 0.3) / 2.0)  # mean of two: 0.3 / sqrt(2)
+    np.testing.assert_allclose(m.end_sig[0], 0.3)  # seen twice at the same place: as sharp as one (correlated frames)
     # driven 100 m away (wall no longer in the frame): its ends carry 1 % of 100 m of drift
     out = m.update(2.0, np.array([0.0, 100.0]), Facades.empty())
     assert out.n == 1 and out.has_sigma
-    np.testing.assert_allclose(out.end_sigma_m[0], np.hypot(0.3 / np.sqrt(2), 1.0))
+    np.testing.assert_allclose(out.end_sigma_m[0], np.hypot(0.3, 1.0))
     np.testing.assert_allclose(out.top_sigma_m[0], 0.05)
