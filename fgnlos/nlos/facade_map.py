@@ -73,6 +73,11 @@ class FacadeMapParams:
         facade itself (observation-weighted mean plane and tops, union extent,
         merged uncertainty): one wall seen over many frames is one facade whose
         pose averages the frames' yaw errors. Takes precedence over extend_seen.
+    remembered_end_deg : the end of a remembered facade (not in this frame) is given
+        at least the sigma that, at Algorithm 3's default 2 sigma, is Table 1's
+        theta_thres (5 deg) at its distance: that end is not re-measured now, and
+        it carries every merge and the dead reckoning since (its per-end margin
+        then never drops below the paper's). 0: its own merged sigma only.
     """
 
     horizon_s: float = 20.0
@@ -86,10 +91,11 @@ class FacadeMapParams:
     odo_seed: int = 0
     extend_seen: bool = True
     fuse_seen: bool = False
+    remembered_end_deg: float = 5.0
 
     def __post_init__(self):
         for k in ("horizon_s", "merge_angle_deg", "merge_dist_m", "min_overlap", "max_range_m",
-                  "min_distance_m", "odo_scale_sigma", "odo_white_sigma_mps"):
+                  "min_distance_m", "odo_scale_sigma", "odo_white_sigma_mps", "remembered_end_deg"):
             v = getattr(self, k)
             if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0):
                 raise ConfigError(f"lidar.map.{k}", f"must be a finite number >= 0, got {v!r}")
@@ -325,6 +331,11 @@ class FacadeMap:
         alpha = np.sqrt(np.einsum("ij,ij->i", mid, mid) + self.centre_z2[idx])
         drift = self._drift_m(idx, pos)
         es = np.hypot(self.end_sig[idx], drift[:, None])
+        if not keep_all and self.p.remembered_end_deg > 0:
+            # an end not in this frame is not re-measured: at least the error that turns it by
+            # remembered_end_deg at the antenna, at 2 sigma (NlosParams.margin_z's default)
+            r_end = np.c_[np.linalg.norm(e, axis=1), np.linalg.norm(f, axis=1)]
+            es = np.fmax(es, r_end * np.tan(np.radians(self.p.remembered_end_deg)) / 2.0)
         return Facades(e3, f3, self.bottom_z[idx].copy(), np.c_[n, np.zeros(len(n))], dist, alpha, self.truncated[idx].copy(),
                        MAP_ID_OFFSET + idx, *_out_sigmas(es, self.top_sig[idx].copy()))
 
