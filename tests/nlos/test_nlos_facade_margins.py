@@ -51,7 +51,7 @@ def test_a_sharp_end_gets_a_narrower_theta_than_table_1():
 
 
 def test_the_map_keeps_an_end_seen_twice_and_grows_a_remembered_one_with_the_drive():
-    m = FacadeMap(FacadeMapParams(odo_scale_sigma=0.01))
+    m = FacadeMap(FacadeMapParams(odo_scale_sigma=0.01, remembered_end_deg=0.0))
     wall = with_sigma(walls(((12, -20), (12, 30), 40.0)), 0.3, 0.05)
     m.update(0.0, np.zeros(2), wall)
     out = m.update(1.0, np.zeros(2), wall)  # the same wall again, ends at the same place
@@ -63,3 +63,13 @@ def test_the_map_keeps_an_end_seen_twice_and_grows_a_remembered_one_with_the_dri
     assert out.n == 1 and out.has_sigma
     np.testing.assert_allclose(out.end_sigma_m[0], np.hypot(0.3, 1.0))
     np.testing.assert_allclose(out.top_sigma_m[0], 0.05)
+
+
+def test_a_remembered_end_keeps_table_1s_margin():
+    m = FacadeMap(FacadeMapParams())  # remembered_end_deg 5
+    m.update(0.0, np.zeros(2), with_sigma(walls(((12, -20), (12, 30), 40.0)), 0.3, 0.05))
+    out = m.update(1.0, np.zeros(2), Facades.empty())  # not in this frame
+    r = np.hypot(12.0, [20.0, 30.0])
+    np.testing.assert_allclose(np.sort(out.end_sigma_m[0]), np.sort(r * np.tan(np.radians(5.0)) / 2.0))
+    te, tf, _ = facade_margins(out, NlosParams())
+    assert min(np.degrees(te[0]), np.degrees(tf[0])) >= 5.0 - 1e-9
