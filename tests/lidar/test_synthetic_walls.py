@@ -174,3 +174,26 @@ def test_attitude_and_extrinsic_go_through_enu_R_body(canyon):
     want = (e_l @ T[:3, :3].T + T[:3, 3] - [0.1, 0.2, 0.3]) @ R.T
     np.testing.assert_allclose(res.facades.e_enu_m, want, atol=2e-4)  # records round to 0.1 mm
     np.testing.assert_allclose(pose.antenna_in_lidar(), np.linalg.solve(T[:3, :3], [0.1, 0.2, 0.3 + 0.28]), atol=1e-12)
+
+
+def test_facades_carry_their_uncertainty(canyon):
+    """A top taken from the height list is known to the list's sigma, a top cut by the top beam
+    to the beam gap (decimetres); ends to end_sigma_m, widened by the heading's error."""
+    points, _ = _height_lists()
+    p = PerceptionParams()
+    listed = perceive(canyon, p, pose=SensorPose(0.0), height_list=points, receiver_llh=RX_LLH).facades
+    np.testing.assert_allclose(listed.top_sigma_m, p.top_sigma_list_m)
+    scanned, _, _ = detect_facades(canyon, p, 0.0)
+    assert scanned.has_sigma and np.all(scanned.top_sigma_m < 0.2) and np.all(scanned.top_sigma_m > 0.01)
+    # walls 8 and 10 m off, tops ~5 m above the sensor: the next beam up, 1.333 deg higher at the
+    # midpoint, is r (tan(el + 1.333 deg) - tan(el)) above the top; uniform -> / sqrt(12)
+    r = np.linalg.norm(0.5 * (scanned.e_enu_m[:, :2] + scanned.f_enu_m[:, :2]), axis=1)
+    el = np.arctan2(scanned.e_enu_m[:, 2], r)
+    expect = r * (np.tan(el + np.radians(1.333)) - np.tan(el)) / np.sqrt(12)
+    np.testing.assert_allclose(scanned.top_sigma_m, expect, rtol=0.1)  # sensor frame vs antenna (0.3 m lever)
+    np.testing.assert_allclose(scanned.end_sigma_m, p.end_sigma_m)
+    from dataclasses import replace
+
+    yawed, _, _ = detect_facades(canyon, replace(p, yaw_sigma_deg=1.0), 0.0)
+    r_e = np.linalg.norm(yawed.e_enu_m[:, :2], axis=1)
+    np.testing.assert_allclose(yawed.end_sigma_m[:, 0], np.hypot(p.end_sigma_m, r_e * np.radians(1.0)))
