@@ -37,6 +37,15 @@ one street front touch but do not overlap, so they stay separate facades
 with their own heights). The merged facade has the union of the extents, and
 the observation-count-weighted mean of normal, plane offset and tops.
 
+Uncertainty: each map facade keeps the std of its ends' positions and of its
+top (``Facades.end_sigma_m`` / ``top_sigma_m``, from perception). A merged end
+or top is as sharp as its sharper observation (frames see an end from nearly
+the same place: their errors are correlated, so no 1/sqrt(n)); a facade not in
+this frame adds the odometer's scale error times the distance driven since it
+was seen, and its ends never get a smaller margin than Table 1's theta
+(``remembered_end_deg``). Algorithm 3 turns these into its margins
+(``fgnlos.nlos.detection.facade_margins``).
+
 Public API:
   FacadeMapParams, noisy_odometer(speed_mps, seed, ...), dead_reckon(t_s, speed_mps, heading_rad),
   FacadeMap(params).update(t_s, pos_m, facades) -> Facades, map_facades(...) (whole drive)
