@@ -67,7 +67,10 @@ class NlosParams:
         ``top_sigma_m``: perception and the facade map) get per-end theta and a
         per-facade S_threshold from it (``detection.facade_margins``); facades
         without (truth, building maps) keep theta_thres and s_threshold_deg2.
-        False: the fixed Table 1 margins everywhere.
+        False: the fixed Table 1 margins everywhere. Measured (seeds 1-5, both
+        presets): recall over rows delayed > 2 m, worst seed, 0.848/0.828 ->
+        0.860/0.857, at a worst precision of 0.9805/0.9786; the height-noise sweep
+        (Table 6) keeps fewer of its noise-free detections at 8 m (98.1 -> 93.9 %).
     margin_z : a satellite within margin_z standard deviations of an edge's end
         or top is not judged by that edge. 2 (95 % of a normal error):
         set by reasoning; on tuning seeds 11-13 it was checked, not fitted.
