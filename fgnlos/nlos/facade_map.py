@@ -37,6 +37,15 @@ one street front touch but do not overlap, so they stay separate facades
 with their own heights). The merged facade has the union of the extents, and
 the observation-count-weighted mean of normal, plane offset and tops.
 
+Uncertainty: each map facade keeps the std of its ends' positions and of its
+top (``Facades.end_sigma_m`` / ``top_sigma_m``, from perception). A merged end
+or top is as sharp as its sharper observation (frames see an end from nearly
+the same place: their errors are correlated, so no 1/sqrt(n)); a facade not in
+this frame adds the odometer's scale error times the distance driven since it
+was seen, and its ends never get a smaller margin than Table 1's theta
+(``remembered_end_deg``). Algorithm 3 turns these into its margins
+(``fgnlos.nlos.detection.facade_margins``).
+
 Public API:
   FacadeMapParams, noisy_odometer(speed_mps, seed, ...), dead_reckon(t_s, speed_mps, heading_rad),
   FacadeMap(params).update(t_s, pos_m, facades) -> Facades, map_facades(...) (whole drive)
@@ -69,6 +78,15 @@ class FacadeMapParams:
     extend_seen : a frame facade that matches a map facade is output with the map's
         merged (union) extent along its own top edge (``FacadeMap._extend``);
         False outputs it as scanned
+    fuse_seen : a frame facade that matches a map facade is output as the merged map
+        facade itself (observation-weighted mean plane and tops, union extent,
+        merged uncertainty): one wall seen over many frames is one facade whose
+        pose averages the frames' yaw errors. Takes precedence over extend_seen.
+    remembered_end_deg : the end of a remembered facade (not in this frame) is given
+        at least the sigma that, at Algorithm 3's default 2 sigma, is Table 1's
+        theta_thres (5 deg) at its distance: that end is not re-measured now, and
+        it carries every merge and the dead reckoning since (its per-end margin
+        then never drops below the paper's). 0: its own merged sigma only.
     """
 
     horizon_s: float = 20.0
@@ -81,15 +99,18 @@ class FacadeMapParams:
     odo_white_sigma_mps: float = 0.05
     odo_seed: int = 0
     extend_seen: bool = True
+    fuse_seen: bool = False
+    remembered_end_deg: float = 5.0
 
     def __post_init__(self):
         for k in ("horizon_s", "merge_angle_deg", "merge_dist_m", "min_overlap", "max_range_m",
-                  "min_distance_m", "odo_scale_sigma", "odo_white_sigma_mps"):
+                  "min_distance_m", "odo_scale_sigma", "odo_white_sigma_mps", "remembered_end_deg"):
             v = getattr(self, k)
             if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0):
                 raise ConfigError(f"lidar.map.{k}", f"must be a finite number >= 0, got {v!r}")
-        if not isinstance(self.extend_seen, (bool, np.bool_)):
-            raise ConfigError("lidar.map.extend_seen", f"must be true or false, got {self.extend_seen!r}")
+        for k in ("extend_seen", "fuse_seen"):
+            if not isinstance(getattr(self, k), (bool, np.bool_)):
+                raise ConfigError(f"lidar.map.{k}", f"must be true or false, got {getattr(self, k)!r}")
         if self.min_overlap > 1:
             raise ConfigError("lidar.map.min_overlap", f"must be in [0, 1], got {self.min_overlap!r}")
 
@@ -134,6 +155,9 @@ class FacadeMap:
         self.e_z, self.f_z, self.bottom_z, self.centre_z2 = z, z.copy(), z.copy(), z.copy()
         self.n_obs, self.last_s = z.copy(), z.copy()
         self.truncated = np.zeros(0, bool)
+        # uncertainty (``Facades.end_sigma_m`` / ``top_sigma_m``; NaN when the frame had none) and
+        # the DR position at which each facade was last seen (dead-reckoning drift since then)
+        self.end_sig, self.top_sig, self.seen_xy = z2.copy(), z.copy(), z2.copy()
 
     @property
     def n(self) -> int:
@@ -158,7 +182,18 @@ class FacadeMap:
                 pairs.append((i, j))
         out_idx = np.flatnonzero(~seen)  # remembered, not in this frame (computed before appending)
         self._append(facades, np.asarray(new_rows, int), pos, t_s)
-        frame = self._extend(facades, pairs, pos) if self.p.extend_seen and pairs else facades
+        if self.p.fuse_seen and pairs:
+            # a wall seen again is output as the map's merged facade (the observation-weighted
+            # mean of its planes and tops over the horizon, the union extent): the frame's own
+            # yaw and fit errors average out instead of each frame's copy standing alone
+            i_seen = np.array([i for i, _ in pairs])
+            j_seen = np.array([j for _, j in pairs])
+            rest = np.setdiff1d(np.arange(facades.n), i_seen)
+            fused = self._facades_at(pos, j_seen, keep_all=True)
+            fused.ids = np.asarray(facades.ids)[i_seen]
+            frame = _concat(_take(facades, rest), fused)
+        else:
+            frame = self._extend(facades, pairs, pos) if self.p.extend_seen and pairs else facades
         return _concat(frame, self._facades_at(pos, out_idx))
 
     # ----- internals ------------------------------------------------------------------
@@ -168,6 +203,8 @@ class FacadeMap:
         a wall now cut by a bus or by the field of view keeps the ends seen before). Plane,
         tops and alpha stay the frame's own."""
         e, f = fac.e_enu_m.copy(), fac.f_enu_m.copy()
+        es, ts = _sigmas(fac)
+        es = es.copy()
         for i, j in pairs:
             d = f[i, :2] - e[i, :2]
             length = float(np.linalg.norm(d))
@@ -176,13 +213,18 @@ class FacadeMap:
             u = d / length
             s = np.array([(self.e_xy[j] - pos - e[i, :2]) @ u, (self.f_xy[j] - pos - e[i, :2]) @ u])
             lo, hi = min(0.0, float(s.min())), max(length, float(s.max()))
+            # each end: the frame's own, or the map's when the map reaches farther (its merged
+            # sigma, the map's E or F whichever is that end)
+            m_lo, m_hi = (0, 1) if s[0] <= s[1] else (1, 0)
+            es[i] = [self.end_sig[j, m_lo] if lo < 0.0 else es[i, 0], self.end_sig[j, m_hi] if hi > length else es[i, 1]]
             e0 = e[i, :2].copy()
             e[i, :2], f[i, :2] = e0 + lo * u, e0 + hi * u
         return Facades(e, f, fac.bottom_z_m, fac.normal_enu, fac.normal_distance_m, fac.alpha_m, fac.truncated,
-                       fac.ids)
+                       fac.ids, *_out_sigmas(es, ts))
 
     def _select(self, m):
-        for name in ("e_xy", "f_xy", "normal", "e_z", "f_z", "bottom_z", "centre_z2", "n_obs", "last_s", "truncated"):
+        for name in ("e_xy", "f_xy", "normal", "e_z", "f_z", "bottom_z", "centre_z2", "n_obs", "last_s", "truncated",
+                     "end_sig", "top_sig", "seen_xy"):
             setattr(self, name, getattr(self, name)[m])
 
     def _match(self, fac: Facades, i: int, pos) -> int:
@@ -229,6 +271,14 @@ class FacadeMap:
         if sign < 0:
             sb, zs[2:] = sb[::-1], zs[2:][::-1]
         lo, hi = min(sa[0], sb[0]), max(sa[1], sb[1])
+        es_new, ts_new = _sigmas(fac)
+        es_new = es_new[i] if sign > 0 else es_new[i][::-1]
+        es_map = np.hypot(self.end_sig[j], self._drift_m(j, pos))
+        self.end_sig[j] = [_end_sigma(sa[0], sb[0], es_map[0], es_new[0], w0, -1.0),
+                           _end_sigma(sa[1], sb[1], es_map[1], es_new[1], w0, 1.0)]
+        # a top's error is mostly the height lookup's, shared by the frames: no 1/sqrt(n)
+        self.top_sig[j] = np.fmin(self.top_sig[j], ts_new[i])
+        self.seen_xy[j] = pos
         top_lo = (w0 * zs[0] + zs[2]) / w
         top_hi = (w0 * zs[1] + zs[3]) / w
         base = c * n
@@ -257,9 +307,14 @@ class FacadeMap:
         self.n_obs = np.r_[self.n_obs, np.ones(len(rows))]
         self.last_s = np.r_[self.last_s, np.full(len(rows), float(t_s))]
         self.truncated = np.r_[self.truncated, np.asarray(fac.truncated[rows], bool)]
+        es, ts = _sigmas(fac)
+        self.end_sig = np.vstack([self.end_sig, es[rows]])
+        self.top_sig = np.r_[self.top_sig, ts[rows]]
+        self.seen_xy = np.vstack([self.seen_xy, np.broadcast_to(pos, (len(rows), 2))])
 
-    def _facades_at(self, pos, idx) -> Facades:
-        """Map facades ``idx`` in the antenna ENU frame at DR position ``pos``, range-filtered."""
+    def _facades_at(self, pos, idx, keep_all: bool = False) -> Facades:
+        """Map facades ``idx`` in the antenna ENU frame at DR position ``pos``, range-filtered
+        (``keep_all``: not filtered, for the facades of this frame)."""
         if len(idx) == 0:
             return Facades.empty()
         e = self.e_xy[idx] - pos
@@ -274,6 +329,8 @@ class FacadeMap:
         s = np.clip(-np.einsum("ij,ij->i", e, d) / L2, 0.0, 1.0)
         hd = np.linalg.norm(e + s[:, None] * d, axis=1)
         ok = (hd <= self.p.max_range_m) & (dist >= self.p.min_distance_m)
+        if keep_all:
+            ok[:] = True
         if not ok.any():
             return Facades.empty()
         e, f, n, dist, idx = e[ok], f[ok], n[ok], dist[ok], np.asarray(idx)[ok]
@@ -281,7 +338,20 @@ class FacadeMap:
         f3 = np.c_[f, self.f_z[idx]]
         mid = 0.5 * (e + f)
         alpha = np.sqrt(np.einsum("ij,ij->i", mid, mid) + self.centre_z2[idx])
-        return Facades(e3, f3, self.bottom_z[idx].copy(), np.c_[n, np.zeros(len(n))], dist, alpha, self.truncated[idx].copy(), MAP_ID_OFFSET + idx)
+        drift = self._drift_m(idx, pos)
+        es = np.hypot(self.end_sig[idx], drift[:, None])
+        if not keep_all and self.p.remembered_end_deg > 0:
+            # an end not in this frame is not re-measured: at least the error that turns it by
+            # remembered_end_deg at the antenna, at 2 sigma (NlosParams.margin_z's default)
+            r_end = np.c_[np.linalg.norm(e, axis=1), np.linalg.norm(f, axis=1)]
+            es = np.fmax(es, r_end * np.tan(np.radians(self.p.remembered_end_deg)) / 2.0)
+        return Facades(e3, f3, self.bottom_z[idx].copy(), np.c_[n, np.zeros(len(n))], dist, alpha, self.truncated[idx].copy(),
+                       MAP_ID_OFFSET + idx, *_out_sigmas(es, self.top_sig[idx].copy()))
+
+    def _drift_m(self, idx, pos):
+        """Dead-reckoning error [m] accumulated since facade(s) ``idx`` were last seen: the
+        odometer's scale error times the distance driven (straight-line bound of the path)."""
+        return self.p.odo_scale_sigma * np.linalg.norm(np.asarray(pos, float) - self.seen_xy[idx], axis=-1)
 
 
 def _centre_z2(fac: Facades, i: int) -> float:
@@ -294,15 +364,56 @@ def _centre_z2(fac: Facades, i: int) -> float:
     return max(float(fac.alpha_m[i]) ** 2 - float(mid @ mid), 0.0)
 
 
+def _take(fac: Facades, rows) -> Facades:
+    rows = np.asarray(rows, int)
+    sig = (None, None) if not fac.has_sigma else (np.asarray(fac.end_sigma_m)[rows], np.asarray(fac.top_sigma_m)[rows])
+    return Facades(fac.e_enu_m[rows], fac.f_enu_m[rows], fac.bottom_z_m[rows], fac.normal_enu[rows],
+                   fac.normal_distance_m[rows], fac.alpha_m[rows], fac.truncated[rows], np.asarray(fac.ids)[rows], *sig)
+
+
+def _sigmas(fac: Facades):
+    """(end_sigma (k,2), top_sigma (k,)) of a frame's facades, NaN when it carries none."""
+    if fac.has_sigma:
+        return np.asarray(fac.end_sigma_m, float).reshape(fac.n, 2), np.asarray(fac.top_sigma_m, float).reshape(fac.n)
+    return np.full((fac.n, 2), np.nan), np.full(fac.n, np.nan)
+
+
+def _out_sigmas(es, ts):
+    """Sigmas to hand detection: none at all when any is unknown (NaN)."""
+    if not (np.all(np.isfinite(es)) and np.all(np.isfinite(ts))):
+        return None, None
+    return es, ts
+
+
+def _end_sigma(s_map, s_new, sig_map, sig_new, w0, direction) -> float:
+    """Sigma of one end of a merged facade.
+
+    ``direction`` -1 for the low end, +1 for the high one. When the two
+    observations put the end at the same place (within 2 sigma of each other)
+    the merged end is known as well as the sharper of the two, not better:
+    consecutive frames see the end from nearly the same place, through the same
+    occluders, so their errors are not independent (tuning seeds 11-13: the
+    remembered ends' rms error, 0.46-0.89 m, is no smaller than one frame's,
+    0.37-0.58 m). Otherwise the observation reaching farther defines the end
+    and keeps its sigma. (``w0`` the map's observation count, kept for callers.)
+    """
+    if abs(s_map - s_new) <= 2.0 * np.hypot(sig_map, sig_new):
+        return float(min(sig_map, sig_new))
+    return float(sig_new if direction * (s_new - s_map) > 0 else sig_map)
+
+
 def _concat(a: Facades, b: Facades) -> Facades:
     if b.n == 0:
         return a
     if a.n == 0:
         return b
+    sig = (None, None)
+    if a.has_sigma and b.has_sigma:
+        sig = (np.vstack([a.end_sigma_m, b.end_sigma_m]), np.r_[a.top_sigma_m, b.top_sigma_m])
     return Facades(np.vstack([a.e_enu_m, b.e_enu_m]), np.vstack([a.f_enu_m, b.f_enu_m]),
                    np.r_[a.bottom_z_m, b.bottom_z_m], np.vstack([a.normal_enu, b.normal_enu]),
                    np.r_[a.normal_distance_m, b.normal_distance_m], np.r_[a.alpha_m, b.alpha_m],
-                   np.r_[a.truncated, b.truncated], np.r_[a.ids, b.ids])
+                   np.r_[a.truncated, b.truncated], np.r_[a.ids, b.ids], *sig)
 
 
 def map_facades(frames: list, t_s, speed_mps, heading_rad, params: FacadeMapParams, seed: int) -> list:
