@@ -263,7 +263,7 @@ def load_sim(cfg: dict, needs: set[str], progress: bool = True) -> Drive:
             # queried by the loop's map methods at the estimator's linearisation point
             drive.facade_source, drive.facades = "map", None
         elif facade_source_name(cfg) == "lidar+map":  # the scans' facades aligned with and completed by the map
-            from fgnlos.nlos.lidar_map import sim_provider
+            from .lidar_map import sim_provider
 
             drive.facade_source, drive.facades = "lidar+map", sim_provider(sim, cfg, drive)
         else:
