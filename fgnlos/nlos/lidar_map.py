@@ -503,7 +503,7 @@ def combine(frames: list, priors_ecef_m: np.ndarray, bmap, p: LidarMapParams, an
     return LidarMapResult(out, off, head, nm, nl, nmap, aligned)
 
 
-# ---------------------------------------------------------------- the simulated drive's provider
+# ---------------------------------------------------------------- configuration (the provider itself: fgnlos.drives.lidar_map)
 
 SIM_MAP = "sim"  # map.buildings: sim -> the simulated city's own footprints (with map.sim_noise)
 
