@@ -31,13 +31,7 @@ def _modules():
         yield f, ".".join(parts)
 
 
-# modules that are a layer of their own inside a package (the error models sit below gnss, factors above it)
-SUBLAYERS = {"fgnlos.factors.error_models": "error_models"}
-
-
 def _node(mod: str) -> str:
-    if mod in SUBLAYERS:
-        return SUBLAYERS[mod]
     parts = mod.split(".")
     return parts[1] if len(parts) > 1 else "__init__"
 

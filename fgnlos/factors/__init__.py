@@ -1,6 +1,7 @@
-"""Factors and their error models: one module per factor kind, below the estimators.
+"""Factors, one module per factor kind, below the estimators; each takes any error model of
+:mod:`fgnlos.error_models` (Gaussian, Huber, Cauchy, Geman-McClure, DCS, Tukey, switchable, max-mixture),
+which sits apart from them, as libRSF's error models sit apart from its factors.
 
-* :mod:`~fgnlos.factors.error_models`: Gaussian, Huber, Cauchy, Geman-McClure, DCS, Tukey, switchable, max-mixture;
 * :mod:`~fgnlos.factors.base`: the factor-source protocol, stacked linear rows, per-row diagnostics;
 * :mod:`~fgnlos.factors.pseudorange`, :mod:`~fgnlos.factors.doppler`, :mod:`~fgnlos.factors.motion`
   (motion and clock models), :mod:`~fgnlos.factors.tdcp`, :mod:`~fgnlos.factors.nlos` (mirrored satellites),

@@ -18,7 +18,7 @@ linearisation point and the table rows, and calls its sources. A source
   (``kind``, ``rows``, ``index``, ``needs_values``, ``weights``); it knows
   nothing of a particular source.
 
-The error model of a factor comes from :mod:`fgnlos.factors.error_models`
+The error model of a factor comes from :mod:`fgnlos.error_models`
 (any model for any factor). No GTSAM import at module level.
 """
 

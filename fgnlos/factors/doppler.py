@@ -16,7 +16,7 @@ from fgnlos.gnss.constants import OMEGA_EARTH_RADPS, SPEED_OF_LIGHT_MPS
 from fgnlos.gnss.geometry import geometric_range
 
 from .base import FactorRows, LinearRowDiagnostics, LinearRows
-from .error_models import m_estimator, noise
+from fgnlos.error_models import m_estimator, noise
 
 
 def doppler_rows(sat_pos_ecef_m, sat_vel_ecef_mps, lin_pos_ecef_m, lambda_doppler_mps, sat_drift_sps, dt_s, los=None):

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import FactorRows
-from .error_models import m_estimator, noise
+from fgnlos.error_models import m_estimator, noise
 
 
 class MirroredNlosSource:

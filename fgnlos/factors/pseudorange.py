@@ -4,7 +4,7 @@ GTSAM's model (docs/facts.md): ``range(sat, x) + Sagnac + c*b - pr`` with the
 receiver clock ``b`` in seconds and the satellite clock 0 (the table's
 pseudoranges are satellite-clock corrected). Noise sigma is the table's
 ``sigma_m`` (eq. 12 weights) under the method's error model
-(:mod:`fgnlos.factors.error_models`). No GTSAM import at module level.
+(:mod:`fgnlos.error_models`). No GTSAM import at module level.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
 from fgnlos.gnss.geometry import geometric_range
 
-from .error_models import m_estimator, noise, weight_fn
+from fgnlos.error_models import m_estimator, noise, weight_fn
 
 C = SPEED_OF_LIGHT_MPS
 

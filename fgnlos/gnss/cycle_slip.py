@@ -63,7 +63,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fgnlos.errors import ConfigError
-from fgnlos.factors.error_models import DEFAULT_THRESHOLDS, error_model
+from fgnlos.error_models import DEFAULT_THRESHOLDS, error_model
 
 from .constants import OMEGA_EARTH_RADPS, SPEED_OF_LIGHT_MPS
 from .geometry import geometric_range

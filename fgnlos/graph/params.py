@@ -24,12 +24,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 
 from fgnlos.errors import ConfigError
-from fgnlos.factors.error_models import DEFAULT_THRESHOLDS
+from fgnlos.error_models import DEFAULT_THRESHOLDS
 from fgnlos.methods import KERNEL_NAMES, MODES
 from fgnlos.methods import parse_method as _parse
 
 # Robust kernels and their default thresholds, in units of the measurement
-# sigma (whitened residual): the one table of fgnlos.factors.error_models.
+# sigma (whitened residual): the one table of fgnlos.error_models.
 KERNELS = DEFAULT_THRESHOLDS
 assert tuple(KERNELS)[1:] == KERNEL_NAMES  # the grammar and the thresholds name the same kernels
 

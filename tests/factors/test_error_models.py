@@ -4,8 +4,8 @@ import gtsam
 import numpy as np
 import pytest
 
-from fgnlos.factors import error_models as em
-from fgnlos.factors.error_models import DEFAULT_THRESHOLDS, ErrorModel, MaxMixture, Switchable
+from fgnlos import error_models as em
+from fgnlos.error_models import DEFAULT_THRESHOLDS, ErrorModel, MaxMixture, Switchable
 
 X = np.concatenate([-np.logspace(-3, 2.5, 60)[::-1], [0.0], np.logspace(-3, 2.5, 60)])  # whitened residuals
 
