@@ -157,7 +157,8 @@ def perceive_levels(sim, wls, cfg: dict, headings_rad: list, height_lists: list)
     """
     import copy
 
-    from fgnlos.drives.sim import _height_priors, nearest_frames, perception_settings
+    from fgnlos.drives.sim import _height_priors, perception_settings
+    from fgnlos.lidar.workers import nearest_frames
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad
     from fgnlos.lidar.heights import PointHeightList
     from fgnlos.lidar.perception import detect_facades

@@ -57,11 +57,11 @@ def sim_provider(sim, cfg: dict, drive):
     """
 
     def provide(d, progress: bool = True):
-        from .sim import _height_priors, nearest_frames, perceive_drive, perception_settings, sim_heading_rad
         from fgnlos.gnss.geometry import ecef_to_geodetic_rad
-        from fgnlos.lidar.workers import perceive_frames
-
+        from fgnlos.lidar.workers import nearest_frames, perceive_frames
         from fgnlos.nlos.facade_map import map_facades
+
+        from .sim import _height_priors, perceive_drive, perception_settings, sim_heading_rad
 
         bmap, ground_m = sim_building_map(cfg, sim)
         p = lidar_map_params(cfg, sim.params.antenna_height_m)

@@ -22,6 +22,7 @@ import numpy as np
 
 from fgnlos.errors import ConfigError
 from fgnlos.gnss.types import RangeTable, Solution
+from fgnlos.lidar.workers import nearest_frames
 
 from . import Drive, NlosTruth
 
@@ -177,18 +178,6 @@ def _height_priors(sim, wls: Solution, cfg: dict, prior: str, mparams) -> np.nda
             step = np.r_[dr[k] - dr[k - 1], 0.0]
             out[k] = win.pos_ecef_m[k - 1] + ecef_R_enu(float(la), float(lo)) @ step
     return out
-
-
-def nearest_frames(frame_times_s, epoch_times_s, max_age_s: float):
-    """Index of the frame nearest each epoch and whether it is within ``max_age_s``."""
-    ft = np.asarray(frame_times_s, dtype=float)
-    et = np.asarray(epoch_times_s, dtype=float)
-    if len(ft) == 0:
-        return np.zeros(len(et), int), np.zeros(len(et), bool)
-    k = np.clip(np.searchsorted(ft, et), 1, max(len(ft) - 1, 1)) if len(ft) > 1 else np.zeros(len(et), int)
-    if len(ft) > 1:
-        k = np.where(np.abs(ft[k - 1] - et) <= np.abs(ft[k] - et), k - 1, k)
-    return k, np.abs(ft[k] - et) <= max_age_s
 
 
 def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.ndarray, progress: bool, max_age_s: float = 0.15,

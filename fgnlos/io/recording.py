@@ -113,14 +113,9 @@ class FrameProvider:
 
     def nearest(self, epoch_time_s, max_age_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(index of the frame nearest each epoch, whether it lies within ``max_age_s``)."""
-        ft = self.time_s
-        et = np.asarray(epoch_time_s, float)
-        if len(ft) == 0:
-            return np.zeros(len(et), int), np.zeros(len(et), bool)
-        k = np.clip(np.searchsorted(ft, et), 1, max(len(ft) - 1, 1)) if len(ft) > 1 else np.zeros(len(et), int)
-        if len(ft) > 1:
-            k = np.where(np.abs(ft[k - 1] - et) <= np.abs(ft[k] - et), k - 1, k)
-        return k, np.abs(ft[k] - et) <= max_age_s
+        from fgnlos.lidar.workers import nearest_frames
+
+        return nearest_frames(self.time_s, epoch_time_s, max_age_s)
 
 
 def _check_times(t: np.ndarray, where, lines, gnss_span_s, margin_s: float) -> None:

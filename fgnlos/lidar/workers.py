@@ -40,3 +40,17 @@ def perceive_frames(points, body_T_lidar, jobs: list, params, height_list, worke
         return [_perceive_job(j) for j in progress_bar(jobs, desc="perception", disable=not progress, leave=False)]
     finally:
         _STATE.clear()
+
+
+def nearest_frames(frame_times_s, epoch_times_s, max_age_s: float):
+    """Index of the frame nearest each epoch and whether it is within ``max_age_s``."""
+    import numpy as np
+
+    ft = np.asarray(frame_times_s, dtype=float)
+    et = np.asarray(epoch_times_s, dtype=float)
+    if len(ft) == 0:
+        return np.zeros(len(et), int), np.zeros(len(et), bool)
+    k = np.clip(np.searchsorted(ft, et), 1, max(len(ft) - 1, 1)) if len(ft) > 1 else np.zeros(len(et), int)
+    if len(ft) > 1:
+        k = np.where(np.abs(ft[k - 1] - et) <= np.abs(ft[k] - et), k - 1, k)
+    return k, np.abs(ft[k] - et) <= max_age_s

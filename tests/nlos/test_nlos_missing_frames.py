@@ -3,7 +3,7 @@
 import numpy as np
 
 from fgnlos.config import load_config
-from fgnlos.drives.sim import nearest_frames
+from fgnlos.lidar.workers import nearest_frames
 from fgnlos.pipeline import run_config
 from fgnlos.run import NO_FRAME_STATUS
 
