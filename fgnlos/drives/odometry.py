@@ -262,3 +262,23 @@ def recorded_odometer(cfg: dict, drive, heading_table=None) -> Odometer:
     speed = venu[:, 0] * np.sin(heading) + venu[:, 1] * np.cos(heading)
     speed = _fill_in_time(t, speed, "a Doppler speed", obs_name)
     return Odometer(t, speed, heading, src)
+
+
+def dead_reckoned_priors(win_pos_ecef_m: np.ndarray, win_solved: np.ndarray, dr_enu_m: np.ndarray,
+                         fallback_ecef_m: np.ndarray) -> np.ndarray:
+    """(E,3) height-lookup priors of ``lidar.prior: window``, for simulated and recorded drives alike.
+
+    Epoch k's prior is the previous epoch's smoothed fix ``win_pos_ecef_m[k-1]``
+    moved by the odometer's dead-reckoned step ``dr_enu_m[k] - dr_enu_m[k-1]``
+    (E,2 east/north [m]; the step is applied in the fix's local ENU frame, with no
+    vertical step); ``fallback_ecef_m`` (E,3) where the window has no previous fix.
+    """
+    from fgnlos.frames import ecef_R_enu
+    from fgnlos.gnss.geometry import ecef_to_geodetic_rad
+
+    out = np.array(fallback_ecef_m, float, copy=True)
+    for k in range(1, len(out)):
+        if win_solved[k - 1]:
+            la, lo, _ = ecef_to_geodetic_rad(win_pos_ecef_m[k - 1])
+            out[k] = win_pos_ecef_m[k - 1] + ecef_R_enu(float(la), float(lo)) @ np.r_[dr_enu_m[k] - dr_enu_m[k - 1], 0.0]
+    return out

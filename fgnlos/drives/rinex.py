@@ -243,19 +243,14 @@ def window_priors(drive: Drive, cfg: dict, odo, fallback_ecef_m: np.ndarray) -> 
     """(E,3) height-lookup priors of ``lidar.prior: window``: the previous epoch's ``fgo_window_huber``
     fix on the uncorrected table, moved to this epoch by the odometer's dead-reckoned step
     (``fallback_ecef_m`` where the window has no previous fix); see :func:`fgnlos.drives.sim.perceive_drive`."""
-    from fgnlos.frames import ecef_R_enu
-    from fgnlos.gnss.geometry import ecef_to_geodetic_rad
     from fgnlos.graph import run_graph
     from fgnlos.nlos.facade_map import dead_reckon
 
+    from .odometry import dead_reckoned_priors
+
     win = run_graph(drive.table, "fgo_window_huber", cfg.get("graph") or {}, init=drive.wls)
     dr = dead_reckon(odo.time_s, odo.speed_mps, odo.heading_rad)
-    out = np.array(fallback_ecef_m, float, copy=True)
-    for k in range(1, drive.n_epochs):
-        if win.solved[k - 1]:
-            la, lo, _ = ecef_to_geodetic_rad(win.pos_ecef_m[k - 1])
-            out[k] = win.pos_ecef_m[k - 1] + ecef_R_enu(float(la), float(lo)) @ np.r_[dr[k] - dr[k - 1], 0.0]
-    return out
+    return dead_reckoned_priors(win.pos_ecef_m, win.solved, dr, fallback_ecef_m)
 
 
 def load_rinex(cfg: dict, needs: set[str]) -> Drive:

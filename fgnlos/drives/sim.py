@@ -162,22 +162,16 @@ def _height_priors(sim, wls: Solution, cfg: dict, prior: str, mparams) -> np.nda
         out[k] = last_fix if last_fix is not None else sim.origin_ecef_m  # prior: previous fix (Algorithm 2)
     if prior == "wls":
         return out
-    from fgnlos.frames import ecef_R_enu
-    from fgnlos.gnss.geometry import ecef_to_geodetic_rad
     from fgnlos.graph import run_graph
     from fgnlos.nlos.facade_map import dead_reckon, noisy_odometer
+
+    from .odometry import dead_reckoned_priors
 
     win = run_graph(_weighted(sim.ranges, cfg), "fgo_window_huber", cfg.get("graph") or {}, init=wls)
     v = noisy_odometer(sim.speed_mps, sim.params.seed, mparams.odo_scale_sigma, mparams.odo_white_sigma_mps,
                        mparams.odo_seed)
     dr = dead_reckon(sim.epoch_time_s, v, sim.heading_meas_rad)
-    ok = win.solved
-    for k in range(1, n):
-        if ok[k - 1]:
-            la, lo, _ = ecef_to_geodetic_rad(win.pos_ecef_m[k - 1])
-            step = np.r_[dr[k] - dr[k - 1], 0.0]
-            out[k] = win.pos_ecef_m[k - 1] + ecef_R_enu(float(la), float(lo)) @ step
-    return out
+    return dead_reckoned_priors(win.pos_ecef_m, win.solved, dr, out)
 
 
 def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.ndarray, progress: bool, max_age_s: float = 0.15,
