@@ -49,8 +49,9 @@ def _median_time(fn, repeat):
     return float(np.median(ts)), out
 
 
-def bare_fixed_lag(table, wls, method: str, params: dict):
-    """The bare native loop of the module docstring; returns (E,3) positions (NaN where none)."""
+def _bare_setup(table, wls, method: str, params: dict):
+    """What both bare loops share: the method's parameters and rows, the smoother (the methods'
+    iSAM2 settings and lag) and the Cauchy mEstimator."""
     p = resolve_params(method, params)
     prep = prepare(table, p, wls)
     isam = gtsam.ISAM2Params()
@@ -58,7 +59,12 @@ def bare_fixed_lag(table, wls, method: str, params: dict):
     isam.relinearizeSkip = 10
     isam.findUnusedFactorSlots = True
     sm = gtsam.IncrementalFixedLagSmoother(p.lag_s, isam)
-    est = gtsam.noiseModel.mEstimator.Cauchy.Create(p.threshold(p.kernel))
+    return p, prep, sm, gtsam.noiseModel.mEstimator.Cauchy.Create(p.threshold(p.kernel))
+
+
+def bare_fixed_lag(table, wls, method: str, params: dict):
+    """The bare native loop of the module docstring; returns (E,3) positions (NaN where none)."""
+    p, prep, sm, est = _bare_setup(table, wls, method, params)
     c = SPEED_OF_LIGHT_MPS
     sats = table.sat_pos_ecef_m
     systems = sorted(set(table.sat.astype("<U1").tolist()))
@@ -120,14 +126,7 @@ def bare_same_factors(table, wls, method: str, params: dict, tdcp: bool = False,
     from fgnlos.gnss.geometry import geometric_range
     from fgnlos.factors.tdcp import slip_params
 
-    p = resolve_params(method, params)
-    prep = prepare(table, p, wls)
-    isam = gtsam.ISAM2Params()
-    isam.setRelinearizeThreshold(0.01)
-    isam.relinearizeSkip = 10
-    isam.findUnusedFactorSlots = True
-    sm = gtsam.IncrementalFixedLagSmoother(p.lag_s, isam)
-    est = gtsam.noiseModel.mEstimator.Cauchy.Create(p.threshold(p.kernel))
+    p, prep, sm, est = _bare_setup(table, wls, method, params)
     c = SPEED_OF_LIGHT_MPS
     sats, vsat = table.sat_pos_ecef_m, table.sat_vel_ecef_mps
     lam_d = table.doppler_hz * table.wavelength_m
