@@ -240,3 +240,127 @@ def weight_fn(kernel: str, threshold: float | None):
 def m_estimator(kernel: str, threshold: float | None):
     """GTSAM m-estimator of ``kernel`` at ``threshold`` [sigma]; None for 'none'."""
     return error_model(kernel, threshold).m_estimator()
+
+
+# ---------------------------------------------------------------- error models from a config
+
+# Names a config gives (``graph.error_models.<kind>.model``); 'gaussian' is the plain isotropic model.
+MODEL_NAMES = ("gaussian", "huber", "cauchy", "gemanmcclure", "dcs", "tukey", "switchable", "maxmixture")
+# Parameters each model takes: ``k`` threshold [sigma]; ``xi`` switch prior sigma; the mixture's
+# components (weights, and means/sigmas in units of the row's sigma, so one mixture serves rows of any sigma).
+MODEL_PARAMS = {
+    "gaussian": (),
+    "huber": ("k",), "cauchy": ("k",), "gemanmcclure": ("k",), "dcs": ("k",), "tukey": ("k",),
+    "switchable": ("xi",),
+    "maxmixture": ("weights", "means", "sigmas"),
+}
+
+
+class ModelSpecError(ValueError):
+    """A bad error-model spec; ``key`` is the part of it at fault ('' for the spec itself, 'model', 'k', ...)."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(message)
+        self.key = key
+
+
+def _positive(key: str, v) -> float:
+    if isinstance(v, bool):
+        raise ModelSpecError(key, f"expected a positive number, got {v!r}")
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ModelSpecError(key, f"expected a positive number, got {v!r}") from None
+    if not (x > 0 and x != float("inf")):
+        raise ModelSpecError(key, f"expected a positive finite number, got {v!r}")
+    return x
+
+
+def model_from_spec(spec):
+    """An error model from its config form: a name (``cauchy``) or a mapping (``{model: cauchy, k: 2.0}``).
+
+    Returns :class:`ErrorModel` (Gaussian and the m-estimators), :class:`Switchable`
+    or :class:`MaxMixture`; raises :class:`ModelSpecError` naming the bad part.
+    """
+    if isinstance(spec, str):
+        spec = {"model": spec}
+    if not isinstance(spec, dict):
+        raise ModelSpecError("", f"expected a model name or a mapping with 'model', got {spec!r}")
+    if "model" not in spec:
+        raise ModelSpecError("model", f"missing (models: {', '.join(MODEL_NAMES)})")
+    name = str(spec["model"]).lower()
+    if name not in MODEL_NAMES:
+        raise ModelSpecError("model", f"unknown error model '{spec['model']}' (models: {', '.join(MODEL_NAMES)})")
+    allowed = MODEL_PARAMS[name]
+    for key in spec:
+        if key != "model" and key not in allowed:
+            raise ModelSpecError(key, f"not a parameter of '{name}' (its parameters: {', '.join(allowed) or 'none'})")
+    if name == "gaussian":
+        return ErrorModel("none")
+    if name == "switchable":
+        return Switchable(_positive("xi", spec.get("xi", SWITCH_PRIOR_SIGMA)))
+    if name == "maxmixture":
+        missing = [k for k in allowed if k not in spec]
+        if missing:
+            raise ModelSpecError(missing[0], "missing (a max-mixture needs weights, means and sigmas, one entry per component)")
+        arrays = {}
+        for key in allowed:
+            v = spec[key]
+            if not isinstance(v, (list, tuple)) or not v:
+                raise ModelSpecError(key, f"expected a list with one number per component, got {v!r}")
+            try:
+                arrays[key] = tuple(float(x) for x in v)
+            except (TypeError, ValueError):
+                raise ModelSpecError(key, f"expected numbers, got {v!r}") from None
+        if not len(arrays["weights"]) == len(arrays["means"]) == len(arrays["sigmas"]):
+            raise ModelSpecError("weights", "weights, means and sigmas need one entry per component")
+        for key in ("weights", "sigmas"):
+            if not all(x > 0 and x != float("inf") for x in arrays[key]):
+                raise ModelSpecError(key, f"must all be positive, got {list(arrays[key])}")
+        if not all(abs(x) != float("inf") and x == x for x in arrays["means"]):
+            raise ModelSpecError("means", f"must all be finite, got {list(arrays['means'])}")
+        return MaxMixture(arrays["weights"], arrays["means"], arrays["sigmas"])
+    k = _positive("k", spec["k"]) if "k" in spec else None
+    return ErrorModel(name, k)
+
+
+def is_gaussian(model) -> bool:
+    """True for None and the plain Gaussian (a factor that keeps its unweighted form)."""
+    return model is None or (isinstance(model, ErrorModel) and not model.robust)
+
+
+def as_m_estimator_model(model):
+    """The :class:`ErrorModel` of an m-estimator-type model (Switchable as its Geman-McClure twin); None for a mixture."""
+    if isinstance(model, Switchable):
+        return model.as_error_model()
+    if isinstance(model, ErrorModel):
+        return model
+    return None
+
+
+def mixture_component(model: MaxMixture, x: np.ndarray):
+    """(scale of sigma, mean in sigmas) of the component chosen at whitened residuals ``x`` (means/sigmas in units of the row's sigma)."""
+    _, m, s = model._arrays()
+    k = model.select(np.asarray(x, dtype=float))
+    return s[k], m[k]
+
+
+def model_weight(model, x) -> np.ndarray:
+    """Robust weight of whitened residuals ``x`` under any model (Gaussian 1; mixture ``1/s_k^2`` against a unit first component)."""
+    x = np.asarray(x, dtype=float)
+    if is_gaussian(model):
+        return np.ones_like(x)
+    if isinstance(model, MaxMixture):
+        return model.weight(x, 1.0)
+    return model.weight(x)
+
+
+def describe(model) -> str:
+    """One-line name of a model for logs and reports (``cauchy k=2.385``)."""
+    if is_gaussian(model):
+        return "gaussian"
+    if isinstance(model, Switchable):
+        return f"switchable xi={model.xi:g}"
+    if isinstance(model, MaxMixture):
+        return f"maxmixture weights={list(model.weights)} means={list(model.means_m)} sigmas={list(model.sigmas_m)}"
+    return f"{model.kernel} k={model.threshold:g}"

@@ -209,6 +209,7 @@ class MethodInput:
     odo_params: object | None
     position_dependent: bool
     imu_cache: dict
+    factor_rows: dict = field(default_factory=dict)  # method name -> {source: SourceCounts} of a graph method
 
 
 def _solve_wls(spec: MethodSpec, m: MethodInput) -> Solution:
@@ -224,21 +225,22 @@ def _solve_wls(spec: MethodSpec, m: MethodInput) -> Solution:
 
 
 def _solve_graph(spec: MethodSpec, m: MethodInput) -> Solution:
-    from fgnlos.graph import run_graph, run_graph_detailed
+    from fgnlos.graph import run_graph_detailed
 
     d = m.drive
     if spec.nlos == "reflector" and m.position_dependent:
-        sol = _graph_position_dependent(m.applied, spec.graph_method, m.graph_cfg, d)
+        res = _graph_position_dependent(m.applied, spec.graph_method, m.graph_cfg, d)
     elif m.odo_params is not None and spec.linked_epochs and d.odometry is not None:
         from fgnlos.io.odometry import OdometrySource
 
         src = OdometrySource(d.odometry, m.table.epoch_time_s, d.wls.pos_ecef_m, m.odo_params)
-        sol = run_graph_detailed(m.table, spec.graph_method, m.graph_cfg, init=d.wls, extra_sources=[src]).solution
+        res = run_graph_detailed(m.table, spec.graph_method, m.graph_cfg, init=d.wls, extra_sources=[src], per_row=False)
         n = src.n_rows.sum(axis=0)
         log.info("method %s: odometry rows: %d speed/standstill, %d turn, %d vertical", spec.name, n[0], n[1], n[2])
     else:
-        sol = run_graph(m.table, spec.graph_method, m.graph_cfg, init=d.wls)
-    return sol
+        res = run_graph_detailed(m.table, spec.graph_method, m.graph_cfg, init=d.wls, per_row=False)
+    m.factor_rows[spec.name] = res.sources
+    return res.solution
 
 
 def _graph_position_dependent(applied, method: str, graph_cfg: dict, drive: Drive) -> Solution:
@@ -260,7 +262,7 @@ def _graph_position_dependent(applied, method: str, graph_cfg: dict, drive: Driv
     prior = np.where(np.isfinite(wls.pos_ecef_m).all(axis=1)[:, None], wls.pos_ecef_m, t.ref_pos_ecef_m)
     rows = nlos_factor_rows(applied, anchor_ecef_m=drive.facade_anchor_ecef_m, rx_prior_ecef_m=prior)
     src = MirroredNlosSource(rows, len(t.epoch_idx), resolve_params(method, graph_cfg))
-    return run_graph_detailed(t, method, graph_cfg, init=wls, extra_sources=[src]).solution
+    return run_graph_detailed(t, method, graph_cfg, init=wls, extra_sources=[src], per_row=False)
 
 
 def _solve_ins(spec: MethodSpec, m: MethodInput) -> Solution:
@@ -300,8 +302,12 @@ def solve_method(spec: MethodSpec, drive: Drive, table: RangeTable, cfg: dict, a
 
 # ---------------------------------------------------------------- the loop
 
-def solve_drive(job: Job, drive: Drive, progress: bool = True, map_cache: dict | None = None) -> tuple[list[Solution], dict, list | None, dict]:
+def solve_drive(job: Job, drive: Drive, progress: bool = True, map_cache: dict | None = None,
+                factor_rows: dict | None = None) -> tuple[list[Solution], dict, list | None, dict]:
     """Every method of ``job`` on ``drive`` -> (solutions, NlosApplied per correction, facades, preprocess_s).
+
+    ``factor_rows`` (if given) receives, per graph method, its factor sources'
+    row counts (:class:`fgnlos.graph.engine.SourceCounts` by source name).
 
     With a building map (``map.buildings``) the ``_ne``/``_nc`` methods take their NLOS
     decisions from it inside the estimator, at its own linearisation point
@@ -347,7 +353,8 @@ def solve_drive(job: Job, drive: Drive, progress: bool = True, map_cache: dict |
         if bar is not None:
             bar.set_postfix_str(spec.name)
         a = applied.get(spec.nlos)
-        m = MethodInput(drive, drive.table if a is None else a.table, a, cfg, graph_cfg, odo_params, position_dependent, imu_cache)
+        m = MethodInput(drive, drive.table if a is None else a.table, a, cfg, graph_cfg, odo_params, position_dependent, imu_cache,
+                        {} if factor_rows is None else factor_rows)
         t0 = time.perf_counter()
         s0 = imu_cache.get("_s", 0.0)
         if bmap is not None and spec.nlos != "none":
@@ -404,6 +411,17 @@ def evaluate(dataset: str, solutions: list[Solution], truth: Truth | None, toler
     return errors, metrics
 
 
+def add_factor_rows(metrics: dict, factor_rows: dict) -> None:
+    """Per graph method, its sources' row counts into ``metrics["methods"][name]["factor_rows"]`` (docs/conventions.md)."""
+    from fgnlos.graph.engine import REJECT_WEIGHT
+
+    for name, sources in factor_rows.items():
+        entry = metrics["methods"].get(name)
+        if entry is None or sources is None:
+            continue
+        entry["factor_rows"] = {"reject_weight": REJECT_WEIGHT, "sources": {src: c.as_dict() for src, c in sorted(sources.items())}}
+
+
 def run_drive(job: Job, progress: bool = True) -> tuple[RunResult, Drive]:
     """Load the drive of a validated job, solve every method, evaluate."""
     from fgnlos.drives import load_drive
@@ -413,7 +431,8 @@ def run_drive(job: Job, progress: bool = True) -> tuple[RunResult, Drive]:
     for w in drive.warnings:
         print(f"warning: {w}")
     map_cache: dict = {}
-    sols, applied, facades, pre = solve_drive(job, drive, progress, map_cache)
+    factor_rows: dict = {}
+    sols, applied, facades, pre = solve_drive(job, drive, progress, map_cache, factor_rows)
     nlos_labels = {}
     if drive.nlos_truth is not None:
         from fgnlos.drives.sim import correction_name
@@ -423,6 +442,7 @@ def run_drive(job: Job, progress: bool = True) -> tuple[RunResult, Drive]:
         for corr, a in applied.items():
             nlos_labels[correction_name(corr)] = (a.table.nlos.flag[rows], truth_nlos[rows])
     errors, metrics = evaluate(drive.name, sols, drive.truth, drive.truth_tolerance_s, nlos_labels)
+    add_factor_rows(metrics, factor_rows)
     if drive.metrics_hook is not None:
         extra = drive.metrics_hook(drive, applied, cfg, pre)
         for name, more in extra.pop("nlos_extra", {}).items():

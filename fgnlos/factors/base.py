@@ -108,17 +108,150 @@ class FactorRows:
 
 
 class LinearRowDiagnostics:
-    """Rows in the epoch's stacked linear (Gaussian) factor: weight 1."""
+    """Rows in the epoch's stacked linear (Gaussian) factor: weight 1.
+
+    ``table_rows=False``: ``rows`` only count rows that are not table rows
+    (odometry, a height constraint); no per-row weight is stored for them.
+    """
 
     needs_values = False
 
-    def __init__(self, source: str, kind: str, rows, index: int):
-        self.source, self.kind = source, kind
+    def __init__(self, source: str, kind: str, rows, index: int, table_rows: bool = True):
+        self.source, self.kind, self.table_rows = source, kind, table_rows
         self.rows = np.asarray(rows, dtype=int)
         self.index = np.full(len(self.rows), int(index))
 
     def weights(self, state, values) -> np.ndarray:
         return np.ones(len(self.rows))
+
+
+class FixedWeights(LinearRowDiagnostics):
+    """Rows whose weight was fixed when they were built (a max-mixture component chosen at the linearisation point)."""
+
+    def __init__(self, source: str, kind: str, rows, index, weights, table_rows: bool = True):
+        super().__init__(source, kind, rows, 0, table_rows)
+        self.index = np.broadcast_to(np.asarray(index, dtype=int), self.rows.shape).copy()
+        self._w = np.asarray(weights, dtype=float)
+
+    def weights(self, state, values) -> np.ndarray:
+        return self._w
+
+
+class ExcludedRows:
+    """Rows a source left out of the epoch, with why (``cause``): counted per source, never weighed.
+
+    Reported through ``ctx.report`` like the used rows (``kind`` 'excluded').
+    """
+
+    kind = "excluded"
+    needs_values = False
+    table_rows = False
+
+    def __init__(self, source: str, cause: str, n: int):
+        self.source, self.cause, self.n = source, cause, int(n)
+        self.rows = np.zeros(0, dtype=int)
+        self.index = self.rows
+
+    def weights(self, state, values) -> np.ndarray:
+        return np.zeros(0)
+
+
+def report_excluded(ctx, source: str, causes: dict) -> None:
+    """Report ``cause -> count`` of rows ``source`` left out (zero counts are skipped)."""
+    for cause, n in causes.items():
+        if n:
+            ctx.report(ExcludedRows(source, cause, n))
+
+
+class RobustRows:
+    """Linear rows turned into robust native factors (:func:`rows_factor`).
+
+    Counted per scalar row, as the Gaussian rows are; the rows of one factor
+    share its weight, the model's weight of its whitened residual norm.
+    """
+
+    needs_values = True
+    table_rows = False
+
+    def __init__(self, source: str, kind: str, factors, sigmas, model, index, dims=None):
+        self.source, self.kind, self.factors, self.model = source, kind, factors, model
+        self.sigmas = np.asarray(sigmas, dtype=float)
+        self.dims = np.ones(len(factors), dtype=int) if dims is None else np.asarray(dims, dtype=int)
+        self.rows = np.arange(int(self.dims.sum()))
+        self.index = np.repeat(np.asarray(index, dtype=int), self.dims)
+
+    def weights(self, state, values) -> np.ndarray:
+        if values is None:
+            return np.full(len(self.rows), np.nan)
+        from fgnlos.error_models import model_weight
+
+        x = np.array([np.linalg.norm(f.unwhitenedError(values)) for f in self.factors]) / self.sigmas
+        return np.repeat(model_weight(self.model, x), self.dims)
+
+
+def _block_value(values, key: int, dim: int):
+    """A state of the position/velocity/clock graphs as an array: Point3/vector (dim 3), clock double, drift 1-vector."""
+    if dim == 3:
+        return values.atPoint3(key)
+    import gtsam
+
+    if chr(gtsam.Symbol(key).chr()) == "d":  # the drift: a 1-vector (fgnlos.graph.sources.drift_key)
+        return values.atVector(key)
+    return np.array([values.atDouble(key)])
+
+
+def mixture_rows(rows: LinearRows, model, x0: dict):
+    """Rows of a max-mixture model (means/sigmas in units of the rows' sigma), component chosen per row at ``x0``.
+
+    Returns (pre-whitened LinearRows with sigma 1, the rows' weights ``1/s_k^2``):
+    row ``i`` becomes ``(A_i x - rhs_i - mu_k sigma) / (s_k sigma)``. The choice
+    is made once, at the linearisation point the rows are built at (GTSAM has
+    no native max-mixture; a linear factor cannot re-choose it).
+    """
+    from fgnlos.error_models import mixture_component
+
+    r = -np.asarray(rows.rhs, dtype=float)
+    for key, A in rows.blocks:
+        x = np.asarray(x0[key], dtype=float).reshape(-1)
+        r = r + (A @ x if A.shape[1] > 1 else A[:, 0] * x[0])
+    sigma = float(rows.sigma)
+    s, mu = mixture_component(model, r / sigma)
+    w = 1.0 / (s * sigma)
+    blocks = [(key, A * w[:, None]) for key, A in rows.blocks]
+    return LinearRows(blocks, (rows.rhs + mu * sigma) * w, 1.0), 1.0 / s**2
+
+
+def rows_factor(rows: LinearRows, model):
+    """One native robust factor of linear rows ``sum_i A_i x_i = rhs`` under an m-estimator-type model.
+
+    A linear Gaussian factor cannot carry an m-estimator, so the rows become a
+    GTSAM ``CustomFactor`` (error ``sum A_i x_i - rhs``, Jacobians ``A_i``)
+    with the model's robust noise over ``Isotropic(m, sigma)``: the kernel
+    acts on the norm of the whitened rows. Used only when a config gives a
+    robust model to a linear-row kind (motion, odometry, height, a user's
+    source); the Python callback costs 0.1-0.5 ms per factor (docs/facts.md).
+    """
+    import gtsam
+
+    from fgnlos.error_models import as_m_estimator_model
+
+    keys = [int(k) for k, _ in rows.blocks]
+    mats = [np.asarray(A, dtype=float) for _, A in rows.blocks]
+    rhs = np.asarray(rows.rhs, dtype=float)
+    m = len(rhs)
+    em = as_m_estimator_model(model)
+    noise = gtsam.noiseModel.Robust.Create(em.m_estimator(), gtsam.noiseModel.Isotropic.Sigma(m, float(rows.sigma)))
+
+    def error(this, values, H):
+        e = -rhs.copy()
+        for key, A in zip(keys, mats):
+            e = e + A @ np.asarray(_block_value(values, key, A.shape[1]), dtype=float).reshape(-1)
+        if H is not None:
+            for i, A in enumerate(mats):
+                H[i] = A
+        return e
+
+    return gtsam.CustomFactor(noise, gtsam.KeyVector(keys), error)
 
 
 def linear_factor(items, lin, x0: dict, eliminate=()):
@@ -190,3 +323,37 @@ ONE = np.ones((1, 1))
 I3 = np.eye(3)
 Z1 = np.zeros(1)
 Z3 = np.zeros(3)
+
+
+def add_rows(ctx, source: str, kind: str, items: list, model, table_rows: bool = False) -> None:
+    """Put linear rows of ``source`` into the epoch under ``model`` and report them.
+
+    Gaussian (None): into the epoch's linear factor, weight 1. An
+    m-estimator-type model: one robust native factor per item
+    (:func:`rows_factor`). A max-mixture: re-whitened rows in the linear
+    factor, component chosen at ``ctx.x0`` (:func:`mixture_rows`).
+    """
+    if not items:
+        return
+    from fgnlos.error_models import MaxMixture, is_gaussian
+
+    n = sum(len(r.rhs) for r in items)
+    if is_gaussian(model):
+        ctx.linear.extend(items)
+        ctx.report(LinearRowDiagnostics(source, kind, np.arange(n), ctx.graph.size(), table_rows))
+        return
+    if isinstance(model, MaxMixture):
+        ws = []
+        for rows in items:
+            r, w = mixture_rows(rows, model, ctx.x0)
+            ctx.linear.append(r)
+            ws.append(w)
+        ctx.report(FixedWeights(source, kind, np.arange(n), ctx.graph.size(), np.concatenate(ws), table_rows))
+        return
+    i0, factors = ctx.graph.size(), []
+    for rows in items:
+        f = rows_factor(rows, model)
+        factors.append(f)
+        ctx.graph.add(f)
+    ctx.report(RobustRows(source, kind, factors, [r.sigma for r in items], model, np.arange(i0, i0 + len(factors)),
+                          [len(r.rhs) for r in items]))

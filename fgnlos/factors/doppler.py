@@ -15,8 +15,8 @@ import numpy as np
 from fgnlos.gnss.constants import OMEGA_EARTH_RADPS, SPEED_OF_LIGHT_MPS
 from fgnlos.gnss.geometry import geometric_range
 
-from .base import FactorRows, LinearRowDiagnostics, LinearRows
-from fgnlos.error_models import m_estimator, noise
+from .base import FactorRows, FixedWeights, LinearRowDiagnostics, LinearRows, mixture_rows, report_excluded
+from fgnlos.error_models import MaxMixture, as_m_estimator_model, noise
 
 
 def doppler_rows(sat_pos_ecef_m, sat_vel_ecef_mps, lin_pos_ecef_m, lambda_doppler_mps, sat_drift_sps, dt_s, los=None):
@@ -62,29 +62,49 @@ class DopplerSource:
     ``DopplerFactor``'s linearisation): 15-20 native DopplerFactors per
     epoch cost more in iSAM2 than all pseudoranges. A robust Doppler model
     keeps one ``DopplerFactor`` per row (a robust model needs a nonlinear
-    factor). ``params``: ``doppler_kernel``, ``threshold(kernel)``,
-    ``doppler_sigma_mps``.
+    factor). A max-mixture model keeps the linear rows, each re-whitened
+    with the component chosen at the linearisation point
+    (:func:`fgnlos.factors.base.mixture_rows`). ``params``:
+    ``error_model('doppler')``, ``doppler_sigma_mps``.
+
+    Excluded rows (of the epoch's valid pseudorange rows): ``no_doppler``
+    (no finite Doppler, wavelength or satellite velocity), ``chain_start``
+    (no previous epoch to difference the clock with), ``clock_jump`` (the
+    constellation's clock is not tied to the previous epoch).
     """
 
     name = "doppler"
 
     def __init__(self, params):
-        self.estimator = m_estimator(params.doppler_kernel, params.threshold(params.doppler_kernel))
+        model = params.error_model("doppler")
+        self.mixture = model if isinstance(model, MaxMixture) else None
+        em = as_m_estimator_model(model)
+        self.estimator = None if em is None else em.m_estimator()
         self.sigma = float(params.doppler_sigma_mps)
         self._model = noise(self.sigma, self.estimator) if self.estimator is not None else None
 
     def add(self, ctx) -> None:
-        if ctx.prev is None or ctx.keys.v is None:
+        if ctx.keys.v is None:
             return
         t = ctx.table
-        rows = ctx.rows[ctx.doppler_ok[ctx.rows]]
+        ok = ctx.doppler_ok[ctx.rows]
+        rows = ctx.rows[ok]
+        if ctx.prev is None:
+            report_excluded(ctx, self.name, {"no_doppler": len(ok) - len(rows), "chain_start": len(rows)})
+            return
+        n_no = len(ok) - len(rows)
         if len(rows) == 0:
+            report_excluded(ctx, self.name, {"no_doppler": n_no})
             return
         sys = t.sat[rows].astype("<U1")
         unlinked = [s for s in ctx.keys.clocks if not ctx.linked.get(s, False)]
+        n_jump = 0
         if unlinked:
             keep = ~np.isin(sys, unlinked)
+            n_jump = len(rows) - int(keep.sum())
             rows, sys = rows[keep], sys[keep]
+        if n_no or n_jump:
+            report_excluded(ctx, self.name, {"no_doppler": n_no, "clock_jump": n_jump})
         if len(rows) == 0:
             return
         dt = float(ctx.dt_s)
@@ -106,6 +126,17 @@ class DopplerSource:
             return
         A_v, a_clk, rhs = doppler_rows(t.sat_pos_ecef_m[rows], t.sat_vel_ecef_mps[rows], ctx.lin_pos_ecef_m,
                                        t.doppler_hz[rows] * t.wavelength_m[rows], drift, dt, ctx.los_at(rows))
+        if self.mixture is not None:
+            L, order = [], []
+            _per_system(L, sys, ctx.keys.v, ctx.prev.clocks, ctx.keys.clocks, A_v, a_clk, rhs, self.sigma)
+            ws = []
+            for item, s in zip(L, sorted(set(sys.tolist()))):
+                r, w = mixture_rows(item, self.mixture, ctx.x0)
+                ctx.linear.append(r)
+                ws.append(w)
+                order.append(rows[sys == s])
+            ctx.report(FixedWeights(self.name, "doppler", np.concatenate(order), ctx.graph.size(), np.concatenate(ws)))
+            return
         _per_system(ctx.linear, sys, ctx.keys.v, ctx.prev.clocks, ctx.keys.clocks, A_v, a_clk, rhs, self.sigma)
         # the epoch's linear factor, appended after all sources, is the next factor of the graph
         ctx.report(LinearRowDiagnostics(self.name, "doppler", rows, ctx.graph.size()))

@@ -2,8 +2,11 @@
 
 The worked example of docs/extending.md: a new factor kind is this one file.
 It uses only the factor-source protocol (:mod:`fgnlos.factors.base`) and
-reaches an estimator through ``extra_sources``
-(:func:`fgnlos.graph.run_graph_detailed`); no estimator code knows it.
+reaches an estimator from the config (``graph.factors: [{kind: height,
+height_m: ..., sigma_m: ...}]``, :mod:`fgnlos.factors.registry`) or through
+``extra_sources`` (:func:`fgnlos.graph.run_graph_detailed`); no estimator
+code knows it. Its error model is ``graph.error_models.height`` (Gaussian
+by default).
 
 Model, for the ECEF position state ``x`` of :mod:`fgnlos.graph`: the
 geodetic height ``h(x) = height_m`` with sigma ``sigma_m``. Linearised at the
@@ -21,7 +24,7 @@ import numpy as np
 
 from fgnlos.gnss.geometry import ecef_to_geodetic_rad
 
-from .base import LinearRows
+from .base import LinearRowDiagnostics, LinearRows
 
 
 class HeightSource:
@@ -46,4 +49,5 @@ class HeightSource:
         lat, lon, h = ecef_to_geodetic_rad(x0)
         up = np.array([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], dtype=float)
         ctx.linear.append(LinearRows([(ctx.keys.x, up[None, :])], np.array([up @ x0 + self.height_m - float(h)]), self.sigma_m))
+        ctx.report(LinearRowDiagnostics(self.name, "height", np.zeros(1, dtype=int), ctx.graph.size(), table_rows=False))
         self.n_rows += 1

@@ -12,8 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import FactorRows
-from fgnlos.error_models import m_estimator, noise
+from fgnlos.gnss.geometry import geometric_range
+
+from .base import FactorRows, FixedWeights
+from .pseudorange import mixture_pseudoranges
+from fgnlos.error_models import MaxMixture, as_m_estimator_model, noise
 
 
 class MirroredNlosSource:
@@ -21,8 +24,8 @@ class MirroredNlosSource:
 
     n_table_rows : number of rows of the table the graph runs on (the rows of
         ``factor_rows.rows`` index it).
-    params : the graph's GraphParams (its kernel/threshold make the factors
-        robust like the plain pseudorange factors).
+    params : the graph's GraphParams: ``error_model('nlos_mirrored')`` (by
+        default the plain pseudorange factors' model).
     The rows it handles are marked in ``ctx.claimed`` so the plain
     pseudorange source skips them; ``n_factors`` counts what was added.
     """
@@ -39,7 +42,10 @@ class MirroredNlosSource:
         self.sat_m[r] = factor_rows.sat_pos_ecef_m
         self.sigma_m = np.full(n_table_rows, np.nan)
         self.sigma_m[r] = factor_rows.sigma_m
-        self.estimator = m_estimator(params.kernel, params.threshold(params.kernel))
+        model = params.error_model("nlos_mirrored")
+        self.mixture = model if isinstance(model, MaxMixture) else None
+        em = as_m_estimator_model(model)
+        self.estimator = None if em is None else em.m_estimator()
         self.n_factors = 0
 
     def add(self, ctx) -> None:
@@ -50,12 +56,21 @@ class MirroredNlosSource:
             return
         systems = ctx.table.sat[rows].astype("<U1")
         i0, factors = ctx.graph.size(), []
-        for r, s in zip(rows.tolist(), systems.tolist()):
-            f = gtsam.PseudorangeFactor(ctx.keys.x, ctx.keys.clocks[s], float(self.pr_m[r]), self.sat_m[r], 0.0,
-                                        noise(float(self.sigma_m[r]), self.estimator))
+        pr, sigma = self.pr_m[rows], self.sigma_m[rows]
+        if self.mixture is not None:
+            rng = geometric_range(self.sat_m[rows], ctx.lin_pos_ecef_m)[0]
+            b = np.array([ctx.init_state.clocks[s] for s in systems.tolist()])
+            sigma, pr, w = mixture_pseudoranges(self.mixture, rng, b, pr, sigma)
+        for j, (r, s) in enumerate(zip(rows.tolist(), systems.tolist())):
+            f = gtsam.PseudorangeFactor(ctx.keys.x, ctx.keys.clocks[s], float(pr[j]), self.sat_m[r], 0.0,
+                                        noise(float(sigma[j]), self.estimator))
             factors.append(f)
             ctx.graph.add(f)
-        ctx.report(FactorRows(self.name, "nlos_mirrored", rows, factors, self.sigma_m[rows], self.estimator, np.arange(i0, i0 + len(rows))))
+        index = np.arange(i0, i0 + len(rows))
+        if self.mixture is not None:
+            ctx.report(FixedWeights(self.name, "nlos_mirrored", rows, index, w))
+        else:
+            ctx.report(FactorRows(self.name, "nlos_mirrored", rows, factors, sigma, self.estimator, index))
         ctx.claimed[rows] = True
         ctx.n_used += len(rows)
         self.n_factors += len(rows)

@@ -84,10 +84,11 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from fgnlos.error_models import MaxMixture, is_gaussian
 from fgnlos.errors import ConfigError
 from fgnlos.frames import ecef_R_enu
 
-from .base import LinearRows, linear_factor
+from .base import FixedWeights, LinearRowDiagnostics, LinearRows, RobustRows, add_rows, linear_factor, mixture_rows, report_excluded, rows_factor
 
 
 @dataclass(frozen=True)
@@ -253,6 +254,7 @@ class OdometrySource:
     """
 
     name = "odometry"
+    applies_error_model = True  # its rows take ``error_model('odometry')`` here (the turn row is a factor of its own)
 
     def __init__(self, odometry, epoch_time_s, init_pos_ecef_m, params: OdometryParams | None = None):
         self.p = params or OdometryParams()
@@ -293,6 +295,20 @@ class OdometrySource:
                             np.stack([z, cl, sl], -1)], axis=1)
 
     def add(self, ctx) -> None:
+        """The epoch's rows under the odometry's error model; reported (not table rows), with the rows left out by cause.
+
+        Excluded (one per row not added): ``not_covered`` (the odometry does
+        not span the epoch pair), ``no_heading`` (no reference heading in the
+        drive), ``turn_outside_window`` (the turn row's first epoch leaves the
+        window in this update).
+        """
+        items, excluded = [], {}
+        model = ctx.params.error_model(self.name)
+        self._add(ctx, items, excluded, model)
+        add_rows(ctx, self.name, "odometry", items, model)
+        report_excluded(ctx, self.name, excluded)
+
+    def _add(self, ctx, items: list, excluded: dict, model) -> None:
         last, self._last = self._last, None
         if ctx.params.mode == "snapshot" or self._R is None:
             return
@@ -304,10 +320,12 @@ class OdometrySource:
         ta, tb = self.epoch_time_s[j], self.epoch_time_s[k]
         if j == k - 1:
             if not self._covered[j]:
+                excluded["not_covered"] = 1
                 return
             D, Sv, S_w_mid = self._D_ep[j : k + 1], self._Sv_ep[j : k + 1], float(self._Sw_mid[j])
         else:
             if not self.track.covers(ta, tb):
+                excluded["not_covered"] = 1
                 return
             D, _, Sv, _ = self.track.at(np.array([ta, tb]))
             S_w_mid = float(self.track.at(0.5 * (ta + tb))[3])
@@ -324,21 +342,22 @@ class OdometrySource:
             else:
                 d_enu, extra = np.array([0.0, 0.0, dD[2]]), L
             sig = float(max(sv[0], sv[1], sv[2])) + extra + 1e-3
-            ctx.linear.append(LinearRows([(xa, -_I3), (xb, _I3)], R @ d_enu, sig))
+            items.append(LinearRows([(xa, -_I3), (xb, _I3)], R @ d_enu, sig))
             self.n_rows[k, 0] += 3
             return
         if not np.isfinite(off):
+            excluded["no_heading"] = 1
             return  # no heading reference anywhere in the drive: no direction for the rows
         yaw_dr = float(np.arctan2(dD[1], dD[0]))
         yaw = yaw_dr + off
         u_en = np.array([np.cos(yaw), np.sin(yaw)])
         a = R[:, :2] @ u_en  # ECEF row of the along-chord component
-        ctx.linear.append(LinearRows([(xa, -a[None]), (xb, a[None])], np.array([L]), float(sv[0])))
+        items.append(LinearRows([(xa, -a[None]), (xb, a[None])], np.array([L]), float(sv[0])))
         self.n_rows[k, 0] += 1
         if p.vertical:
             up = R[:, 2]
             sig_up = float(np.hypot(sv[2], p.grade_sigma * L)) + 1e-3
-            ctx.linear.append(LinearRows([(xa, -up[None]), (xb, up[None])], np.array([dD[2]]), sig_up))
+            items.append(LinearRows([(xa, -up[None]), (xb, up[None])], np.array([dD[2]]), sig_up))
             self.n_rows[k, 2] += 1
         x0a = np.asarray(ctx.x0.get(xa, last.x0 if last is not None else here.x0), dtype=float)
         g = R[:, :2] @ (np.array([-u_en[1], u_en[0]]) / L)  # d yaw(c) / d c in ECEF: perp(u)/L
@@ -350,6 +369,7 @@ class OdometrySource:
         if ctx.params.mode == "window":
             t_c = self.epoch_time_s[_key_index(key_c)] - self.epoch_time_s[0]
             if ctx.t_s - t_c > ctx.params.lag_s - 1e-6:
+                excluded["turn_outside_window"] = 1
                 return  # x_{k-2} leaves the smoother in this update
         # yaw(c_k) - yaw(c_{k-1}) = dtheta, linearised at the reference chords (g . c0 = 0)
         rhs = _wrap((yaw_dr - last.yaw_dr) - (yaw - last.yaw_ref))
@@ -361,7 +381,19 @@ class OdometrySource:
         lin.insertPoint3(xa, x0a)
         lin.insertPoint3(xb, here.x0)
         row = LinearRows([(xb, g[None]), (xa, -(g + last.g_ecef)[None]), (key_c, last.g_ecef[None])], np.array([rhs]), sig)
-        ctx.graph.add(linear_factor([row], lin, {key_c: x0_c, xa: x0a, xb: here.x0}))
+        x0 = {key_c: x0_c, xa: x0a, xb: here.x0}
+        i = ctx.graph.size()
+        if is_gaussian(model):
+            ctx.graph.add(linear_factor([row], lin, x0))
+            ctx.report(LinearRowDiagnostics(self.name, "odometry", np.zeros(1, int), i, table_rows=False))
+        elif isinstance(model, MaxMixture):  # the component chosen at the reference chords
+            r, w = mixture_rows(row, model, x0)
+            ctx.graph.add(linear_factor([r], lin, x0))
+            ctx.report(FixedWeights(self.name, "odometry", np.zeros(1, int), i, w, table_rows=False))
+        else:
+            f = rows_factor(row, model)
+            ctx.graph.add(f)
+            ctx.report(RobustRows(self.name, "odometry", [f], [sig], model, [i]))
         self.n_rows[k, 1] += 1
 
 

@@ -14,9 +14,41 @@ import numpy as np
 from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
 from fgnlos.gnss.geometry import geometric_range
 
-from fgnlos.error_models import m_estimator, noise, weight_fn
+from fgnlos.error_models import MaxMixture, as_m_estimator_model, m_estimator, mixture_component, noise, weight_fn
+
+from .base import FixedWeights, report_excluded
 
 C = SPEED_OF_LIGHT_MPS
+# why a table row is not a pseudorange factor (counted per epoch, reported as excluded rows)
+EXCLUDED_CAUSES = ("nlos_excluded", "unusable", "not_finite")
+
+
+def excluded_counts(table, valid: np.ndarray) -> np.ndarray:
+    """(E, 3) rows per epoch left out, by :data:`EXCLUDED_CAUSES`.
+
+    ``nlos_excluded``: unusable and flagged NLOS (an ``_ne`` method's exclusion);
+    ``unusable``: the other unusable rows (elevation or C/N0 mask, no valid
+    ephemeris); ``not_finite``: usable but a NaN pseudorange, satellite
+    position or sigma (``valid``: the estimator's usable-and-finite rows).
+    """
+    E = table.n_epochs
+    usable = np.asarray(table.usable, dtype=bool)
+    flag = np.asarray(table.nlos.flag, dtype=bool)
+    ep = table.epoch_idx
+    masks = (~usable & flag, ~usable & ~flag, usable & ~valid)
+    return np.stack([np.bincount(ep[m], minlength=E) for m in masks], axis=1) if len(ep) else np.zeros((E, 3), int)
+
+
+def mixture_pseudoranges(model: MaxMixture, rng_m, clock_s, pr_m, sigma_m):
+    """(sigma, pseudorange, weight) of each row under a max-mixture, component chosen at the linearisation point.
+
+    The mixture is on the whitened residual ``x = (range + c b - pr) / sigma``
+    (means and sigmas in units of the row's sigma); component ``k`` makes the
+    row ``(x - mu_k) / s_k``: sigma ``s_k sigma``, pseudorange ``pr + mu_k sigma``.
+    """
+    x = (np.asarray(rng_m) + C * np.asarray(clock_s) - pr_m) / sigma_m
+    s, mu = mixture_component(model, x)
+    return sigma_m * s, pr_m + mu * sigma_m, 1.0 / s**2
 
 
 class PlainPseudoranges:
@@ -54,12 +86,26 @@ class PseudorangeSource:
     name = "pseudorange"
 
     def __init__(self, params):
-        self.estimator = m_estimator(params.kernel, params.threshold(params.kernel))
-        self.weight = weight_fn(params.kernel, params.threshold(params.kernel))
+        model = params.error_model("pseudorange")
+        self.mixture = model if isinstance(model, MaxMixture) else None
+        em = as_m_estimator_model(model)
+        self.estimator = None if em is None else em.m_estimator()
+        self.weight = None if em is None else em.weight_fn()
+        self._excluded = None  # (table, (E,3) counts of excluded rows)
+
+    def _report_excluded(self, ctx) -> None:
+        if ctx.valid is None:
+            return
+        if self._excluded is None or self._excluded[0] is not ctx.table:
+            self._excluded = (ctx.table, excluded_counts(ctx.table, ctx.valid))
+        n = self._excluded[1][ctx.k]
+        if n.any():
+            report_excluded(ctx, self.name, dict(zip(EXCLUDED_CAUSES, n.tolist())))
 
     def add(self, ctx) -> None:
         import gtsam
 
+        self._report_excluded(ctx)
         t = ctx.table
         rows = ctx.rows[~ctx.claimed[ctx.rows]]
         sys = t.sat[rows].astype("<U1").tolist()
@@ -69,9 +115,17 @@ class PseudorangeSource:
         pr = ctx.pr_m[rows]
         graph = ctx.graph
         i = graph.size()
-        for j, (s, sg, p) in enumerate(zip(sys, sigma.tolist(), pr.tolist())):
-            graph.add(gtsam.PseudorangeFactor(xk, clocks[s], p, sat[j], 0.0, noise(sg, est)))
-        ctx.report(PlainPseudoranges(self.name, rows, sys, np.arange(i, i + len(rows)), sat, pr, sigma, self.weight))
+        if self.mixture is not None:
+            rng = ctx.rng[np.searchsorted(ctx.los_rows, rows)] if ctx.rng is not None else geometric_range(sat, ctx.lin_pos_ecef_m)[0]
+            b = np.array([ctx.init_state.clocks[s] for s in sys])
+            sigma, pr, w = mixture_pseudoranges(self.mixture, rng, b, pr, sigma)
+            for j, (s, sg, p) in enumerate(zip(sys, sigma.tolist(), pr.tolist())):
+                graph.add(gtsam.PseudorangeFactor(xk, clocks[s], p, sat[j], 0.0, noise(sg)))
+            ctx.report(FixedWeights(self.name, "pseudorange", rows, np.arange(i, i + len(rows)), w))
+        else:
+            for j, (s, sg, p) in enumerate(zip(sys, sigma.tolist(), pr.tolist())):
+                graph.add(gtsam.PseudorangeFactor(xk, clocks[s], p, sat[j], 0.0, noise(sg, est)))
+            ctx.report(PlainPseudoranges(self.name, rows, sys, np.arange(i, i + len(rows)), sat, pr, sigma, self.weight))
         ctx.claimed[rows] = True
         ctx.n_used += len(rows)
 

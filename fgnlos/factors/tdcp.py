@@ -52,11 +52,11 @@ from __future__ import annotations
 import numpy as np
 
 from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
-from fgnlos.gnss.cycle_slip import SlipParams, TdcpPairs, detect_slips, range_jacobian
+from fgnlos.gnss.cycle_slip import CAUSES, SlipParams, TdcpPairs, detect_slips, range_jacobian
 from fgnlos.gnss.geometry import geometric_range
 from fgnlos.gnss.types import RangeTable
 
-from .base import LinearRowDiagnostics, LinearRows
+from .base import LinearRowDiagnostics, LinearRows, report_excluded
 
 _SYSTEMS = "GCERJISL"  # index of a constellation in tdcp_clock_key
 
@@ -68,8 +68,11 @@ def tdcp_clock_key(system: str, k: int) -> int:
 
 def slip_params(p) -> SlipParams:
     """The cycle-slip settings of a graph configuration (the ``tdcp_*`` fields of a GraphParams)."""
-    kernel = p.kernel if p.tdcp_kernel == "auto" else p.tdcp_kernel
-    thr = p.threshold(kernel) if kernel != "none" else None
+    from fgnlos.error_models import as_m_estimator_model
+
+    em = as_m_estimator_model(p.error_model("tdcp"))  # Switchable: its Geman-McClure twin; a mixture is refused by the config
+    kernel = em.kernel
+    thr = em.threshold if kernel != "none" else None
     return SlipParams(
         sigma_m=p.tdcp_sigma_m, max_dt_s=p.tdcp_max_dt_s, doppler_tol_cyc=p.tdcp_doppler_tol_cyc,
         reject_sigma=p.tdcp_reject_sigma, use_half_cycle=p.tdcp_use_half_cycle, nlos=p.tdcp_nlos,
@@ -106,6 +109,7 @@ class TdcpSource:
         g_start = np.flatnonzero(np.r_[True, (ep[1:] != ep[:-1]) | (s_idx[1:] != s_idx[:-1])]) if len(rows) else np.zeros(0, np.int64)
         g_end = np.r_[g_start[1:], len(rows)].astype(np.int64)
         big = g_end - g_start >= 2
+        self._single = np.bincount(ep[g_start[~big]], minlength=E) if len(rows) else np.zeros(E, np.int64)
         g_start, g_end = g_start[big], g_end[big]
         g_ep, g_sys = ep[g_start], sys[g_start]
         self._g = (g_start, g_end, g_sys, (ord("t") << 56) | (8 * g_ep + s_idx[g_start]))  # keys as gtsam.symbol('t', 8k + s)
@@ -119,6 +123,13 @@ class TdcpSource:
                 with np.errstate(invalid="ignore"):
                     cons[m] = np.abs(a_[g_ep[m]] - b_[g_ep[m]]) < tol
         self._g_tie = cons
+        # excluded rows per epoch: the slip tests' causes (fgnlos.gnss.cycle_slip.CAUSES) of the epoch's table rows,
+        # and valid rows alone in their constellation (a single row only determines its own clock change)
+        cause = np.asarray(pr.cause, dtype=np.int64)
+        bad = cause != 0
+        self._excluded = np.zeros((E, len(CAUSES) + 1), dtype=np.int64)
+        np.add.at(self._excluded, (table.epoch_idx[bad].astype(np.int64), cause[bad]), 1)
+        self._excluded[:, -1] = self._single
         self._row_bounds = np.searchsorted(ep, np.arange(E + 1))
         self._g_bounds = np.searchsorted(g_ep, np.arange(E + 1))
         self._last = None  # (k, rows, range, los) of the previous epoch's context
@@ -133,12 +144,23 @@ class TdcpSource:
                 return cached[1][i], cached[2][i]
         return geometric_range(sat_pos[rows], x0)
 
+    def _report_excluded(self, ctx, k: int, chained: bool) -> None:
+        n = self._excluded[k]
+        if not chained:  # no pair with the previous epoch in this graph: every valid row is left out
+            report_excluded(ctx, self.name, {"chain_break": int(self._row_bounds[k + 1] - self._row_bounds[k])})
+            n = n.copy()
+            n[-1] = 0
+        if n.any():
+            report_excluded(ctx, self.name, dict(zip(CAUSES[1:] + ("single_in_system",), n[1:].tolist())))
+
     def add(self, ctx) -> None:
         last, here = self._last, (ctx.k, ctx.los_rows, ctx.rng, ctx.los)
         self._last = here
         k = ctx.k
         if ctx.prev is None or ctx.prev.k != k - 1 or ctx.prev_state is None:
+            self._report_excluded(ctx, k, False)
             return
+        self._report_excluded(ctx, k, True)
         ga, gb = self._g_bounds[k], self._g_bounds[k + 1]
         if ga == gb:
             return

@@ -14,6 +14,7 @@ Configurations, selected by method name (:func:`parse_method`):
 
 Entry point: :func:`run_graph`. A new factor type is a
 :class:`~fgnlos.factors.base.FactorSource` (see that module's docstring)
+named in the config's ``graph.factors`` (:mod:`fgnlos.factors.registry`) or
 passed to :func:`run_graph_detailed` as ``extra_sources``.
 
 GTSAM is imported only when an estimator runs: ``parse_method`` and the

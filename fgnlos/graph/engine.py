@@ -14,11 +14,22 @@ from fgnlos.gnss.geometry import geometric_range
 from fgnlos.gnss.types import RangeTable, Solution
 
 from .params import GraphParams
-from fgnlos.factors.base import FactorRows
+from fgnlos.factors.base import FactorRows, LinearRowDiagnostics, add_rows
+from fgnlos.error_models import is_gaussian
 
 from .sources import DopplerSource, EpochContext, EpochKeys, MotionSource, PseudorangeSource, clock_key, drift_key, linear_factor, pos_key, vel_key
 
 C = SPEED_OF_LIGHT_MPS
+# Final robust weight below which a row counts as rejected: it carries less than a tenth of the
+# information its sigma states (effective sigma sigma/sqrt(w) more than 3.2 times the stated one).
+# A 3-sigma outlier test would remove such rows: Cauchy (k 2.385) gives it beyond 7.2 sigma, Huber
+# (k 1.345) beyond 13.5 sigma, Geman-McClure (k 2) beyond 2.6 sigma, Tukey 0 beyond 4.69 sigma.
+# Rows with weight < 0.5 stay counted as down-weighted (Solution.n_downweighted).
+REJECT_WEIGHT = 0.1
+DOWN_WEIGHT = 0.5
+# kinds whose sources apply their error model themselves (native robust factors, IRLS); so do sources with
+# ``applies_error_model = True`` (odometry). The engine gives the others' linear rows their kind's model.
+_OWN_MODELS = ("pseudorange", "nlos_mirrored", "doppler", "tdcp")
 BRIDGED = "bridged: no usable satellites"  # status of an epoch solved by the motion model alone (position kept)
 
 
@@ -196,6 +207,9 @@ class Builder:
             if params.use_doppler and params.motion == "cv":
                 self.sources.append(DopplerSource(params))
         self.claimed = np.zeros(len(prep.pr_m), dtype=bool)
+        # the configured models of the linear-row kinds (motion, odometry, height, user sources)
+        self.row_models = [None if src.name in _OWN_MODELS or getattr(src, "applies_error_model", False)
+                           or is_gaussian(params.error_model(src.name)) else params.error_model(src.name) for src in self.sources]
 
     def epoch(self, k: int, guess: State, prev: EpochKeys | None = None, dt: float | None = None, prev_state: State | None = None, prev_values=None):
         """Build epoch k. ``guess`` is the prediction (or the fix at a chain start).
@@ -229,7 +243,7 @@ class Builder:
         ctx = EpochContext(
             table=prep.table, params=p, k=k, t_s=float(prep.t_s[k]), dt_s=dt, rows=prep.rows[k], pr_m=prep.pr_m,
             doppler_ok=prep.doppler_ok, keys=keys, prev=prev, linked=linked, lin_pos_ecef_m=np.asarray(guess.pos, dtype=float),
-            claimed=self.claimed, prev_state=prev_state, prev_values=prev_values,
+            claimed=self.claimed, prev_state=prev_state, prev_values=prev_values, valid=prep.valid,
         )
         if geom is not None:
             ctx.los_rows, ctx.rng, ctx.los = rows_k, geom[0], geom[1]  # rows_k is sorted (epoch_rows keeps table order)
@@ -261,14 +275,34 @@ class Builder:
             for s, key in prev.clocks.items():
                 x0[key] = prev_state.clocks[s]
         ctx.stamps.update({key: ctx.t_s for key in stamps})
-        for src in self.sources:
-            src.add(ctx)
+        for src, model in zip(self.sources, self.row_models):
+            if model is None:
+                src.add(ctx)
+            else:
+                _add_with_model(src, model, ctx)
         if ctx.linear:
             lin = gtsam.Values(ctx.values)
             if prev_values is not None:
                 lin.insert(prev_values)
             ctx.graph.add(linear_factor(ctx.linear, lin, x0, ctx.eliminate))
         return ctx, init
+
+
+def _add_with_model(src, model, ctx) -> None:
+    """Run ``src`` and give the linear rows it added the error model of its kind (:func:`fgnlos.factors.base.add_rows`).
+
+    For sources that do not apply an error model themselves (motion, height,
+    a user's source): their weight-1 report of those rows is replaced by the
+    model's.
+    """
+    n_lin, n_diag = len(ctx.linear), len(ctx.diagnostics)
+    src.add(ctx)
+    new = ctx.linear[n_lin:]
+    if not new:
+        return
+    del ctx.linear[n_lin:]
+    ctx.diagnostics[n_diag:] = [g for g in ctx.diagnostics[n_diag:] if type(g) is not LinearRowDiagnostics]
+    add_rows(ctx, src.name, src.name, new, model)
 
 
 def read_state(values, keys: EpochKeys) -> State:
@@ -290,6 +324,31 @@ class _FinalState:
 # ``values`` argument of Output.record: the state given is the final estimate, but there is no
 # gtsam.Values of it (the window smoother reads its states key by key: 40 us per epoch less).
 FINAL_STATE = _FinalState()
+
+
+@dataclass
+class SourceCounts:
+    """Rows of one factor source over a run (the epochs the estimator built).
+
+    ``used``: rows it put into the graph; ``downweighted``/``rejected``: of
+    those, rows whose robust weight at the final estimate is below
+    :data:`DOWN_WEIGHT` (0.5) / :data:`REJECT_WEIGHT` (0.1); ``excluded``:
+    cause -> rows it left out (not in the graph at all).
+    """
+
+    used: int = 0
+    downweighted: int = 0
+    rejected: int = 0
+    excluded: dict = field(default_factory=dict)
+
+    @property
+    def n_excluded(self) -> int:
+        return int(sum(self.excluded.values()))
+
+    def as_dict(self) -> dict:
+        """The ``metrics.json`` form (docs/conventions.md)."""
+        return {"used": int(self.used), "downweighted": int(self.downweighted), "rejected_weight": int(self.rejected),
+                "excluded": int(self.n_excluded), "excluded_by": {k: int(v) for k, v in sorted(self.excluded.items())}}
 
 
 class Output:
@@ -318,7 +377,7 @@ class Output:
         self.cov_ecef = np.full((E, 3, 3), np.nan)  # marginal covariance of each epoch's position [m^2], ECEF
         self.row_weight = np.full(n, np.nan) if per_row else None
         self.doppler_weight = np.full(n, np.nan) if per_row else None
-        self.sources: dict = {}  # source name -> [rows reported, rows with weight < 0.5] over the run
+        self.sources: dict = {}  # source name -> SourceCounts over the run
 
     def covariance(self, k: int, cov) -> None:
         """Store the estimator's marginal covariance (3,3) [m^2, ECEF] of epoch k's position at its final estimate."""
@@ -348,22 +407,26 @@ class Output:
         n_down = 0
         groups = ctx.diagnostics if not ctx.records else list(ctx.diagnostics) + FactorRows.of_records(ctx.records)
         for g in groups:
+            kind = g.kind
+            st = self.sources.get(g.source)
+            if st is None:
+                st = self.sources[g.source] = SourceCounts()
+            if kind == "excluded":
+                st.excluded[g.cause] = st.excluded.get(g.cause, 0) + g.n
+                continue
             rows = g.rows
             if len(rows) == 0:
                 continue
             w = np.asarray(weights, dtype=float)[g.index] if weights is not None else g.weights(state, values)
-            kind = g.kind
-            down = int(np.count_nonzero(w < 0.5))
-            st = self.sources.get(g.source)
-            if st is None:
-                st = self.sources[g.source] = [0, 0]
-            st[0] += len(rows)
-            st[1] += down
+            down = int(np.count_nonzero(w < DOWN_WEIGHT))
+            st.used += len(rows)
+            st.downweighted += down
+            st.rejected += int(np.count_nonzero(w < REJECT_WEIGHT))
             if kind == "doppler":
                 if self.doppler_weight is not None:
                     self.doppler_weight[rows] = w
                 continue
-            if kind == "tdcp":  # carrier-phase rows: counted per source, no pseudorange weight
+            if kind == "tdcp" or not getattr(g, "table_rows", True):  # counted per source, no pseudorange weight
                 continue
             if kind == "pseudorange":
                 self.row_used[rows] = True

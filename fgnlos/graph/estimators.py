@@ -29,7 +29,7 @@ class GraphResult:
     params: GraphParams
     tdcp: object = None  # fgnlos.gnss.cycle_slip.TdcpPairs of a '_tdcp' method (slip causes, weights)
     tdcp_rows: np.ndarray | None = None  # (E,) TDCP rows put into the graph per epoch
-    sources: dict | None = None  # factor source name -> [rows reported, rows with robust weight < 0.5] over the run
+    sources: dict | None = None  # factor source name -> engine.SourceCounts (rows used, down-weighted, rejected, excluded by cause)
 
 
 def lm_params(max_iterations: int = 50) -> gtsam.LevenbergMarquardtParams:
@@ -113,7 +113,7 @@ def _new_smoother(p: GraphParams):
     # on the real TST drive Huber/Cauchy got 0.3-0.5 m better. Redescending
     # kernels (weight -> 0) need their weights refreshed every update: Tukey
     # went from 8.4 to 19.0 m 2D RMSE on the real drive with skip 10.
-    auto = 1 if p.kernel in ("tukey", "gemanmcclure", "dcs") else 10
+    auto = 1 if p.redescending else 10
     isam.relinearizeSkip = p.relinearize_skip or auto
     isam.findUnusedFactorSlots = True  # the fixed-lag smoother removes factors: reuse their slots
     return gtsam.IncrementalFixedLagSmoother(p.lag_s + LAG_TOLERANCE_S, isam)
@@ -185,6 +185,23 @@ class GnssStates:
         self.prep, self.p, self.sources = prep, p, sources
         self.b = Builder(prep, p, sources)
         self.lag_s, self.relin_iterations = p.lag_s, p.relin_iterations
+        self._reported: dict = {}  # epoch -> (keys, final State) of the last three epochs reported
+
+    def _with_left_states(self, values):
+        """``values`` plus the final states of reported epochs that already left the window (a copy when any is added)."""
+        out = values
+        for keys, st in self._reported.values():
+            if values.exists(keys.x):
+                continue
+            if out is values:
+                out = gtsam.Values(values)
+            out.insertPoint3(keys.x, st.pos)
+            for s, key in keys.clocks.items():
+                out.insert(key, c=float(st.clocks[s]))
+            if keys.v is not None:
+                out.insertPoint3(keys.v, st.vel)
+            out.insert(keys.d, np.array([st.drift]))
+        return out
 
     def interrupt(self, k, chain):
         if chain is None:
@@ -256,10 +273,16 @@ class GnssStates:
     def report(self, out: Output, chain, ctx) -> None:
         w = chain.factor_weights(ctx)
         if w is not None or _needs_values(ctx):
-            values = chain.values()
-            out.record(ctx, read_state(values, ctx.keys), values, w)
+            values = self._with_left_states(chain.values())
+            state = read_state(values, ctx.keys)
+            out.record(ctx, state, values, w)
         else:
-            out.record(ctx, _estimate_state(chain.smoother, ctx.keys), FINAL_STATE)
+            state = _estimate_state(chain.smoother, ctx.keys)
+            out.record(ctx, state, FINAL_STATE)
+        # the final states of the last epochs reported: factors of a later epoch reach back to them
+        # (Doppler and motion rows to k-1, the odometry turn row to k-2) after they left the window
+        self._reported[ctx.k] = (ctx.keys, state)
+        self._reported.pop(ctx.k - 3, None)
         # the covariance of the estimate being reported: this key's marginal in the smoother now
         if not out.want_covariance:
             return
@@ -345,7 +368,8 @@ def run_graph_detailed(
     t0 = time.perf_counter()
     prep = prepare(table, p, init)
     out = Output(prep, per_row, covariance)
-    sources = list(extra_sources)
+    # config-enabled sources (graph.factors) first, one new instance per run, then the caller's
+    sources = [spec.make() for spec in p.factors] + list(extra_sources)
     tdcp = None
     if p.use_tdcp:
         from fgnlos.factors.tdcp import TdcpSource

@@ -13,6 +13,12 @@ between consecutive epochs (:mod:`fgnlos.factors.tdcp`), e.g.
 ``<kernel>`` is one of :data:`KERNELS`; it applies to the pseudorange
 factors (the Doppler factors keep ``doppler_kernel``, Gaussian by default)
 and, unless ``tdcp_kernel`` says otherwise, to the TDCP rows.
+``error_models`` (``graph.error_models.<kind>: {model: cauchy, k: 2.0}``)
+gives any factor kind (:data:`FACTOR_KINDS` and the sources of
+``graph.factors``) any model of :mod:`fgnlos.error_models`;
+:meth:`GraphParams.error_model` says which model a kind gets.
+``factors`` (``graph.factors: [{kind: height, height_m: ..}]``) switches on
+factor sources by kind or ``module:Class`` (:mod:`fgnlos.factors.registry`).
 The NLOS part only sets ``nlos_correction``, a record of what the name
 promises: the graphs never correct a pseudorange themselves; the run loop
 (:mod:`fgnlos.run`) gives them the corrected table and refuses the method
@@ -24,7 +30,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, replace
 
 from fgnlos.errors import ConfigError
-from fgnlos.error_models import DEFAULT_THRESHOLDS
+from fgnlos.error_models import DEFAULT_THRESHOLDS, ErrorModel, MaxMixture, ModelSpecError, Switchable, model_from_spec
 from fgnlos.methods import KERNEL_NAMES, MODES
 from fgnlos.methods import parse_method as _parse
 
@@ -90,10 +96,54 @@ class GraphParams:
     # snapshot (mirrors fgnlos.gnss.wls so that fgo_snapshot == wls)
     max_gdop: float = 30.0
     max_iterations: int = 50
+    # error model per factor kind (``graph.error_models``; :func:`error_model` gives the defaults)
+    error_models: dict = field(default_factory=dict)
+    # factor sources switched on from the config (``graph.factors``), run before the built-in ones
+    factors: tuple = ()
 
     def threshold(self, kernel: str) -> float | None:
         """Threshold [sigma] of ``kernel``: the config's, else the default."""
         return float(self.thresholds.get(kernel, KERNELS[kernel])) if kernel != "none" else None
+
+    def error_model(self, kind: str):
+        """Error model of the factors of ``kind`` (an :mod:`fgnlos.error_models` model; None: Gaussian rows).
+
+        * ``pseudorange``: the method name's kernel (``_huber`` ...) with the
+          configured threshold; ``graph.error_models.pseudorange`` gives the
+          model of a method without a kernel suffix, and for a suffixed method
+          only the parameters of that same model (the name is a promise; one
+          ``graph:`` section serves several methods, as for ``kernel``).
+          A ``_gnc`` method keeps Gaussian pseudoranges (GNC weighs them).
+        * ``nlos_mirrored``: the pseudoranges' model unless configured.
+        * ``doppler``: ``doppler_kernel`` unless configured; ``tdcp``: ``tdcp_kernel``
+          (``auto`` = the pseudoranges' kernel) unless configured.
+        * any other kind (``motion``, ``odometry``, ``height``, a user kind): the
+          configured model, else None (Gaussian rows in the epoch's linear factor).
+        """
+        m = self.error_models.get(kind)
+        if kind == "pseudorange":
+            if self.kernel != "none":
+                if isinstance(m, ErrorModel) and m.kernel == self.kernel:
+                    return m
+                return ErrorModel(self.kernel, self.threshold(self.kernel))
+            return ErrorModel("none") if m is None or self.gnc else m
+        if m is not None:
+            return m
+        if kind == "nlos_mirrored":
+            return self.error_model("pseudorange")
+        if kind == "doppler":
+            return ErrorModel(self.doppler_kernel, self.threshold(self.doppler_kernel))
+        if kind == "tdcp":
+            k = self.kernel if self.tdcp_kernel == "auto" else self.tdcp_kernel
+            return ErrorModel(k, self.threshold(k))
+        return None
+
+    @property
+    def redescending(self) -> bool:
+        """Some factor has a redescending model (weight -> 0: Tukey, Geman-McClure, DCS, switchable)."""
+        names = ("tukey", "gemanmcclure", "dcs")
+        return self.kernel in names or any(
+            isinstance(m, Switchable) or (isinstance(m, ErrorModel) and m.kernel in names) for m in self.error_models.values())
 
     @property
     def gap_s(self) -> float:
@@ -112,6 +162,11 @@ _CHOICES = {
     "tdcp_kernel": ("auto",) + tuple(KERNELS),
     "tdcp_nlos": ("exclude", "keep", "correct"),
 }
+# Factor kinds with a built-in source (names of their sources); ``graph.factors`` adds the names of its sources.
+FACTOR_KINDS = ("pseudorange", "nlos_mirrored", "doppler", "tdcp", "motion", "odometry")
+# Kinds whose rows an estimator reweights itself (IRLS in the cycle-slip tests): m-estimator models only.
+_M_ESTIMATOR_ONLY = ("tdcp",)
+
 _POSITIVE = {
     "lag_s", "accel_sigma_mps2", "pos_sigma_floor_m", "rw_sigma_mps", "vel_prior_sigma_mps",
     "clock_sigma_m", "drift_sigma_mps", "drift_prior_sigma_mps", "clock_jump_m",
@@ -147,8 +202,21 @@ def params_from_dict(base: GraphParams, overrides: dict | None, prefix: str = "g
         raise ConfigError(prefix, f"expected a mapping, got {type(overrides).__name__}")
     known = {f.name: f for f in fields(GraphParams)}
     kw = {}
+    if "factors" in overrides:
+        from fgnlos.factors.registry import factor_specs
+
+        specs = factor_specs(overrides["factors"], f"{prefix}.factors")
+        for i, sp in enumerate(specs):
+            if sp.name in FACTOR_KINDS:
+                raise ConfigError(f"{prefix}.factors[{i}]", f"source name '{sp.name}' is a built-in factor kind ({', '.join(FACTOR_KINDS)}): name it otherwise")
+        kw["factors"] = specs
+    if "error_models" in overrides:
+        kinds = FACTOR_KINDS + tuple(sp.name for sp in kw.get("factors", base.factors))
+        kw["error_models"] = _error_models(overrides["error_models"], kinds, overrides, f"{prefix}.error_models")
     for key, value in overrides.items():
         full = f"{prefix}.{key}"
+        if key in ("factors", "error_models"):
+            continue
         if key not in known or key == "method":
             raise ConfigError(full, f"unknown key (known: {', '.join(sorted(k for k in known if k != 'method'))})")
         default = getattr(base, key)
@@ -196,6 +264,33 @@ def params_from_dict(base: GraphParams, overrides: dict | None, prefix: str = "g
                 raise ConfigError(full, "must be a positive number")
         kw[key] = value
     return replace(base, **kw)
+
+
+def _error_models(value, kinds: tuple, overrides: dict, prefix: str) -> dict:
+    """``graph.error_models``: factor kind -> model (:func:`fgnlos.error_models.model_from_spec`), checked."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ConfigError(prefix, f"expected a mapping factor kind -> {{model: ..., <parameters>}}, got {value!r}")
+    # the older per-kind keys say the same thing: one of the two, not both
+    older = {"doppler": ("doppler_kernel", "none"), "tdcp": ("tdcp_kernel", "auto")}
+    out = {}
+    for kind, spec in value.items():
+        key = f"{prefix}.{kind}"
+        if kind not in kinds:
+            raise ConfigError(key, f"unknown factor kind (kinds: {', '.join(kinds)}; graph.factors adds its sources' names)")
+        if kind in older and overrides.get(older[kind][0], older[kind][1]) != older[kind][1]:
+            raise ConfigError(key, f"graph.{older[kind][0]} also sets this model: give one of the two")
+        try:
+            model = model_from_spec(spec)
+        except ModelSpecError as err:
+            raise ConfigError(f"{key}.{err.key}" if err.key else key, str(err)) from None
+        if kind in _M_ESTIMATOR_ONLY and isinstance(model, MaxMixture):
+            raise ConfigError(f"{key}.model", f"the {kind} rows are reweighted by IRLS in the cycle-slip tests, which take an m-estimator or switchable model, not a max-mixture")
+        out[str(kind)] = model
+    if "pseudorange" in out and str(overrides.get("kernel", "none")).lower() != "none":
+        raise ConfigError(f"{prefix}.pseudorange", "graph.kernel also sets this model: give one of the two")
+    return out
 
 
 def resolve_params(method: str, params: dict | GraphParams | None) -> GraphParams:

@@ -92,6 +92,7 @@ class EpochContext:
     eliminate: list = field(default_factory=list)  # keys of ``linear`` eliminated before the smoother (see linear_factor)
     x0: dict = field(default_factory=dict)  # key -> array: values of this and the previous epoch's states in ``values``/``prev_values``
     diagnostics: list = field(default_factory=list)  # RowDiagnostics of the sources (fgnlos.factors.base)
+    valid: np.ndarray | None = None  # (n,) bool usable-and-finite pseudorange rows of the table (the sources' exclusion counts)
 
     @property
     def start(self) -> bool:

@@ -1,7 +1,9 @@
 """Fixtures of the graph tests."""
 
+import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fgnlos.config import load_config
@@ -23,3 +25,16 @@ def drive():
     require_shared(TST_2019)
     _, _, table, wls, truth = load_rinex_drive(load_config(CONFIG))
     return table, wls, truth
+
+
+@pytest.fixture(scope="session")
+def sim_clean():
+    """(table, wls, drive) of the simulated canyon drive (60 s) with the true NLOS/multipath delays taken out: code noise only."""
+    from fgnlos.drives import load_drive
+
+    root = Path(__file__).resolve().parents[2]
+    cfg = load_config(str(root / "configs/sim_canyon1.yaml"), ["sim.duration_s=60", "sim.seed=1", "output.figures=false"])
+    d = load_drive(cfg, set(), progress=False)
+    t = d.table
+    pr = t.pseudorange_m - np.where(d.nlos_truth.kind != 0, np.nan_to_num(d.nlos_truth.delay_m), 0.0)
+    return dataclasses.replace(t, pseudorange_m=pr), d.wls, d

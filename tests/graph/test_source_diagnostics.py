@@ -11,12 +11,13 @@ def test_per_source_counts_match_the_per_row_outputs(drive):
     src = res.sources
     assert set(src) == {"pseudorange", "doppler", "tdcp"}
     # every used pseudorange row was reported once by the pseudorange source; its down-weighted rows are the solution's
-    assert src["pseudorange"][0] == np.count_nonzero(res.row_used) > 0
-    assert src["pseudorange"][1] == res.solution.n_downweighted.sum() > 0  # NLOS rows under Cauchy
-    assert src["doppler"] == [np.count_nonzero(np.isfinite(res.doppler_weight)), 0]  # Gaussian Doppler rows: weight 1
-    assert src["tdcp"][0] == res.tdcp_rows.sum() > 0
+    assert src["pseudorange"].used == np.count_nonzero(res.row_used) > 0
+    assert src["pseudorange"].downweighted == res.solution.n_downweighted.sum() > 0  # NLOS rows under Cauchy
+    d = src["doppler"]
+    assert (d.used, d.downweighted, d.rejected) == (np.count_nonzero(np.isfinite(res.doppler_weight)), 0, 0)  # Gaussian: weight 1
+    assert src["tdcp"].used == res.tdcp_rows.sum() > 0
     # the TDCP weights reported are the IRLS weights frozen into the rows
-    assert src["tdcp"][1] <= np.count_nonzero(res.tdcp.weight[res.tdcp.valid] < 0.5)
+    assert src["tdcp"].downweighted <= np.count_nonzero(res.tdcp.weight[res.tdcp.valid] < 0.5)
 
 
 def test_a_user_source_reports_through_the_same_interface(drive):
@@ -32,7 +33,8 @@ def test_a_user_source_reports_through_the_same_interface(drive):
 
     table, wls, _ = drive
     res = run_graph_detailed(table, "fgo_window", None, init=wls, extra_sources=[Marker()])
-    assert res.sources["marker"] == [2 * res.solution.solved.sum(), 0]
+    m = res.sources["marker"]
+    assert (m.used, m.downweighted, m.rejected, m.excluded) == (2 * res.solution.solved.sum(), 0, 0, {})
 
 
 def test_covariance_off_changes_no_position(drive):
