@@ -137,8 +137,11 @@ class FixedWeights(LinearRowDiagnostics):
         return self._w
 
 
+_NO_ROWS = np.zeros(0, dtype=int)
+
+
 class ExcludedRows:
-    """Rows a source left out of the epoch, with why (``cause``): counted per source, never weighed.
+    """Rows a source left out of the epoch, ``counts``: cause -> rows; counted per source, never weighed.
 
     Reported through ``ctx.report`` like the used rows (``kind`` 'excluded').
     """
@@ -146,21 +149,20 @@ class ExcludedRows:
     kind = "excluded"
     needs_values = False
     table_rows = False
+    rows = index = _NO_ROWS
 
-    def __init__(self, source: str, cause: str, n: int):
-        self.source, self.cause, self.n = source, cause, int(n)
-        self.rows = np.zeros(0, dtype=int)
-        self.index = self.rows
+    def __init__(self, source: str, counts: dict):
+        self.source, self.counts = source, counts
 
     def weights(self, state, values) -> np.ndarray:
         return np.zeros(0)
 
 
 def report_excluded(ctx, source: str, causes: dict) -> None:
-    """Report ``cause -> count`` of rows ``source`` left out (zero counts are skipped)."""
-    for cause, n in causes.items():
-        if n:
-            ctx.report(ExcludedRows(source, cause, n))
+    """Report ``cause -> count`` of rows ``source`` left out (zero counts are dropped)."""
+    counts = {c: int(n) for c, n in causes.items() if n}
+    if counts:
+        ctx.report(ExcludedRows(source, counts))
 
 
 class RobustRows:

@@ -16,7 +16,7 @@ from fgnlos.gnss.geometry import geometric_range
 
 from fgnlos.error_models import MaxMixture, as_m_estimator_model, m_estimator, mixture_component, noise, weight_fn
 
-from .base import FixedWeights, report_excluded
+from .base import ExcludedRows, FixedWeights
 
 C = SPEED_OF_LIGHT_MPS
 # why a table row is not a pseudorange factor (counted per epoch, reported as excluded rows)
@@ -100,7 +100,7 @@ class PseudorangeSource:
             self._excluded = (ctx.table, excluded_counts(ctx.table, ctx.valid))
         n = self._excluded[1][ctx.k]
         if n.any():
-            report_excluded(ctx, self.name, dict(zip(EXCLUDED_CAUSES, n.tolist())))
+            ctx.report(ExcludedRows(self.name, {c: v for c, v in zip(EXCLUDED_CAUSES, n.tolist()) if v}))
 
     def add(self, ctx) -> None:
         import gtsam

@@ -56,7 +56,7 @@ from fgnlos.gnss.cycle_slip import CAUSES, SlipParams, TdcpPairs, detect_slips, 
 from fgnlos.gnss.geometry import geometric_range
 from fgnlos.gnss.types import RangeTable
 
-from .base import LinearRowDiagnostics, LinearRows, report_excluded
+from .base import ExcludedRows, LinearRowDiagnostics, LinearRows, report_excluded
 
 _SYSTEMS = "GCERJISL"  # index of a constellation in tdcp_clock_key
 
@@ -146,12 +146,15 @@ class TdcpSource:
 
     def _report_excluded(self, ctx, k: int, chained: bool) -> None:
         n = self._excluded[k]
-        if not chained:  # no pair with the previous epoch in this graph: every valid row is left out
-            report_excluded(ctx, self.name, {"chain_break": int(self._row_bounds[k + 1] - self._row_bounds[k])})
-            n = n.copy()
-            n[-1] = 0
-        if n.any():
-            report_excluded(ctx, self.name, dict(zip(CAUSES[1:] + ("single_in_system",), n[1:].tolist())))
+        names = CAUSES[1:] + ("single_in_system",)
+        if chained:
+            if n.any():
+                ctx.report(ExcludedRows(self.name, {c: v for c, v in zip(names, n[1:].tolist()) if v}))
+            return
+        # no pair with the previous epoch in this graph: every valid row is left out (singles among them)
+        counts = {c: v for c, v in zip(names[:-1], n[1:-1].tolist()) if v}
+        counts["chain_break"] = int(self._row_bounds[k + 1] - self._row_bounds[k])
+        report_excluded(ctx, self.name, counts)
 
     def add(self, ctx) -> None:
         last, here = self._last, (ctx.k, ctx.los_rows, ctx.rng, ctx.los)

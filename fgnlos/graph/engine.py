@@ -412,7 +412,9 @@ class Output:
             if st is None:
                 st = self.sources[g.source] = SourceCounts()
             if kind == "excluded":
-                st.excluded[g.cause] = st.excluded.get(g.cause, 0) + g.n
+                ex = st.excluded
+                for cause, n in g.counts.items():
+                    ex[cause] = ex.get(cause, 0) + n
                 continue
             rows = g.rows
             if len(rows) == 0:
