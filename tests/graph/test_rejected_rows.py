@@ -80,3 +80,8 @@ def test_tdcp_accounts_for_every_row_on_the_real_drive(drive):
         assert s["tdcp"].excluded.get(name, 0) <= causes[i]
     # measured on this drive: 2937 TDCP rows used, 3501 without phase, 204 loss-of-lock
     assert s["tdcp"].used == 2937 and s["tdcp"].excluded["no_phase"] == 3501 and s["tdcp"].excluded["lli"] == 204
+    # every epoch its own chain (max_gap_s below the 1 s epoch step): no TDCP or Doppler row has a previous epoch
+    brk = run_graph_detailed(table, "fgo_window_tdcp_cauchy", {"max_gap_s": 0.5}, init=wls, per_row=False).sources
+    assert brk["tdcp"].used == 0 and brk["tdcp"].excluded["chain_break"] == np.count_nonzero(res.tdcp.valid) == 2937
+    assert brk["tdcp"].n_excluded == n
+    assert brk["doppler"].used == 0 and brk["doppler"].excluded == {"chain_start": s["pseudorange"].used}
