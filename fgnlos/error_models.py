@@ -338,13 +338,6 @@ def as_m_estimator_model(model):
     return None
 
 
-def mixture_component(model: MaxMixture, x: np.ndarray):
-    """(scale of sigma, mean in sigmas) of the component chosen at whitened residuals ``x`` (means/sigmas in units of the row's sigma)."""
-    _, m, s = model._arrays()
-    k = model.select(np.asarray(x, dtype=float))
-    return s[k], m[k]
-
-
 def model_weight(model, x) -> np.ndarray:
     """Robust weight of whitened residuals ``x`` under any model (Gaussian 1; mixture ``1/s_k^2`` against a unit first component)."""
     x = np.asarray(x, dtype=float)

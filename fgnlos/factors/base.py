@@ -125,18 +125,6 @@ class LinearRowDiagnostics:
         return np.ones(len(self.rows))
 
 
-class FixedWeights(LinearRowDiagnostics):
-    """Rows whose weight was fixed when they were built (a max-mixture component chosen at the linearisation point)."""
-
-    def __init__(self, source: str, kind: str, rows, index, weights, table_rows: bool = True):
-        super().__init__(source, kind, rows, 0, table_rows)
-        self.index = np.broadcast_to(np.asarray(index, dtype=int), self.rows.shape).copy()
-        self._w = np.asarray(weights, dtype=float)
-
-    def weights(self, state, values) -> np.ndarray:
-        return self._w
-
-
 _NO_ROWS = np.zeros(0, dtype=int)
 
 
@@ -202,25 +190,87 @@ def _block_value(values, key: int, dim: int):
     return np.array([values.atDouble(key)])
 
 
-def mixture_rows(rows: LinearRows, model, x0: dict):
-    """Rows of a max-mixture model (means/sigmas in units of the rows' sigma), component chosen per row at ``x0``.
+def native_residual(factor, dims):
+    """``residual(values, jac)`` of a 1-D native factor with a Gaussian noise model: its whitened error and Jacobian blocks.
 
-    Returns (pre-whitened LinearRows with sigma 1, the rows' weights ``1/s_k^2``):
-    row ``i`` becomes ``(A_i x - rhs_i - mu_k sigma) / (s_k sigma)``. The choice
-    is made once, at the linearisation point the rows are built at (GTSAM has
-    no native max-mixture; a linear factor cannot re-choose it).
+    ``dims``: the tangent dimension of each of its keys, in order (3 for a
+    Point3, 1 for a clock), to split GTSAM's linearisation into blocks.
     """
-    from fgnlos.error_models import mixture_component
+    cuts = np.cumsum(dims)[:-1]
 
-    r = -np.asarray(rows.rhs, dtype=float)
-    for key, A in rows.blocks:
-        x = np.asarray(x0[key], dtype=float).reshape(-1)
-        r = r + (A @ x if A.shape[1] > 1 else A[:, 0] * x[0])
-    sigma = float(rows.sigma)
-    s, mu = mixture_component(model, r / sigma)
-    w = 1.0 / (s * sigma)
-    blocks = [(key, A * w[:, None]) for key, A in rows.blocks]
-    return LinearRows(blocks, (rows.rhs + mu * sigma) * w, 1.0), 1.0 / s**2
+    def residual(values, jac: bool):
+        if not jac:
+            return np.asarray(factor.whitenedError(values), dtype=float), None
+        Ab = factor.linearize(values).augmentedJacobian()  # whitened [A | b], b = -error
+        return -Ab[:, -1], np.split(Ab[:, :-1], cuts, axis=1)
+
+    return residual
+
+
+def rows_residual(rows: LinearRows):
+    """``residual(values, jac)`` of linear rows ``sum A_i x_i = rhs``: ``(sum A_i x_i - rhs) / sigma`` and ``A_i / sigma``."""
+    keys = [int(k) for k, _ in rows.blocks]
+    mats = [np.asarray(A, dtype=float) / float(rows.sigma) for _, A in rows.blocks]
+    rhs = np.asarray(rows.rhs, dtype=float) / float(rows.sigma)
+
+    def residual(values, jac: bool):
+        e = -rhs
+        for key, A in zip(keys, mats):
+            e = e + A @ np.asarray(_block_value(values, key, A.shape[1]), dtype=float).reshape(-1)
+        return e, (mats if jac else None)
+
+    return residual
+
+
+def mixture_factor(keys, residual, m: int, model):
+    """Native ``CustomFactor`` of a max-mixture (libRSF's MaxMixture) over ``m`` whitened residual rows.
+
+    ``residual(values, jac) -> (x (m,), [J_i (m, d_i)] or None)`` gives the
+    rows' whitened residuals and their Jacobians (:func:`native_residual`,
+    :func:`rows_residual`). At every evaluation each row takes the component
+    ``k`` of largest likelihood at ``x`` (means and sigmas in units of the
+    row's sigma; re-chosen at each relinearisation) and its error is
+    ``[(x - mu_k) / s_k, sqrt(-2 ln(gamma_k / gamma_max))]`` with
+    ``gamma = w / s`` (the second row, constant per component, keeps the cost
+    the negative log-likelihood across a switch of components). GTSAM has no
+    native max-mixture; the Python callback costs 0.1-0.5 ms per factor
+    (docs/facts.md), so only a config that asks for a mixture pays it.
+    """
+    import gtsam
+
+    w, mu_all, s_all = (np.asarray(v, dtype=float) for v in (model.weights, model.means_m, model.sigmas_m))
+    gamma = w / s_all
+    norm_all = np.sqrt(np.maximum(-2.0 * np.log(gamma / gamma.max()), 0.0))
+
+    def error(this, values, H):
+        x, J = residual(values, H is not None)
+        k = model.select(x)
+        s = s_all[k]
+        if H is not None:
+            for i, Ji in enumerate(J):
+                H[i] = np.vstack([Ji / s[:, None], np.zeros_like(Ji)])
+        return np.concatenate([(x - mu_all[k]) / s, norm_all[k]])
+
+    return gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(2 * int(m)), gtsam.KeyVector([int(k) for k in keys]), error)
+
+
+class MixtureRows:
+    """Rows of max-mixture factors: weight ``1/s_k^2`` of the component each row takes at the final estimate."""
+
+    needs_values = True
+
+    def __init__(self, source: str, kind: str, rows, residuals, model, index, dims=None, table_rows: bool = True):
+        self.source, self.kind, self.table_rows = source, kind, table_rows
+        self.residuals, self.model = residuals, model
+        self.rows = np.asarray(rows, dtype=int)
+        self.dims = np.ones(len(residuals), dtype=int) if dims is None else np.asarray(dims, dtype=int)
+        self.index = np.repeat(np.asarray(index, dtype=int), self.dims)
+
+    def weights(self, state, values) -> np.ndarray:
+        if values is None:
+            return np.full(len(self.rows), np.nan)
+        x = np.concatenate([res(values, False)[0] for res in self.residuals])
+        return self.model.weight(x, 1.0)
 
 
 def rows_factor(rows: LinearRows, model):
@@ -332,8 +382,7 @@ def add_rows(ctx, source: str, kind: str, items: list, model, table_rows: bool =
 
     Gaussian (None): into the epoch's linear factor, weight 1. An
     m-estimator-type model: one robust native factor per item
-    (:func:`rows_factor`). A max-mixture: re-whitened rows in the linear
-    factor, component chosen at ``ctx.x0`` (:func:`mixture_rows`).
+    (:func:`rows_factor`). A max-mixture: one :func:`mixture_factor` per item.
     """
     if not items:
         return
@@ -344,15 +393,17 @@ def add_rows(ctx, source: str, kind: str, items: list, model, table_rows: bool =
         ctx.linear.extend(items)
         ctx.report(LinearRowDiagnostics(source, kind, np.arange(n), ctx.graph.size(), table_rows))
         return
+    i0 = ctx.graph.size()
     if isinstance(model, MaxMixture):
-        ws = []
+        residuals = []
         for rows in items:
-            r, w = mixture_rows(rows, model, ctx.x0)
-            ctx.linear.append(r)
-            ws.append(w)
-        ctx.report(FixedWeights(source, kind, np.arange(n), ctx.graph.size(), np.concatenate(ws), table_rows))
+            res = rows_residual(rows)
+            residuals.append(res)
+            ctx.graph.add(mixture_factor([k for k, _ in rows.blocks], res, len(rows.rhs), model))
+        ctx.report(MixtureRows(source, kind, np.arange(n), residuals, model, np.arange(i0, i0 + len(items)),
+                               [len(r.rhs) for r in items], table_rows))
         return
-    i0, factors = ctx.graph.size(), []
+    factors = []
     for rows in items:
         f = rows_factor(rows, model)
         factors.append(f)

@@ -15,7 +15,7 @@ import numpy as np
 from fgnlos.gnss.constants import OMEGA_EARTH_RADPS, SPEED_OF_LIGHT_MPS
 from fgnlos.gnss.geometry import geometric_range
 
-from .base import FactorRows, FixedWeights, LinearRowDiagnostics, LinearRows, mixture_rows, report_excluded
+from .base import FactorRows, LinearRowDiagnostics, LinearRows, MixtureRows, mixture_factor, native_residual, report_excluded
 from fgnlos.error_models import MaxMixture, as_m_estimator_model, noise
 
 
@@ -62,9 +62,9 @@ class DopplerSource:
     ``DopplerFactor``'s linearisation): 15-20 native DopplerFactors per
     epoch cost more in iSAM2 than all pseudoranges. A robust Doppler model
     keeps one ``DopplerFactor`` per row (a robust model needs a nonlinear
-    factor). A max-mixture model keeps the linear rows, each re-whitened
-    with the component chosen at the linearisation point
-    (:func:`fgnlos.factors.base.mixture_rows`). ``params``:
+    factor). A max-mixture model wraps one ``DopplerFactor`` per row in a
+    :func:`fgnlos.factors.base.mixture_factor` (component re-chosen at each
+    evaluation). ``params``:
     ``error_model('doppler')``, ``doppler_sigma_mps``.
 
     Excluded rows (of the epoch's valid pseudorange rows): ``no_doppler``
@@ -110,6 +110,19 @@ class DopplerSource:
         dt = float(ctx.dt_s)
         drift = t.sat_clock_drift_sps[rows]
         drift = np.where(np.isfinite(drift), drift, 0.0)
+        if self.mixture is not None:
+            import gtsam
+
+            i0, residuals, plain = ctx.graph.size(), [], noise(self.sigma)
+            for r, s, dr in zip(rows.tolist(), sys.tolist(), drift.tolist()):
+                keys = [ctx.keys.v, ctx.prev.clocks[s], ctx.keys.clocks[s]]
+                inner = gtsam.DopplerFactor(*keys, float(t.doppler_hz[r]), float(t.wavelength_m[r]), t.sat_pos_ecef_m[r],
+                                            t.sat_vel_ecef_mps[r], ctx.lin_pos_ecef_m, dt, dr, plain)
+                res = native_residual(inner, (3, 1, 1))
+                residuals.append(res)
+                ctx.graph.add(mixture_factor(keys, res, 1, self.mixture))
+            ctx.report(MixtureRows(self.name, "doppler", rows, residuals, self.mixture, np.arange(i0, i0 + len(rows))))
+            return
         if self.estimator is not None:
             import gtsam
 
@@ -126,17 +139,6 @@ class DopplerSource:
             return
         A_v, a_clk, rhs = doppler_rows(t.sat_pos_ecef_m[rows], t.sat_vel_ecef_mps[rows], ctx.lin_pos_ecef_m,
                                        t.doppler_hz[rows] * t.wavelength_m[rows], drift, dt, ctx.los_at(rows))
-        if self.mixture is not None:
-            L, order = [], []
-            _per_system(L, sys, ctx.keys.v, ctx.prev.clocks, ctx.keys.clocks, A_v, a_clk, rhs, self.sigma)
-            ws = []
-            for item, s in zip(L, sorted(set(sys.tolist()))):
-                r, w = mixture_rows(item, self.mixture, ctx.x0)
-                ctx.linear.append(r)
-                ws.append(w)
-                order.append(rows[sys == s])
-            ctx.report(FixedWeights(self.name, "doppler", np.concatenate(order), ctx.graph.size(), np.concatenate(ws)))
-            return
         _per_system(ctx.linear, sys, ctx.keys.v, ctx.prev.clocks, ctx.keys.clocks, A_v, a_clk, rhs, self.sigma)
         # the epoch's linear factor, appended after all sources, is the next factor of the graph
         ctx.report(LinearRowDiagnostics(self.name, "doppler", rows, ctx.graph.size()))

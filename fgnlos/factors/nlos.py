@@ -12,10 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from fgnlos.gnss.geometry import geometric_range
-
-from .base import FactorRows, FixedWeights
-from .pseudorange import mixture_pseudoranges
+from .base import FactorRows, MixtureRows
+from .pseudorange import mixture_pseudorange_factors
 from fgnlos.error_models import MaxMixture, as_m_estimator_model, noise
 
 
@@ -57,19 +55,17 @@ class MirroredNlosSource:
         systems = ctx.table.sat[rows].astype("<U1")
         i0, factors = ctx.graph.size(), []
         pr, sigma = self.pr_m[rows], self.sigma_m[rows]
-        if self.mixture is not None:
-            rng = geometric_range(self.sat_m[rows], ctx.lin_pos_ecef_m)[0]
-            b = np.array([ctx.init_state.clocks[s] for s in systems.tolist()])
-            sigma, pr, w = mixture_pseudoranges(self.mixture, rng, b, pr, sigma)
-        for j, (r, s) in enumerate(zip(rows.tolist(), systems.tolist())):
-            f = gtsam.PseudorangeFactor(ctx.keys.x, ctx.keys.clocks[s], float(pr[j]), self.sat_m[r], 0.0,
-                                        noise(float(sigma[j]), self.estimator))
-            factors.append(f)
-            ctx.graph.add(f)
         index = np.arange(i0, i0 + len(rows))
         if self.mixture is not None:
-            ctx.report(FixedWeights(self.name, "nlos_mirrored", rows, index, w))
+            res = mixture_pseudorange_factors(ctx.graph, self.mixture, ctx.keys.x, [ctx.keys.clocks[s] for s in systems.tolist()],
+                                              pr, self.sat_m[rows], sigma)
+            ctx.report(MixtureRows(self.name, "nlos_mirrored", rows, res, self.mixture, index))
         else:
+            for j, (r, s) in enumerate(zip(rows.tolist(), systems.tolist())):
+                f = gtsam.PseudorangeFactor(ctx.keys.x, ctx.keys.clocks[s], float(pr[j]), self.sat_m[r], 0.0,
+                                            noise(float(sigma[j]), self.estimator))
+                factors.append(f)
+                ctx.graph.add(f)
             ctx.report(FactorRows(self.name, "nlos_mirrored", rows, factors, sigma, self.estimator, index))
         ctx.claimed[rows] = True
         ctx.n_used += len(rows)

@@ -88,7 +88,8 @@ from fgnlos.error_models import MaxMixture, is_gaussian
 from fgnlos.errors import ConfigError
 from fgnlos.frames import ecef_R_enu
 
-from .base import FixedWeights, LinearRowDiagnostics, LinearRows, RobustRows, add_rows, linear_factor, mixture_rows, report_excluded, rows_factor
+from .base import (LinearRowDiagnostics, LinearRows, MixtureRows, RobustRows, add_rows, linear_factor, mixture_factor, report_excluded,
+                   rows_factor, rows_residual)
 
 
 @dataclass(frozen=True)
@@ -386,10 +387,10 @@ class OdometrySource:
         if is_gaussian(model):
             ctx.graph.add(linear_factor([row], lin, x0))
             ctx.report(LinearRowDiagnostics(self.name, "odometry", np.zeros(1, int), i, table_rows=False))
-        elif isinstance(model, MaxMixture):  # the component chosen at the reference chords
-            r, w = mixture_rows(row, model, x0)
-            ctx.graph.add(linear_factor([r], lin, x0))
-            ctx.report(FixedWeights(self.name, "odometry", np.zeros(1, int), i, w, table_rows=False))
+        elif isinstance(model, MaxMixture):
+            res = rows_residual(row)
+            ctx.graph.add(mixture_factor([xb, xa, key_c], res, 1, model))
+            ctx.report(MixtureRows(self.name, "odometry", np.zeros(1, int), [res], model, [i], table_rows=False))
         else:
             f = rows_factor(row, model)
             ctx.graph.add(f)

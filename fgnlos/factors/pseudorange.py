@@ -14,9 +14,9 @@ import numpy as np
 from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
 from fgnlos.gnss.geometry import geometric_range
 
-from fgnlos.error_models import MaxMixture, as_m_estimator_model, m_estimator, mixture_component, noise, weight_fn
+from fgnlos.error_models import MaxMixture, as_m_estimator_model, m_estimator, noise, weight_fn
 
-from .base import ExcludedRows, FixedWeights
+from .base import ExcludedRows, MixtureRows, mixture_factor, native_residual
 
 C = SPEED_OF_LIGHT_MPS
 # why a table row is not a pseudorange factor (counted per epoch, reported as excluded rows)
@@ -39,16 +39,23 @@ def excluded_counts(table, valid: np.ndarray) -> np.ndarray:
     return np.stack([np.bincount(ep[m], minlength=E) for m in masks], axis=1) if len(ep) else np.zeros((E, 3), int)
 
 
-def mixture_pseudoranges(model: MaxMixture, rng_m, clock_s, pr_m, sigma_m):
-    """(sigma, pseudorange, weight) of each row under a max-mixture, component chosen at the linearisation point.
+def mixture_pseudorange_factors(graph, model: MaxMixture, xk, clock_keys, pr_m, sat_pos_ecef_m, sigma_m):
+    """Max-mixture pseudorange factors (:func:`fgnlos.factors.base.mixture_factor` around GTSAM's ``PseudorangeFactor``).
 
-    The mixture is on the whitened residual ``x = (range + c b - pr) / sigma``
-    (means and sigmas in units of the row's sigma); component ``k`` makes the
-    row ``(x - mu_k) / s_k``: sigma ``s_k sigma``, pseudorange ``pr + mu_k sigma``.
+    The mixture is on the whitened residual ``(range + c b - pr) / sigma``
+    (means and sigmas in units of the row's sigma); its component is
+    re-chosen whenever the factor is evaluated. Returns the rows' residual
+    functions (for their weights at the final estimate).
     """
-    x = (np.asarray(rng_m) + C * np.asarray(clock_s) - pr_m) / sigma_m
-    s, mu = mixture_component(model, x)
-    return sigma_m * s, pr_m + mu * sigma_m, 1.0 / s**2
+    import gtsam
+
+    residuals = []
+    for ck, p, sat, sg in zip(clock_keys, np.asarray(pr_m, float).tolist(), sat_pos_ecef_m, np.asarray(sigma_m, float).tolist()):
+        inner = gtsam.PseudorangeFactor(xk, ck, p, sat, 0.0, noise(sg))
+        res = native_residual(inner, (3, 1))
+        residuals.append(res)
+        graph.add(mixture_factor([xk, ck], res, 1, model))
+    return residuals
 
 
 class PlainPseudoranges:
@@ -116,12 +123,8 @@ class PseudorangeSource:
         graph = ctx.graph
         i = graph.size()
         if self.mixture is not None:
-            rng = ctx.rng[np.searchsorted(ctx.los_rows, rows)] if ctx.rng is not None else geometric_range(sat, ctx.lin_pos_ecef_m)[0]
-            b = np.array([ctx.init_state.clocks[s] for s in sys])
-            sigma, pr, w = mixture_pseudoranges(self.mixture, rng, b, pr, sigma)
-            for j, (s, sg, p) in enumerate(zip(sys, sigma.tolist(), pr.tolist())):
-                graph.add(gtsam.PseudorangeFactor(xk, clocks[s], p, sat[j], 0.0, noise(sg)))
-            ctx.report(FixedWeights(self.name, "pseudorange", rows, np.arange(i, i + len(rows)), w))
+            res = mixture_pseudorange_factors(graph, self.mixture, xk, [clocks[s] for s in sys], pr, sat, sigma)
+            ctx.report(MixtureRows(self.name, "pseudorange", rows, res, self.mixture, np.arange(i, i + len(rows))))
         else:
             for j, (s, sg, p) in enumerate(zip(sys, sigma.tolist(), pr.tolist())):
                 graph.add(gtsam.PseudorangeFactor(xk, clocks[s], p, sat[j], 0.0, noise(sg, est)))

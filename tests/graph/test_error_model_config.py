@@ -131,14 +131,15 @@ def test_a_robust_model_on_a_linear_row_kind_rejects_its_outlier_rows(sim_clean)
     assert _up_rms(drive, gauss.solution) > 19.0 and _up_rms(drive, robust.solution) < 0.2
 
 
-def test_a_max_mixture_puts_the_injected_outliers_into_its_wide_component(sim_clean):
+@pytest.mark.parametrize("method", ["fgo_window", "fgo_batch"])
+def test_a_max_mixture_puts_exactly_the_injected_outliers_into_its_wide_component(sim_clean, method):
     table, wls, _ = sim_clean
     rows = outlier_rows(table)
     pr = table.pseudorange_m.copy()
     pr[rows] += OUTLIER_M
     t = dataclasses.replace(table, pseudorange_m=pr)
-    res = run_graph_detailed(t, "fgo_window", {"error_models": {"pseudorange": MIX}}, init=wls)
-    wide = np.flatnonzero(res.row_weight < 0.1)  # weight 1/50^2 in the wide component, 1 in the narrow one
-    assert set(rows) <= set(wide)
+    res = run_graph_detailed(t, method, {"error_models": {"pseudorange": MIX}}, init=wls)
+    # the component is re-chosen at every relinearisation: weight 1/50^2 in the wide one, 1 in the narrow one
+    np.testing.assert_array_equal(np.flatnonzero(res.row_weight < 0.1), np.sort(rows))
     assert np.all(np.isin(res.row_weight[np.isfinite(res.row_weight)], [1.0, 1.0 / 2500]))
-    assert res.sources["pseudorange"].rejected == len(wide)
+    assert res.sources["pseudorange"].rejected == res.sources["pseudorange"].downweighted == len(rows)
