@@ -104,10 +104,11 @@ class PseudorangeSource:
         if ctx.valid is None:
             return
         if self._excluded is None or self._excluded[0] is not ctx.table:
-            self._excluded = (ctx.table, excluded_counts(ctx.table, ctx.valid))
-        n = self._excluded[1][ctx.k]
-        if n.any():
-            ctx.report(ExcludedRows(self.name, {c: v for c, v in zip(EXCLUDED_CAUSES, n.tolist()) if v}))
+            n = excluded_counts(ctx.table, ctx.valid)
+            self._excluded = (ctx.table, n, n.any(axis=1).tolist())
+        if self._excluded[2][ctx.k]:
+            n = self._excluded[1][ctx.k].tolist()
+            ctx.report(ExcludedRows(self.name, {c: v for c, v in zip(EXCLUDED_CAUSES, n) if v}))
 
     def add(self, ctx) -> None:
         import gtsam

@@ -130,6 +130,7 @@ class TdcpSource:
         self._excluded = np.zeros((E, len(CAUSES) + 1), dtype=np.int64)
         np.add.at(self._excluded, (table.epoch_idx[bad].astype(np.int64), cause[bad]), 1)
         self._excluded[:, -1] = self._single
+        self._has_excluded = self._excluded.any(axis=1).tolist()
         self._row_bounds = np.searchsorted(ep, np.arange(E + 1))
         self._g_bounds = np.searchsorted(g_ep, np.arange(E + 1))
         self._last = None  # (k, rows, range, los) of the previous epoch's context
@@ -145,12 +146,12 @@ class TdcpSource:
         return geometric_range(sat_pos[rows], x0)
 
     def _report_excluded(self, ctx, k: int, chained: bool) -> None:
-        n = self._excluded[k]
         names = CAUSES[1:] + ("single_in_system",)
         if chained:
-            if n.any():
-                ctx.report(ExcludedRows(self.name, {c: v for c, v in zip(names, n[1:].tolist()) if v}))
+            if self._has_excluded[k]:
+                ctx.report(ExcludedRows(self.name, {c: v for c, v in zip(names, self._excluded[k, 1:].tolist()) if v}))
             return
+        n = self._excluded[k]
         # no pair with the previous epoch in this graph: every valid row is left out (singles among them)
         counts = {c: v for c, v in zip(names[:-1], n[1:-1].tolist()) if v}
         counts["chain_break"] = int(self._row_bounds[k + 1] - self._row_bounds[k])
