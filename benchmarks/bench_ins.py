@@ -1,6 +1,6 @@
 """GNSS/INS (issue 7): speed of fgo_window_ins and the comparison on both simulated canyons.
 
-    .venv/bin/python benchmarks/bench_ins.py [--duration 240] [--seeds 1] [--repeats 3] [--speed-only]
+    .venv/bin/python benchmarks/bench_ins.py [--duration 240] [--seeds 1] [--repeats 5] [--speed-only]
 
 Per canyon preset: a simulated drive (NLOS, multipath, noise) whose
 RangeTable keeps only the 2 highest satellites from t = 100 s for
@@ -10,8 +10,9 @@ RangeTable keeps only the 2 highest satellites from t = 100 s for
 same INS graph solved whole) vs ``fgo_window_ins_nc_huber`` (NLOS
 correction of the paper, Algorithm 3 with the city's true facades, so that
 perception errors are not mixed in). Prints horizontal/3D RMSE, the error
-during the outage and epochs solved, then the speed (median of repeats,
-epochs/s, lag 10 s) with fgo_window measured in the same process.
+during the outage and epochs solved, then the speed (ms/epoch, lag 10 s):
+fgo_window_ins_huber and fgo_window_huber run alternately in this
+process, their ratio the median of the pairs'.
 """
 
 from __future__ import annotations
@@ -100,44 +101,62 @@ def canyon(preset: str, seed: int, duration: float, outage: float):
 
 
 def speed(sim, table, imu, ins, wls, repeats: int):
-    """fgo_window_ins_huber against fgo_window_huber in this process (target: at most 2x), with and without covariances."""
+    """fgo_window_ins_huber against fgo_window_huber in this process (target: at most 2x), with and without covariances.
+
+    The two are run alternately (``repeats`` pairs, the order swapped every
+    pair) so that a change of the machine's load hits both; the ratio is the
+    median of the pairs' ratios. Process CPU time; the load average is printed.
+    """
+    import os
+
     import fgnlos.graph.estimators as estimators
     import fgnlos.ins.estimator as ins_estimator
     from fgnlos.graph import run_graph
     from fgnlos.ins import run_ins
 
-    def timed(fn):
-        ts = []
-        for _ in range(repeats):
-            t0 = time.process_time()
-            fn()
-            ts.append(time.process_time() - t0)
-        return float(np.median(ts))
+    def cpu(fn):
+        t0 = time.process_time()
+        fn()
+        return time.process_time() - t0
+
+    def pairs(a, b):
+        ta, tb = [], []
+        for r in range(repeats):
+            for name in ((a, b) if r % 2 == 0 else (b, a)):
+                (ta if name is a else tb).append(cpu(name))
+        return np.array(ta), np.array(tb)
 
     o = sim.origin_ecef_m
-    runs = [("fgo_window", lambda: run_graph(table, "fgo_window", {"lag_s": 10.0}, init=wls)),
-            ("fgo_window_huber", lambda: run_graph(table, "fgo_window_huber", {"lag_s": 10.0}, init=wls)),
-            ("fgo_window_ins", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, "lag_s": 10.0}, init=wls, nav_origin_ecef_m=o)),
-            ("fgo_window_ins_huber", lambda: run_ins(table, "fgo_window_ins_huber", imu, {**ins, "lag_s": 10.0}, init=wls, nav_origin_ecef_m=o)),
-            ("fgo_batch_ins_huber", lambda: run_ins(table, "fgo_batch_ins_huber", imu, ins, init=wls, nav_origin_ecef_m=o))]
-    res = {name: timed(fn) for name, fn in runs}
-    # covariances off (both loops): the per-epoch iSAM2 marginals' share
+    gnss = lambda: run_graph(table, "fgo_window_huber", {"lag_s": 10.0}, init=wls)  # noqa: E731
+    insh = lambda: run_ins(table, "fgo_window_ins_huber", imu, {**ins, "lag_s": 10.0}, init=wls, nav_origin_ecef_m=o)  # noqa: E731
+    others = [("fgo_window", lambda: run_graph(table, "fgo_window", {"lag_s": 10.0}, init=wls)),
+              ("fgo_window_ins", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, "lag_s": 10.0}, init=wls, nav_origin_ecef_m=o)),
+              ("fgo_batch_ins_huber", lambda: run_ins(table, "fgo_batch_ins_huber", imu, ins, init=wls, nav_origin_ecef_m=o))]
+    gnss(), insh()  # warm up (imports, caches)
+    load0 = os.getloadavg()[0]
+    g, i = pairs(gnss, insh)
+    # covariances off (both loops): the per-epoch marginals' share
     orig_g, orig_i = estimators._marginal, ins_estimator.InsStates.covariance
     estimators._marginal = lambda make, key: None
     ins_estimator.InsStates.covariance = lambda self, chain, ctx, R_nb: None
     try:
-        nocov = {name: timed(fn) for name, fn in runs if name.endswith("huber") and "batch" not in name}
+        g0, i0 = pairs(gnss, insh)
     finally:
         estimators._marginal, ins_estimator.InsStates.covariance = orig_g, orig_i
+    rest = {name: float(np.median([cpu(fn) for _ in range(max(1, repeats // 2))])) for name, fn in others}
+    load1 = os.getloadavg()[0]
     E = sim.n_epochs
-    print(f"\nspeed, lag 10 s, {E} epochs, IMU {imu.rate_hz:.0f} Hz (process CPU s, median of {repeats}):")
-    for name, t in res.items():
-        print(f"  {name:22s} {t:6.3f} s  {E / t:7.1f} epochs/s" + (f"   without covariances {nocov[name]:6.3f} s" if name in nocov else ""))
-    print(f"  ratio fgo_window_ins_huber / fgo_window_huber: {res['fgo_window_ins_huber'] / res['fgo_window_huber']:.2f}x (target <= 2x;"
-          f" without covariances {nocov['fgo_window_ins_huber'] / nocov['fgo_window_huber']:.2f}x)")
-    print(f"  ratio fgo_batch_ins_huber / fgo_window_ins_huber: {res['fgo_batch_ins_huber'] / res['fgo_window_ins_huber']:.2f}x"
+    ms = lambda t: 1e3 * float(np.median(t)) / E  # noqa: E731
+    print(f"\nspeed, lag 10 s, {E} epochs, IMU {imu.rate_hz:.0f} Hz (process CPU, {repeats} alternating pairs; load average {load0:.1f} -> {load1:.1f}):")
+    print(f"  fgo_window_huber       {ms(g):6.3f} ms/epoch   without covariances {ms(g0):6.3f} ms/epoch")
+    print(f"  fgo_window_ins_huber   {ms(i):6.3f} ms/epoch   without covariances {ms(i0):6.3f} ms/epoch")
+    for name, t in rest.items():
+        print(f"  {name:22s} {1e3 * t / E:6.3f} ms/epoch")
+    print(f"  ratio fgo_window_ins_huber / fgo_window_huber: {np.median(i / g):.2f}x (median of the pairs; range {np.min(i / g):.2f}-{np.max(i / g):.2f};"
+          f" target <= 2x); without covariances {np.median(i0 / g0):.2f}x")
+    print(f"  ratio fgo_batch_ins_huber / fgo_window_ins_huber: {rest['fgo_batch_ins_huber'] / np.median(i):.2f}x"
           " (one LM over the whole drive and its marginals, instead of the window's updates)")
-    print(f"  ratio fgo_window_ins / fgo_window: {res['fgo_window_ins'] / res['fgo_window']:.2f}x"
+    print(f"  ratio fgo_window_ins / fgo_window: {rest['fgo_window_ins'] / rest['fgo_window']:.2f}x"
           " (fgo_window_ins includes its GNSS-only fgo_window pre-pass over the epochs its alignment reads, without covariances)")
 
 
@@ -146,7 +165,7 @@ def main():
     ap.add_argument("--duration", type=float, default=240.0)
     ap.add_argument("--outage", type=float, default=25.0)
     ap.add_argument("--seeds", type=int, default=1)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5, help="alternating pairs of the speed comparison")
     ap.add_argument("--speed-only", action="store_true", help="canyon1 seed 1 only, then the speed ratios")
     a = ap.parse_args()
     if a.speed_only:

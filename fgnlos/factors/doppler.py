@@ -36,7 +36,7 @@ def doppler_rows(sat_pos_ecef_m, sat_vel_ecef_mps, lin_pos_ecef_m, lambda_dopple
     s = np.asarray(sat_pos_ecef_m, dtype=float)
     vs = np.asarray(sat_vel_ecef_mps, dtype=float)
     r = np.asarray(lin_pos_ecef_m, dtype=float)
-    u = los if los is not None else geometric_range(s, np.broadcast_to(r, s.shape))[1]
+    u = los if los is not None else geometric_range(s, r)[1]  # r (3,) broadcasts inside
     k = OMEGA_EARTH_RADPS / SPEED_OF_LIGHT_MPS
     A_v = -u + k * np.stack([-s[:, 1], s[:, 0], np.zeros(len(s))], axis=1)
     const = np.einsum("ij,ij->i", u, vs) + k * (vs[:, 0] * r[1] - vs[:, 1] * r[0]) - SPEED_OF_LIGHT_MPS * np.asarray(sat_drift_sps, dtype=float)
@@ -134,7 +134,9 @@ class InsDopplerSource:
         R_nb = ctx.guess.pose.rotation().matrix()
         i = max(int(np.searchsorted(ctx.imu.time_s, ctx.t_gps_s, side="right")) - 1, 0)
         w = ctx.imu.gyro_radps[i] - np.asarray(ctx.guess.bias.gyroscope())
-        v_arm = R_en @ (R_nb @ np.cross(w, ctx.params.lever_arm_m))
+        lv = ctx.params.lever_arm_m
+        w_x_l = np.array([w[1] * lv[2] - w[2] * lv[1], w[2] * lv[0] - w[0] * lv[2], w[0] * lv[1] - w[1] * lv[0]])  # w x l (np.cross costs 15 us)
+        v_arm = R_en @ (R_nb @ w_x_l)
         drift = t.sat_clock_drift_sps[rows]
         drift = np.where(np.isfinite(drift), drift, 0.0)
         A_v, a_clk, rhs = doppler_rows(t.sat_pos_ecef_m[rows], t.sat_vel_ecef_mps[rows], ctx.antenna_ecef(),

@@ -9,6 +9,8 @@ from an object with ``between(t0_s, t1_s) -> (acc, gyr, dt)`` and
 
 from __future__ import annotations
 
+from math import sqrt
+
 import numpy as np
 
 from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
@@ -24,8 +26,9 @@ def preintegrate(imu, t0_s: float, t1_s: float, pparams, bias):
 
     pim = gtsam.PreintegratedCombinedMeasurements(pparams, bias)
     acc, gyr, dt = imu.between(t0_s, t1_s)
-    for a, w, d in zip(acc, gyr, dt.tolist()):  # one native call per sample (no batch API in the wrapper)
-        pim.integrateMeasurement(a, w, d)
+    integrate = pim.integrateMeasurement
+    for a, w, d in zip(acc.tolist(), gyr.tolist(), dt.tolist()):  # one native call per sample (no batch API in the wrapper)
+        integrate(a, w, d)
     return pim
 
 
@@ -94,8 +97,10 @@ class StandstillSource:
         p = ctx.params
         if ctx.start or not p.zupt:
             return
-        if (max(np.linalg.norm(ctx.prev_guess.vel), np.linalg.norm(ctx.guess.vel)) > p.zupt_speed_mps
-                or np.linalg.norm(ctx.guess.vel - ctx.prev_guess.vel) > p.zupt_dv_mps):
+        v0, v1 = np.asarray(ctx.prev_guess.vel, dtype=float), np.asarray(ctx.guess.vel, dtype=float)
+        dv = v1 - v0
+        # |v| as np.linalg.norm computes it (sqrt of the dot product), without its per-call overhead
+        if max(sqrt(v0 @ v0), sqrt(v1 @ v1)) > p.zupt_speed_mps or sqrt(dv @ dv) > p.zupt_dv_mps:
             return
         acc, gyr, _ = ctx.imu.between(ctx.t_prev_gps_s, ctx.t_gps_s)
         if len(acc) < 5:

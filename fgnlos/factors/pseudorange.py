@@ -109,11 +109,13 @@ class ArmPseudorangeSource:
         i0 = ctx.graph.size()
         sys = t.sat[rows].astype("<U1").tolist()
         prs, sats, sigmas = ctx.pr_m[rows].copy(), t.sat_pos_ecef_m[rows].copy(), t.sigma_m[rows].astype(float)
-        for j, (r, s) in enumerate(zip(rows.tolist(), sys)):
-            if self.override is not None and r in self.override:
-                prs[j], sats[j], sigmas[j] = self.override[r]
-            ctx.graph.add(gtsam.PseudorangeFactorArm(ctx.keys.x, ctx.keys.clocks[s], float(prs[j]), sats[j], lever, ctx.ecef_T_nav, 0.0,
-                                                     noise(float(sigmas[j]), self.estimator)))
+        if self.override is not None:
+            for j, r in enumerate(rows.tolist()):
+                if r in self.override:
+                    prs[j], sats[j], sigmas[j] = self.override[r]
+        add, factor, x, clocks, T, est = ctx.graph.add, gtsam.PseudorangeFactorArm, ctx.keys.x, ctx.keys.clocks, ctx.ecef_T_nav, self.estimator
+        for s, p, sat, sg in zip(sys, prs.tolist(), sats, sigmas.tolist()):
+            add(factor(x, clocks[s], p, sat, lever, T, 0.0, noise(sg, est)))
         # the factor's residual is PseudorangeFactor's at the antenna: weights in numpy from the antenna state
         ctx.report(PlainPseudoranges(self.name, rows, sys, np.arange(i0, i0 + len(rows)), sats, prs, sigmas, self.weight))
         ctx.claimed[rows] = True

@@ -288,3 +288,81 @@ def batch(model, out, n_epochs: int, t_s: np.ndarray) -> None:
                 ch.weights[ctx.k] = weights[o : o + ctx.graph.size()]
         for ctx in ch.window:
             model.report(out, ch, ctx)
+
+
+# Flat positions in a (n, n) matrix of LAPACK's lower band storage (b + 1, n), and 1.0 inside the matrix, per (n, b)
+_BAND_INDEX: dict = {}
+
+
+def _band_index(n: int, b: int):
+    idx = _BAND_INDEX.get((n, b))
+    if idx is None:
+        j = np.arange(n)[None, :]
+        r = np.arange(b + 1)[:, None] + j
+        inside = r < n
+        idx = _BAND_INDEX[(n, b)] = (np.where(inside, r * n + j, 0), inside.astype(float))
+    return idx
+
+
+def window_marginal(smoother, key, dim: int) -> np.ndarray:
+    """(dim, dim) marginal covariance of ``key`` in a GTSAM fixed-lag smoother: ``smoother.marginalCovariance(key)``, computed banded.
+
+    The same linear system as iSAM2's (every factor of the window linearised
+    at iSAM2's linearisation point, which is what its Bayes tree factors),
+    eliminated newest state first and ``key`` last, by one banded Cholesky
+    (LAPACK dpbtrf) of the information matrix. For the oldest
+    epoch of a window that is a chain in time (what the fixed-lag loop
+    reports after each update) the band is about two epochs' states wide.
+    Why not GTSAM's own query: on the first query after each update iSAM2
+    rebuilds the cached separator marginals of every clique from the root
+    down to the oldest epoch (19 small eliminations in a 10 s INS window,
+    0.84 ms); this takes 0.57 ms (medians, benchmarks/bench_ins.py's
+    drive, the two alternated in one process), mostly the linearisation
+    and the dense Hessian. It agrees with GTSAM's to rounding (largest
+    relative difference 1.3e-7 there; tests/ins/test_ins_covariance.py).
+
+    GTSAM's query answers instead when the band is wider than
+    ``_MAX_BAND`` (``key`` is not the oldest state, as for the epochs a
+    chain reports together at its end, or states linked across the
+    window). Raises RuntimeError, as GTSAM, when the information is not
+    positive definite.
+    """
+    import gtsam
+    from scipy.linalg.lapack import dpbtrf, dtrtri
+
+    isam = smoother.getISAM2()
+    lin = isam.getFactorsUnsafe().linearize(isam.getLinearizationPoint())
+    stamps = smoother.timestamps()
+    order = sorted((k for k in lin.keyVector() if k != key), key=stamps.__getitem__, reverse=True)
+    order.append(key)
+    H, _ = lin.hessian(gtsam.Ordering(order))
+    n = H.shape[0]
+    b = int(np.max(np.arange(n) - (H != 0.0).argmax(axis=1))) if n else 0
+    if n < dim or b > _MAX_BAND:
+        return np.asarray(smoother.marginalCovariance(key), dtype=float)
+    # Unscaled: Cholesky's rounding is invariant to the diagonal scaling (seconds vs metres) of the states
+    flat, inside = _band_index(n, b)
+    L, info = dpbtrf(H.ravel()[flat] * inside, lower=1, overwrite_ab=1)
+    if info != 0:
+        raise RuntimeError("the window's information matrix is not positive definite")
+    # the last dim x dim block of the Cholesky factor (key eliminated last): P = (L_x L_x^T)^-1
+    i, j = _tril(dim)
+    Lx = np.zeros((dim, dim))
+    Lx[i, j] = L[i - j, n - dim + j]
+    Li, info = dtrtri(Lx, lower=1)
+    return Li.T @ Li
+
+
+_TRIL: dict = {}
+
+
+def _tril(dim: int):
+    t = _TRIL.get(dim)
+    if t is None:
+        t = _TRIL[dim] = np.tril_indices(dim)
+    return t
+
+# Widest band :func:`window_marginal` factors itself. Above 64 sub-diagonals
+# OpenBLAS's dpbtrf switches to its blocked, multi-threaded code, which
+# stalled 25-110 ms per call on the shared 2-core machine (64: 0.1 ms).
+_MAX_BAND = 64

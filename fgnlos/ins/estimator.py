@@ -55,10 +55,10 @@ from fgnlos.gnss.geometry import ecef_to_geodetic_rad
 from fgnlos.gnss.types import RangeTable, Solution
 from fgnlos.graph.engine import BRIDGED, FINAL_STATE, Output, State, median_clocks, prepare
 from fgnlos.graph.params import GraphParams
-from fgnlos.graph.smoother import LAG_TOLERANCE_S, batch, fixed_lag
+from fgnlos.graph.smoother import LAG_TOLERANCE_S, Solved, batch, fixed_lag, window_marginal
 from fgnlos.factors.base import linear_factor
 
-from .imu import ImuData, check_imu, normal_gravity_mps2
+from .imu import ImuData, ImuSpans, check_imu, normal_gravity_mps2
 from .params import InsParams, ins_params
 from .sources import InsContext, NavGuess, builtin_sources, ins_keys, preintegrate
 
@@ -233,13 +233,14 @@ class InsStates:
     States per epoch: Pose3 ``nav_T_imu``, velocity, IMU bias, clocks, drift,
     inter-system biases (:mod:`fgnlos.ins.sources`). An epoch is reported
     at the antenna with the marginal covariance of the antenna position,
-    ``J P J^T`` from the pose marginal ``P`` (GTSAM's Pose3 tangent:
+    ``J P J^T`` from the pose marginal ``P`` in the window
+    (:func:`fgnlos.graph.smoother.window_marginal`; GTSAM's Pose3 tangent:
     rotation, then translation, both in the body frame), with
     ``J = R_en [-R_nb [l]x, R_nb]`` for the lever arm ``l``.
     """
 
     def __init__(self, prep, p: InsParams, pre, align, imu, pparams, ecef_T_nav, R_ne, sources, res):
-        self.prep, self.p, self.pre, self.align, self.imu = prep, p, pre, align, imu
+        self.prep, self.p, self.pre, self.align, self.imu = prep, p, pre, align, ImuSpans(imu)
         self.pparams, self.ecef_T_nav, self.R_ne, self.sources, self.res = pparams, ecef_T_nav, R_ne, sources, res
         self.table = prep.table
         self.times = np.asarray(prep.table.epoch_time_s, float)
@@ -265,13 +266,14 @@ class InsStates:
     def new_smoother(self):
         return gtsam.IncrementalFixedLagSmoother(self.p.lag_s + LAG_TOLERANCE_S, self.isam)
 
-    def _context(self, k, keys, guess, params, prev=None, prev_guess=None, dt=None, pim=None) -> InsContext:
+    def _context(self, k, keys, guess, params, prev=None, prev_guess=None, dt=None, pim=None, pctx=None) -> InsContext:
         prep, times = self.prep, self.times
         return InsContext(
             table=self.table, params=params, k=k, t_s=float(prep.t_s[k]), dt_s=dt, rows=prep.rows[k], pr_m=prep.pr_m,
             doppler_ok=prep.doppler_ok, keys=keys, prev=prev, guess=guess, prev_guess=prev_guess, ecef_T_nav=self.ecef_T_nav,
             imu=self.imu, t_gps_s=float(times[k]), t_prev_gps_s=None if prev is None else float(times[prev.k]),
-            preintegration=self.pparams, claimed=self.claimed, pim=pim,
+            preintegration=self.pparams, claimed=self.claimed, pim=pim, R_ecef_nav=self.R_ne,
+            prev_init=None if pctx is None else pctx.guess, prev_values=None if pctx is None else pctx.values,
         )
 
     def start(self, k):
@@ -328,7 +330,7 @@ class InsStates:
                 guess.drift = drift
             clocks = median_clocks(self.prep, k, self.pre.pos[k])
             guess.clocks = {s: clocks.get(s, b) for s, b in guess.clocks.items()}
-        return self._build(self._context(k, keys, guess, self.p, pctx.keys, pest, dt, pim))
+        return self._build(self._context(k, keys, guess, self.p, pctx.keys, pest, dt, pim, pctx))
 
     def initial(self, ctx) -> NavGuess:
         """The initial state of ``ctx`` (a whole-drive graph predicts the next epoch from it)."""
@@ -344,39 +346,55 @@ class InsStates:
         return gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(100)).optimize(), None
 
     def _build(self, ctx: InsContext) -> InsContext:
-        """Initial values, the sources' factors and the epoch's one linear factor."""
+        """Initial values, the sources' factors and the epoch's one linear factor.
+
+        The linear factor is exact at any linearisation point (vector-space
+        states, :func:`fgnlos.factors.base.linear_factor`); the previous
+        epoch's keys are linearised at that epoch's initial values, which are
+        already a ``gtsam.Values`` (``ctx.prev_values``): one native copy in
+        place of an insert per key (a double or a bias goes through pybind11's
+        list of 45 overloads, 10-20 us each).
+        """
         keys, guess = ctx.keys, ctx.guess
-        v = ctx.values
-        # keyword inserts pick pybind11's overload by name (half the time of trying the 45 typed ones)
+        v, x0 = ctx.values, ctx.x0
+        vel = np.asarray(guess.vel, float)
+        drift = np.array([guess.drift])
+        # keyword inserts pick pybind11's overload by name (the typed ones are tried in order otherwise); a vector
+        # is the second overload, found fastest positionally
         v.insert(keys.x, pose3=guess.pose)
-        v.insert(keys.v, vector=np.asarray(guess.vel, float))
+        v.insert(keys.v, vel)
         v.insert(keys.b, constant_bias=guess.bias)
-        v.insert(keys.d, vector=np.array([guess.drift]))
-        ctx.x0.update({keys.d: guess.drift, keys.v: np.asarray(guess.vel, float)})
+        v.insert(keys.d, drift)
+        x0[keys.d] = guess.drift
+        x0[keys.v] = vel
         for s, key in keys.clocks.items():
-            v.insert(key, c=float(guess.clocks[s]))
-            ctx.x0[key] = guess.clocks[s]
+            c = float(guess.clocks[s])
+            v.insert(key, c=c)
+            x0[key] = c
         for s, key in keys.isb.items():
-            v.insert(key, vector=np.array([guess.isb[s]]))
-            ctx.x0[key] = np.array([guess.isb[s]])
-        pg = ctx.prev_guess
-        if ctx.prev is not None:
-            ctx.x0.update({ctx.prev.d: pg.drift, ctx.prev.v: pg.vel})
-            ctx.x0.update({ctx.prev.clocks[s]: pg.clocks[s] for s in self.systems})
-            ctx.x0.update({key: np.array([pg.isb[s]]) for s, key in ctx.prev.isb.items()})
-        ctx.stamps.update({key: ctx.t_s for key in [keys.x, keys.v, keys.b, keys.d, *keys.clocks.values(), *keys.isb.values()]})
+            b = np.array([guess.isb[s]])
+            v.insert(key, b)
+            x0[key] = b
+        prev = ctx.prev
+        if prev is not None:
+            pg = ctx.prev_init
+            x0[prev.d] = pg.drift
+            x0[prev.v] = np.asarray(pg.vel, float)
+            for s, key in prev.clocks.items():
+                x0[key] = float(pg.clocks[s])
+            for s, key in prev.isb.items():
+                x0[key] = np.array([pg.isb[s]])
+        t = ctx.t_s
+        stamps = ctx.stamps
+        for key in (keys.x, keys.v, keys.b, keys.d, *keys.clocks.values(), *keys.isb.values()):
+            stamps[key] = t
         for src in self.sources:
             src.add(ctx)
         if ctx.linear:
             lin = gtsam.Values(v)
-            if ctx.prev is not None:
-                lin.insert(ctx.prev.d, vector=np.array([pg.drift]))
-                lin.insert(ctx.prev.v, vector=np.asarray(pg.vel, float))
-                for s in self.systems:
-                    lin.insert(ctx.prev.clocks[s], c=float(pg.clocks[s]))
-                for s, key in ctx.prev.isb.items():
-                    lin.insert(key, vector=np.array([pg.isb[s]]))
-            ctx.graph.add(linear_factor(ctx.linear, lin, ctx.x0))
+            if prev is not None:
+                lin.insert(ctx.prev_values)
+            ctx.graph.add(linear_factor(ctx.linear, lin, x0))
         return ctx
 
     def estimate(self, chain, ctx) -> NavGuess:
@@ -405,8 +423,9 @@ class InsStates:
 
     def covariance(self, chain, ctx, R_nb) -> np.ndarray:
         """(3,3) ECEF covariance [m^2] of the antenna of ``ctx``'s epoch now (NaN when GTSAM cannot give it)."""
+        sm = chain.smoother
         try:
-            P = np.asarray(chain.smoother.marginalCovariance(ctx.keys.x), dtype=float)
+            P = np.asarray(sm.marginalCovariance(ctx.keys.x) if isinstance(sm, Solved) else window_marginal(sm, ctx.keys.x, 6), dtype=float)
         except RuntimeError:  # indeterminant or not positive definite
             return np.full((3, 3), np.nan)
         J = antenna_jacobian(self.R_ne, R_nb, self.lever)

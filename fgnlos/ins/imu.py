@@ -59,6 +59,32 @@ class ImuData:
         return self.accel_mps2[idx[keep]], self.gyro_radps[idx[keep]], dt[keep]
 
 
+class ImuSpans:
+    """An :class:`ImuData` read epoch by epoch by the estimator and its sources.
+
+    Same ``time_s``/``accel_mps2``/``gyro_radps``/``source`` and
+    :meth:`between` as the data; ``rate_hz`` (a median over the whole
+    drive) is computed once, and the last span asked for is kept: the
+    preintegration, the standstill test and the Doppler lever-arm term read
+    the same span of an epoch.
+    """
+
+    def __init__(self, imu: ImuData):
+        self.data = imu
+        self.time_s, self.accel_mps2, self.gyro_radps, self.source = imu.time_s, imu.accel_mps2, imu.gyro_radps, imu.source
+        self.rate_hz = imu.rate_hz
+        self._last = (None, None)
+
+    def __len__(self) -> int:
+        return len(self.time_s)
+
+    def between(self, t0_s: float, t1_s: float):
+        key = (t0_s, t1_s)
+        if self._last[0] != key:
+            self._last = (key, self.data.between(t0_s, t1_s))
+        return self._last[1]
+
+
 @dataclass(frozen=True)
 class ImuNoise:
     """Continuous-time noise model of a consumer MEMS IMU (SI units).

@@ -95,6 +95,9 @@ class InsContext:
     preintegration: object  # gtsam.PreintegrationCombinedParams
     claimed: np.ndarray
     pim: object = None  # gtsam.PreintegratedCombinedMeasurements over [t_prev, t] (the estimator's, reused)
+    R_ecef_nav: np.ndarray | None = None  # (3,3) rotation of ecef_T_nav (None: read from it)
+    prev_init: NavGuess | None = None  # the previous epoch's initial values (what ``prev_values`` holds)
+    prev_values: object = None  # gtsam.Values of the previous epoch's initial values (its ctx.values)
     graph: object = field(default_factory=lambda: gtsam.NonlinearFactorGraph())
     values: object = field(default_factory=lambda: gtsam.Values())
     stamps: dict = field(default_factory=dict)
@@ -109,13 +112,13 @@ class InsContext:
     def start(self) -> bool:
         return self.prev is None
 
+    def __post_init__(self):
+        if self.R_ecef_nav is None:
+            self.R_ecef_nav = self.ecef_T_nav.rotation().matrix()
+
     def report(self, diag) -> None:
         """A source's rows of this epoch (a :class:`fgnlos.factors.base.RowDiagnostics`)."""
         self.diagnostics.append(diag)
-
-    @property
-    def R_ecef_nav(self) -> np.ndarray:
-        return self.ecef_T_nav.rotation().matrix()
 
     def antenna_ecef(self, pose=None) -> np.ndarray:
         """Antenna position [m, ECEF] of ``pose`` (default: this epoch's guess)."""

@@ -95,3 +95,18 @@ def test_rate_mismatch_and_malformed(tmp_path):
     p.write_text("time_s,ax,ay\n1,2,3\n")
     with pytest.raises(InputError, match=r"bad.csv:1: IMU CSV header lacks column\(s\) ax_mps2"):
         read_imu_csv(p)
+
+
+def test_imu_spans_give_each_span_of_the_data_and_reuse_only_the_same_one():
+    from fgnlos.ins.imu import ImuSpans
+
+    t = np.arange(0.0, 3.0, 0.01)
+    rng = np.random.default_rng(0)
+    data = ImuData(t, rng.normal(size=(len(t), 3)), rng.normal(size=(len(t), 3)))
+    spans = ImuSpans(data)
+    assert spans.rate_hz == pytest.approx(100.0) and len(spans) == len(t)
+    for t0, t1 in [(0.005, 1.0), (1.0, 2.003), (1.0, 2.003), (0.5, 1.0)]:  # one repeated span, then a new one
+        got, want = spans.between(t0, t1), data.between(t0, t1)
+        for g, w in zip(got, want):
+            np.testing.assert_array_equal(g, w)
+    assert spans.between(1.0, 2.0) is spans.between(1.0, 2.0)  # the same span read twice is not cut again

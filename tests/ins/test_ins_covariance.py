@@ -50,3 +50,40 @@ def test_ins_sigmas_match_the_errors_under_known_gaussian_noise():
     # measured on this data (pytest -s, printing ratio): east 0.955, north 0.897 (median sigma / RMS error);
     # 120 strongly correlated epochs, so the band allows the sampling spread of an honest covariance
     assert np.all((ratio > 0.75) & (ratio < 1.25)), ratio
+
+
+def test_window_marginal_equals_gtsams_marginal_of_the_reported_pose(monkeypatch):
+    # The banded marginal of the epoch leaving the window against iSAM2's own query at the same moment,
+    # on an exact simulated drive with 2 m pseudorange noise, Doppler rows and the Huber kernel.
+    from scipy.linalg import lapack
+
+    import fgnlos.graph.smoother as smoother
+    import fgnlos.ins.estimator as estimator
+
+    sim, t = exact_drive(45.0, seed=4)
+    rng = np.random.default_rng(4)
+    t.pseudorange_m = t.pseudorange_m + rng.normal(0.0, 2.0, len(t.pseudorange_m))
+    T = imu_T_antenna()
+    imu, _ = sim_imu(sim, T)
+    pairs, banded = [], []
+    inner, dpbtrf = smoother.window_marginal, lapack.dpbtrf
+
+    def both(sm, key, dim):
+        P = inner(sm, key, dim)
+        pairs.append((P, np.asarray(sm.marginalCovariance(key))))
+        return P
+
+    def band_used(ab, **kw):
+        banded.append(ab.shape[0] - 1)
+        return dpbtrf(ab, **kw)
+
+    monkeypatch.setattr(estimator, "window_marginal", both)
+    monkeypatch.setattr(lapack, "dpbtrf", band_used)
+    sol = run_ins(t, "fgo_window_ins_huber", imu, {"imu_T_antenna": T}, nav_origin_ecef_m=sim.origin_ecef_m).solution
+    assert sol.solved.sum() == len(pairs) == sim.n_epochs
+    # all but the last lag's epochs (reported together at the end, GTSAM's query) go through the band
+    assert len(banded) >= sim.n_epochs - 12 and max(banded) <= smoother._MAX_BAND
+    rel = [np.max(np.abs(a - b)) / np.max(np.abs(b)) for a, b in pairs]
+    # measured (pytest -s, printing max(rel)): 1.1e-9 (median 1.7e-10), rounding of another elimination order;
+    # 36 of the 45 epochs banded, widest band 54
+    assert max(rel) < 1e-8, max(rel)
