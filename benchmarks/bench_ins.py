@@ -7,7 +7,8 @@ RangeTable keeps only the 2 highest satellites from t = 100 s for
 ``--outage`` seconds (a stretch with < 4 satellites), a noisy MEMS IMU at
 100 Hz from the drive's trajectory (lever arm 0.8, -0.4, 1.2 m), and
 ``fgo_window`` vs ``fgo_window_ins[_huber]`` vs ``fgo_batch_ins_huber`` (the
-same INS graph solved whole) vs ``fgo_window_ins_nc_huber`` (NLOS
+same INS graph solved whole) vs ``fgo_batch_ins_gnc`` (that graph under GTSAM's
+graduated non-convexity) vs ``fgo_window_ins_nc_huber`` (NLOS
 correction of the paper, Algorithm 3 with the city's true facades, so that
 perception errors are not mixed in). Prints horizontal/3D RMSE, the error
 during the outage and epochs solved, then the speed (ms/epoch, lag 10 s):
@@ -25,7 +26,7 @@ import numpy as np
 LEVER = np.array([0.8, -0.4, 1.2])
 # the settings of the first INS pass (independent clocks, no ZUPT, no levelling, Doppler 0.5 m/s), for comparison
 FIRST_PASS = {"zupt": False, "level": False, "isb_sigma_m": None, "doppler_sigma_mps": 0.5}
-METHODS = ("fgo_window", "fgo_window_ins", "fgo_window_ins_huber", "fgo_batch_ins_huber", "fgo_window_ins_nc_huber", "fgo_window_ins (first pass)",
+METHODS = ("fgo_window", "fgo_window_ins", "fgo_window_ins_huber", "fgo_batch_ins_huber", "fgo_batch_ins_gnc", "fgo_window_ins_nc_huber", "fgo_window_ins (first pass)",
            "fgo_window_ins (no Earth rate)")
 
 
@@ -83,6 +84,7 @@ def canyon(preset: str, seed: int, duration: float, outage: float):
         ("fgo_window_ins", lambda: run_ins(table, "fgo_window_ins", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
         ("fgo_window_ins_huber", lambda: run_ins(table, "fgo_window_ins_huber", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
         ("fgo_batch_ins_huber", lambda: run_ins(table, "fgo_batch_ins_huber", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
+        ("fgo_batch_ins_gnc", lambda: run_ins(table, "fgo_batch_ins_gnc", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
         ("fgo_window_ins_nc_huber", lambda: run_ins(nc, "fgo_window_ins_huber", imu, ins, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
         ("fgo_window_ins (first pass)", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, **FIRST_PASS}, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),
         ("fgo_window_ins (no Earth rate)", lambda: run_ins(table, "fgo_window_ins", imu, {**ins, "earth_rotation": False}, init=wls, nav_origin_ecef_m=sim.origin_ecef_m).solution),

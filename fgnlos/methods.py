@@ -7,8 +7,11 @@ Grammar (docs/conventions.md)::
 
 in this order, ``<kernel>`` one of :data:`KERNEL_NAMES`. Restrictions:
 ``_ins`` (tightly coupled GNSS/INS, :mod:`fgnlos.ins`) runs in the window
-or the batch, not in a snapshot, and takes neither ``_tdcp`` nor ``_gnc``; ``_tdcp`` links epochs, so
-not in a snapshot; ``_gnc`` is an optimiser of the whole drive, so batch only.
+or the batch, not in a snapshot, and takes no ``_tdcp``; ``_tdcp`` links epochs, so
+not in a snapshot; ``_gnc`` is an optimiser of the whole drive, so batch only
+(``fgo_batch_gnc``, ``fgo_batch_ins_gnc``: GTSAM's GncLMOptimizer with the
+pseudorange factors as its robust-capable ones; ``fgo_window_ins_gnc`` is
+refused like ``fgo_window_gnc``).
 
 The NLOS part names the correction the estimator's input table carries
 (:data:`fgnlos.nlos.CORRECTIONS`): ``_ne`` exclusion, ``_nc`` the paper's
@@ -137,8 +140,6 @@ def parse_method(name) -> MethodSpec:
         if tok == "gnc":
             if mode != "batch":
                 raise _err(name, "_gnc (graduated non-convexity) is a batch optimiser: fgo_batch..._gnc")
-            if kw["estimator"] == "ins":
-                raise _err(name, "the GNSS/INS batch takes a robust kernel, not _gnc: fgo_batch_ins[_<kernel>]")
             kw["gnc"] = True
             i += 1
         elif tok in KERNEL_NAMES:

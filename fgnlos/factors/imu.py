@@ -45,6 +45,8 @@ class PriorSource:
         p, k, g = ctx.params, ctx.keys, ctx.guess
         # Pose3 tangent order: rotation (roll, pitch, yaw about the body axes), then translation (body axes).
         sig = np.r_[p.init_tilt_sigma_rad, p.init_tilt_sigma_rad, p.init_yaw_sigma_rad, np.full(3, p.init_pos_sigma_m)]
+        i = ctx.graph.size()
+        ctx.pre_pass_index += [i, i + 1]  # pose and velocity: from the GNSS pre-pass (GNC may reweight them)
         ctx.graph.add(gtsam.PriorFactorPose3(k.x, g.pose, gtsam.noiseModel.Diagonal.Sigmas(sig)))
         ctx.graph.add(gtsam.PriorFactorVector(k.v, g.vel, gtsam.noiseModel.Isotropic.Sigma(3, p.init_vel_sigma_mps)))
         bsig = np.r_[np.full(3, max(p.noise.accel_bias_init_mps2, 1e-6)), np.full(3, max(p.noise.gyro_bias_init_radps, 1e-7))]

@@ -13,7 +13,7 @@ from fgnlos.gnss.types import RangeTable, Solution
 from .engine import FINAL_STATE, C, Builder, Output, Prepared, State, median_clocks, prepare, read_state
 from .params import GraphParams, resolve_params
 from .smoother import first_line as _first_line
-from .smoother import LAG_TOLERANCE_S, batch, batch_marginals, fixed_lag, fixed_lag_steps
+from .smoother import LAG_TOLERANCE_S, batch, batch_marginals, fixed_lag, fixed_lag_steps, gnc_optimize
 
 
 @dataclass
@@ -234,21 +234,7 @@ class GnssStates:
         p = self.p
         if not p.gnc:
             return gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(100)).optimize(), None
-        gp = gtsam.GncLMParams(lm_params(100))
-        gp.setAllowNonNoiseModelFactors(True)  # the LinearContainerFactor motion/clock models
-        gp.setLossType(gtsam.GncLossType.GM if p.gnc_loss == "gm" else gtsam.GncLossType.TLS)
-        meas = set()
-        for ctx, off in zip(ctxs, offsets):
-            meas.update(off + r.index for r in ctx.records if r.kind == "pseudorange")
-            for g in ctx.diagnostics:
-                if g.kind == "pseudorange":
-                    meas.update((off + g.index).tolist())
-        gp.setKnownInliers([i for i in range(graph.size()) if i not in meas])
-        gnc = gtsam.GncLMOptimizer(graph, values, gp)
-        # Inlier threshold: chi-square 99% of a 1-D residual (about 2.58 sigma).
-        gnc.setInlierCostThresholdsAtProbability(0.99)
-        res = gnc.optimize()
-        return res, np.asarray(gnc.getWeights())
+        return gnc_optimize(graph, values, ctxs, offsets, p.gnc_loss, lm_params(100))
 
     def estimate(self, chain, ctx) -> State:
         return _estimate_state(chain.smoother, ctx.keys)

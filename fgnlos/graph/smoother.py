@@ -225,6 +225,46 @@ def batch_marginals(graph, res, weights=None):
         return None
 
 
+def gnc_optimize(graph, values, ctxs, offsets, loss: str, lm_params, robust=(), from_least_squares: bool = False):
+    """GTSAM's ``GncLMOptimizer`` over a whole-drive graph; (values, one GNC weight per factor).
+
+    The robust-capable factors are the rows the sources reported as kind
+    ``pseudorange`` (their diagnostics' ``index``, and legacy ``ctx.records``,
+    offset by their epoch's first factor in ``graph``) and the factor
+    indices ``robust`` (in ``graph``); every other factor (motion, clock and
+    IMU models, the stacked linear factors) is a known inlier, which GNC
+    keeps at weight 1. ``loss``: 'gm' (Geman-McClure) or 'tls'. Inlier
+    threshold: the chi-square 99% point of the factor's dimension (about
+    2.58 sigma for a 1-D residual).
+
+    ``from_least_squares``: start GNC from the LM solution of the whole
+    graph. GNC's first surrogate is that least-squares problem, but GTSAM
+    sets its initial scale from the largest residual at the given values:
+    from dead-reckoned initial values (the INS batch, initial cost 2e9 on a
+    30 s drive) the scale is so large that GNC's relative-cost test stops it
+    while every weight is still 1 (measured: min weight 0.99998, the
+    least-squares answer).
+    """
+    import gtsam
+
+    gp = gtsam.GncLMParams(lm_params)
+    gp.setAllowNonNoiseModelFactors(True)  # the LinearContainerFactor motion/clock models
+    gp.setLossType(gtsam.GncLossType.GM if loss == "gm" else gtsam.GncLossType.TLS)
+    meas = set(robust)
+    for ctx, off in zip(ctxs, offsets):
+        meas.update(off + r.index for r in ctx.records if r.kind == "pseudorange")
+        for g in ctx.diagnostics:
+            if g.kind == "pseudorange":
+                meas.update((off + g.index).tolist())
+    gp.setKnownInliers([i for i in range(graph.size()) if i not in meas])
+    if from_least_squares:
+        values = gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params).optimize()
+    gnc = gtsam.GncLMOptimizer(graph, values, gp)
+    gnc.setInlierCostThresholdsAtProbability(0.99)
+    res = gnc.optimize()
+    return res, np.asarray(gnc.getWeights())
+
+
 def batch(model, out, n_epochs: int, t_s: np.ndarray) -> None:
     """Run ``model`` over epochs 0..n_epochs-1 as one whole-drive graph into ``out``.
 
@@ -332,8 +372,8 @@ def window_marginal(smoother, key, dim: int) -> np.ndarray:
 
     isam = smoother.getISAM2()
     lin = isam.getFactorsUnsafe().linearize(isam.getLinearizationPoint())
-    stamps = smoother.timestamps()
-    order = sorted((k for k in lin.keyVector() if k != key), key=stamps.__getitem__, reverse=True)
+    # newest first (a stable sort: one epoch's keys in key order, as the smoother's map holds them), ``key`` last
+    order = [k for k, _ in sorted(smoother.timestamps().items(), key=_stamp, reverse=True) if k != key]
     order.append(key)
     H, _ = lin.hessian(gtsam.Ordering(order))
     n = H.shape[0]
@@ -354,6 +394,10 @@ def window_marginal(smoother, key, dim: int) -> np.ndarray:
 
 
 _TRIL: dict = {}
+
+
+def _stamp(item):
+    return item[1]
 
 
 def _tril(dim: int):

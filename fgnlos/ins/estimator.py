@@ -55,7 +55,7 @@ from fgnlos.gnss.geometry import ecef_to_geodetic_rad
 from fgnlos.gnss.types import RangeTable, Solution
 from fgnlos.graph.engine import BRIDGED, FINAL_STATE, Output, State, median_clocks, prepare
 from fgnlos.graph.params import GraphParams
-from fgnlos.graph.smoother import LAG_TOLERANCE_S, Solved, batch, fixed_lag, window_marginal
+from fgnlos.graph.smoother import LAG_TOLERANCE_S, Solved, batch, fixed_lag, gnc_optimize, window_marginal
 from fgnlos.factors.base import linear_factor
 
 from .imu import ImuData, ImuSpans, check_imu, normal_gravity_mps2
@@ -340,9 +340,26 @@ class InsStates:
         return self._next(k, chain.last_ctx, chain.last_state, fix=True)
 
     def optimize(self, graph, values, ctxs, offsets):
-        """LM over the whole drive (robust kernels inside the factors); (values, None)."""
+        """LM over the whole drive (robust kernels inside the factors), (values, None); with ``gnc`` GTSAM's GNC.
+
+        GNC (:func:`fgnlos.graph.smoother.gnc_optimize`, started from the
+        least-squares solution) reweights the lever-arm pseudoranges
+        (Gaussian inside GNC: the method has no kernel) and the pose and
+        velocity priors of each chain start, whose values come from the
+        GNSS pre-pass (``ctx.pre_pass_index``) and so from the same
+        possibly-NLOS pseudoranges. The IMU, bias, clock and standstill
+        factors are known inliers: models of the car, the IMU and the
+        receiver clock, not measurements that can be NLOS. Held as known
+        inliers, the priors pinned a pre-pass heading that NLOS had turned,
+        and GNC rejected the pseudoranges that disagreed with it (30 s
+        exact drive with 15% NLOS-like rows: 33 m horizontal RMSE against
+        0.49 m with them reweighted). Returns GNC's weight per factor.
+        """
         from fgnlos.graph.estimators import lm_params
 
+        if self.p.gnc:
+            robust = [off + i for ctx, off in zip(ctxs, offsets) for i in ctx.pre_pass_index]
+            return gnc_optimize(graph, values, ctxs, offsets, self.p.gnc_loss, lm_params(100), robust, from_least_squares=True)
         return gtsam.LevenbergMarquardtOptimizer(graph, values, lm_params(100)).optimize(), None
 
     def _build(self, ctx: InsContext) -> InsContext:
@@ -407,14 +424,16 @@ class InsStates:
 
     def report(self, out: Output, chain, ctx) -> None:
         g = self.estimate(chain, ctx)
-        R_nb = g.pose.rotation().matrix()
+        rot = g.pose.rotation()
+        R_nb = rot.matrix()
         ant = np.asarray(self.ecef_T_nav.transformFrom(g.pose.transformFrom(self.lever)))
-        values = chain.values() if any(d.needs_values for d in ctx.diagnostics) else FINAL_STATE
-        out.record(ctx, State(ant, g.clocks, self.R_ne @ g.vel, g.drift), values)
+        w = chain.factor_weights(ctx)  # GNC's weights of the epoch's factors (batch _gnc), else None
+        values = chain.values() if w is None and any(d.needs_values for d in ctx.diagnostics) else FINAL_STATE
+        out.record(ctx, State(ant, g.clocks, self.R_ne @ g.vel, g.drift), values, w)
         k, res = ctx.k, self.res
         res["pos"][k] = g.pose.translation()
         res["vel"][k] = g.vel
-        res["yaw"][k], res["pitch"][k], res["roll"][k] = g.pose.rotation().ypr()
+        res["yaw"][k], res["pitch"][k], res["roll"][k] = rot.ypr()
         res["ba"][k] = g.bias.accelerometer()
         res["bg"][k] = g.bias.gyroscope()
         cov = self.covariance(chain, ctx, R_nb)

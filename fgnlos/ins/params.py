@@ -1,8 +1,10 @@
 """Configuration of the GNSS/INS smoother (the YAML ``ins:`` section) and its method names.
 
-Names: ``fgo_{window|batch}_ins[_nc|_nc_reflector|_ne][_<kernel>]``, parsed by
+Names: ``fgo_window_ins[_nc|_nc_reflector|_ne][_<kernel>]`` and
+``fgo_batch_ins[_nc|_nc_reflector|_ne][_<kernel>|_gnc]``, parsed by
 :mod:`fgnlos.methods` (``<kernel>``: robust kernel of the pseudorange
-factors). The NLOS part means "run on the corrected table"; the run loop
+factors; ``_gnc``: GTSAM's graduated non-convexity over them, batch only).
+The NLOS part means "run on the corrected table"; the run loop
 picks the table, the estimator only records the flag. No GTSAM import.
 """
 
@@ -34,6 +36,8 @@ class InsParams:
     mode: str = "window"  # 'window': fixed-lag smoother; 'batch': one graph of the whole drive
     kernel: str = "none"
     nlos_correction: bool = False
+    gnc: bool = False  # batch only: GncLMOptimizer over the pseudoranges and the pre-pass priors (estimator.InsStates.optimize)
+    gnc_loss: str = "gm"  # 'gm' (Geman-McClure) or 'tls' (truncated least squares)
     thresholds: dict = field(default_factory=dict)  # kernel -> threshold [sigma]
     imu_T_antenna: np.ndarray | None = None  # (4,4)
     imu_rate_hz: float | None = None  # expected IMU rate; checked against the data when given
@@ -76,13 +80,13 @@ class InsParams:
 
 
 def parse_ins_method(name: str) -> InsParams:
-    """``fgo_{window|batch}_ins[_nc|_nc_reflector|_ne][_<kernel>]`` -> default :class:`InsParams` (grammar: :mod:`fgnlos.methods`)."""
+    """``fgo_{window|batch}_ins[_nc|_nc_reflector|_ne][_<kernel>|_gnc]`` -> default :class:`InsParams` (grammar: :mod:`fgnlos.methods`)."""
     from fgnlos.methods import parse_method
 
     spec = parse_method(name)
     if spec.estimator != "ins":
         raise ConfigError("methods", f"'{name}' is not an INS method (expected fgo_{{window|batch}}_ins[_nc][_<kernel>])")
-    return InsParams(method=str(name), mode=spec.mode, kernel=spec.kernel, nlos_correction=spec.nlos != "none")
+    return InsParams(method=str(name), mode=spec.mode, kernel=spec.kernel, nlos_correction=spec.nlos != "none", gnc=spec.gnc)
 
 
 SIM_IMU_KEYS = {"rate_hz": 100.0, "seed_offset": 0, "perfect": False, "earth_rotation": True}
@@ -125,7 +129,8 @@ def _matrix4(value, key: str) -> np.ndarray:
     return m
 
 
-_FROM_NAME = ("method", "mode", "kernel", "nlos_correction")  # set by the method name, not by config keys
+_FROM_NAME = ("method", "mode", "kernel", "nlos_correction", "gnc")  # set by the method name, not by config keys
+GNC_LOSSES = ("gm", "tls")
 
 
 def ins_params(method: str, section: dict | None = None, prefix: str = "ins") -> InsParams:
@@ -159,6 +164,10 @@ def ins_params(method: str, section: dict | None = None, prefix: str = "ins") ->
             if not isinstance(value, dict) or any(k not in KERNELS or k == "none" for k in value):
                 raise ConfigError(full, f"expected a mapping kernel -> threshold (kernels: {', '.join(k for k in KERNELS if k != 'none')})")
             kw[key] = {k: float(v) for k, v in value.items()}
+        elif key == "gnc_loss":
+            if value not in GNC_LOSSES:
+                raise ConfigError(full, f"expected one of {', '.join(GNC_LOSSES)}, got {value!r}")
+            kw[key] = value
         elif isinstance(default, bool):
             if not isinstance(value, bool):
                 raise ConfigError(full, f"expected true/false, got {value!r}")

@@ -107,6 +107,7 @@ class InsContext:
     linear: list = field(default_factory=list)
     x0: dict = field(default_factory=dict)  # key -> array: linearisation point of ctx.linear
     diagnostics: list = field(default_factory=list)  # RowDiagnostics of the sources (fgnlos.factors.base)
+    pre_pass_index: list = field(default_factory=list)  # graph indices of priors whose values come from the GNSS pre-pass
 
     @property
     def start(self) -> bool:

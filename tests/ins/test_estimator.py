@@ -92,6 +92,10 @@ def test_bad_inputs(exact):
         run_ins(table, "fgo_window_ins", imu, {"imu_T_antenna": np.eye(4), "lag_sec": 5})
     with pytest.raises(ConfigError, match=r"unknown suffix 'foo'"):
         run_ins(table, "fgo_window_ins_foo", imu, {"imu_T_antenna": np.eye(4)})
+    with pytest.raises(ConfigError, match=r"'ins.gnc_loss': expected one of gm, tls, got 'l2'"):
+        run_ins(table, "fgo_batch_ins_gnc", imu, {"imu_T_antenna": np.eye(4), "gnc_loss": "l2"})
+    with pytest.raises(ConfigError, match=r"'ins.gnc': unknown key"):  # set by the method name only
+        run_ins(table, "fgo_batch_ins", imu, {"imu_T_antenna": np.eye(4), "gnc": True})
     with pytest.raises(InputError, match=r"IMU rate is 100.0 Hz but the config says ins.imu_rate_hz = 200"):
         run_ins(table, "fgo_window_ins", imu, {"imu_T_antenna": np.eye(4), "imu_rate_hz": 200})
     t = imu.time_s.copy()

@@ -17,6 +17,7 @@ from fgnlos.methods import KERNEL_NAMES, MethodSpec, check_methods, parse_method
     ("fgo_window_ins", ("ins", "window", "none", False, "none", False)),
     ("fgo_batch_ins_nc_huber", ("ins", "batch", "paper", False, "huber", False)),
     ("fgo_batch_ne_tdcp_gnc", ("graph", "batch", "exclude", True, "none", True)),
+    ("fgo_batch_ins_nc_gnc", ("ins", "batch", "paper", False, "none", True)),
     ("fgo_window_tdcp_cauchy", ("graph", "window", "none", True, "cauchy", False)),
 ])
 def test_names_parse_into_one_spec(name, fields):
@@ -47,7 +48,7 @@ def test_needs():
     ("fgo_window_nc_nc", "out of order"),
     ("fgo_window_huber_cauchy", "out of order"),
     ("fgo_snapshot_ins", "links epochs by the IMU"),
-    ("fgo_batch_ins_gnc", "not _gnc"),
+    ("fgo_window_ins_gnc", "batch optimiser"),
     ("fgo_snapshot_tdcp", "link epochs"),
     ("fgo_window_gnc", "batch optimiser"),
     ("fgo_window_ins_tdcp", "no tdcp"),
@@ -89,6 +90,8 @@ def test_other_parsers_are_users_of_the_grammar():
     assert (p.mode, p.use_tdcp, p.gnc, p.kernel) == ("batch", True, True, "none")
     assert parse_ins_method("fgo_window_ins_nc_tukey").kernel == "tukey"
     assert (parse_ins_method("fgo_batch_ins_huber").mode, parse_ins_method("fgo_window_ins").mode) == ("batch", "window")
+    g = parse_ins_method("fgo_batch_ins_gnc")
+    assert (g.mode, g.gnc, g.kernel, parse_ins_method("fgo_batch_ins_huber").gnc) == ("batch", True, "none", False)
     assert correction_for_method("fgo_window_ins_nc_reflector_huber") == "reflector"
     for bad in ("fgo_window_huber_tdcp", "fgo_window_ins_huber"):  # out of order; not a graph method
         with pytest.raises(ConfigError):
