@@ -52,11 +52,15 @@ class ImuData:
         t = self.time_s
         i0 = max(int(np.searchsorted(t, t0_s, side="right")) - 1, 0)
         i1 = int(np.searchsorted(t, t1_s, side="left"))
-        edges = np.concatenate([[t0_s], t[i0 + 1 : i1], [t1_s]])
-        idx = np.arange(i0, i0 + len(edges) - 1)
+        m = max(i1 - i0 - 1, 0)
+        edges = np.empty(m + 2)
+        edges[0], edges[1:-1], edges[-1] = t0_s, t[i0 + 1 : i1], t1_s
         dt = np.diff(edges)
         keep = dt > 0
-        return self.accel_mps2[idx[keep]], self.gyro_radps[idx[keep]], dt[keep]
+        if keep.all():  # the usual case: slices, no gather
+            return self.accel_mps2[i0 : i0 + m + 1], self.gyro_radps[i0 : i0 + m + 1], dt
+        idx = np.arange(i0, i0 + m + 1)[keep]
+        return self.accel_mps2[idx], self.gyro_radps[idx], dt[keep]
 
 
 class ImuSpans:
