@@ -52,11 +52,41 @@ class ImuData:
         t = self.time_s
         i0 = max(int(np.searchsorted(t, t0_s, side="right")) - 1, 0)
         i1 = int(np.searchsorted(t, t1_s, side="left"))
-        edges = np.concatenate([[t0_s], t[i0 + 1 : i1], [t1_s]])
-        idx = np.arange(i0, i0 + len(edges) - 1)
+        m = max(i1 - i0 - 1, 0)
+        edges = np.empty(m + 2)
+        edges[0], edges[1:-1], edges[-1] = t0_s, t[i0 + 1 : i1], t1_s
         dt = np.diff(edges)
         keep = dt > 0
-        return self.accel_mps2[idx[keep]], self.gyro_radps[idx[keep]], dt[keep]
+        if keep.all():  # the usual case: slices, no gather
+            return self.accel_mps2[i0 : i0 + m + 1], self.gyro_radps[i0 : i0 + m + 1], dt
+        idx = np.arange(i0, i0 + m + 1)[keep]
+        return self.accel_mps2[idx], self.gyro_radps[idx], dt[keep]
+
+
+class ImuSpans:
+    """An :class:`ImuData` read epoch by epoch by the estimator and its sources.
+
+    Same ``time_s``/``accel_mps2``/``gyro_radps``/``source`` and
+    :meth:`between` as the data; ``rate_hz`` (a median over the whole
+    drive) is computed once, and the last span asked for is kept: the
+    preintegration, the standstill test and the Doppler lever-arm term read
+    the same span of an epoch.
+    """
+
+    def __init__(self, imu: ImuData):
+        self.data = imu
+        self.time_s, self.accel_mps2, self.gyro_radps, self.source = imu.time_s, imu.accel_mps2, imu.gyro_radps, imu.source
+        self.rate_hz = imu.rate_hz
+        self._last = (None, None)
+
+    def __len__(self) -> int:
+        return len(self.time_s)
+
+    def between(self, t0_s: float, t1_s: float):
+        key = (t0_s, t1_s)
+        if self._last[0] != key:
+            self._last = (key, self.data.between(t0_s, t1_s))
+        return self._last[1]
 
 
 @dataclass(frozen=True)
