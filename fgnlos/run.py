@@ -272,7 +272,9 @@ def _solve_ins(spec: MethodSpec, m: MethodInput) -> Solution:
 
     p = ins_params(spec.graph_method, ins_section(m.cfg)[0])
     imu = _imu_for(p, m)
-    return run_ins(m.table, spec.graph_method, imu, p, init=m.drive.wls, nav_origin_ecef_m=m.drive.nav_origin_ecef_m).solution
+    res = run_ins(m.table, spec.graph_method, imu, p, init=m.drive.wls, nav_origin_ecef_m=m.drive.nav_origin_ecef_m)
+    m.factor_rows[spec.name] = res.sources
+    return res.solution
 
 
 def _imu_for(p, m: MethodInput):

@@ -44,7 +44,7 @@ Frames and models:
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import gtsam
 import numpy as np
@@ -77,6 +77,7 @@ class InsResult:
     gyro_bias_radps: np.ndarray  # (E,3)
     nav_origin_ecef_m: np.ndarray
     params: InsParams
+    sources: dict = field(default_factory=dict)  # factor source name -> SourceCounts over the run (fgnlos.graph.engine)
 
 
 def combined_params(p: InsParams, origin_ecef_m: np.ndarray):
@@ -464,7 +465,7 @@ def antenna_jacobian(R_ecef_nav: np.ndarray, R_nav_imu: np.ndarray, lever_m) -> 
 
 def _result(out: Output, res: dict, p: InsParams, t_wall: float, origin) -> InsResult:
     sol = out.solution(p.method, time.perf_counter() - t_wall)
-    return InsResult(sol, res["pos"], res["vel"], res["yaw"], res["roll"], res["pitch"], res["ba"], res["bg"], np.asarray(origin), p)
+    return InsResult(sol, res["pos"], res["vel"], res["yaw"], res["roll"], res["pitch"], res["ba"], res["bg"], np.asarray(origin), p, out.sources)
 
 
 __all__ = ["BRIDGED", "InsResult", "InsStates", "antenna_jacobian", "combined_params", "run_ins"]

@@ -65,3 +65,14 @@ def test_perception_in_worker_processes_gives_the_same_facades():
     for a, b in zip(one, two):
         np.testing.assert_array_equal(a.e_enu_m, b.e_enu_m)
         np.testing.assert_array_equal(a.alpha_m, b.alpha_m)
+
+
+def test_ins_methods_report_their_factor_rows():
+    # an INS method's metrics carry its sources' row counts, like a GNSS graph method's: the same
+    # pseudorange rows of the same 8 s drive enter both (the INS one through its lever-arm source)
+    cfg = load_config("configs/sim_canyon1.yaml", ["sim.duration_s=8", LEVER, "output.figures=false",
+                                                    "methods=fgo_window_huber,fgo_window_ins_huber"])
+    m = run_config(cfg, None, progress=False).metrics["methods"]
+    gnss, ins = (m[k]["factor_rows"]["sources"] for k in ("fgo_window_huber", "fgo_window_ins_huber"))
+    assert ins["pseudorange_arm"]["used"] == gnss["pseudorange"]["used"] > 0
+    assert ins["doppler"]["used"] > 0
