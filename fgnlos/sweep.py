@@ -18,6 +18,22 @@ level of the study is perceived from the same scans by the preset's own chain
 one fixed unit-normal draw of the seed, so levels differ only in the noise
 size. Jobs run in worker processes (``--workers``) and are aggregated in job
 order, so the tables depend on the seeds only, not on the worker count.
+
+P_s (Tables 6-7) is the paper's P_s = N_detected / N_label of section 5.5
+item 4, whose ground truth is "the LOS/NLOS classification based on [the]
+original [inputs]": N_label counts the rows our own chain labels NLOS without
+added noise, N_detected those of them it still labels NLOS at the noise level
+(a row NLOS only under noise is not counted, so P_s <= 100 %, as every value
+of the paper's is), per epoch with N_label > 0, then the mean and std over
+epochs (the paper's Mean / Std). The noise is the paper's: Table 6 one
+N(0, d^2) draw per building of the height list, fixed over the drive; Table 7
+white N(0, delta^2) on the INS yaw of every epoch. Where the simulation differs
+from the paper's setup: the paper's Table 6 ran 6 hours of GPS/BeiDou/GLONASS/
+Galileo ephemeris, ours runs ``--trials`` drives of ``--duration-s`` each
+(minutes in all) with the built-in GPS + BeiDou, so an epoch holds fewer
+NLOS rows and a few satellite tracks that sit at a margin decide the mean:
+each table is followed by P_s per trial (seed) and the standard error of their
+mean (:func:`trial_ps`), the yardstick for "ours against the paper's".
 """
 
 from __future__ import annotations
@@ -215,6 +231,51 @@ def plan_jobs(study: str, trials: int, duration_s: float, seed0: int = 1, overri
     raise ConfigError("study", f"must be one of {', '.join(STUDIES)} or all, got {study!r}")
 
 
+def trial_ps(results: list[JobResult]) -> list[dict]:
+    """Per noise level: P_s against the noise-free detection (module doc) of each trial [%].
+
+    One value per job (seed), the mean over its epochs with N_label > 0 (NaN when
+    it has none), and over the trials their mean, sample std and standard error
+    std / sqrt(n): the spread a table's pooled P_s carries from the few satellite
+    tracks of a short drive.
+    """
+    from fgnlos.sim.sweep_tables import recall_per_epoch
+
+    out = []
+    for i, lv in enumerate(results[0].levels):
+        per = []
+        for r in results:
+            ps = recall_per_epoch(r.detected[i], r.detected[0], r.epoch_idx, r.n_epochs)
+            per.append(100.0 * float(np.mean(ps)) if len(ps) else float("nan"))
+        v = np.asarray(per)[np.isfinite(per)]
+        std = float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")
+        out.append({"level": float(lv), "seeds": [int(r.job.seed) for r in results], "ps_pct": per,
+                    "mean_pct": float(np.mean(v)) if len(v) else float("nan"), "std_pct": std,
+                    "se_pct": std / np.sqrt(len(v)) if len(v) > 1 else float("nan")})
+    return out
+
+
+def trial_ps_markdown(rows: list[dict], paper: dict) -> str:
+    """The per-trial P_s of :func:`trial_ps` as a markdown table, with the paper's mean P_s beside."""
+    f = lambda x: "-" if not np.isfinite(x) else f"{x:.2f}"  # noqa: E731
+    seeds = ", ".join(str(s) for s in rows[0]["seeds"])
+    md = [f"P_s vs own noise-free detection per trial (seeds {seeds}) [%]\n",
+          "| level | per trial | mean of trials | std | standard error | paper |", "|---|---|---|---|---|---|"]
+    for r in rows[1:]:
+        p = paper.get(r["level"])
+        md.append(f"| {r['level']:g} | {' '.join(f(x) for x in r['ps_pct'])} | {f(r['mean_pct'])} | {f(r['std_pct'])} "
+                  f"| {f(r['se_pct'])} | {p[0] if p else '-'} |")
+    return "\n".join(md) + "\n\n"
+
+
+def _json_row(row: dict) -> dict:
+    """A :func:`trial_ps` row for JSON: floats rounded to 4 decimals, NaN as null."""
+    def num(x):
+        return round(float(x), 4) if np.isfinite(x) else None
+
+    return {k: ([num(x) for x in v] if k == "ps_pct" else num(v) if isinstance(v, float) else v) for k, v in row.items()}
+
+
 def run_jobs(jobs: list[SweepJob], workers: int = 2) -> list[JobResult]:
     """Run jobs in ``workers`` processes (1: in this process); results in job order."""
     if workers <= 1 or len(jobs) <= 1:
@@ -242,12 +303,15 @@ def run_sweep(study: str, out_dir, trials: int | None = None, workers: int = 2, 
     wall = time.perf_counter() - t0
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    md = {}
+    md, per_trial = {}, {}
     for s in STUDIES:
         rs = [r for r in results if r.job.study == s]
         if not rs:
             continue
         rows, text = st.STUDY_TABLES[s](rs)
+        if s in ("table-6", "table-7"):
+            per_trial[s] = trial_ps(rs)
+            text += trial_ps_markdown(per_trial[s], st.PAPER_T6 if s == "table-6" else st.PAPER_T7)
         stem = s.replace("-", "_")
         st.write_csv(out / f"{stem}.csv", rows)
         (out / f"{stem}.md").write_text(text)
@@ -255,7 +319,8 @@ def run_sweep(study: str, out_dir, trials: int | None = None, workers: int = 2, 
     info = {"study": study, "trials": trials, "duration_s": duration_s, "seeds": list(range(seed0, seed0 + trials)),
             "overrides": list(overrides), "workers": workers, "wall_s": round(wall, 2),
             "jobs": [{"study": r.job.study, "preset": r.job.preset, "seed": r.job.seed, "epochs": r.n_epochs,
-                      "wall_s": round(r.wall_s, 2)} for r in results]}
+                      "wall_s": round(r.wall_s, 2)} for r in results],
+            "ps_by_trial": {k: [_json_row(r) for r in v] for k, v in per_trial.items()}}
     # wall times vary run to run: kept out of the tables so those are byte-identical for the same seeds
     (out / "sweep_run.json").write_text(json.dumps(info, indent=1) + "\n")
     return md
