@@ -315,6 +315,7 @@ def apply_nlos(
     delay = np.zeros(n)
     has_delay = np.zeros(n, bool)
     no_refl = np.zeros(n, bool)
+    fallback = np.zeros(n, bool)
     diffr = np.zeros(n, bool)
     plane_pt = np.full((n, 3), np.nan)
     plane_n = np.full((n, 3), np.nan)
@@ -360,8 +361,12 @@ def apply_nlos(
             has_delay[bad[ok2]] = True
             bad = bad[~ok2]
         if p.no_reflector == "paper":
-            delay[bad] = paper_delay_m(fac.alpha_m[blocking[bad]], table.elev_rad[bad])
+            # eq. 7-9 with Fig. 6's alpha, the perpendicular distance to the blocking wall (not eq. 2's
+            # distance to the facade's centre, which a long mapped wall pushes far off); its own noise
+            # (NlosParams.fallback_sigma_frac)
+            delay[bad] = paper_delay_m(fac.normal_distance_m[blocking[bad]], table.elev_rad[bad])
             has_delay[bad] = True
+            fallback[bad] = True
         else:
             no_refl[bad] = True
 
@@ -370,7 +375,8 @@ def apply_nlos(
         excluded |= no_refl
     downweighted = no_refl & (p.no_reflector == "downweight")
     sigma = table.sigma_m.astype(float).copy()
-    sigma[has_delay] = nlos_sigma_m(sigma[has_delay], delay[has_delay], p.delay_sigma_frac)
+    k_delay = np.where(fallback, p.fallback_sigma_frac, p.delay_sigma_frac)
+    sigma[has_delay] = nlos_sigma_m(sigma[has_delay], delay[has_delay], k_delay[has_delay])
     sigma[downweighted] *= p.no_reflector_sigma_scale
     out = replace(
         table,

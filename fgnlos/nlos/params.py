@@ -55,6 +55,21 @@ class NlosParams:
         0.25): single-bounce corrections from LiDAR facades were measured at MAE
         1.9 m on a mean delay of 12 m; inflating more hands the fix to the
         undetected NLOS rows (20 simulated drives, fgnlos.nlos.diagnosis).
+    fallback_sigma_frac : k of sigma' = sqrt(sigma^2 + (k * delay)^2) for a row that
+        ``no_reflector: paper`` corrects (no single or double reflection found).
+        That fallback is eq. 7-9 with alpha read as Fig. 6 draws it, the
+        perpendicular distance to the blocking wall (``Facades.normal_distance_m``),
+        not eq. 2's distance to the facade's centre, which grows with the length a
+        facade map gives a wall (a merged 80 m wall 8 m away has its centre 40 m
+        off): on tuning seeds 11-13 the centre distance overstated single-bounce
+        delays by 11-18 m on average, the perpendicular one by -1 to +4 m. It stays
+        a street-scale guess (MAE 15-20 m on reflected rows, 0.66-0.72 of the true
+        delay), yet weighting it that honestly was worse: the fix then leans on
+        the rows whose correction falls short (towers set back behind a
+        list-extended podium) and on undetected NLOS rows, all biased the same
+        way. 0.2 was the best of 0.1/0.2/0.3/0.5 on tuning seeds 11-15
+        (wls_nc_reflector/wls, canyon2 0.857/0.853/0.862/0.891, canyon1
+        0.607/0.591/0.586/0.586), against 0.952/0.599 with 'downweight'.
     diffraction_excess_m : an NLOS satellite whose knife-edge path over its
         blocking top edge is longer than the direct one by less than this [m]
         is left uncorrected (flagged, pseudorange and sigma untouched): just
@@ -93,6 +108,8 @@ class NlosParams:
     no_reflector: str = "downweight"
     no_reflector_sigma_scale: float = 3.0
     delay_sigma_frac: float = 0.1
+    # the 'paper' fallback of rows no facade reflects (fgnlos.nlos.correction.apply_nlos)
+    fallback_sigma_frac: float = 0.2
     diffraction_excess_m: float = 0.0
     double_bounce: bool = True
     facade_margins: bool = True
@@ -101,7 +118,7 @@ class NlosParams:
 
     def __post_init__(self):
         for name in ("s_threshold_deg2", "theta_thres_deg", "joint_gap_m", "no_reflector_sigma_scale", "delay_sigma_frac",
-                     "diffraction_excess_m", "margin_z", "theta_min_deg"):
+                     "diffraction_excess_m", "margin_z", "theta_min_deg", "fallback_sigma_frac"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0):
                 raise ConfigError(f"nlos.{name}", f"must be a finite number >= 0, got {v!r}")

@@ -1,0 +1,59 @@
+"""The 'paper' fallback of ``wls_nc_reflector`` for NLOS rows that no facade reflects."""
+
+import numpy as np
+import pytest
+from nlos_scenes import deg, range_table, walls
+
+from fgnlos.errors import ConfigError
+from fgnlos.nlos import NlosParams, apply_nlos
+
+# Street along north. West wall x = -10 (top 40 m) runs 120 m north of the antenna, as a facade
+# map leaves a wall it has followed: its centre (-10, 40, 19) is 45 m away (eq. 2), its plane 10 m.
+# East wall x = +12 (top 15 m).
+STREET = walls(((-10, -20), (-10, 100), 40), ((12, -30), (12, 30), 15))
+# rows: LOS north, LOS south, NLOS reflected off the west wall (az 90), NLOS behind the west wall
+# with no reflection path (az 270: the east wall's leg to it is cut by the 40 m west wall), LOS
+AZ, EL, CN0 = [0, 180, 90, 270, 45], [60, 50, 30, 25, 60], [40, 40, 30, 30, 40]
+SATS = ["G01", "G02", "G03", "G04", "C01"]
+
+
+def street_table():
+    return range_table(AZ, EL, CN0, SATS, [0] * 5, 1)
+
+
+def test_fallback_uses_the_perpendicular_distance_and_its_own_noise():
+    t = street_table()
+    a = apply_nlos(t, [STREET], "reflector", NlosParams(no_reflector="paper"), mode="exact")
+    assert a.table.nlos.flag.tolist() == [False, False, True, True, False]
+    assert a.reflector_idx[3] == -1 and a.blocking_facade[3] == 0 and a.corrected[3] and not a.downweighted[3]
+    # Fig. 6: gamma = 2 alpha cos(el) with alpha the perpendicular distance (10 m), not eq. 2's
+    # distance to the long facade's centre (hypot(10, 40, 19) = 45.4 m: a 2.2 x larger delay)
+    d = 2 * 10 * np.cos(deg(25)[0])
+    assert a.table.nlos.delay_m[3] == pytest.approx(d, abs=1e-9)
+    assert a.table.pseudorange_m[3] == pytest.approx(2.2e7 - d, abs=1e-6)
+    assert a.table.sigma_m[3] == pytest.approx(np.hypot(3.0, 0.2 * d), abs=1e-9)  # fallback_sigma_frac 0.2
+    # the reflected row keeps the reflector's delay and delay_sigma_frac (0.1)
+    assert a.reflector_idx[2] == 0
+    d2 = 2 * 10 * np.cos(deg(30)[0])
+    assert a.table.nlos.delay_m[2] == pytest.approx(d2, abs=1e-9)
+    assert a.table.sigma_m[2] == pytest.approx(np.hypot(3.0, 0.1 * d2), abs=1e-9)
+    # wls_nc (the paper's own correction) still reads eq. 2's alpha
+    p = apply_nlos(t, [STREET], "paper", mode="exact")
+    assert p.table.nlos.delay_m[3] == pytest.approx(2 * STREET.alpha_m[0] * np.cos(deg(25)[0]), abs=1e-9)
+    assert STREET.alpha_m[0] == pytest.approx(np.sqrt(10**2 + 40**2 + 19**2), abs=1e-9)
+
+
+def test_fallback_noise_is_configurable_and_checked():
+    t = street_table()
+    a = apply_nlos(t, [STREET], "reflector", NlosParams.from_dict({"no_reflector": "paper", "fallback_sigma_frac": "0.5"}),
+                   mode="exact")
+    d = 2 * 10 * np.cos(deg(25)[0])
+    assert a.table.sigma_m[3] == pytest.approx(np.hypot(3.0, 0.5 * d), abs=1e-9)
+    # the default policy never uses it: the row stays uncorrected, sigma x 3
+    b = apply_nlos(t, [STREET], "reflector", NlosParams(fallback_sigma_frac=0.5), mode="exact")
+    assert b.downweighted[3] and b.table.nlos.delay_m[3] == 0 and b.table.sigma_m[3] == pytest.approx(9.0)
+    for bad in (-0.1, float("nan")):
+        with pytest.raises(ConfigError, match="'nlos.fallback_sigma_frac'"):
+            NlosParams(fallback_sigma_frac=bad)
+    with pytest.raises(ConfigError, match="'nlos.fallback_sigma_frac'.*must be a number"):
+        NlosParams.from_dict({"fallback_sigma_frac": "honest"})
