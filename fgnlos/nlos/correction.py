@@ -203,7 +203,9 @@ class NlosApplied:
     (-1 none); reflector_point_enu_m / reflector_normal_enu give the chosen
     plane (E corner, unit normal) in the epoch's antenna-local ENU, NaN where
     none (the graph's position-dependent factor needs them); corrected,
-    excluded, downweighted are bool. Per epoch: n_nlos, n_corrected,
+    excluded, downweighted are bool; fallback (bool, None when not
+    computed) marks rows that no facade reflects and the 'paper' fallback
+    corrected (``NlosParams.no_reflector``). Per epoch: n_nlos, n_corrected,
     n_excluded, n_usable, available (n_usable >= 3 + number of systems).
     """
 
@@ -216,6 +218,7 @@ class NlosApplied:
     corrected: np.ndarray
     excluded: np.ndarray
     downweighted: np.ndarray
+    fallback: np.ndarray | None = None
 
     def _per_epoch(self, mask):
         return np.bincount(self.table.epoch_idx[mask], minlength=self.table.n_epochs)
@@ -385,4 +388,4 @@ def apply_nlos(
         usable=usable0 & ~excluded,
         sigma_m=sigma,
     )
-    return NlosApplied(out, correction, blocking, refl, plane_pt, plane_n, has_delay, excluded, downweighted)
+    return NlosApplied(out, correction, blocking, refl, plane_pt, plane_n, has_delay, excluded, downweighted, fallback)

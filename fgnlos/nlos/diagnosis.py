@@ -132,6 +132,17 @@ def correction_errors(applied: NlosApplied, kind, delay_true_m, reflector_id_tru
         out[name] = {"n": int(m.sum()), "mean_m": round(float(e[m].mean()), 2), "mae_m": round(float(np.abs(e[m]).mean()), 2),
                      "true_mean_m": round(float(tru[m].mean()), 2)}
     out["not_corrected_nlos"] = int(np.sum(applied.table.usable & ~c & (k != 0)))
+    if applied.correction == "reflector":
+        # which delay model corrected the reflected rows (kinds 1-2): the chosen single reflector,
+        # the double bounce, or the 'paper' fallback of rows no facade reflects
+        fb = np.zeros(len(k), bool) if applied.fallback is None else np.asarray(applied.fallback, bool)
+        single = applied.reflector_idx >= 0
+        groups = {"single_reflector": c & single, "double_bounce": c & ~single & ~fb, "fallback": c & fb}
+        out["by_model"] = {}
+        for name, m in groups.items():
+            m = m & ((k == 1) | (k == 2))
+            out["by_model"][name] = {"n": int(m.sum())} if not m.any() else {
+                "n": int(m.sum()), "mean_m": round(float(e[m].mean()), 2), "mae_m": round(float(np.abs(e[m]).mean()), 2)}
     if reflector_id_true is not None and facades_per_epoch is not None and applied.correction == "reflector":
         t = applied.table
         m = c & (k == 1) & (applied.reflector_idx >= 0)

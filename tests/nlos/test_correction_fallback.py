@@ -57,3 +57,20 @@ def test_fallback_noise_is_configurable_and_checked():
             NlosParams(fallback_sigma_frac=bad)
     with pytest.raises(ConfigError, match="'nlos.fallback_sigma_frac'.*must be a number"):
         NlosParams.from_dict({"fallback_sigma_frac": "honest"})
+
+
+def test_fallback_rows_are_marked_and_their_errors_reported():
+    from fgnlos.nlos.diagnosis import correction_errors
+
+    t = street_table()
+    a = apply_nlos(t, [STREET], "reflector", NlosParams(no_reflector="paper"), mode="exact")
+    assert a.fallback.tolist() == [False, False, False, True, False]
+    assert not apply_nlos(t, [STREET], "reflector", mode="exact").fallback.any()  # 'downweight' corrects nothing
+    # truth: row 2 a single bounce delayed 1 m more than corrected, row 3 a double bounce of 30 m
+    kind = np.array([0, 0, 1, 2, 0])
+    true = np.array([0.0, 0.0, a.table.nlos.delay_m[2] + 1.0, 30.0, 0.0])
+    by = correction_errors(a, kind, true)["by_model"]
+    assert by["single_reflector"] == {"n": 1, "mean_m": -1.0, "mae_m": 1.0}
+    assert by["double_bounce"] == {"n": 0}
+    d = 2 * 10 * np.cos(deg(25)[0])
+    assert by["fallback"] == {"n": 1, "mean_m": round(d - 30.0, 2), "mae_m": round(30.0 - d, 2)}
