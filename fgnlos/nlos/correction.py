@@ -203,7 +203,9 @@ class NlosApplied:
     (-1 none); reflector_point_enu_m / reflector_normal_enu give the chosen
     plane (E corner, unit normal) in the epoch's antenna-local ENU, NaN where
     none (the graph's position-dependent factor needs them); corrected,
-    excluded, downweighted are bool. Per epoch: n_nlos, n_corrected,
+    excluded, downweighted are bool; fallback (bool, None when not
+    computed) marks rows that no facade reflects and the 'paper' fallback
+    corrected (``NlosParams.no_reflector``). Per epoch: n_nlos, n_corrected,
     n_excluded, n_usable, available (n_usable >= 3 + number of systems).
     """
 
@@ -216,6 +218,7 @@ class NlosApplied:
     corrected: np.ndarray
     excluded: np.ndarray
     downweighted: np.ndarray
+    fallback: np.ndarray | None = None
 
     def _per_epoch(self, mask):
         return np.bincount(self.table.epoch_idx[mask], minlength=self.table.n_epochs)
@@ -315,6 +318,7 @@ def apply_nlos(
     delay = np.zeros(n)
     has_delay = np.zeros(n, bool)
     no_refl = np.zeros(n, bool)
+    fallback = np.zeros(n, bool)
     diffr = np.zeros(n, bool)
     plane_pt = np.full((n, 3), np.nan)
     plane_n = np.full((n, 3), np.nan)
@@ -360,8 +364,12 @@ def apply_nlos(
             has_delay[bad[ok2]] = True
             bad = bad[~ok2]
         if p.no_reflector == "paper":
-            delay[bad] = paper_delay_m(fac.alpha_m[blocking[bad]], table.elev_rad[bad])
+            # eq. 7-9 with Fig. 6's alpha, the perpendicular distance to the blocking wall (not eq. 2's
+            # distance to the facade's centre, which a long mapped wall pushes far off); its own noise
+            # (NlosParams.fallback_sigma_frac)
+            delay[bad] = paper_delay_m(fac.normal_distance_m[blocking[bad]], table.elev_rad[bad])
             has_delay[bad] = True
+            fallback[bad] = True
         else:
             no_refl[bad] = True
 
@@ -370,7 +378,8 @@ def apply_nlos(
         excluded |= no_refl
     downweighted = no_refl & (p.no_reflector == "downweight")
     sigma = table.sigma_m.astype(float).copy()
-    sigma[has_delay] = nlos_sigma_m(sigma[has_delay], delay[has_delay], p.delay_sigma_frac)
+    k_delay = np.where(fallback, p.fallback_sigma_frac, p.delay_sigma_frac)
+    sigma[has_delay] = nlos_sigma_m(sigma[has_delay], delay[has_delay], k_delay[has_delay])
     sigma[downweighted] *= p.no_reflector_sigma_scale
     out = replace(
         table,
@@ -379,4 +388,4 @@ def apply_nlos(
         usable=usable0 & ~excluded,
         sigma_m=sigma,
     )
-    return NlosApplied(out, correction, blocking, refl, plane_pt, plane_n, has_delay, excluded, downweighted)
+    return NlosApplied(out, correction, blocking, refl, plane_pt, plane_n, has_delay, excluded, downweighted, fallback)
