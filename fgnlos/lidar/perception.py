@@ -87,6 +87,36 @@ class PerceptionParams:
       top_sigma_list_m 3.0: a top completed from the height list is only as good
         as the lookup: the list entry picked at a position 5-10 m off (the
         smoothed prior) may be the neighbouring block's (story heights 3 m).
+    Walls cut in pieces (``_join_walls``): two facades of one frame on one plane
+    whose facing ends leave a gap are extended to meet in its middle (a joint,
+    which Algorithm 3 does not treat as an edge end, ``nlos.joint_gap_m``),
+    when the scan shows the gap is occluded, not an opening.
+      join_angle_deg 3: normals within the angle the plane fit leaves a 6 m
+        wall (rms 0.15 m over 6 m: 1.4 deg, at 2 sigma ~3 deg).
+      join_offset_m 0.3: each piece's midpoint within plane_tol_m of the other's
+        plane (one plane, not a set-back neighbour).
+      join_gap_m 12: longest gap bridged. The shadow of an occluder of width w
+        at distance d_o on a wall at d_w is w d_w / d_o: a 3 m tree crown at
+        6 m on a wall at 12-20 m casts 6-10 m; a parked bus casts longer ones,
+        but those are seen open on the frames before and after (facade map).
+      join_behind_m 1.0, join_open_fraction 0.2, join_min_points 10: the gap
+        is occluded when, of the returns in its azimuth wedge, at least
+        join_min_points non-ground returns lie in front of the wall plane (by
+        more than plane_tol_m) and at most join_open_fraction lie more than
+        join_behind_m behind it (seen through an opening; deeper than a window
+        recess). A real gap between buildings shows the ground or the buildings
+        behind through it, or nothing (sky), and is never bridged.
+      corner_gap_m 1.5: two facades whose lines meet at >= 45 deg, with an end of
+        each within this of the lines' intersection, are cut or extended to it
+        (one corner; the corner's voxels went to the plane extracted first,
+        leaving the other wall short by up to gap_m / 2 + a voxel).
+    Temporary blockers (``Facades.temporary``)
+      blockers True: a cluster that gave no building surface and whose eq. 1 box
+        is bus-sized (length blocker_len_m 8-15, width <= blocker_wid_m 3.5,
+        height above the ground blocker_hei_m 2.5-5.0: a Hong Kong double-decker
+        is 11.3-12.8 x 2.55 x 4.4 m, a single-decker 3.2 m high; cars and vans
+        are shorter than 8 m) is output as its box faces that face the sensor,
+        with their scanned tops; they block in this frame only.
     """
 
     min_range_m: float = 2.5
@@ -119,20 +149,37 @@ class PerceptionParams:
     beam_spacing_deg: float = 1.333
     top_sigma_list_m: float = 3.0
     yaw_sigma_deg: float = 0.0
+    join_angle_deg: float = 3.0
+    join_offset_m: float = 0.3
+    join_gap_m: float = 12.0
+    join_behind_m: float = 1.0
+    join_open_fraction: float = 0.2
+    join_min_points: int = 10
+    corner_gap_m: float = 1.5
+    blockers: bool = True
+    blocker_len_min_m: float = 8.0
+    blocker_len_max_m: float = 15.0
+    blocker_wid_m: float = 3.5
+    blocker_hei_min_m: float = 2.5
+    blocker_hei_max_m: float = 5.0
     seed: int = 0
 
     def __post_init__(self):
         for k, v in asdict(self).items():
-            if k == "skyline_heights":
+            if k in ("skyline_heights", "blockers"):
                 if not isinstance(v, (bool, np.bool_)):
-                    raise ConfigError("lidar.params.skyline_heights", f"must be true or false, got {v!r}")
+                    raise ConfigError(f"lidar.params.{k}", f"must be true or false, got {v!r}")
                 continue
-            if k == "yaw_sigma_deg" and np.isfinite(v) and v >= 0:
-                continue
+            if k in ("yaw_sigma_deg", "join_gap_m", "corner_gap_m") and np.isfinite(v) and v >= 0:
+                continue  # 0 switches that part off
             if not np.isfinite(v) or (v <= 0 and k not in ("seed",)):
                 raise ConfigError(f"lidar.{k}", f"must be a positive number, got {v!r}")
         if self.min_range_m >= self.max_range_m:
             raise ConfigError("lidar.min_range_m", "must be below lidar.max_range_m")
+        if self.join_open_fraction > 1:
+            raise ConfigError("lidar.join_open_fraction", f"must be in (0, 1], got {self.join_open_fraction!r}")
+        if self.blocker_len_min_m >= self.blocker_len_max_m or self.blocker_hei_min_m >= self.blocker_hei_max_m:
+            raise ConfigError("lidar.blocker_len_min_m", "the blocker ranges need min < max (blocker_len_*, blocker_hei_*)")
 
 
 @dataclass
@@ -233,7 +280,10 @@ def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: fl
         ext_h = _lookup_heights(height_list, geo, llh, p)
     t7 = time.perf_counter()
     times.heights_s = t7 - t6
-    facades, records = _assemble(kept, cl, geo, ext_h, pose, p, getattr(height_list, "source", "list"))
+    join_sig = _join_walls(geo, xyz, is_ground, p)
+    facades, records = _assemble(kept, cl, geo, ext_h, pose, p, getattr(height_list, "source", "list"), join_sig)
+    if p.blockers:
+        facades = _with_blockers(facades, cl, ground, pose, p, cand, {s.cluster for s in kept})
     times.transform_s += time.perf_counter() - t7
     return Perception(facades, records, times, cl, ground, segs, [r for _, r in verdict],
                       n_input, n_bad, int(is_ground.sum()))
@@ -323,7 +373,7 @@ def _beam_top_sigma_m(g: dict, p: PerceptionParams) -> np.ndarray:
     return r * (np.tan(up) - np.tan(el)) / np.sqrt(12.0)
 
 
-def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParams, source: str):
+def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParams, source: str, join_sig=None):
     k = len(kept)
     if k == 0:
         return Facades.empty(), []
@@ -352,6 +402,8 @@ def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParam
     f_az, f_el = enu_to_az_el(f_e)
     r_ends = np.c_[np.linalg.norm(e_e[:, :2], axis=1), np.linalg.norm(f_e[:, :2], axis=1)]
     end_sigma = np.hypot(p.end_sigma_m, r_ends * np.radians(p.yaw_sigma_deg))
+    if join_sig is not None:
+        end_sigma = np.hypot(end_sigma, join_sig)
     top_sigma = np.where(has & (ext_h > scanned_h), p.top_sigma_list_m, _beam_top_sigma_m(g, p))
     facades = Facades(e_e, f_e, bottom_u, n_e, dist, alpha, truncated, np.arange(k), end_sigma, top_sigma)
     recs = []
@@ -371,3 +423,154 @@ def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParam
                        cut_fraction=round(s.cut_fraction, 3),
                        bottom_z_lidar_m=round(float(g["bottom"][i]), 4))))
     return facades, recs
+
+
+def _join_walls(g: dict, xyz: np.ndarray, is_ground: np.ndarray, p: PerceptionParams) -> np.ndarray:
+    """Join the pieces of walls cut by occluders, and the two walls of a corner (params doc).
+
+    Moves the facing ends in ``g['left']`` / ``g['right']`` (LiDAR frame, in place) and
+    returns (k,2) extra std [m] of the (left, right) ends: a bridged end lies anywhere in the
+    gap, uniform over its width, so gap / sqrt(12); a corner end is the two planes'
+    intersection, no less certain than a scanned end (0).
+    """
+    k = len(g["left"])
+    extra = np.zeros((k, 2))
+    if k < 2:
+        return extra
+    ends = np.stack([g["left"], g["right"]], axis=1)  # (k,2 ends,2 xy)
+    n = g["normal_l"][:, :2]
+    used = np.zeros((k, 2), bool)
+    if p.join_gap_m > 0:
+        cand = []
+        cos_tol = np.cos(np.radians(p.join_angle_deg))
+        for a in range(k):
+            la = ends[a, 1] - ends[a, 0]
+            length = np.linalg.norm(la)
+            if length < 1e-6:
+                continue
+            u = la / length
+            for b in range(a + 1, k):
+                if n[a] @ n[b] < cos_tol:
+                    continue
+                mid_a, mid_b = ends[a].mean(0), ends[b].mean(0)
+                if abs(n[a] @ (mid_b - ends[a, 0])) > p.join_offset_m or abs(n[b] @ (mid_a - ends[b, 0])) > p.join_offset_m:
+                    continue
+                tb = (ends[b] - ends[a, 0]) @ u
+                if tb.min() > length:  # b beyond a's right end
+                    gap, ea, eb = tb.min() - length, 1, int(np.argmin(tb))
+                elif tb.max() < 0:  # b beyond a's left end
+                    gap, ea, eb = -tb.max(), 0, int(np.argmax(tb))
+                else:
+                    continue  # overlapping: nothing between them to bridge
+                if 0 < gap <= p.join_gap_m:
+                    cand.append((gap, a, ea, b, eb))
+        for gap, a, ea, b, eb in sorted(cand):
+            if used[a, ea] or used[b, eb]:
+                continue
+            if not _gap_occluded(ends[a, ea], ends[b, eb], n[a], float(-n[a] @ ends[a, ea]), xyz, is_ground, p):
+                continue
+            m = 0.5 * (ends[a, ea] + ends[b, eb])
+            for i, e in ((a, ea), (b, eb)):
+                u = ends[i, 1] - ends[i, 0]
+                u /= np.linalg.norm(u)
+                ends[i, e] = ends[i, 0] + ((m - ends[i, 0]) @ u) * u
+                extra[i, e] = gap / np.sqrt(12.0)
+                used[i, e] = True
+    if p.corner_gap_m > 0:
+        sin_min = np.sin(np.radians(45.0))
+        for a in range(k):
+            for b in range(a + 1, k):
+                da, db = ends[a, 1] - ends[a, 0], ends[b, 1] - ends[b, 0]
+                cross = da[0] * db[1] - da[1] * db[0]
+                if abs(cross) < sin_min * np.linalg.norm(da) * np.linalg.norm(db):
+                    continue
+                w = ends[b, 0] - ends[a, 0]
+                x = ends[a, 0] + (w[0] * db[1] - w[1] * db[0]) / cross * da  # the lines' intersection
+                ea = int(np.argmin(np.linalg.norm(ends[a] - x, axis=1)))
+                eb = int(np.argmin(np.linalg.norm(ends[b] - x, axis=1)))
+                if used[a, ea] or used[b, eb]:
+                    continue
+                if np.linalg.norm(ends[a, ea] - x) <= p.corner_gap_m and np.linalg.norm(ends[b, eb] - x) <= p.corner_gap_m:
+                    ends[a, ea] = x
+                    ends[b, eb] = x
+                    used[a, ea] = used[b, eb] = True
+    g["left"], g["right"] = ends[:, 0].copy(), ends[:, 1].copy()
+    return extra
+
+
+def _gap_occluded(pa, pb, normal_xy, offset_m: float, xyz: np.ndarray, is_ground: np.ndarray, p: PerceptionParams) -> bool:
+    """Is the gap between wall ends ``pa`` and ``pb`` (sensor frame xy) hidden by something in front?
+
+    The returns whose azimuth lies between the two ends' (the wedge from the sensor, < 180
+    deg) are split by their signed distance to the wall plane n . x + offset (n toward the
+    sensor): in front (non-ground, > plane_tol_m), or behind (any, < -join_behind_m: seen
+    through an opening). See the params doc for the decision.
+    """
+    xy = xyz[:, :2]
+    c_ab = pa[0] * pb[1] - pa[1] * pb[0]
+    if abs(c_ab) < 1e-9:
+        return False
+    sgn = np.sign(c_ab)
+    inside = (sgn * (pa[0] * xy[:, 1] - pa[1] * xy[:, 0]) > 0) & (sgn * (xy[:, 0] * pb[1] - xy[:, 1] * pb[0]) > 0)
+    inside &= xy @ (pa + pb) > 0  # the wedge, not its opposite
+    if not inside.any():
+        return False
+    s = xy[inside] @ np.asarray(normal_xy) + offset_m
+    front = int(np.sum((s > p.plane_tol_m) & ~is_ground[inside]))
+    behind = int(np.sum(s < -p.join_behind_m))
+    return front >= p.join_min_points and behind <= p.join_open_fraction * (front + behind)
+
+
+def _with_blockers(fac: Facades, cl: Clusters, ground, pose: SensorPose, p: PerceptionParams, cand, building_clusters) -> Facades:
+    """``fac`` followed by the temporary blockers: the sensor-facing box faces of bus-sized clusters."""
+    rows = []
+    for ci in cand:
+        if int(ci) in building_clusters:
+            continue
+        box = cl.box(int(ci))
+        cx, cy, cz, _, _, yaw, d_len, d_wid, d_hei = box
+        if not (p.blocker_len_min_m <= d_len <= p.blocker_len_max_m and d_wid <= p.blocker_wid_m):
+            continue
+        g0 = float(ground.height_at(np.array([[cx, cy]]))[0])
+        top = cz + 0.5 * d_hei
+        if not (p.blocker_hei_min_m <= top - g0 <= p.blocker_hei_max_m):
+            continue
+        u = np.array([np.cos(yaw), np.sin(yaw)])
+        v = np.array([-u[1], u[0]])
+        c = np.array([cx, cy])
+        for axis, half_n, half_t in ((v, d_wid / 2, d_len / 2), (u, d_len / 2, d_wid / 2)):
+            for sgn in (1.0, -1.0):
+                nrm = sgn * axis  # outward normal of that face
+                mid = c + half_n * nrm
+                if nrm @ (-mid) <= 0:  # faces away from the sensor
+                    continue
+                t = np.array([-nrm[1], nrm[0]])
+                rows.append((mid - half_t * t, mid + half_t * t, g0, top, nrm))
+    if not rows:
+        return fac
+    a = np.array([r[0] for r in rows])
+    b = np.array([r[1] for r in rows])
+    g0 = np.array([r[2] for r in rows])
+    top = np.array([r[3] for r in rows])
+    nrm = np.array([r[4] for r in rows])
+    g = dict(left=a, right=b, top=top)
+    a_e, b_e = pose.lidar_to_enu(np.c_[a, top]), pose.lidar_to_enu(np.c_[b, top])
+    bottom_u = 0.5 * (pose.lidar_to_enu(np.c_[a, g0])[:, 2] + pose.lidar_to_enu(np.c_[b, g0])[:, 2])
+    n_e = pose.lidar_dir_to_enu(np.c_[nrm, np.zeros(len(nrm))])
+    n_e[:, 2] = 0.0
+    n_e /= np.maximum(np.linalg.norm(n_e, axis=1, keepdims=True), 1e-12)
+    flip = (a_e[:, :2] * n_e[:, :2]).sum(1) > 0
+    n_e[flip] *= -1
+    dist = np.abs((a_e[:, :2] * n_e[:, :2]).sum(1))
+    alpha = np.linalg.norm(pose.lidar_to_enu(np.c_[0.5 * (a + b), 0.5 * (g0 + top)]), axis=1)
+    kb = len(rows)
+    blk = Facades(a_e, b_e, bottom_u, n_e, dist, alpha, np.zeros(kb, bool), np.arange(fac.n, fac.n + kb),
+                  np.full((kb, 2), p.end_sigma_m), _beam_top_sigma_m(g, p), np.ones(kb, bool))
+    if fac.n == 0:
+        return blk
+    return Facades(np.vstack([fac.e_enu_m, blk.e_enu_m]), np.vstack([fac.f_enu_m, blk.f_enu_m]),
+                   np.r_[fac.bottom_z_m, blk.bottom_z_m], np.vstack([fac.normal_enu, blk.normal_enu]),
+                   np.r_[fac.normal_distance_m, blk.normal_distance_m], np.r_[fac.alpha_m, blk.alpha_m],
+                   np.r_[fac.truncated, blk.truncated], np.r_[fac.ids, blk.ids],
+                   np.vstack([fac.end_sigma_m, blk.end_sigma_m]), np.r_[fac.top_sigma_m, blk.top_sigma_m],
+                   np.r_[fac.temporary_mask, blk.temporary])

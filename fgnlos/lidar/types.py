@@ -30,12 +30,23 @@ class Facades:
     # Algorithm 3 uses its fixed theta_thres / S_threshold; see ``fgnlos.nlos.detection``):
     end_sigma_m: np.ndarray | None = None  # (k,2) std of E's and F's horizontal position along the wall [m]
     top_sigma_m: np.ndarray | None = None  # (k,) std of the top edge's height [m]
+    # (k,) bool, None: all False. A temporary blocker: the face of a bus-sized object the scan
+    # sees now (a parked or moving double-decker), not a building. It blocks in its own frame,
+    # is never kept in the facade map and its top is the scanned one (no height-list extension).
+    temporary: np.ndarray | None = None
 
     def __post_init__(self):
         if self.ids is None:
             self.ids = np.arange(len(self.bottom_z_m))
         if (self.end_sigma_m is None) != (self.top_sigma_m is None):
             raise ValueError("Facades: end_sigma_m and top_sigma_m are given together or not at all")
+
+    @property
+    def temporary_mask(self) -> np.ndarray:
+        """(k,) bool: which facades are temporary blockers (``temporary``; all False when None)."""
+        if self.temporary is None:
+            return np.zeros(self.n, bool)
+        return np.asarray(self.temporary, bool).reshape(self.n)
 
     @property
     def has_sigma(self) -> bool:

@@ -172,7 +172,10 @@ class FacadeMap:
         self._select(keep)
         seen = np.zeros(self.n, bool)
         new_rows, pairs = [], []
+        temporary = facades.temporary_mask
         for i in range(facades.n):
+            if temporary[i]:
+                continue  # a blocker of this frame only (a bus): never remembered
             j = self._match(facades, i, pos)
             if j < 0:
                 new_rows.append(i)
@@ -220,7 +223,7 @@ class FacadeMap:
             e0 = e[i, :2].copy()
             e[i, :2], f[i, :2] = e0 + lo * u, e0 + hi * u
         return Facades(e, f, fac.bottom_z_m, fac.normal_enu, fac.normal_distance_m, fac.alpha_m, fac.truncated,
-                       fac.ids, *_out_sigmas(es, ts))
+                       fac.ids, *_out_sigmas(es, ts), fac.temporary)
 
     def _select(self, m):
         for name in ("e_xy", "f_xy", "normal", "e_z", "f_z", "bottom_z", "centre_z2", "n_obs", "last_s", "truncated",
@@ -367,8 +370,9 @@ def _centre_z2(fac: Facades, i: int) -> float:
 def _take(fac: Facades, rows) -> Facades:
     rows = np.asarray(rows, int)
     sig = (None, None) if not fac.has_sigma else (np.asarray(fac.end_sigma_m)[rows], np.asarray(fac.top_sigma_m)[rows])
+    tmp = None if fac.temporary is None else fac.temporary_mask[rows]
     return Facades(fac.e_enu_m[rows], fac.f_enu_m[rows], fac.bottom_z_m[rows], fac.normal_enu[rows],
-                   fac.normal_distance_m[rows], fac.alpha_m[rows], fac.truncated[rows], np.asarray(fac.ids)[rows], *sig)
+                   fac.normal_distance_m[rows], fac.alpha_m[rows], fac.truncated[rows], np.asarray(fac.ids)[rows], *sig, tmp)
 
 
 def _sigmas(fac: Facades):
@@ -410,10 +414,11 @@ def _concat(a: Facades, b: Facades) -> Facades:
     sig = (None, None)
     if a.has_sigma and b.has_sigma:
         sig = (np.vstack([a.end_sigma_m, b.end_sigma_m]), np.r_[a.top_sigma_m, b.top_sigma_m])
+    tmp = None if a.temporary is None and b.temporary is None else np.r_[a.temporary_mask, b.temporary_mask]
     return Facades(np.vstack([a.e_enu_m, b.e_enu_m]), np.vstack([a.f_enu_m, b.f_enu_m]),
                    np.r_[a.bottom_z_m, b.bottom_z_m], np.vstack([a.normal_enu, b.normal_enu]),
                    np.r_[a.normal_distance_m, b.normal_distance_m], np.r_[a.alpha_m, b.alpha_m],
-                   np.r_[a.truncated, b.truncated], np.r_[a.ids, b.ids], *sig)
+                   np.r_[a.truncated, b.truncated], np.r_[a.ids, b.ids], *sig, tmp)
 
 
 def map_facades(frames: list, t_s, speed_mps, heading_rad, params: FacadeMapParams, seed: int) -> list:
