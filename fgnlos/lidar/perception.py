@@ -87,10 +87,12 @@ class PerceptionParams:
       top_sigma_list_m 3.0: a top completed from the height list is only as good
         as the lookup: the list entry picked at a position 5-10 m off (the
         smoothed prior) may be the neighbouring block's (story heights 3 m).
-    Walls cut in pieces (``_join_walls``): two facades of one frame on one plane
-    whose facing ends leave a gap are extended to meet in its middle (a joint,
-    which Algorithm 3 does not treat as an edge end, ``nlos.joint_gap_m``),
-    when the scan shows the gap is occluded, not an opening.
+    Walls cut in pieces (``_join_walls``): two facades of one frame on one plane,
+    whose tops agree (one wall, not two buildings of different heights), with
+    a gap between their facing ends, are extended to meet in its middle (a
+    joint, which Algorithm 3 does not treat as an edge end,
+    ``nlos.joint_gap_m``), when the scan shows the gap is occluded, not an
+    opening.
       join_angle_deg 3: normals within the angle the plane fit leaves a 6 m
         wall (rms 0.15 m over 6 m: 1.4 deg, at 2 sigma ~3 deg).
       join_offset_m 0.3: each piece's midpoint within plane_tol_m of the other's
@@ -280,8 +282,8 @@ def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: fl
         ext_h = _lookup_heights(height_list, geo, llh, p)
     t7 = time.perf_counter()
     times.heights_s = t7 - t6
-    join_sig = _join_walls(geo, xyz, is_ground, p)
-    facades, records = _assemble(kept, cl, geo, ext_h, pose, p, getattr(height_list, "source", "list"), join_sig)
+    _join_walls(geo, xyz, is_ground, p, *_tops(kept, geo, ext_h, p))
+    facades, records = _assemble(kept, cl, geo, ext_h, pose, p, getattr(height_list, "source", "list"))
     if p.blockers:
         facades = _with_blockers(facades, cl, ground, pose, p, cand, {s.cluster for s in kept})
     times.transform_s += time.perf_counter() - t7
@@ -373,18 +375,26 @@ def _beam_top_sigma_m(g: dict, p: PerceptionParams) -> np.ndarray:
     return r * (np.tan(up) - np.tan(el)) / np.sqrt(12.0)
 
 
-def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParams, source: str, join_sig=None):
-    k = len(kept)
-    if k == 0:
-        return Facades.empty(), []
+def _tops(kept, g, ext_h, p: PerceptionParams):
+    """(top z [m] in the LiDAR frame, its std [m], truncated) of each kept segment."""
     scanned_h = g["top"] - g["bottom"]
     has = np.isfinite(ext_h)
     # A list height below the scanned top means the list entry is a lower
     # neighbour; the scan is the better lower bound.
     height = np.where(has, np.fmax(ext_h, scanned_h), scanned_h)
-    top = g["bottom"] + height
-    reaches = np.array([s.cut_fraction >= p.min_cut_fraction for s in kept])
-    truncated = ~has & reaches
+    reaches = np.array([s.cut_fraction >= p.min_cut_fraction for s in kept], bool)
+    top_sigma = np.where(has & (ext_h > scanned_h), p.top_sigma_list_m, _beam_top_sigma_m(g, p)) if kept else np.zeros(0)
+    return g["bottom"] + height, top_sigma, ~has & reaches
+
+
+def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParams, source: str):
+    k = len(kept)
+    if k == 0:
+        return Facades.empty(), []
+    scanned_h = g["top"] - g["bottom"]
+    has = np.isfinite(ext_h)
+    top, top_sigma, truncated = _tops(kept, g, ext_h, p)
+    height = top - g["bottom"]
     e_l = np.c_[g["left"], top]
     f_l = np.c_[g["right"], top]
     e_e, f_e = pose.lidar_to_enu(e_l), pose.lidar_to_enu(f_l)
@@ -402,9 +412,6 @@ def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParam
     f_az, f_el = enu_to_az_el(f_e)
     r_ends = np.c_[np.linalg.norm(e_e[:, :2], axis=1), np.linalg.norm(f_e[:, :2], axis=1)]
     end_sigma = np.hypot(p.end_sigma_m, r_ends * np.radians(p.yaw_sigma_deg))
-    if join_sig is not None:
-        end_sigma = np.hypot(end_sigma, join_sig)
-    top_sigma = np.where(has & (ext_h > scanned_h), p.top_sigma_list_m, _beam_top_sigma_m(g, p))
     facades = Facades(e_e, f_e, bottom_u, n_e, dist, alpha, truncated, np.arange(k), end_sigma, top_sigma)
     recs = []
     for i, s in enumerate(kept):
@@ -425,18 +432,22 @@ def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParam
     return facades, recs
 
 
-def _join_walls(g: dict, xyz: np.ndarray, is_ground: np.ndarray, p: PerceptionParams) -> np.ndarray:
+def _join_walls(g: dict, xyz: np.ndarray, is_ground: np.ndarray, p: PerceptionParams, top=None, top_sigma=None,
+                truncated=None) -> None:
     """Join the pieces of walls cut by occluders, and the two walls of a corner (params doc).
 
-    Moves the facing ends in ``g['left']`` / ``g['right']`` (LiDAR frame, in place) and
-    returns (k,2) extra std [m] of the (left, right) ends: a bridged end lies anywhere in the
-    gap, uniform over its width, so gap / sqrt(12); a corner end is the two planes'
-    intersection, no less certain than a scanned end (0).
+    Moves the facing ends in ``g['left']`` / ``g['right']`` (LiDAR frame, in place). Two
+    pieces are one wall only when their tops agree: within 2 sigma of each other
+    (``top_sigma``), or one is a lower bound (``truncated``: cut by the top beam) not above
+    the other's top + 2 sigma. Coplanar neighbours of different heights keep their own ends
+    (the step between their tops is a real edge end). The joined ends are a wall's interior,
+    no end of Algorithm 3 (their sigma is not widened: ``nlos.joint_gap_m`` skips them).
     """
     k = len(g["left"])
-    extra = np.zeros((k, 2))
     if k < 2:
-        return extra
+        return
+    if top is None:
+        top, top_sigma, truncated = g["top"], np.zeros(k), np.zeros(k, bool)
     ends = np.stack([g["left"], g["right"]], axis=1)  # (k,2 ends,2 xy)
     n = g["normal_l"][:, :2]
     used = np.zeros((k, 2), bool)
@@ -462,7 +473,7 @@ def _join_walls(g: dict, xyz: np.ndarray, is_ground: np.ndarray, p: PerceptionPa
                     gap, ea, eb = -tb.max(), 0, int(np.argmax(tb))
                 else:
                     continue  # overlapping: nothing between them to bridge
-                if 0 < gap <= p.join_gap_m:
+                if 0 < gap <= p.join_gap_m and _tops_agree(a, b, top, top_sigma, truncated):
                     cand.append((gap, a, ea, b, eb))
         for gap, a, ea, b, eb in sorted(cand):
             if used[a, ea] or used[b, eb]:
@@ -474,7 +485,6 @@ def _join_walls(g: dict, xyz: np.ndarray, is_ground: np.ndarray, p: PerceptionPa
                 u = ends[i, 1] - ends[i, 0]
                 u /= np.linalg.norm(u)
                 ends[i, e] = ends[i, 0] + ((m - ends[i, 0]) @ u) * u
-                extra[i, e] = gap / np.sqrt(12.0)
                 used[i, e] = True
     if p.corner_gap_m > 0:
         sin_min = np.sin(np.radians(45.0))
@@ -495,7 +505,18 @@ def _join_walls(g: dict, xyz: np.ndarray, is_ground: np.ndarray, p: PerceptionPa
                     ends[b, eb] = x
                     used[a, ea] = used[b, eb] = True
     g["left"], g["right"] = ends[:, 0].copy(), ends[:, 1].copy()
-    return extra
+
+
+def _tops_agree(a: int, b: int, top, top_sigma, truncated) -> bool:
+    """May walls ``a`` and ``b`` be one wall by their tops (see ``_join_walls``)?"""
+    tol = 2.0 * float(np.hypot(top_sigma[a], top_sigma[b]))
+    if truncated[a] and truncated[b]:
+        return True
+    if truncated[a]:
+        return top[a] <= top[b] + tol
+    if truncated[b]:
+        return top[b] <= top[a] + tol
+    return abs(top[a] - top[b]) <= tol
 
 
 def _gap_occluded(pa, pb, normal_xy, offset_m: float, xyz: np.ndarray, is_ground: np.ndarray, p: PerceptionParams) -> bool:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from fgnlos.lidar.perception import PerceptionParams, _join_walls, perceive
+from fgnlos.nlos.detection import detect_nlos
 
 from .conftest import SENSOR_H
 from .synthetic import Box, scan, wall
@@ -43,10 +44,40 @@ def test_wall_cut_by_a_van_is_joined_in_its_shadow(van_scene):
     # the facing ends meet in the middle of the shadow: one joint, not two edge ends
     assert joined[0][1] == pytest.approx(mid, abs=0.05) and joined[1][0] == pytest.approx(mid, abs=0.05)
     assert joined[0][0] == pytest.approx(unjoined[0][0], abs=1e-6)  # the free ends stay
-    # the joined ends carry the gap's uniform spread; the free ends keep end_sigma_m
-    sig = res.facades.end_sigma_m[~res.facades.temporary_mask]
-    assert np.sort(sig.ravel())[-2:] == pytest.approx(np.hypot(p.end_sigma_m, gap / np.sqrt(12.0)), abs=0.02)
-    assert np.sum(np.isclose(sig, p.end_sigma_m)) == 2
+    # the joint is a wall's interior for Algorithm 3: a satellite behind the middle of the
+    # shadow, below the top, is NLOS; the pieces alone leave it in an open gap (LOS)
+    mid_az = np.radians(np.degrees(np.arctan2(12.0, mid)))  # heading 0: sensor x north, y west
+    sat = (np.array([mid_az]), np.radians([30.0]), np.array([35.0]))
+    assert detect_nlos(*sat, res.facades).flag[0]
+    pieces = perceive(van_scene, replace(p, join_gap_m=0.0, corner_gap_m=0.0), 0.0).facades
+    assert not detect_nlos(*sat, pieces).flag[0]
+    assert np.allclose(res.facades.end_sigma_m, p.end_sigma_m)  # an interior joint is no end
+
+
+def test_neighbours_of_different_heights_behind_a_van_keep_their_ends():
+    """Two touching buildings, 25 m and 12 m tall, meet behind the van: the step between their
+    tops is a real edge end, so the pieces are not joined across the shadow."""
+    import pymap3d
+
+    from fgnlos.lidar.heights import FootprintHeightList
+    from fgnlos.lidar.transform import SensorPose
+
+    llh = (22.2975, 114.1722, 5.0)
+    boxes = [wall(-40, -12, 0, -12, 25.0), wall(0, -12, 40, -12, 12.0), Box(0.0, -6.0, -SENSOR_H, 4.0, 2.0, 3.5)]
+    points = scan(boxes, SENSOR_H, seed=6)
+    rings = []
+    for n0, n1 in ((-40.0, 0.0), (0.0, 40.0)):  # heading north: sensor y=-12 is 12 m east
+        la, lo, _ = pymap3d.enu2geodetic(np.array([12.0, 22.0, 22.0, 12.0, 12.0]), np.array([n0, n0, n1, n1, n0]), 0.0, *llh)
+        rings.append([np.c_[lo, la]])
+    heights = FootprintHeightList(rings, [25.0, 12.0])
+    res = perceive(points, PerceptionParams(), pose=SensorPose(0.0), height_list=heights, receiver_llh=llh)
+    pieces = _wall_pieces(res, -12.0)
+    assert len(pieces) == 2
+    assert pieces[0][1] == pytest.approx(-4.8, abs=0.4) and pieces[1][0] == pytest.approx(4.8, abs=0.4)
+    # without the list both tops are lower bounds (cut by the top beam): one wall as far as
+    # the scan can tell, so they are joined
+    same = _wall_pieces(perceive(points, PerceptionParams(), 0.0), -12.0)
+    assert same[0][1] == pytest.approx(0.0, abs=0.3) and same[1][0] == pytest.approx(0.0, abs=0.3)
 
 
 def test_gap_between_buildings_is_not_bridged():
@@ -66,18 +97,17 @@ def _geo(lines):
     d = right - left
     n = np.c_[-d[:, 1], d[:, 0]] / np.linalg.norm(d, axis=1, keepdims=True)
     n[(n * left).sum(1) > 0] *= -1  # toward the sensor
-    return dict(left=left, right=right, normal_l=np.c_[n, np.zeros(len(n))])
+    return dict(left=left, right=right, normal_l=np.c_[n, np.zeros(len(n))], top=np.full(len(n), 20.0))
 
 
 def test_corner_ends_meet_at_the_walls_intersection():
     """Walls y=8 and x=20 meet at (20, 8); perception left them 1.2 and 0.9 m short of it."""
     g = _geo([((-30.0, 8.0), (18.8, 8.0)), ((20.0, 7.1), (20.0, -15.0))])
     no_points = np.zeros((0, 3))
-    sig = _join_walls(g, no_points, np.zeros(0, bool), PerceptionParams())
+    _join_walls(g, no_points, np.zeros(0, bool), PerceptionParams())
     np.testing.assert_allclose(g["right"][0], [20.0, 8.0], atol=1e-9)
     np.testing.assert_allclose(g["left"][1], [20.0, 8.0], atol=1e-9)
     np.testing.assert_allclose(g["left"][0], [-30.0, 8.0])  # the far ends stay
-    assert np.all(sig == 0.0)
     # 2.5 m short: farther than corner_gap_m, two separate ends
     g = _geo([((-30.0, 8.0), (17.5, 8.0)), ((20.0, 7.1), (20.0, -15.0))])
     _join_walls(g, no_points, np.zeros(0, bool), PerceptionParams())
