@@ -35,7 +35,10 @@ are within ``merge_angle_deg``, the new facade's midpoint lies within
 least ``min_overlap`` of the shorter one (coplanar neighbouring buildings of
 one street front touch but do not overlap, so they stay separate facades
 with their own heights). The merged facade has the union of the extents, and
-the observation-count-weighted mean of normal, plane offset and tops.
+the observation-count-weighted mean of normal, plane offset and tops. A wall
+that a frame saw cut by an occluder comes joined from perception
+(``lidar.params.join_gap_m``). Temporary blockers (``Facades.temporary``: a
+bus the scan sees) are output in their own frame and never kept.
 
 Uncertainty: each map facade keeps the std of its ends' positions and of its
 top (``Facades.end_sigma_m`` / ``top_sigma_m``, from perception). A merged end

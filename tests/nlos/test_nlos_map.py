@@ -170,7 +170,9 @@ def test_map_off_leaves_results_unchanged():
     cfg_path = Path(__file__).resolve().parents[2] / "configs" / "sim_canyon1.yaml"
     runs = {}
     for name, extra in (("off", ["lidar.map_s=0", "lidar.prior=wls"]), ("on", ["lidar.map_s=10", "lidar.prior=wls"])):
-        cfg = load_config(cfg_path, ["sim.duration_s=4", *extra])
+        # 6 s: over the first 4 the parked bus (a temporary blocker of its frame) flags the same
+        # satellite the remembered facades do, so the map changes no fix there
+        cfg = load_config(cfg_path, ["sim.duration_s=6", *extra])
         cfg["methods"] = ["wls", "wls_nc"]
         runs[name] = run_config(cfg, None, progress=False)
     off, on = runs["off"], runs["on"]
