@@ -108,10 +108,13 @@ class PerceptionParams:
         join_behind_m behind it (seen through an opening; deeper than a window
         recess). A real gap between buildings shows the ground or the buildings
         behind through it, or nothing (sky), and is never bridged.
-      corner_gap_m 1.5: two facades whose lines meet at >= 45 deg, with an end of
-        each within this of the lines' intersection, are cut or extended to it
+      corner_gap_m 1.5: two facades whose lines meet at >= 45 deg, each with an
+        end short of the lines' intersection by at most this, are extended to it
         (one corner; the corner's voxels went to the plane extracted first,
-        leaving the other wall short by up to gap_m / 2 + a voxel).
+        leaving the other wall short by up to gap_m / 2 + a voxel). An end
+        reaching past the other's line is never cut back: that is no corner of
+        the two (a T-junction, a tower's side wall above a podium); cutting it
+        made wls_nc_reflector worse on tuning seed 13 of canyon 2 (15.3 -> 15.8 m).
     Temporary blockers (``Facades.temporary``)
       blockers True: a cluster that gave no building surface and whose eq. 1 box
         is bus-sized (length blocker_len_m 8-15, width <= blocker_wid_m 3.5,
@@ -499,6 +502,10 @@ def _join_walls(g: dict, xyz: np.ndarray, is_ground: np.ndarray, p: PerceptionPa
                 ea = int(np.argmin(np.linalg.norm(ends[a] - x, axis=1)))
                 eb = int(np.argmin(np.linalg.norm(ends[b] - x, axis=1)))
                 if used[a, ea] or used[b, eb]:
+                    continue
+                # only lengthen toward the corner: a wall reaching past the other's line is not
+                # that corner's (a T-junction, a tower's side above a podium)
+                if (x - ends[a, ea]) @ (ends[a, ea] - ends[a, 1 - ea]) < 0 or (x - ends[b, eb]) @ (ends[b, eb] - ends[b, 1 - eb]) < 0:
                     continue
                 if np.linalg.norm(ends[a, ea] - x) <= p.corner_gap_m and np.linalg.norm(ends[b, eb] - x) <= p.corner_gap_m:
                     ends[a, ea] = x

@@ -112,6 +112,11 @@ def test_corner_ends_meet_at_the_walls_intersection():
     g = _geo([((-30.0, 8.0), (17.5, 8.0)), ((20.0, 7.1), (20.0, -15.0))])
     _join_walls(g, no_points, np.zeros(0, bool), PerceptionParams())
     np.testing.assert_allclose(g["right"][0], [17.5, 8.0])
+    # a wall reaching 1 m past the other's line (a T, a tower's side above a podium) is not cut
+    g = _geo([((-30.0, 8.0), (21.0, 8.0)), ((20.0, 7.1), (20.0, -15.0))])
+    _join_walls(g, no_points, np.zeros(0, bool), PerceptionParams())
+    np.testing.assert_allclose(g["right"][0], [21.0, 8.0])
+    np.testing.assert_allclose(g["left"][1], [20.0, 7.1])
 
 
 def test_bus_is_a_temporary_blocker_with_its_scanned_top(bus_scene):
