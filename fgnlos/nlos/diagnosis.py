@@ -74,7 +74,8 @@ def missed_causes(
     """Missed non-LOS rows (usable, truth kind != 0, not flagged) by kind and cause.
 
     Causes, tried cumulatively in this order (the first that detects the row):
-    'cn0_rule' C/N0 rule off; 'theta_margin' also theta_thres = 0;
+    'cn0_rule' C/N0 rule off; 'theta_margin' also no edge margin (theta_thres = 0, no
+    per-facade margins);
     'chord_vs_exact' also the exact 3D ray test instead of the skyplot chord
     (skipped when ``mode`` is already 'exact'); 'not_perceived' also the city's
     true facades (only with ``truth_facades_per_epoch``); else
@@ -89,12 +90,14 @@ def missed_causes(
     usable = table.usable.astype(bool)
     missed = usable & (k != 0) & ~f
     rows_by_epoch = [r[missed[r]] for r in table.epoch_rows()]
+    # no edge margin at all: Table 1's theta and the per-facade uncertainty margins both off
+    no_margin = replace(p, snr_threshold_dbhz=np.inf, theta_thres_deg=0.0, facade_margins=False)
     steps = [("cn0_rule", replace(p, snr_threshold_dbhz=np.inf), mode, facades_per_epoch),
-             ("theta_margin", replace(p, snr_threshold_dbhz=np.inf, theta_thres_deg=0.0), mode, facades_per_epoch)]
+             ("theta_margin", no_margin, mode, facades_per_epoch)]
     if mode != "exact":
-        steps.append(("chord_vs_exact", replace(p, snr_threshold_dbhz=np.inf, theta_thres_deg=0.0), "exact", facades_per_epoch))
+        steps.append(("chord_vs_exact", no_margin, "exact", facades_per_epoch))
     if truth_facades_per_epoch is not None:
-        steps.append(("not_perceived", replace(p, snr_threshold_dbhz=np.inf, theta_thres_deg=0.0), "exact", truth_facades_per_epoch))
+        steps.append(("not_perceived", no_margin, "exact", truth_facades_per_epoch))
     cause = np.full(len(k), "", dtype="<U24")
     left = missed.copy()
     for name, pp, md, facs in steps:

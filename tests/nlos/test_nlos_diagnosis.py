@@ -52,3 +52,19 @@ def test_missed_causes_in_order():
                              "not_perceived": 0, "no_blocking_facade": 0}
     assert out["double"]["not_perceived"] == 1 and out["diffracted"]["no_blocking_facade"] == 1
     assert out["false_positive"] == 0
+
+
+def test_a_row_inside_a_per_facade_margin_counts_as_theta_margin():
+    # a perceived wall (end sigmas 3 m): at the free end F (az 18.4 deg, 31.6 m away) its margin is
+    # atan(2 x 3 / 31.6) = 10.7 deg. A weak satellite at az 25 deg (6.6 deg from F: inside it, outside Table 1's 5 deg) is hidden by the
+    # wall but left LOS by that margin; with every margin off it is found -> 'theta_margin', not
+    # 'not_perceived' (the true facade set has the same wall)
+    from dataclasses import replace as dc_replace
+
+    truth = walls(((10, -30), (10, 30), 30))
+    fac = dc_replace(truth, end_sigma_m=np.full((1, 2), 3.0), top_sigma_m=np.array([0.2]))
+    t = range_table([25], [40], [35], ["G01"], np.zeros(1, int), 1)
+    a = apply_nlos(t, [fac], "none", mode="exact")
+    assert not a.table.nlos.flag.any()
+    out = missed_causes(t, np.array([1]), a.table.nlos.flag, [fac], NlosParams(), "exact", [truth])
+    assert out["single"]["n_missed"] == 1 and out["single"]["theta_margin"] == 1, out["single"]
