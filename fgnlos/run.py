@@ -415,6 +415,8 @@ def evaluate(dataset: str, solutions: list[Solution], truth: Truth | None, toler
 
 def add_factor_rows(metrics: dict, factor_rows: dict) -> None:
     """Per graph method, its sources' row counts into ``metrics["methods"][name]["factor_rows"]`` (docs/conventions.md)."""
+    if not factor_rows:
+        return  # no graph method ran: a wls-only job does not import GTSAM
     from fgnlos.graph.engine import REJECT_WEIGHT
 
     for name, sources in factor_rows.items():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fgnlos.lidar.types import Facades
-from fgnlos.nlos.false_positives import false_positive_cause
+from fgnlos.false_positive_study import false_positive_cause
 
 
 def _wall(x0, x1, y, top, bottom=-2.0):

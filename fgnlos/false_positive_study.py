@@ -17,7 +17,7 @@ what was wrong:
 * ``inside``: P lies on a true wall below its top, yet the truth row is LOS
   (the ray passes the wall's plane there only because our plane is off).
 
-Run ``python -m fgnlos.nlos.false_positives --canyons canyon1,canyon2 --seeds 11,12``
+Run ``python -m fgnlos.false_positive_study --canyons canyon1,canyon2 --seeds 11,12``
 for the per-drive counts (the presets' LiDAR-only chain, ``wls_nc``'s detection).
 """
 
