@@ -27,7 +27,8 @@ def preintegrate(imu, t0_s: float, t1_s: float, pparams, bias):
     pim = gtsam.PreintegratedCombinedMeasurements(pparams, bias)
     acc, gyr, dt = imu.between(t0_s, t1_s)
     integrate = pim.integrateMeasurement
-    for a, w, d in zip(acc.tolist(), gyr.tolist(), dt.tolist()):  # one native call per sample (no batch API in the wrapper)
+    # one native call per sample (no batch API in the wrapper); numpy rows convert to Eigen faster than lists
+    for a, w, d in zip(acc, gyr, dt.tolist()):
         integrate(a, w, d)
     return pim
 

@@ -330,18 +330,32 @@ def batch(model, out, n_epochs: int, t_s: np.ndarray) -> None:
             model.report(out, ch, ctx)
 
 
-# Flat positions in a (n, n) matrix of LAPACK's lower band storage (b + 1, n), and 1.0 inside the matrix, per (n, b)
-_BAND_INDEX: dict = {}
+# Widest band :func:`window_marginal` factors itself. Above 64 sub-diagonals
+# OpenBLAS's dpbtrf switches to its blocked, multi-threaded code, which
+# stalled 25-110 ms per call on the shared 2-core machine (64: 0.1 ms).
+_MAX_BAND = 64
+
+# Per (n, band): True where the last ``band`` rows of the (n, band + 1) band read by window_marginal lie outside
+# the matrix (row j, sub-diagonal r: j + r >= n), where the strided read ran past its last row
+_BAND_MASK: dict = {}
+_TRIL: dict = {}
 
 
-def _band_index(n: int, b: int):
-    idx = _BAND_INDEX.get((n, b))
-    if idx is None:
-        j = np.arange(n)[None, :]
-        r = np.arange(b + 1)[:, None] + j
-        inside = r < n
-        idx = _BAND_INDEX[(n, b)] = (np.where(inside, r * n + j, 0), inside.astype(float))
-    return idx
+def _band_mask(n: int, band: int) -> np.ndarray:
+    m = _BAND_MASK.get((n, band))
+    if m is None:
+        j = np.arange(n - band, n)[:, None]
+        m = _BAND_MASK[(n, band)] = j + np.arange(band + 1)[None, :] >= n
+    return m
+
+
+def _tril(n: int, dim: int):
+    """(columns, sub-diagonals) of the last (dim, dim) lower triangle of an (n, n) matrix in LAPACK's lower band storage, and (rows, columns) in the block."""
+    t = _TRIL.get((n, dim))
+    if t is None:
+        i, j = np.tril_indices(dim)
+        t = _TRIL[(n, dim)] = (n - dim + j, i - j, i, j)
+    return t
 
 
 def window_marginal(smoother, key, dim: int) -> np.ndarray:
@@ -356,57 +370,59 @@ def window_marginal(smoother, key, dim: int) -> np.ndarray:
     Why not GTSAM's own query: on the first query after each update iSAM2
     rebuilds the cached separator marginals of every clique from the root
     down to the oldest epoch (19 small eliminations in a 10 s INS window,
-    0.84 ms); this takes 0.57 ms (medians, benchmarks/bench_ins.py's
-    drive, the two alternated in one process), mostly the linearisation
-    and the dense Hessian. It agrees with GTSAM's to rounding (largest
-    relative difference 1.3e-7 there; tests/ins/test_ins_covariance.py).
+    0.84 ms); this takes about 0.5 ms (benchmarks/bench_ins.py's drive),
+    mostly GTSAM's linearisation and its dense (augmented) Hessian. It
+    agrees with GTSAM's to rounding (tests/ins/test_ins_covariance.py).
 
-    GTSAM's query answers instead when the band is wider than
+    The band is read from the Hessian itself: its lower band up to
+    ``_MAX_BAND`` sub-diagonals holds every non-zero of the lower triangle
+    (counted), and its last non-zero sub-diagonal is the band LAPACK gets.
+    GTSAM's query answers instead when a non-zero lies outside
     ``_MAX_BAND`` (``key`` is not the oldest state, as for the epochs a
     chain reports together at its end, or states linked across the
     window). Raises RuntimeError, as GTSAM, when the information is not
     positive definite.
     """
     import gtsam
+    from numpy.lib.stride_tricks import as_strided
     from scipy.linalg.lapack import dpbtrf, dtrtri
 
     isam = smoother.getISAM2()
     lin = isam.getFactorsUnsafe().linearize(isam.getLinearizationPoint())
     # newest first (a stable sort: one epoch's keys in key order, as the smoother's map holds them), ``key`` last
-    order = [k for k, _ in sorted(smoother.timestamps().items(), key=_stamp, reverse=True) if k != key]
+    stamps = smoother.timestamps()
+    order = sorted(stamps, key=stamps.__getitem__, reverse=True)
+    order.remove(key)
     order.append(key)
-    H, _ = lin.hessian(gtsam.Ordering(order))
-    n = H.shape[0]
-    b = int(np.max(np.arange(n) - (H != 0.0).argmax(axis=1))) if n else 0
-    if n < dim or b > _MAX_BAND:
+    # [[H, g], [g^T, f]]: one dense matrix fewer than hessian(), which copies H out of it
+    A = lin.augmentedHessian(gtsam.Ordering(order))
+    n = A.shape[0] - 1
+    if n < dim:
         return np.asarray(smoother.marginalCovariance(key), dtype=float)
-    # Unscaled: Cholesky's rounding is invariant to the diagonal scaling (seconds vs metres) of the states
-    flat, inside = _band_index(n, b)
-    L, info = dpbtrf(H.ravel()[flat] * inside, lower=1, overwrite_ab=1)
+    if not (A.flags.f_contiguous or A.flags.c_contiguous):
+        A = np.asfortranarray(A)
+    # H's lower band by columns, read as rows: element (j, r) is H[j + r, j] = H[j, j + r], at j (n + 2) + r in
+    # the (n + 1)^2 buffer of the symmetric A whatever its order (in bounds for band <= n + 2). The last band rows
+    # run past H's last row (into A's last row or the next column) and are masked.
+    band = min(_MAX_BAND, n - 1)
+    g = np.array(as_strided(A, shape=(n, band + 1), strides=((n + 2) * A.itemsize, A.itemsize)))
+    np.copyto(g[n - band :], 0.0, where=_band_mask(n, band))
+    nz = g != 0.0
+    n_in = int(np.count_nonzero(nz))
+    n_diag = int(np.count_nonzero(nz[:, 0]))
+    # every non-zero of H inside the band (H is exactly symmetric: GTSAM fills it from one triangle)
+    n_all = int(np.count_nonzero(A != 0.0)) - int(np.count_nonzero(A[n] != 0.0)) - int(np.count_nonzero(A[:n, n] != 0.0))
+    if n_all != 2 * n_in - n_diag:
+        return np.asarray(smoother.marginalCovariance(key), dtype=float)
+    b = int(np.flatnonzero(nz.any(axis=0))[-1])
+    # Unscaled: Cholesky's rounding is invariant to the diagonal scaling (seconds vs metres) of the states.
+    # (b + 1, n) in Fortran order, LAPACK's lower band storage, factored in place
+    L, info = dpbtrf(np.ascontiguousarray(g[:, : b + 1]).T, lower=1, overwrite_ab=1)
     if info != 0:
         raise RuntimeError("the window's information matrix is not positive definite")
     # the last dim x dim block of the Cholesky factor (key eliminated last): P = (L_x L_x^T)^-1
-    i, j = _tril(dim)
+    c, r, i, j = _tril(n, dim)
     Lx = np.zeros((dim, dim))
-    Lx[i, j] = L[i - j, n - dim + j]
+    Lx[i, j] = L[r, c]
     Li, info = dtrtri(Lx, lower=1)
     return Li.T @ Li
-
-
-_TRIL: dict = {}
-
-
-def _stamp(item):
-    return item[1]
-
-
-def _tril(dim: int):
-    t = _TRIL.get(dim)
-    if t is None:
-        t = _TRIL[dim] = np.tril_indices(dim)
-    return t
-
-# Widest band :func:`window_marginal` factors itself. Above 64 sub-diagonals
-# OpenBLAS's dpbtrf switches to its blocked, multi-threaded code, which
-# stalled 25-110 ms per call on the shared 2-core machine (64: 0.1 ms).
-_MAX_BAND = 64
