@@ -156,6 +156,15 @@ class InsDopplerSource:
 
     name = "doppler"
 
+    def __init__(self):
+        self._table = None  # (table, lambda*D [m/s], satellite clock drift with NaN as 0 [s/s], constellation letters) per row
+
+    def _per_row(self, t):
+        if self._table is None or self._table[0] is not t:
+            drift = t.sat_clock_drift_sps
+            self._table = (t, t.doppler_hz * t.wavelength_m, np.where(np.isfinite(drift), drift, 0.0), t.sat.astype("<U1"))
+        return self._table
+
     def add(self, ctx) -> None:
         if ctx.start or not ctx.params.use_doppler:
             return
@@ -163,6 +172,7 @@ class InsDopplerSource:
         rows = ctx.rows[ctx.doppler_ok[ctx.rows]]
         if len(rows) == 0:
             return
+        _, lam_dop, drift, system = self._per_row(t)
         R_en = ctx.R_ecef_nav
         R_nb = ctx.guess.pose.rotation().matrix()
         i = max(int(np.searchsorted(ctx.imu.time_s, ctx.t_gps_s, side="right")) - 1, 0)
@@ -170,12 +180,8 @@ class InsDopplerSource:
         lv = ctx.params.lever_arm_m
         w_x_l = np.array([w[1] * lv[2] - w[2] * lv[1], w[2] * lv[0] - w[0] * lv[2], w[0] * lv[1] - w[1] * lv[0]])  # w x l (np.cross costs 15 us)
         v_arm = R_en @ (R_nb @ w_x_l)
-        drift = t.sat_clock_drift_sps[rows]
-        drift = np.where(np.isfinite(drift), drift, 0.0)
-        A_v, a_clk, rhs = doppler_rows(t.sat_pos_ecef_m[rows], t.sat_vel_ecef_mps[rows], ctx.antenna_ecef(),
-                                       t.doppler_hz[rows] * t.wavelength_m[rows], drift, float(ctx.dt_s))
+        A_v, a_clk, rhs = doppler_rows(t.sat_pos_ecef_m[rows], t.sat_vel_ecef_mps[rows], ctx.antenna_ecef(), lam_dop[rows], drift[rows], float(ctx.dt_s))
         rhs = rhs - A_v @ v_arm
         A_nav = A_v @ R_en
-        sys = t.sat[rows].astype("<U1")
-        _per_system(ctx.linear, sys, ctx.keys.v, ctx.prev.clocks, ctx.keys.clocks, A_nav, a_clk, rhs, ctx.params.doppler_sigma_mps)
+        _per_system(ctx.linear, system[rows], ctx.keys.v, ctx.prev.clocks, ctx.keys.clocks, A_nav, a_clk, rhs, ctx.params.doppler_sigma_mps)
         ctx.report(LinearRowDiagnostics(self.name, "doppler", rows, ctx.graph.size()))
