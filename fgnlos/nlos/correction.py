@@ -363,7 +363,7 @@ def apply_nlos(
             delay[bad[ok2]] = d2[ok2]
             has_delay[bad[ok2]] = True
             bad = bad[~ok2]
-        if p.no_reflector == "paper":
+        if p.no_reflector == "paper" or (p.no_reflector == "perceived" and fac.has_sigma):
             # eq. 7-9 with Fig. 6's alpha, the perpendicular distance to the blocking wall (not eq. 2's
             # distance to the facade's centre, which a long mapped wall pushes far off); its own noise
             # (NlosParams.fallback_sigma_frac)
@@ -376,7 +376,7 @@ def apply_nlos(
     excluded = flag & (correction == "exclude")
     if correction == "reflector" and p.no_reflector == "exclude":
         excluded |= no_refl
-    downweighted = no_refl & (p.no_reflector == "downweight")
+    downweighted = no_refl & (p.no_reflector in ("downweight", "perceived"))
     sigma = table.sigma_m.astype(float).copy()
     k_delay = np.where(fallback, p.fallback_sigma_frac, p.delay_sigma_frac)
     sigma[has_delay] = nlos_sigma_m(sigma[has_delay], delay[has_delay], k_delay[has_delay])

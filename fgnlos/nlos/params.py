@@ -15,7 +15,7 @@ import numpy as np
 
 from fgnlos.errors import ConfigError
 
-NO_REFLECTOR_POLICIES = ("downweight", "exclude", "paper")
+NO_REFLECTOR_POLICIES = ("perceived", "downweight", "exclude", "paper")
 
 
 @dataclass(frozen=True)
@@ -42,11 +42,27 @@ class NlosParams:
         not open 2 x 5 deg gaps of false LOS. 0 restores the literal
         per-facade margin.
     no_reflector : what ``wls_nc_reflector`` does with an NLOS satellite for
-        which no facade can reflect the signal: 'downweight' (default: keep the
-        uncorrected measurement with sigma * no_reflector_sigma_scale, which
-        keeps availability -- the paper's argument against exclusion, Tables
-        2-3 -- while its unknown positive bias counts little), 'exclude', or
-        'paper' (fall back to eq. 7-9 with the blocking facade's alpha).
+        which neither a single nor a double reflection is found: 'downweight'
+        (keep the uncorrected measurement with sigma * no_reflector_sigma_scale,
+        which keeps availability -- the paper's argument against exclusion,
+        Tables 2-3 -- while its unknown positive bias counts little), 'exclude',
+        'paper' (fall back to eq. 7-9 with the blocking wall's perpendicular
+        distance, see fallback_sigma_frac), or 'perceived' (default): 'paper'
+        where the facades are perceived (``Facades.has_sigma``: LiDAR perception,
+        the facade map), 'downweight' where they are not (the city's true
+        facades, a building map). Reason: a perceived set misses most walls (the
+        scan sees ~7 of the ~24 facades within 100 m), so a blocked row that no
+        perceived facade reflects is most likely reflected by a wall the scan
+        did not see, across a street whose scale the blocking wall's distance
+        gives; a complete city model leaves no wall unseen, so there a row
+        without a reflection path is diffracted or reflected far away, and a
+        street-scale delay would be a bias of its own. Measured on tuning seeds
+        11-15, LiDAR only (``python -m fgnlos.map_study --lidar --sources lidar
+        --seeds 11,12,13,14,15``), wls_nc_reflector/wls 'downweight' -> 'perceived':
+        canyon2 0.95 -> 0.85, canyon1 0.60 -> 0.59 (fgo_window_nc_reflector_huber /
+        fgo_window_huber 0.52 -> 0.50, 0.44 -> 0.41); with true facades (seeds
+        11-13) 'paper' was worse than 'downweight' (canyon2 0.539 -> 0.545, canyon1
+        0.432 -> 0.442), which 'perceived' keeps.
     no_reflector_sigma_scale : sigma multiplier of 'downweight' (3; was 10, which
         acts almost like exclusion and loses the geometry the paper keeps).
     delay_sigma_frac : k of the corrected-measurement noise
@@ -105,7 +121,7 @@ class NlosParams:
     snr_threshold_dbhz: float = 45.0
     theta_thres_deg: float = 5.0
     joint_gap_m: float = 1.0
-    no_reflector: str = "downweight"
+    no_reflector: str = "perceived"
     no_reflector_sigma_scale: float = 3.0
     delay_sigma_frac: float = 0.1
     # the 'paper' fallback of rows no facade reflects (fgnlos.nlos.correction.apply_nlos)

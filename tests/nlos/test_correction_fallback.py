@@ -74,3 +74,32 @@ def test_fallback_rows_are_marked_and_their_errors_reported():
     assert by["double_bounce"] == {"n": 0}
     d = 2 * 10 * np.cos(deg(25)[0])
     assert by["fallback"] == {"n": 1, "mean_m": round(d - 30.0, 2), "mae_m": round(30.0 - d, 2)}
+
+
+def perceived(fac):
+    """The same facades as perception would hand them: with their uncertainty (``Facades.has_sigma``)."""
+    from dataclasses import replace
+
+    return replace(fac, end_sigma_m=np.full((fac.n, 2), 0.5), top_sigma_m=np.full(fac.n, 0.5))
+
+
+def test_default_falls_back_only_on_perceived_facades():
+    t = street_table()
+    d = 2 * 10 * np.cos(deg(25)[0])
+    # perceived walls (LiDAR, facade map) can be missing: the row no perceived facade reflects gets eq. 7-9
+    a = apply_nlos(t, [perceived(STREET)], "reflector", mode="exact")
+    assert NlosParams().no_reflector == "perceived"
+    assert a.fallback.tolist() == [False, False, False, True, False] and not a.downweighted.any()
+    assert a.table.nlos.delay_m[3] == pytest.approx(d, abs=1e-9)
+    assert a.table.sigma_m[3] == pytest.approx(np.hypot(3.0, 0.2 * d), abs=1e-9)
+    # a complete city model (no sigma) leaves no wall unseen: the same row is down-weighted, uncorrected
+    b = apply_nlos(t, [STREET], "reflector", mode="exact")
+    assert b.downweighted.tolist() == [False, False, False, True, False] and not b.fallback.any()
+    assert b.table.nlos.delay_m[3] == 0 and b.table.sigma_m[3] == pytest.approx(9.0)
+    # the two facade sets give the same detection and the same single-reflector correction
+    assert a.table.nlos.flag.tolist() == b.table.nlos.flag.tolist()
+    assert a.table.nlos.delay_m[2] == pytest.approx(b.table.nlos.delay_m[2], abs=1e-12)
+    # the explicit policies ignore where the facades come from
+    for fac in (STREET, perceived(STREET)):
+        assert apply_nlos(t, [fac], "reflector", NlosParams(no_reflector="paper"), mode="exact").fallback[3]
+        assert apply_nlos(t, [fac], "reflector", NlosParams(no_reflector="downweight"), mode="exact").downweighted[3]
