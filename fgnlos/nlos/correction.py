@@ -288,6 +288,48 @@ def edge_excess_m(sat_dir_enu, g: FacadeGeometry, facade_idx) -> np.ndarray:
     return out
 
 
+OPPOSITE_WALL_DEG = 20.0  # the two walls of a street are parallel within this (plane fits, bends)
+
+
+def street_width_m(facades: Facades, g: FacadeGeometry | None = None) -> float:
+    """Width [m] of the street the antenna stands in, as these facades show it; NaN when unseen.
+
+    The nearest facade abreast of the antenna (its foot point on the wall's line lies
+    between E and F; temporary blockers are not walls) plus the nearest abreast facade
+    facing it (normals anti-parallel within OPPOSITE_WALL_DEG).
+    """
+    g = g or facade_geometry(facades)
+    s0 = -np.einsum("kj,kj->k", g.e, g.along)  # the antenna's along-wall coordinate
+    abreast = g.valid & ~facades.temporary_mask & (s0 >= 0) & (s0 <= g.length_m)
+    if not abreast.any():
+        return float("nan")
+    near = np.flatnonzero(abreast)[np.argmin(g.distance_m[abreast])]
+    opposite = abreast & (g.normal @ g.normal[near] < -np.cos(np.radians(OPPOSITE_WALL_DEG)))
+    if not opposite.any():
+        return float("nan")
+    return float(g.distance_m[near] + g.distance_m[opposite].min())
+
+
+def fallback_alpha_m(facades: Facades, blocking_idx, g: FacadeGeometry | None = None) -> np.ndarray:
+    """alpha [m] of eq. 7-9 for NLOS rows that no facade reflects (the 'paper' fallback).
+
+    Fig. 6 draws alpha as the perpendicular distance to a wall, and the signal blocked
+    by wall B reaches the antenna off a wall facing the satellite, on the other side of
+    the street: with the street's width W (``street_width_m``), that wall stands
+    W - d_B away when B is one of the street's walls (d_B < W), and B's distance d_B
+    stands in for it when the street is unseen (the paper's symmetric street). A
+    blocking wall beyond the street (d_B >= W, across a junction) says nothing of the
+    reflector, which the street bounds: alpha = W. Measured on tuning seeds 11-20
+    (LiDAR only): on rows that no facade reflects, the true extra path was 15-20 m
+    on average whatever d_B (d_B > 40 m: d_B gave 71 m on average against 15 m true).
+    """
+    d = np.asarray(facades.normal_distance_m, float)[np.asarray(blocking_idx, int)]
+    w = street_width_m(facades, g)
+    if not np.isfinite(w):
+        return d
+    return np.where(d < w, w - d, w)
+
+
 def apply_nlos(
     table: RangeTable,
     facades_per_epoch: Sequence[Facades | None],
@@ -364,10 +406,10 @@ def apply_nlos(
             has_delay[bad[ok2]] = True
             bad = bad[~ok2]
         if p.no_reflector == "paper" or (p.no_reflector == "perceived" and fac.has_sigma):
-            # eq. 7-9 with Fig. 6's alpha, the perpendicular distance to the blocking wall (not eq. 2's
-            # distance to the facade's centre, which a long mapped wall pushes far off); its own noise
-            # (NlosParams.fallback_sigma_frac)
-            delay[bad] = paper_delay_m(fac.normal_distance_m[blocking[bad]], table.elev_rad[bad])
+            # eq. 7-9 with Fig. 6's alpha, a perpendicular distance (not eq. 2's distance to the facade's
+            # centre, which a long mapped wall pushes far off): to the wall across the street from the
+            # blocking one (fallback_alpha_m); its own noise (NlosParams.fallback_sigma_frac)
+            delay[bad] = paper_delay_m(fallback_alpha_m(fac, blocking[bad], g), table.elev_rad[bad])
             has_delay[bad] = True
             fallback[bad] = True
         else:

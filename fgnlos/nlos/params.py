@@ -46,8 +46,9 @@ class NlosParams:
         (keep the uncorrected measurement with sigma * no_reflector_sigma_scale,
         which keeps availability -- the paper's argument against exclusion,
         Tables 2-3 -- while its unknown positive bias counts little), 'exclude',
-        'paper' (fall back to eq. 7-9 with the blocking wall's perpendicular
-        distance, see fallback_sigma_frac), or 'perceived' (default): 'paper'
+        'paper' (fall back to eq. 7-9 with alpha the perpendicular distance to the
+        wall across the street from the blocking one, ``correction.fallback_alpha_m``;
+        see fallback_sigma_frac), or 'perceived' (default): 'paper'
         where the facades are perceived (``Facades.has_sigma``: LiDAR perception,
         the facade map), 'downweight' where they are not (the city's true
         facades, a building map). Reason: a perceived set misses most walls (the
@@ -73,9 +74,10 @@ class NlosParams:
         undetected NLOS rows (20 simulated drives, fgnlos.nlos.diagnosis).
     fallback_sigma_frac : k of sigma' = sqrt(sigma^2 + (k * delay)^2) for a row that
         ``no_reflector: paper`` corrects (no single or double reflection found).
-        That fallback is eq. 7-9 with alpha read as Fig. 6 draws it, the
-        perpendicular distance to the blocking wall (``Facades.normal_distance_m``),
-        not eq. 2's distance to the facade's centre, which grows with the length a
+        That fallback is eq. 7-9 with alpha read as Fig. 6 draws it, a
+        perpendicular distance (``correction.fallback_alpha_m``: to the wall across
+        the street from the blocking one, bounded by the street's width), not eq. 2's
+        distance to the facade's centre, which grows with the length a
         facade map gives a wall (a merged 80 m wall 8 m away has its centre 40 m
         off): on tuning seeds 11-13 the centre distance overstated single-bounce
         delays by 11-18 m on average, the perpendicular one by -1 to +4 m. It stays
@@ -83,7 +85,8 @@ class NlosParams:
         delay), yet weighting it that honestly was worse: the fix then leans on
         the rows whose correction falls short (towers set back behind a
         list-extended podium) and on undetected NLOS rows, all biased the same
-        way. 0.2 was the best of 0.1/0.2/0.3/0.5 on tuning seeds 11-15
+        way. 0.2 was the best of 0.1/0.2/0.3/0.5 on tuning seeds 11-15 (alpha
+        then the blocking wall's distance)
         (wls_nc_reflector/wls, canyon2 0.857/0.853/0.862/0.891, canyon1
         0.607/0.591/0.586/0.586), against 0.952/0.599 with 'downweight'.
     diffraction_excess_m : an NLOS satellite whose knife-edge path over its

@@ -26,9 +26,10 @@ def test_fallback_uses_the_perpendicular_distance_and_its_own_noise():
     a = apply_nlos(t, [STREET], "reflector", NlosParams(no_reflector="paper"), mode="exact")
     assert a.table.nlos.flag.tolist() == [False, False, True, True, False]
     assert a.reflector_idx[3] == -1 and a.blocking_facade[3] == 0 and a.corrected[3] and not a.downweighted[3]
-    # Fig. 6: gamma = 2 alpha cos(el) with alpha the perpendicular distance (10 m), not eq. 2's
-    # distance to the long facade's centre (hypot(10, 40, 19) = 45.4 m: a 2.2 x larger delay)
-    d = 2 * 10 * np.cos(deg(25)[0])
+    # Fig. 6: gamma = 2 alpha cos(el) with alpha the perpendicular distance to the wall across the
+    # street from the blocking west wall (street 22 m wide: 12 m), not eq. 2's distance to the long
+    # facade's centre (hypot(10, 40, 19) = 45.4 m)
+    d = 2 * 12 * np.cos(deg(25)[0])
     assert a.table.nlos.delay_m[3] == pytest.approx(d, abs=1e-9)
     assert a.table.pseudorange_m[3] == pytest.approx(2.2e7 - d, abs=1e-6)
     assert a.table.sigma_m[3] == pytest.approx(np.hypot(3.0, 0.2 * d), abs=1e-9)  # fallback_sigma_frac 0.2
@@ -47,7 +48,7 @@ def test_fallback_noise_is_configurable_and_checked():
     t = street_table()
     a = apply_nlos(t, [STREET], "reflector", NlosParams.from_dict({"no_reflector": "paper", "fallback_sigma_frac": "0.5"}),
                    mode="exact")
-    d = 2 * 10 * np.cos(deg(25)[0])
+    d = 2 * 12 * np.cos(deg(25)[0])
     assert a.table.sigma_m[3] == pytest.approx(np.hypot(3.0, 0.5 * d), abs=1e-9)
     # the default policy never uses it: the row stays uncorrected, sigma x 3
     b = apply_nlos(t, [STREET], "reflector", NlosParams(fallback_sigma_frac=0.5), mode="exact")
@@ -72,7 +73,7 @@ def test_fallback_rows_are_marked_and_their_errors_reported():
     by = correction_errors(a, kind, true)["by_model"]
     assert by["single_reflector"] == {"n": 1, "mean_m": -1.0, "mae_m": 1.0}
     assert by["double_bounce"] == {"n": 0}
-    d = 2 * 10 * np.cos(deg(25)[0])
+    d = 2 * 12 * np.cos(deg(25)[0])
     assert by["fallback"] == {"n": 1, "mean_m": round(d - 30.0, 2), "mae_m": round(30.0 - d, 2)}
 
 
@@ -85,7 +86,7 @@ def perceived(fac):
 
 def test_default_falls_back_only_on_perceived_facades():
     t = street_table()
-    d = 2 * 10 * np.cos(deg(25)[0])
+    d = 2 * 12 * np.cos(deg(25)[0])
     # perceived walls (LiDAR, facade map) can be missing: the row no perceived facade reflects gets eq. 7-9
     a = apply_nlos(t, [perceived(STREET)], "reflector", mode="exact")
     assert NlosParams().no_reflector == "perceived"
@@ -103,3 +104,23 @@ def test_default_falls_back_only_on_perceived_facades():
     for fac in (STREET, perceived(STREET)):
         assert apply_nlos(t, [fac], "reflector", NlosParams(no_reflector="paper"), mode="exact").fallback[3]
         assert apply_nlos(t, [fac], "reflector", NlosParams(no_reflector="downweight"), mode="exact").downweighted[3]
+
+
+def test_fallback_alpha_is_the_wall_across_the_street():
+    from fgnlos.nlos.correction import fallback_alpha_m, street_width_m
+
+    assert street_width_m(STREET) == pytest.approx(22.0)
+    # blocked by the west wall (10 m): the reflector stands across the street, 12 m away
+    np.testing.assert_allclose(fallback_alpha_m(STREET, [0, 1]), [12.0, 10.0])
+    # a wall beyond the street (40 m off, across a junction) says nothing of the reflector: the street bounds it
+    far = walls(((-10, -20), (-10, 100), 40), ((12, -30), (12, 30), 15), ((-40, 40), (-40, 90), 30))
+    assert street_width_m(far) == pytest.approx(22.0)
+    np.testing.assert_allclose(fallback_alpha_m(far, [2]), [22.0])
+    # a wall that does not stand abreast of the antenna is not the street's: unseen street, alpha = d_B
+    one_side = walls(((-10, -20), (-10, 100), 40), ((12, 30), (12, 60), 15))
+    assert np.isnan(street_width_m(one_side))
+    np.testing.assert_allclose(fallback_alpha_m(one_side, [0, 1]), [10.0, 12.0])
+    # nor does a temporary blocker (a bus beside the antenna)
+    from dataclasses import replace
+    bus = replace(STREET, temporary=np.array([False, True]))
+    assert np.isnan(street_width_m(bus))

@@ -138,8 +138,9 @@ def test_apply_paper_and_reflector():
     x = apply_nlos(t, [CANYON, CANYON], "reflector", NlosParams(no_reflector="exclude"), mode="exact")
     assert not x.table.usable[3] and x.n_excluded.tolist() == [1, 0]
     f = apply_nlos(t, [CANYON, CANYON], "reflector", NlosParams(no_reflector="paper"), mode="exact")
-    # the fallback reads alpha as the perpendicular distance to the blocking west wall (10 m)
-    assert f.table.nlos.delay_m[3] == pytest.approx(20 * np.cos(deg(25)[0]), abs=1e-9) and f.n_corrected.tolist() == [2, 1]
+    # the fallback reads alpha as the perpendicular distance to the wall across the 22 m street from the
+    # blocking west wall (12 m)
+    assert f.table.nlos.delay_m[3] == pytest.approx(24 * np.cos(deg(25)[0]), abs=1e-9) and f.n_corrected.tolist() == [2, 1]
 
 
 def test_apply_without_facades_and_bad_calls():
