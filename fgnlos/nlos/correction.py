@@ -361,6 +361,7 @@ def apply_nlos(
     has_delay = np.zeros(n, bool)
     no_refl = np.zeros(n, bool)
     fallback = np.zeros(n, bool)
+    implausible = np.zeros(n, bool)
     diffr = np.zeros(n, bool)
     plane_pt = np.full((n, 3), np.nan)
     plane_n = np.full((n, 3), np.nan)
@@ -398,10 +399,27 @@ def apply_nlos(
         plane_pt[nl[ok]] = g.e[r.reflector_idx[ok]]
         plane_n[nl[ok]] = g.normal[r.reflector_idx[ok]]
         bad = nl[~ok]
+        w = street_width_m(fac, g) if (p.street_bound and fac.has_sigma) else np.nan
+        if np.isfinite(w):
+            # a perceived reflector whose path is longer than any path inside the street the scan
+            # sees (2 W cos el: across both walls) stands beyond it, where a plane fit's small angle
+            # error moves the mirror by metres and the walls between are unseen: an implausible
+            # correction; the row is kept uncorrected and down-weighted (NlosParams.street_bound)
+            far = ok & (r.delay_m > 2.0 * w * np.cos(el))
+            delay[nl[far]] = 0.0
+            has_delay[nl[far]] = False
+            refl[nl[far]] = -1
+            plane_pt[nl[far]] = np.nan
+            plane_n[nl[far]] = np.nan
+            implausible[nl[far]] = True
         if p.double_bounce and len(bad):
             # no single facade reflects it: a bounce between two facades (the two walls of
             # the street); a frozen correction, no single mirror plane for the graph's factor
             d2, ok2 = double_bounce(az_el_to_enu(table.azim_rad[bad], table.elev_rad[bad]), g)
+            if np.isfinite(w):
+                far2 = ok2 & (d2 > 2.0 * w * np.cos(table.elev_rad[bad]))
+                implausible[bad[far2]] = True
+                bad, d2, ok2 = bad[~far2], d2[~far2], ok2[~far2]
             delay[bad[ok2]] = d2[ok2]
             has_delay[bad[ok2]] = True
             bad = bad[~ok2]
@@ -418,7 +436,7 @@ def apply_nlos(
     excluded = flag & (correction == "exclude")
     if correction == "reflector" and p.no_reflector == "exclude":
         excluded |= no_refl
-    downweighted = no_refl & (p.no_reflector in ("downweight", "perceived"))
+    downweighted = (no_refl & (p.no_reflector in ("downweight", "perceived"))) | implausible
     sigma = table.sigma_m.astype(float).copy()
     k_delay = np.where(fallback, p.fallback_sigma_frac, p.delay_sigma_frac)
     sigma[has_delay] = nlos_sigma_m(sigma[has_delay], delay[has_delay], k_delay[has_delay])

@@ -118,6 +118,18 @@ class NlosParams:
         antenna off both walls; the single model finds no reflector for it and
         down-weighting leaves its 20-30 m bias in the fix (simulated tuning seeds
         11-13, both presets: most double-bounce rows fell to 'downweight').
+    street_bound : on perceived facades (``Facades.has_sigma``) whose street the scan
+        shows (both walls abreast of the antenna, ``correction.street_width_m`` W), a
+        single or double reflection whose extra path exceeds 2 W cos(el) -- more than
+        any path bouncing inside that street -- is refused: its reflector stands
+        beyond the street, where the plane fit's angular error moves the mirror by
+        metres and the walls between are unseen. The row is kept uncorrected and
+        down-weighted (no_reflector_sigma_scale). True facades and building maps are
+        exact geometry and keep such reflections. A bound by reasoning; measured on
+        tuning seeds 11-20 (LiDAR only, wls_nc_reflector/wls): canyon2 0.826 -> 0.816,
+        canyon1 0.662 -> 0.661; inflating those rows' sigma to the delay instead
+        (k = 1) was worse (0.836), and so was refusing them only in epochs with at most
+        1 degree of freedom (0.817).
     """
 
     s_threshold_deg2: float = 10.0
@@ -131,6 +143,8 @@ class NlosParams:
     fallback_sigma_frac: float = 0.2
     diffraction_excess_m: float = 0.0
     double_bounce: bool = True
+    # the street-width bound of perceived reflections (fgnlos.nlos.correction.apply_nlos)
+    street_bound: bool = True
     facade_margins: bool = True
     margin_z: float = 2.0
     theta_min_deg: float = 1.0
@@ -159,7 +173,7 @@ class NlosParams:
                 raise ConfigError(f"{prefix}.{key}", f"unknown key (known: {', '.join(sorted(known))})")
         out = {}
         for key, v in d.items():
-            if key in ("double_bounce", "facade_margins"):
+            if key in ("double_bounce", "facade_margins", "street_bound"):
                 b = {"true": True, "1": True, "yes": True, "on": True, "false": False, "0": False, "no": False, "off": False}
                 if not isinstance(v, bool) and str(v).strip().lower() not in b:
                     raise ConfigError(f"{prefix}.{key}", f"must be true or false, got {v!r}")

@@ -124,3 +124,29 @@ def test_fallback_alpha_is_the_wall_across_the_street():
     from dataclasses import replace
     bus = replace(STREET, temporary=np.array([False, True]))
     assert np.isnan(street_width_m(bus))
+
+
+# The street (W = 22 m) and, beyond it, a tall wall 60 m west (not abreast of the antenna). A
+# satellite NE at el 30 is blocked by the east wall; the short west wall (it ends at y = 5) cannot
+# reflect it, the far wall can: 2 * 60 * cos30 cos45 = 73.5 m, longer than any path inside the
+# street (2 * 22 * cos30 = 38.1 m).
+FAR = walls(((-10, -20), (-10, 5), 40), ((12, -30), (12, 30), 15), ((-60, 30), (-60, 200), 100))
+
+
+def test_perceived_reflector_beyond_the_street_is_refused():
+    t = range_table([45, 180, 0], [30, 60, 70], [30, 40, 40], ["G01", "G02", "G03"], [0] * 3, 1)
+    d_far = 2 * 60 * np.cos(deg(30)[0]) * np.cos(deg(45)[0])
+    # true facades: the far wall's reflection is real geometry, corrected
+    a = apply_nlos(t, [FAR], "reflector", mode="exact")
+    assert a.table.nlos.flag.tolist() == [True, False, False]
+    assert a.reflector_idx[0] == 2 and a.table.nlos.delay_m[0] == pytest.approx(d_far, abs=1e-9)
+    # perceived facades: the same reflector is implausible, the row stays uncorrected, sigma x 3
+    b = apply_nlos(t, [perceived(FAR)], "reflector", mode="exact")
+    assert b.reflector_idx[0] == -1 and not b.corrected[0] and b.downweighted[0] and not b.fallback[0]
+    assert b.table.nlos.delay_m[0] == 0 and b.table.sigma_m[0] == pytest.approx(9.0)
+    assert np.isnan(b.reflector_point_enu_m[0]).all()
+    # the bound can be switched off (and is parsed as a boolean)
+    c = apply_nlos(t, [perceived(FAR)], "reflector", NlosParams.from_dict({"street_bound": "off"}), mode="exact")
+    assert c.reflector_idx[0] == 2 and c.table.nlos.delay_m[0] == pytest.approx(d_far, abs=1e-9)
+    with pytest.raises(ConfigError, match="'nlos.street_bound'"):
+        NlosParams.from_dict({"street_bound": "maybe"})
