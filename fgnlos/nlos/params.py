@@ -59,7 +59,7 @@ class NlosParams:
         without a reflection path is diffracted or reflected far away, and a
         street-scale delay would be a bias of its own. Measured on tuning seeds
         11-15, LiDAR only (``python -m fgnlos.map_study --lidar --sources lidar
-        --seeds 11,12,13,14,15``), wls_nc_reflector/wls 'downweight' -> 'perceived':
+        --seeds 11,12,13,14,15``), wls_nc_reflector/wls 'downweight' -> 'perceived' (alpha d_B):
         canyon2 0.95 -> 0.85, canyon1 0.60 -> 0.59 (fgo_window_nc_reflector_huber /
         fgo_window_huber 0.52 -> 0.50, 0.44 -> 0.41); with true facades (seeds
         11-13) 'paper' was worse than 'downweight' (canyon2 0.539 -> 0.545, canyon1
