@@ -288,6 +288,48 @@ def edge_excess_m(sat_dir_enu, g: FacadeGeometry, facade_idx) -> np.ndarray:
     return out
 
 
+OPPOSITE_WALL_DEG = 20.0  # the two walls of a street are parallel within this (plane fits, bends)
+
+
+def street_width_m(facades: Facades, g: FacadeGeometry | None = None) -> float:
+    """Width [m] of the street the antenna stands in, as these facades show it; NaN when unseen.
+
+    The nearest facade abreast of the antenna (its foot point on the wall's line lies
+    between E and F; temporary blockers are not walls) plus the nearest abreast facade
+    facing it (normals anti-parallel within OPPOSITE_WALL_DEG).
+    """
+    g = g or facade_geometry(facades)
+    s0 = -np.einsum("kj,kj->k", g.e, g.along)  # the antenna's along-wall coordinate
+    abreast = g.valid & ~facades.temporary_mask & (s0 >= 0) & (s0 <= g.length_m)
+    if not abreast.any():
+        return float("nan")
+    near = np.flatnonzero(abreast)[np.argmin(g.distance_m[abreast])]
+    opposite = abreast & (g.normal @ g.normal[near] < -np.cos(np.radians(OPPOSITE_WALL_DEG)))
+    if not opposite.any():
+        return float("nan")
+    return float(g.distance_m[near] + g.distance_m[opposite].min())
+
+
+def fallback_alpha_m(facades: Facades, blocking_idx, g: FacadeGeometry | None = None) -> np.ndarray:
+    """alpha [m] of eq. 7-9 for NLOS rows that no facade reflects (the 'paper' fallback).
+
+    Fig. 6 draws alpha as the perpendicular distance to a wall, and the signal blocked
+    by wall B reaches the antenna off a wall facing the satellite, on the other side of
+    the street: with the street's width W (``street_width_m``), that wall stands
+    W - d_B away when B is one of the street's walls (d_B < W), and B's distance d_B
+    stands in for it when the street is unseen (the paper's symmetric street). A
+    blocking wall beyond the street (d_B >= W, across a junction) says nothing of the
+    reflector, which the street bounds: alpha = W. Measured on tuning seeds 11-20
+    (LiDAR only): on rows that no facade reflects, the true extra path was 15-20 m
+    on average whatever d_B (d_B > 40 m: d_B gave 71 m on average against 15 m true).
+    """
+    d = np.asarray(facades.normal_distance_m, float)[np.asarray(blocking_idx, int)]
+    w = street_width_m(facades, g)
+    if not np.isfinite(w):
+        return d
+    return np.where(d < w, w - d, w)
+
+
 def apply_nlos(
     table: RangeTable,
     facades_per_epoch: Sequence[Facades | None],
@@ -319,6 +361,7 @@ def apply_nlos(
     has_delay = np.zeros(n, bool)
     no_refl = np.zeros(n, bool)
     fallback = np.zeros(n, bool)
+    implausible = np.zeros(n, bool)
     diffr = np.zeros(n, bool)
     plane_pt = np.full((n, 3), np.nan)
     plane_n = np.full((n, 3), np.nan)
@@ -356,18 +399,35 @@ def apply_nlos(
         plane_pt[nl[ok]] = g.e[r.reflector_idx[ok]]
         plane_n[nl[ok]] = g.normal[r.reflector_idx[ok]]
         bad = nl[~ok]
+        w = street_width_m(fac, g) if (p.street_bound and fac.has_sigma) else np.nan
+        if np.isfinite(w):
+            # a perceived reflector whose path is longer than any path inside the street the scan
+            # sees (2 W cos el: across both walls) stands beyond it, where a plane fit's small angle
+            # error moves the mirror by metres and the walls between are unseen: an implausible
+            # correction; the row is kept uncorrected and down-weighted (NlosParams.street_bound)
+            far = ok & (r.delay_m > 2.0 * w * np.cos(el))
+            delay[nl[far]] = 0.0
+            has_delay[nl[far]] = False
+            refl[nl[far]] = -1
+            plane_pt[nl[far]] = np.nan
+            plane_n[nl[far]] = np.nan
+            implausible[nl[far]] = True
         if p.double_bounce and len(bad):
             # no single facade reflects it: a bounce between two facades (the two walls of
             # the street); a frozen correction, no single mirror plane for the graph's factor
             d2, ok2 = double_bounce(az_el_to_enu(table.azim_rad[bad], table.elev_rad[bad]), g)
+            if np.isfinite(w):
+                far2 = ok2 & (d2 > 2.0 * w * np.cos(table.elev_rad[bad]))
+                implausible[bad[far2]] = True
+                bad, d2, ok2 = bad[~far2], d2[~far2], ok2[~far2]
             delay[bad[ok2]] = d2[ok2]
             has_delay[bad[ok2]] = True
             bad = bad[~ok2]
-        if p.no_reflector == "paper":
-            # eq. 7-9 with Fig. 6's alpha, the perpendicular distance to the blocking wall (not eq. 2's
-            # distance to the facade's centre, which a long mapped wall pushes far off); its own noise
-            # (NlosParams.fallback_sigma_frac)
-            delay[bad] = paper_delay_m(fac.normal_distance_m[blocking[bad]], table.elev_rad[bad])
+        if p.no_reflector == "paper" or (p.no_reflector == "perceived" and fac.has_sigma):
+            # eq. 7-9 with Fig. 6's alpha, a perpendicular distance (not eq. 2's distance to the facade's
+            # centre, which a long mapped wall pushes far off): to the wall across the street from the
+            # blocking one (fallback_alpha_m); its own noise (NlosParams.fallback_sigma_frac)
+            delay[bad] = paper_delay_m(fallback_alpha_m(fac, blocking[bad], g), table.elev_rad[bad])
             has_delay[bad] = True
             fallback[bad] = True
         else:
@@ -376,7 +436,7 @@ def apply_nlos(
     excluded = flag & (correction == "exclude")
     if correction == "reflector" and p.no_reflector == "exclude":
         excluded |= no_refl
-    downweighted = no_refl & (p.no_reflector == "downweight")
+    downweighted = (no_refl & (p.no_reflector in ("downweight", "perceived"))) | implausible
     sigma = table.sigma_m.astype(float).copy()
     k_delay = np.where(fallback, p.fallback_sigma_frac, p.delay_sigma_frac)
     sigma[has_delay] = nlos_sigma_m(sigma[has_delay], delay[has_delay], k_delay[has_delay])

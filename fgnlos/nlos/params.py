@@ -15,7 +15,7 @@ import numpy as np
 
 from fgnlos.errors import ConfigError
 
-NO_REFLECTOR_POLICIES = ("downweight", "exclude", "paper")
+NO_REFLECTOR_POLICIES = ("perceived", "downweight", "exclude", "paper")
 
 
 @dataclass(frozen=True)
@@ -42,11 +42,28 @@ class NlosParams:
         not open 2 x 5 deg gaps of false LOS. 0 restores the literal
         per-facade margin.
     no_reflector : what ``wls_nc_reflector`` does with an NLOS satellite for
-        which no facade can reflect the signal: 'downweight' (default: keep the
-        uncorrected measurement with sigma * no_reflector_sigma_scale, which
-        keeps availability -- the paper's argument against exclusion, Tables
-        2-3 -- while its unknown positive bias counts little), 'exclude', or
-        'paper' (fall back to eq. 7-9 with the blocking facade's alpha).
+        which neither a single nor a double reflection is found: 'downweight'
+        (keep the uncorrected measurement with sigma * no_reflector_sigma_scale,
+        which keeps availability -- the paper's argument against exclusion,
+        Tables 2-3 -- while its unknown positive bias counts little), 'exclude',
+        'paper' (fall back to eq. 7-9 with alpha the perpendicular distance to the
+        wall across the street from the blocking one, ``correction.fallback_alpha_m``;
+        see fallback_sigma_frac), or 'perceived' (default): 'paper'
+        where the facades are perceived (``Facades.has_sigma``: LiDAR perception,
+        the facade map), 'downweight' where they are not (the city's true
+        facades, a building map). Reason: a perceived set misses most walls (the
+        scan sees ~7 of the ~24 facades within 100 m), so a blocked row that no
+        perceived facade reflects is most likely reflected by a wall the scan
+        did not see, across a street whose scale the blocking wall's distance
+        gives; a complete city model leaves no wall unseen, so there a row
+        without a reflection path is diffracted or reflected far away, and a
+        street-scale delay would be a bias of its own. Measured on tuning seeds
+        11-15, LiDAR only (``python -m fgnlos.map_study --lidar --sources lidar
+        --seeds 11,12,13,14,15``), wls_nc_reflector/wls 'downweight' -> 'perceived' (alpha d_B):
+        canyon2 0.95 -> 0.85, canyon1 0.60 -> 0.59 (fgo_window_nc_reflector_huber /
+        fgo_window_huber 0.52 -> 0.50, 0.44 -> 0.41); with true facades (seeds
+        11-13) 'paper' was worse than 'downweight' (canyon2 0.539 -> 0.545, canyon1
+        0.432 -> 0.442), which 'perceived' keeps.
     no_reflector_sigma_scale : sigma multiplier of 'downweight' (3; was 10, which
         acts almost like exclusion and loses the geometry the paper keeps).
     delay_sigma_frac : k of the corrected-measurement noise
@@ -57,9 +74,10 @@ class NlosParams:
         undetected NLOS rows (20 simulated drives, fgnlos.nlos.diagnosis).
     fallback_sigma_frac : k of sigma' = sqrt(sigma^2 + (k * delay)^2) for a row that
         ``no_reflector: paper`` corrects (no single or double reflection found).
-        That fallback is eq. 7-9 with alpha read as Fig. 6 draws it, the
-        perpendicular distance to the blocking wall (``Facades.normal_distance_m``),
-        not eq. 2's distance to the facade's centre, which grows with the length a
+        That fallback is eq. 7-9 with alpha read as Fig. 6 draws it, a
+        perpendicular distance (``correction.fallback_alpha_m``: to the wall across
+        the street from the blocking one, bounded by the street's width), not eq. 2's
+        distance to the facade's centre, which grows with the length a
         facade map gives a wall (a merged 80 m wall 8 m away has its centre 40 m
         off): on tuning seeds 11-13 the centre distance overstated single-bounce
         delays by 11-18 m on average, the perpendicular one by -1 to +4 m. It stays
@@ -67,7 +85,8 @@ class NlosParams:
         delay), yet weighting it that honestly was worse: the fix then leans on
         the rows whose correction falls short (towers set back behind a
         list-extended podium) and on undetected NLOS rows, all biased the same
-        way. 0.2 was the best of 0.1/0.2/0.3/0.5 on tuning seeds 11-15
+        way. 0.2 was the best of 0.1/0.2/0.3/0.5 on tuning seeds 11-15 (alpha
+        then the blocking wall's distance)
         (wls_nc_reflector/wls, canyon2 0.857/0.853/0.862/0.891, canyon1
         0.607/0.591/0.586/0.586), against 0.952/0.599 with 'downweight'.
     diffraction_excess_m : an NLOS satellite whose knife-edge path over its
@@ -99,19 +118,33 @@ class NlosParams:
         antenna off both walls; the single model finds no reflector for it and
         down-weighting leaves its 20-30 m bias in the fix (simulated tuning seeds
         11-13, both presets: most double-bounce rows fell to 'downweight').
+    street_bound : on perceived facades (``Facades.has_sigma``) whose street the scan
+        shows (both walls abreast of the antenna, ``correction.street_width_m`` W), a
+        single or double reflection whose extra path exceeds 2 W cos(el) -- more than
+        any path bouncing inside that street -- is refused: its reflector stands
+        beyond the street, where the plane fit's angular error moves the mirror by
+        metres and the walls between are unseen. The row is kept uncorrected and
+        down-weighted (no_reflector_sigma_scale). True facades and building maps are
+        exact geometry and keep such reflections. A bound by reasoning; measured on
+        tuning seeds 11-20 (LiDAR only, wls_nc_reflector/wls): canyon2 0.826 -> 0.816,
+        canyon1 0.662 -> 0.661; inflating those rows' sigma to the delay instead
+        (k = 1) was worse (0.836), and so was refusing them only in epochs with at most
+        1 degree of freedom (0.817).
     """
 
     s_threshold_deg2: float = 10.0
     snr_threshold_dbhz: float = 45.0
     theta_thres_deg: float = 5.0
     joint_gap_m: float = 1.0
-    no_reflector: str = "downweight"
+    no_reflector: str = "perceived"
     no_reflector_sigma_scale: float = 3.0
     delay_sigma_frac: float = 0.1
     # the 'paper' fallback of rows no facade reflects (fgnlos.nlos.correction.apply_nlos)
     fallback_sigma_frac: float = 0.2
     diffraction_excess_m: float = 0.0
     double_bounce: bool = True
+    # the street-width bound of perceived reflections (fgnlos.nlos.correction.apply_nlos)
+    street_bound: bool = True
     facade_margins: bool = True
     margin_z: float = 2.0
     theta_min_deg: float = 1.0
@@ -140,7 +173,7 @@ class NlosParams:
                 raise ConfigError(f"{prefix}.{key}", f"unknown key (known: {', '.join(sorted(known))})")
         out = {}
         for key, v in d.items():
-            if key in ("double_bounce", "facade_margins"):
+            if key in ("double_bounce", "facade_margins", "street_bound"):
                 b = {"true": True, "1": True, "yes": True, "on": True, "false": False, "0": False, "no": False, "off": False}
                 if not isinstance(v, bool) and str(v).strip().lower() not in b:
                     raise ConfigError(f"{prefix}.{key}", f"must be true or false, got {v!r}")
