@@ -122,14 +122,13 @@ def validate_config(cfg: dict) -> Job:
     # every stage's section, checked by the stage's own parameters (no data read)
     from fgnlos.graph.params import resolve_params
 
+    resolved = {}
     for s in specs:
         if s.estimator == "graph":
-            resolve_params(s.graph_method, graph_cfg)
+            resolved[s.name] = resolve_params(s.graph_method, graph_cfg)
         elif s.estimator == "ins":
-            from fgnlos.ins.params import ins_section
-            from fgnlos.ins.params import ins_params
-
-            ins_params(s.graph_method, ins_section(cfg)[0])
+            resolved[s.name] = _ins_params(s, cfg, graph_cfg, specs)
+    warnings += _error_model_use(specs, resolved, graph_cfg)
     if "facades" in needs:
         nlos_settings(cfg, kind)
         if kind == "sim":
@@ -151,6 +150,50 @@ def validate_config(cfg: dict) -> Job:
 
         SimParams.from_dict(cfg.get("sim") or {})
     return Job(cfg, tuple(specs), frozenset(needs), tuple(warnings))
+
+
+def _gnss_graph_kinds(specs, graph_cfg: dict | None) -> tuple:
+    """The ``graph.error_models`` kinds an INS method leaves to the job's GNSS graphs (which check them), none without one."""
+    if not any(s.estimator == "graph" for s in specs):
+        return ()
+    em = (graph_cfg or {}).get("error_models")
+    return tuple(str(k) for k in em) if isinstance(em, dict) else ()
+
+
+def _ins_params(spec: MethodSpec, cfg: dict, graph_cfg: dict | None, specs=()):
+    """The InsParams of an INS method: the ``ins:`` section and the ``graph.error_models`` entries of its factor kinds."""
+    from fgnlos.ins.params import ins_params, ins_section
+
+    return ins_params(spec.graph_method, ins_section(cfg)[0], error_models=(graph_cfg or {}).get("error_models"),
+                      skip_kinds=_gnss_graph_kinds(specs, graph_cfg))
+
+
+def _error_model_use(specs, resolved: dict, graph_cfg: dict | None) -> list[str]:
+    """``graph.error_models`` against the methods that take it: warnings, or a ConfigError for an entry none takes.
+
+    An INS method has no factors of a kind outside its own (pseudorange,
+    Doppler): a warning names the entry and the method when a GNSS graph of
+    the job takes it (refused by :func:`fgnlos.ins.params.ins_error_models`
+    otherwise). A ``pseudorange`` entry that no method takes (every method
+    has a kernel suffix of another model, or ``_gnc``) is refused.
+    """
+    em = (graph_cfg or {}).get("error_models")
+    if not isinstance(em, dict) or not em:
+        return []
+    from fgnlos.ins.params import INS_FACTOR_KINDS
+
+    out = []
+    for s in specs:
+        if s.estimator == "ins":
+            for kind in em:
+                if kind not in INS_FACTOR_KINDS:
+                    out.append(f"config key 'graph.error_models.{kind}' is not used by '{s.name}': its factor kinds are {', '.join(INS_FACTOR_KINDS)}")
+    if "pseudorange" in em:
+        graphs = [(s.name, resolved[s.name]) for s in specs if s.name in resolved]
+        if graphs and not any(p.error_model("pseudorange") is p.error_models.get("pseudorange") for _, p in graphs):
+            names = ", ".join(n for n, _ in graphs)
+            raise ConfigError("graph.error_models.pseudorange", f"no method of this job takes it ({names}: a kernel suffix keeps its own model, an entry of that model gives its parameters; _gnc keeps Gaussian pseudoranges)")
+    return out
 
 
 def _check_map_specs(cfg: dict, specs) -> None:
@@ -210,6 +253,7 @@ class MethodInput:
     position_dependent: bool
     imu_cache: dict
     factor_rows: dict = field(default_factory=dict)  # method name -> {source: SourceCounts} of a graph method
+    specs: tuple = ()  # the job's methods (an INS method leaves the error models of other kinds to its GNSS graphs)
 
 
 def _solve_wls(spec: MethodSpec, m: MethodInput) -> Solution:
@@ -266,11 +310,9 @@ def _graph_position_dependent(applied, method: str, graph_cfg: dict, drive: Driv
 
 
 def _solve_ins(spec: MethodSpec, m: MethodInput) -> Solution:
-    from fgnlos.ins.params import ins_section
     from fgnlos.ins.estimator import run_ins
-    from fgnlos.ins.params import ins_params
 
-    p = ins_params(spec.graph_method, ins_section(m.cfg)[0])
+    p = _ins_params(spec, m.cfg, m.graph_cfg, m.specs)
     imu = _imu_for(p, m)
     res = run_ins(m.table, spec.graph_method, imu, p, init=m.drive.wls, nav_origin_ecef_m=m.drive.nav_origin_ecef_m)
     m.factor_rows[spec.name] = res.sources
@@ -297,7 +339,7 @@ def solve_method(spec: MethodSpec, drive: Drive, table: RangeTable, cfg: dict, a
     from fgnlos.io.odometry import split_graph_config
 
     graph_cfg, odo_params = split_graph_config(cfg.get("graph"))
-    sol = ESTIMATORS[spec.estimator](spec, MethodInput(drive, table, applied, cfg, graph_cfg, odo_params, False, {}))
+    sol = ESTIMATORS[spec.estimator](spec, MethodInput(drive, table, applied, cfg, graph_cfg, odo_params, False, {}, specs=(spec,)))
     sol.method = spec.name
     return sol
 
@@ -356,13 +398,13 @@ def solve_drive(job: Job, drive: Drive, progress: bool = True, map_cache: dict |
             bar.set_postfix_str(spec.name)
         a = applied.get(spec.nlos)
         m = MethodInput(drive, drive.table if a is None else a.table, a, cfg, graph_cfg, odo_params, position_dependent, imu_cache,
-                        {} if factor_rows is None else factor_rows)
+                        {} if factor_rows is None else factor_rows, job.specs)
         t0 = time.perf_counter()
         s0 = imu_cache.get("_s", 0.0)
         if bmap is not None and spec.nlos != "none":
             from fgnlos.nlos.map_methods import solve_map_method
 
-            sol = solve_map_method(cfg, drive.table, drive.wls, spec.name, bmap)
+            sol = solve_map_method(cfg, drive.table, drive.wls, spec.name, bmap, m.factor_rows)
             log.info("method %s: %d/%d epochs solved in %.3f s", spec.name, int(sol.solved.sum()), len(sol.solved), sol.wall_s)
             sols.append(sol)
             continue

@@ -201,7 +201,9 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     p = params if isinstance(params, InsParams) else ins_params(method, params)
     t_wall = time.perf_counter()
     check_imu(imu, p.imu_rate_hz)
-    gp = GraphParams(mode="window", method="fgo_window", kernel=p.kernel, thresholds=p.thresholds, use_doppler=p.use_doppler)
+    # the pre-pass takes the pseudorange and Doppler models this method resolves (graph.error_models)
+    gp = GraphParams(mode="window", method="fgo_window", kernel=p.kernel, thresholds=p.thresholds, use_doppler=p.use_doppler,
+                     error_models={kind: p.error_model(kind) for kind in p.error_models})
     prep = prepare(table, gp, init)
     E = table.n_epochs
     times = np.asarray(table.epoch_time_s, float)

@@ -70,9 +70,25 @@ class InsParams:
     max_bridge_s: float = 60.0  # longest span without any pseudorange bridged by the IMU
     relinearize_skip: int = 1  # iSAM2 relinearisation check every N updates (attitude is nonlinear)
     relinearize_threshold: float = 0.01
+    # error model per factor kind of INS_FACTOR_KINDS (``graph.error_models``, :func:`ins_error_models`); see error_model
+    error_models: dict = field(default_factory=dict)
 
     def threshold(self) -> float | None:
         return None if self.kernel == "none" else float(self.thresholds.get(self.kernel, KERNELS[self.kernel]))
+
+    def error_model(self, kind: str):
+        """Error model of the INS factors of ``kind`` (``pseudorange``: the lever-arm pseudoranges; ``doppler``).
+
+        The rules of :meth:`fgnlos.graph.params.GraphParams.error_model`: the
+        method name's kernel for the pseudoranges (a configured entry of the
+        same model gives its parameters; without a kernel suffix the entry is
+        the model; ``_gnc`` keeps them Gaussian, GNC weighs them), Gaussian
+        Doppler rows unless configured.
+        """
+        from fgnlos.graph.params import GraphParams
+
+        return GraphParams(kernel=self.kernel, thresholds=self.thresholds, gnc=self.gnc,
+                           error_models=self.error_models).error_model(kind)
 
     @property
     def lever_arm_m(self) -> np.ndarray:
@@ -131,13 +147,55 @@ def _matrix4(value, key: str) -> np.ndarray:
 
 _FROM_NAME = ("method", "mode", "kernel", "nlos_correction", "gnc")  # set by the method name, not by config keys
 GNC_LOSSES = ("gm", "tls")
+# Factor kinds of the INS methods that take a ``graph.error_models`` entry: the lever-arm pseudoranges
+# (source ``pseudorange_arm``) and the Doppler rows (source ``doppler``). The IMU, clock, prior and
+# standstill factors are models of the car, the IMU and the receiver clock, not measurements.
+INS_FACTOR_KINDS = ("pseudorange", "doppler")
 
 
-def ins_params(method: str, section: dict | None = None, prefix: str = "ins") -> InsParams:
+def ins_error_models(method: str, value, use_doppler: bool = True, gnc: bool = False, skip=(),
+                     prefix: str = "graph.error_models") -> dict:
+    """The ``graph.error_models`` entries an INS method takes (kind -> model), checked.
+
+    A kind outside :data:`INS_FACTOR_KINDS` is refused naming
+    ``<prefix>.<kind>`` unless it is in ``skip`` (kinds another method of
+    the job takes: the run loop warns that this method does not). Refused
+    too: ``doppler`` when ``ins.use_doppler`` is false, and a non-Gaussian
+    ``doppler`` on a ``_gnc`` method (GTSAM's GNC replaces every factor's
+    robust model by its Gaussian base).
+    """
+    from fgnlos.error_models import ModelSpecError, is_gaussian, model_from_spec
+
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ConfigError(prefix, f"expected a mapping factor kind -> {{model: ..., <parameters>}}, got {value!r}")
+    out = {}
+    for kind, spec in value.items():
+        key = f"{prefix}.{kind}"
+        if kind not in INS_FACTOR_KINDS:
+            if kind in skip:
+                continue
+            raise ConfigError(key, f"'{method}' has no {kind} factors (the INS factor kinds: {', '.join(INS_FACTOR_KINDS)})")
+        try:
+            model = model_from_spec(spec)
+        except ModelSpecError as err:
+            raise ConfigError(f"{key}.{err.key}" if err.key else key, str(err)) from None
+        if kind == "doppler" and not use_doppler:
+            raise ConfigError(key, f"ins.use_doppler is false: '{method}' has no Doppler factors")
+        if kind == "doppler" and gnc and not is_gaussian(model):
+            raise ConfigError(key, f"'{method}': GTSAM's GNC replaces every factor's robust model by its Gaussian; the Doppler rows stay Gaussian under _gnc")
+        out[str(kind)] = model
+    return out
+
+
+def ins_params(method: str, section: dict | None = None, prefix: str = "ins", error_models=None, skip_kinds=()) -> InsParams:
     """Method name plus the ``ins:`` config section -> validated :class:`InsParams`.
 
     Unknown keys and bad values raise :class:`ConfigError` naming
     ``ins.<key>``; a missing ``imu_T_antenna`` raises one naming it.
+    ``error_models``: the ``graph.error_models`` mapping (:func:`ins_error_models`;
+    ``skip_kinds`` the kinds other methods of the job take).
     """
     from fgnlos.config import dataclass_from_dict
 
@@ -149,8 +207,10 @@ def ins_params(method: str, section: dict | None = None, prefix: str = "ins") ->
     kw = {}
     for key, value in section.items():
         full = f"{prefix}.{key}"
+        if key == "error_models":
+            raise ConfigError(full, "the error models of every graph, the INS ones included, are graph.error_models")
         if key not in known or key in _FROM_NAME:
-            raise ConfigError(full, f"unknown key (known: {', '.join(sorted(k for k in known if k not in _FROM_NAME))})")
+            raise ConfigError(full, f"unknown key (known: {', '.join(sorted(k for k in known if k not in _FROM_NAME + ('error_models',)))})")
         default = getattr(p, key)
         if key == "imu_T_antenna":
             kw[key] = _matrix4(value, full)
@@ -188,6 +248,8 @@ def ins_params(method: str, section: dict | None = None, prefix: str = "ins") ->
                 raise ConfigError(full, f"must be positive, got {value!r}")
             kw[key] = v
     p = replace(p, **kw)
+    if error_models is not None:
+        p = replace(p, error_models=ins_error_models(method, error_models, p.use_doppler, p.gnc, skip_kinds))
     if p.imu_T_antenna is None:
         raise ConfigError(f"{prefix}.imu_T_antenna", "missing extrinsic: the 4x4 antenna-to-IMU transform (lever arm) is required")
     return p

@@ -216,6 +216,34 @@ def map_reflectors(bmap: BuildingMap, rx_enu_m, az_rad, el_rad):
     return edge, np.where(np.isfinite(val), val, np.nan), normal
 
 
+class _MapRows:
+    """One epoch's rows of one map source kind, a native factor each, reported as ``source`` (``metrics.json`` ``factor_rows``).
+
+    Kind = source name (``map_nlos``: kept with sigma x ``inflate_factor``;
+    ``nlos_mirrored``: mirrored satellites): weighed at the final estimate by
+    the method's kernel, not counted as plain pseudoranges.
+    """
+
+    def __init__(self, source: str, estimator):
+        self.source, self.estimator = source, estimator
+        self.rows, self.factors, self.sigma_m, self.index = [], [], [], []
+
+    def append(self, row: int, factor, sigma_m: float, index: int) -> None:
+        self.rows.append(row)
+        self.factors.append(factor)
+        self.sigma_m.append(sigma_m)
+        self.index.append(index)
+
+    def report(self, ctx) -> None:
+        if not self.rows:
+            return
+        from fgnlos.factors.base import FactorRows
+
+        g = FactorRows(self.source, self.source, self.rows, self.factors, self.sigma_m, self.estimator, self.index)
+        g.needs_values = True  # the window reads its Values for these rows, Gaussian or not
+        ctx.report(g)
+
+
 class MapNlosSource:
     """Graph FactorSource: map labels at each epoch's linearisation point (see the module docstring)."""
 
@@ -234,8 +262,8 @@ class MapNlosSource:
     def add(self, ctx) -> None:
         import gtsam
 
+        from fgnlos.factors.base import report_excluded
         from fgnlos.graph.robust import noise
-        from fgnlos.graph.sources import FactorRecord
 
         rows = ctx.rows[~ctx.claimed[ctx.rows]]
         if len(rows) == 0:
@@ -256,16 +284,19 @@ class MapNlosSource:
             excl = np.zeros_like(nl)
         self.excluded[rows[excl]] = True
         ctx.claimed[rows[excl]] = True
+        report_excluded(ctx, self.name, {"map_nlos_excluded": int(excl.sum())})
         infl = nl & ~excl
         if self.kind == "nc":
             infl &= ~self._reflected(ctx, rows, nl & ~excl)
         k = self.lab.p.inflate_factor
+        group = _MapRows(self.name, self.estimator)
         for r, s in zip(rows[infl].tolist(), sysl[infl].tolist()):
             sigma = float(t.sigma_m[r]) * k
             f = gtsam.PseudorangeFactor(ctx.keys.x, ctx.keys.clocks[s], float(ctx.pr_m[r]), t.sat_pos_ecef_m[r], 0.0, noise(sigma, self.estimator))
-            ctx.records.append(FactorRecord(r, f, sigma, self.estimator, kind="map_nlos", index=ctx.graph.size()))
+            group.append(r, f, sigma, ctx.graph.size())
             ctx.graph.add(f)
             ctx.n_used += 1
+        group.report(ctx)
         ctx.claimed[rows[infl]] = True
 
     def _reflected(self, ctx, rows, nl) -> np.ndarray:
@@ -273,7 +304,6 @@ class MapNlosSource:
         import gtsam
 
         from fgnlos.graph.robust import noise
-        from fgnlos.graph.sources import FactorRecord
 
         from .graph_factor import mirror_satellites
 
@@ -306,11 +336,13 @@ class MapNlosSource:
         sysl = t.sat[rr].astype("<U1")
         # facade position error of a city model (1-2 m) moves the delay by up to 2 x 1.5 m: sigma floor 3 m
         sig = np.sqrt(t.sigma_m[rr].astype(float) ** 2 + p.reflector_sigma_m**2)
+        group = _MapRows("nlos_mirrored", self.estimator)
         for j, (r, sname) in enumerate(zip(rr.tolist(), sysl.tolist())):
             f = gtsam.PseudorangeFactor(ctx.keys.x, ctx.keys.clocks[sname], float(pr[j]), m.pos_ecef_m[j], 0.0, noise(float(sig[j]), self.estimator))
-            ctx.records.append(FactorRecord(r, f, float(sig[j]), self.estimator, kind="nlos_mirrored", index=ctx.graph.size()))
+            group.append(r, f, float(sig[j]), ctx.graph.size())
             ctx.graph.add(f)
             ctx.n_used += 1
+        group.report(ctx)
         ctx.claimed[rr] = True
         self.corrected[rr] = True
         done[ii] = True
@@ -563,12 +595,17 @@ def map_covered_epochs(bmap: BuildingMap, table: RangeTable, truth_pos_ecef_m: n
     return out
 
 
-def solve_map_method(cfg: dict, table: RangeTable, wls: Solution, method: str, facade_map: BuildingMap | None) -> Solution:
+def solve_map_method(cfg: dict, table: RangeTable, wls: Solution, method: str, facade_map: BuildingMap | None,
+                     factor_rows: dict | None = None) -> Solution:
     """Run one map-aided method (``wls_ne``, ``fgo_window_ne_cauchy``, ...) on a RangeTable.
 
     When the map does not reach the drive (no building within
     ``coverage_radius_m`` of any fix), the plain method runs and every
-    epoch's ``status`` says so.
+    epoch's ``status`` says so. ``factor_rows`` (if given) receives a graph
+    method's row counts per factor source (``factor_rows[method]``, as
+    :func:`fgnlos.run.solve_drive`): the map's own sources are ``map_nlos``
+    (used: rows kept inflated; excluded: ``map_nlos_excluded``) and
+    ``nlos_mirrored``.
     """
     base, kind = split_method(method)
     t0 = time.perf_counter()
@@ -579,7 +616,7 @@ def solve_map_method(cfg: dict, table: RangeTable, wls: Solution, method: str, f
     near = facade_map.covers(fixes, p.coverage_radius_m + p.radius_m) if len(fixes) else np.zeros(0, bool)
     if not near.any():
         print(f"warning: {', '.join(facade_map.sources)}: the map does not reach the drive (no building within {p.coverage_radius_m:g} m of any fix); '{method}' runs as '{base}' without the map")
-        sol = _plain(cfg, table, wls, base)
+        sol = _plain(cfg, table, wls, base, method, factor_rows)
         sol.method = method
         sol.status = np.array([s if s else NO_MAP_STATUS for s in sol.status], dtype=object)
         return sol
@@ -594,7 +631,10 @@ def solve_map_method(cfg: dict, table: RangeTable, wls: Solution, method: str, f
 
         gp = resolve_params(base, cfg.get("graph") or {})
         src = MapNlosSource(lab, gp, len(table.epoch_idx), kind)
-        sol = run_graph_detailed(table, base, cfg.get("graph") or {}, init=wls, extra_sources=[src], per_row=False).solution
+        res = run_graph_detailed(table, base, cfg.get("graph") or {}, init=wls, extra_sources=[src], per_row=False)
+        sol = res.solution
+        if factor_rows is not None:
+            factor_rows[method] = res.sources
         sol.n_nlos = np.bincount(table.epoch_idx[src.nlos], minlength=table.n_epochs)
         sol.n_corrected = np.bincount(table.epoch_idx[src.corrected], minlength=table.n_epochs)
     else:
@@ -605,9 +645,12 @@ def solve_map_method(cfg: dict, table: RangeTable, wls: Solution, method: str, f
     return sol
 
 
-def _plain(cfg, table, wls, base):
+def _plain(cfg, table, wls, base, method: str, factor_rows: dict | None):
     if base == "wls":
         return replace(wls, status=wls.status.copy())
-    from fgnlos.graph import run_graph
+    from fgnlos.graph import run_graph_detailed
 
-    return run_graph(table, base, cfg.get("graph") or {}, init=wls)
+    res = run_graph_detailed(table, base, cfg.get("graph") or {}, init=wls, per_row=False)
+    if factor_rows is not None:
+        factor_rows[method] = res.sources
+    return res.solution
