@@ -95,6 +95,11 @@ def _section_warnings(cfg: dict, specs) -> list[str]:
             continue  # the shipped configs state lidar.source and nlos.mode for readers; defaults otherwise
         if _given(sec) and not used:
             out.append(f"config section '{name}' is not used: {why}")
+    if uses_graph and not any(s.estimator == "graph" for s in specs):
+        # only INS methods: of the graph: section they read error_models (their own knobs are ins.*)
+        for key in cfg.get("graph") or {}:
+            if key != "error_models":
+                out.append(f"config key 'graph.{key}' is not used: the GNSS/INS methods read ins.* and only graph.error_models")
     if _given(d.get("odometry")) and not (cfg.get("graph") or {}).get("odometry") is True:
         out.append("config key 'data.odometry' is not used: graph.odometry is not true")
     if _given((cfg.get("map") or {}).get("buildings")) and not uses_nlos:

@@ -28,7 +28,7 @@ import gtsam
 import numpy as np
 
 from fgnlos.error_models import ErrorModel, MaxMixture, as_m_estimator_model, is_gaussian, model_weight, noise
-from fgnlos.factors.base import MixtureRows, mixture_factor, native_residual
+from fgnlos.factors.base import MixtureRows, mixture_factor, native_residual, report_excluded
 from fgnlos.factors.doppler import InsDopplerSource
 from fgnlos.factors.imu import ImuSource, PriorSource, StandstillSource, preintegrate
 from fgnlos.factors.motion import ClockSource
@@ -287,6 +287,35 @@ def _whitened_error(residual):
     return error
 
 
+class ExcludedPseudoranges:
+    """The epoch's table rows no pseudorange factor takes, reported as excluded rows of ``pseudorange_arm``.
+
+    Causes as for the GNSS graphs' pseudorange source
+    (:data:`fgnlos.factors.pseudorange.EXCLUDED_CAUSES`): ``nlos_excluded``
+    (unusable and flagged NLOS), ``unusable`` (masks, ephemeris),
+    ``not_finite`` (usable, but not among the estimator's valid rows), so
+    that ``used + excluded`` is the table rows of the epochs built.
+    """
+
+    name = ArmPseudorangeSource.name
+
+    def __init__(self):
+        self._table = None  # (table, rows of each epoch)
+
+    def add(self, ctx) -> None:
+        t = ctx.table
+        if self._table is None or self._table[0] is not t:
+            self._table = (t, t.epoch_rows())
+        rows = self._table[1][ctx.k]
+        if len(rows) == len(ctx.rows):
+            return
+        usable = np.asarray(t.usable, bool)[rows]
+        flag = np.asarray(t.nlos.flag, bool)[rows]
+        valid = np.isin(rows, ctx.rows)
+        report_excluded(ctx, self.name, {"nlos_excluded": np.count_nonzero(~usable & flag), "unusable": np.count_nonzero(~usable & ~flag),
+                                         "not_finite": np.count_nonzero(usable & ~valid)})
+
+
 def builtin_sources(params: InsParams, override=None) -> list:
     """The sources every ``fgo_window_ins`` epoch runs after the user's.
 
@@ -301,12 +330,12 @@ def builtin_sources(params: InsParams, override=None) -> list:
         arm = MixtureArmPseudorangeSource(pr, override)
     else:
         arm = ArmPseudorangeSource(_Kernel(pr), override)
-    out = [PriorSource(), ImuSource(), ClockSource(), StandstillSource(), arm]
+    out = [PriorSource(), ImuSource(), ClockSource(), StandstillSource(), ExcludedPseudoranges(), arm]
     if params.use_doppler:
         dop = params.error_model("doppler") if params.error_models else None
         out.append(InsDopplerSource() if is_gaussian(dop) else RobustInsDopplerSource(dop))
     return out
 
 
-__all__ = ["ArmPseudorangeSource", "ClockSource", "ImuSource", "InsContext", "InsDopplerSource", "InsKeys", "MixtureArmPseudorangeSource",
+__all__ = ["ArmPseudorangeSource", "ClockSource", "ExcludedPseudoranges", "ImuSource", "InsContext", "InsDopplerSource", "InsKeys", "MixtureArmPseudorangeSource",
            "NavGuess", "PriorSource", "RobustInsDopplerSource", "StandstillSource", "builtin_sources", "ins_keys", "preintegrate"]

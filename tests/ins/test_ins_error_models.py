@@ -39,8 +39,17 @@ def _run(sim, table, imu, method, error_models=None, **ins):
 def pr_outliers(drive):
     sim, table, imu = drive
     t = table.take(np.arange(len(table.epoch_idx)))
-    bad = np.random.default_rng(3).choice(np.flatnonzero(t.usable), 12, replace=False)
+    # rows no factor takes, counted as excluded: the 5 lowest masked, 3 others without a pseudorange
+    low = np.argsort(t.elev_rad)[:5]
+    t.usable = t.usable.copy()
+    t.usable[low] = False
+    rng = np.random.default_rng(3)
+    nan = rng.choice(np.flatnonzero(t.usable), 3, replace=False)
     t.pseudorange_m = t.pseudorange_m.copy()
+    t.pseudorange_m[nan] = np.nan
+    # outliers after the first epoch: the INS is aligned on the chain start's GNSS fix, and from a fix tens
+    # of metres off (a Gaussian fix with an 80 m row) no kernel recovers the heading
+    bad = rng.choice(np.setdiff1d(np.flatnonzero(t.usable & (t.epoch_idx > 0)), nan), 12, replace=False)
     t.pseudorange_m[bad] += 80.0  # 80 sigma
     return sim, t, imu, len(bad)
 
@@ -54,8 +63,11 @@ def test_a_pseudorange_entry_is_the_lever_arm_pseudoranges_model(pr_outliers):
     np.testing.assert_array_equal(robust.solution.pos_ecef_m, suffix.solution.pos_ecef_m)
     g, r = gauss.sources["pseudorange_arm"], robust.sources["pseudorange_arm"]
     assert g.used == r.used > 0 and g.rejected == 0
+    # every table row counted once: the rows below the 15 deg mask are excluded as unusable
+    assert g.used + g.n_excluded == len(t.epoch_idx) and g.excluded == {"unusable": 5, "not_finite": 3}
+    assert gauss.solution.solved.all()
     assert r.rejected == n_bad  # exactly the injected rows carry less than a tenth of their information
-    assert rms_robust <= 0.15 * rms_gauss  # measured 2.83 m against 23.5 m
+    assert rms_robust <= 0.02 * rms_gauss  # measured 0.083 m against 18.3 m
 
 
 def test_a_pseudorange_mixture_puts_the_outliers_in_its_wide_component(pr_outliers):
@@ -63,7 +75,7 @@ def test_a_pseudorange_mixture_puts_the_outliers_in_its_wide_component(pr_outlie
     res, rms = _run(sim, t, imu, "fgo_window_ins", {"pseudorange": WIDE}, use_doppler=False)
     c = res.sources["pseudorange_arm"]
     assert c.rejected == c.downweighted == n_bad  # weight (1/100)^2 in the wide component, 1 in the narrow one
-    assert rms <= 0.3  # measured 0.18 m (Gaussian rows: 23.5 m)
+    assert rms <= 0.3  # measured 0.155 m (Gaussian rows: 18.3 m)
 
 
 @pytest.fixture(scope="module")
@@ -125,6 +137,9 @@ def test_an_entry_of_another_method_of_the_job_is_a_warning_for_the_ins_one():
     job = validate_config(load_config("configs/sim_canyon1.yaml", [
         LEVER, "methods=fgo_window_tdcp_huber,fgo_window_ins_huber,fgo_window", "graph.error_models.tdcp=switchable",
         "graph.error_models.pseudorange=cauchy"]))
+    ins_only = validate_config(load_config("configs/sim_canyon1.yaml", [LEVER, "methods=fgo_window_ins", "graph.lag_s=5"]))
+    assert [w for w in ins_only.warnings if "graph" in w] == [
+        "config key 'graph.lag_s' is not used: the GNSS/INS methods read ins.* and only graph.error_models"]
     assert [w for w in job.warnings if "error_models" in w] == [
         "config key 'graph.error_models.tdcp' is not used by 'fgo_window_ins_huber': its factor kinds are pseudorange, doppler"]
     assert ins_params("fgo_window_ins_huber", {"imu_T_antenna": imu_T_antenna().tolist()},
