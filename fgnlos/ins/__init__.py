@@ -2,8 +2,9 @@
 
 * :mod:`fgnlos.ins.imu`: :class:`ImuData`, the MEMS noise model
   :class:`ImuNoise`, input checks, CSV and ROS-bag readers (no GTSAM).
-* :mod:`fgnlos.ins.params`: the ``ins:`` config section and the method
-  grammar ``fgo_{window|batch}_ins[_nc][_<kernel>]`` (no GTSAM).
+* :mod:`fgnlos.ins.params`: the ``ins:`` config section, the method
+  grammar ``fgo_{window|batch}_ins[_nc][_<kernel>]`` and the
+  ``graph.error_models`` entries the INS factors take (no GTSAM).
 * :mod:`fgnlos.ins.estimator`: :func:`run_ins`, the iSAM2 fixed-lag
   smoother with ``CombinedImuFactor`` and ``PseudorangeFactorArm``.
 * :mod:`fgnlos.ins.sources`: the factor sources, i.e. the extension point

@@ -190,7 +190,8 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     """Run ``fgo_{window|batch}_ins[_nc][_<kernel>]`` on ``table`` with ``imu`` (see module docstring).
 
     ``params``: the ``ins:`` config section (``imu_T_antenna`` required) or
-    an :class:`InsParams`. ``init``: per-epoch fixes for the GNSS pre-pass
+    an :class:`InsParams` (with ``graph.error_models`` entries:
+    ``ins_params(method, section, error_models=...)``). ``init``: per-epoch fixes for the GNSS pre-pass
     (e.g. ``wls``). ``extra_sources``: user factor sources
     (:mod:`fgnlos.ins.sources` protocol), run before the built-in ones.
     Returns an :class:`InsResult`; ``solution`` reports the antenna.

@@ -5,7 +5,10 @@ Names: ``fgo_window_ins[_nc|_nc_reflector|_ne][_<kernel>]`` and
 :mod:`fgnlos.methods` (``<kernel>``: robust kernel of the pseudorange
 factors; ``_gnc``: GTSAM's graduated non-convexity over them, batch only).
 The NLOS part means "run on the corrected table"; the run loop
-picks the table, the estimator only records the flag. No GTSAM import.
+picks the table, the estimator only records the flag. The error models of
+the lever-arm pseudoranges and the Doppler rows come from
+``graph.error_models`` (:func:`ins_error_models`, the rules of the GNSS
+graphs). No GTSAM import.
 """
 
 from __future__ import annotations
