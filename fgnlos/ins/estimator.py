@@ -190,7 +190,8 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     """Run ``fgo_{window|batch}_ins[_nc][_<kernel>]`` on ``table`` with ``imu`` (see module docstring).
 
     ``params``: the ``ins:`` config section (``imu_T_antenna`` required) or
-    an :class:`InsParams`. ``init``: per-epoch fixes for the GNSS pre-pass
+    an :class:`InsParams` (with ``graph.error_models`` entries:
+    ``ins_params(method, section, error_models=...)``). ``init``: per-epoch fixes for the GNSS pre-pass
     (e.g. ``wls``). ``extra_sources``: user factor sources
     (:mod:`fgnlos.ins.sources` protocol), run before the built-in ones.
     Returns an :class:`InsResult`; ``solution`` reports the antenna.
@@ -201,7 +202,9 @@ def run_ins(table: RangeTable, method: str, imu: ImuData, params: dict | InsPara
     p = params if isinstance(params, InsParams) else ins_params(method, params)
     t_wall = time.perf_counter()
     check_imu(imu, p.imu_rate_hz)
-    gp = GraphParams(mode="window", method="fgo_window", kernel=p.kernel, thresholds=p.thresholds, use_doppler=p.use_doppler)
+    # the pre-pass takes the pseudorange and Doppler models this method resolves (graph.error_models)
+    gp = GraphParams(mode="window", method="fgo_window", kernel=p.kernel, thresholds=p.thresholds, use_doppler=p.use_doppler,
+                     error_models={kind: p.error_model(kind) for kind in p.error_models})
     prep = prepare(table, gp, init)
     E = table.n_epochs
     times = np.asarray(table.epoch_time_s, float)

@@ -27,8 +27,10 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 
+from fgnlos.error_models import MaxMixture, is_gaussian
 from fgnlos.factors.doppler import InsDopplerSource
 from fgnlos.factors.imu import ImuSource, PriorSource, StandstillSource, preintegrate
+from fgnlos.factors.ins_models import ExcludedPseudoranges, MixtureArmPseudorangeSource, RobustInsDopplerSource, kernel_of
 from fgnlos.factors.motion import ClockSource
 from fgnlos.factors.pseudorange import ArmPseudorangeSource
 from fgnlos.gnss.constants import SPEED_OF_LIGHT_MPS
@@ -128,12 +130,25 @@ class InsContext:
 
 
 def builtin_sources(params: InsParams, override=None) -> list:
-    """The sources every ``fgo_window_ins`` epoch runs after the user's."""
-    out = [PriorSource(), ImuSource(), ClockSource(), StandstillSource(), ArmPseudorangeSource(params, override)]
+    """The sources every ``fgo_window_ins`` epoch runs after the user's.
+
+    The lever-arm pseudoranges and the Doppler rows take the error models of
+    ``params.error_model`` (``graph.error_models``; the method's kernel and
+    Gaussian Doppler rows by default).
+    """
+    pr = params if not params.error_models else params.error_model("pseudorange")
+    if pr is params:
+        arm = ArmPseudorangeSource(params, override)
+    elif isinstance(pr, MaxMixture):
+        arm = MixtureArmPseudorangeSource(pr, override)
+    else:
+        arm = ArmPseudorangeSource(kernel_of(pr), override)
+    out = [PriorSource(), ImuSource(), ClockSource(), StandstillSource(), ExcludedPseudoranges(), arm]
     if params.use_doppler:
-        out.append(InsDopplerSource())
+        dop = params.error_model("doppler") if params.error_models else None
+        out.append(InsDopplerSource() if is_gaussian(dop) else RobustInsDopplerSource(dop))
     return out
 
 
-__all__ = ["ArmPseudorangeSource", "ClockSource", "ImuSource", "InsContext", "InsDopplerSource", "InsKeys", "NavGuess",
-           "PriorSource", "StandstillSource", "builtin_sources", "ins_keys", "preintegrate"]
+__all__ = ["ArmPseudorangeSource", "ClockSource", "ExcludedPseudoranges", "ImuSource", "InsContext", "InsDopplerSource", "InsKeys", "MixtureArmPseudorangeSource",
+           "NavGuess", "PriorSource", "RobustInsDopplerSource", "StandstillSource", "builtin_sources", "ins_keys", "preintegrate"]
