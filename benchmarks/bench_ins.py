@@ -162,6 +162,147 @@ def speed(sim, table, imu, ins, wls, repeats: int):
           " (fgo_window_ins includes its GNSS-only fgo_window pre-pass over the epochs its alignment reads, without covariances)")
 
 
+class _Recorder:
+    """A fixed-lag smoother that logs what a method asks of GTSAM (updates, the marginals and states it reads)."""
+
+    def __init__(self, smoother, make, log_marginals: bool):
+        self.smoother, self.make, self.log, self.log_marginals = smoother, make, [], log_marginals
+
+    def update(self, *args):
+        self.log.append(("update", args))
+        return self.smoother.update(*args)
+
+    def marginalCovariance(self, key):
+        if self.log_marginals:
+            self.log.append(("cov", key))
+        return self.smoother.marginalCovariance(key)
+
+    def __getattr__(self, name):
+        return getattr(self.smoother, name)
+
+
+def _record(run, model_cls, marginal_module=None):
+    """Run ``run()`` with every smoother of ``model_cls`` recorded; returns (result, recorders, IMU spans preintegrated)."""
+    import fgnlos.ins.estimator as ins_estimator
+
+    recs, spans = [], []
+    orig_new = model_cls.new_smoother
+
+    def new_smoother(self):
+        r = _Recorder(orig_new(self), lambda: orig_new(self), marginal_module is None)
+        recs.append(r)
+        return r
+
+    patches = [(model_cls, "new_smoother", new_smoother)]  # the GNSS covariance: the smoother's own marginalCovariance
+    if marginal_module is not None:  # the INS covariance: fgnlos.graph.smoother.window_marginal(smoother, key, dim)
+        orig_wm = marginal_module.window_marginal
+
+        def window_marginal(sm, key, dim):
+            sm.log.append(("cov", key))
+            return orig_wm(sm, key, dim)
+
+        orig_pre = ins_estimator.preintegrate
+
+        def preintegrate(imu, t0_s, t1_s, pparams, bias):
+            spans.append((t0_s, t1_s, pparams, bias))
+            return orig_pre(imu, t0_s, t1_s, pparams, bias)
+
+        patches += [(marginal_module, "window_marginal", window_marginal), (ins_estimator, "preintegrate", preintegrate)]
+    saved = [(obj, name, getattr(obj, name)) for obj, name, _ in patches]
+    try:
+        for obj, name, fn in patches:
+            setattr(obj, name, fn)
+        out = run()
+    finally:
+        for obj, name, fn in saved:
+            setattr(obj, name, fn)
+    return out, recs, spans
+
+
+def _replay(recs, spans, imu, read, marginal: str = "gtsam"):
+    """GTSAM alone on a recorded run: the same factor graphs into fresh smoothers (one per chain), and (INS) the
+    same IMU spans preintegrated natively. ``marginal``: the covariance of each reported epoch by GTSAM's own
+    ``marginalCovariance`` ('gtsam'), by :func:`fgnlos.graph.smoother.window_marginal` ('banded', what the INS
+    window uses) or none (''). Returns the positions ``read(smoother, key)`` of the reported epochs."""
+    import gtsam
+
+    from fgnlos.graph.smoother import window_marginal
+
+    for t0_s, t1_s, pparams, bias in spans:
+        pim = gtsam.PreintegratedCombinedMeasurements(pparams, bias)
+        acc, gyr, dt = imu.between(t0_s, t1_s)
+        for a, w, d in zip(acc, gyr, dt.tolist()):
+            pim.integrateMeasurement(a, w, d)
+    out = []
+    for r in recs:
+        sm = r.make()
+        for what, arg in r.log:
+            if what == "update":
+                sm.update(*arg)
+                continue
+            if marginal == "gtsam":
+                sm.marginalCovariance(arg)
+            elif marginal == "banded":
+                window_marginal(sm, arg, 6)
+            out.append(np.asarray(read(sm, arg)))
+    return out
+
+
+def gtsam_alone(table, imu, ins, wls, o, repeats: int):
+    """fgo_window_huber and fgo_window_ins_huber against GTSAM alone on their own factors (:func:`_replay`), one process.
+
+    Each method is run once recorded (every smoother update, every epoch
+    whose covariance it reads, every IMU span it preintegrates); the
+    recording is then replayed: no fgnlos code but the INS's banded
+    marginal in the 'banded' line. Printed per epoch, medians of
+    ``repeats`` interleaved rounds.
+    """
+    import fgnlos.ins.estimator as ins_estimator
+    from fgnlos.graph import estimators, run_graph
+    from fgnlos.ins import run_ins
+
+    gnss = lambda: run_graph(table, "fgo_window_huber", {"lag_s": 10.0}, init=wls)  # noqa: E731
+    insh = lambda: run_ins(table, "fgo_window_ins_huber", imu, {**ins, "lag_s": 10.0}, init=wls, nav_origin_ecef_m=o)  # noqa: E731
+    _, g_recs, _ = _record(gnss, estimators.GnssStates)
+    ins_res, i_recs, i_spans = _record(insh, ins_estimator.InsStates, ins_estimator)
+    pose_t = lambda sm, key: sm.calculateEstimatePose3(key).translation()  # noqa: E731
+    point = lambda sm, key: sm.calculateEstimatePoint3(key)  # noqa: E731
+    # the replay reproduces the method's states (same graphs, same order): IMU positions of the reported epochs
+    rep = np.array(_replay(i_recs, i_spans, imu, pose_t, ""))
+    got = ins_res.imu_pos_enu_m[np.isfinite(ins_res.imu_pos_enu_m[:, 0])]
+    same = float(np.max(np.abs(rep - got))) if rep.shape == got.shape else float("nan")
+    fns = {"fgo_window_huber": gnss,
+           "fgo_window_ins_huber": insh,
+           "GNSS: updates": lambda: _replay(g_recs, [], imu, point, ""),
+           "GNSS: updates + marginals": lambda: _replay(g_recs, [], imu, point, "gtsam"),
+           "INS: updates + IMU": lambda: _replay(i_recs, i_spans, imu, pose_t, ""),
+           "INS: updates + IMU + marginals": lambda: _replay(i_recs, i_spans, imu, pose_t, "gtsam"),
+           "INS: ... + banded marginals": lambda: _replay(i_recs, i_spans, imu, pose_t, "banded")}
+    ts = {name: [] for name in fns}
+    for r in range(repeats):
+        for name in (list(fns) if r % 2 == 0 else list(fns)[::-1]):
+            t0 = time.process_time()
+            fns[name]()
+            ts[name].append(time.process_time() - t0)
+    E = table.n_epochs
+    t = {name: np.array(v) / E * 1e3 for name, v in ts.items()}  # ms/epoch per round
+    med = {name: float(np.median(v)) for name, v in t.items()}
+    print(f"\nGTSAM alone: each method's recorded factor graphs replayed into fresh smoothers, the INS's IMU spans"
+          f" preintegrated natively ({repeats} interleaved rounds, ms/epoch):")
+    for name, v in med.items():
+        print(f"  {name:32s} {v:6.3f}")
+    g_all, i_all = t["GNSS: updates + marginals"], t["INS: updates + IMU + marginals"]
+    print(f"  GTSAM alone, INS / GNSS window: {np.median(i_all / g_all):.2f}x (updates alone"
+          f" {np.median(t['INS: updates + IMU'] / t['GNSS: updates']):.2f}x, IMU preintegration included)")
+    print(f"  each method / GTSAM alone on its own factors (GTSAM's marginals): fgo_window_huber"
+          f" {np.median(t['fgo_window_huber'] / g_all):.2f}x, fgo_window_ins_huber {np.median(t['fgo_window_ins_huber'] / i_all):.2f}x")
+    floor = med["INS: ... + banded marginals"]
+    print(f"  2x fgo_window_huber = {2 * med['fgo_window_huber']:.3f} ms/epoch; GTSAM alone on the INS factors with the banded"
+          f" marginal takes {floor:.3f}, leaving {2 * med['fgo_window_huber'] - floor:.3f} for the INS window's Python"
+          f" (fgo_window_huber's Python over its GTSAM: {med['fgo_window_huber'] - med['GNSS: updates + marginals']:.3f})")
+    print(f"  (replayed INS positions against the method's: max difference {same:.1e} m)")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=240.0)
@@ -173,6 +314,7 @@ def main():
     if a.speed_only:
         last, _ = canyon("canyon1", 1, a.duration, a.outage)
         speed(*last, a.repeats)
+        gtsam_alone(last[1], last[2], last[3], last[4], last[0].origin_ecef_m, a.repeats)
         return
     last, allrows = None, {}
     for preset in ("canyon1", "canyon2"):
@@ -186,6 +328,7 @@ def main():
         m = np.array([[r[3], r[4], r[5], r[6], r[1] / r[2]] for r in rs])
         print(f"{preset:8s} {name:32s} {m[:, 0].mean():7.2f} {m[:, 1].mean():7.2f} {m[:, 2].mean():10.2f} {m[:, 3].mean():9.2f} {m[:, 4].mean():7.1%}")
     speed(*last, a.repeats)
+    gtsam_alone(last[1], last[2], last[3], last[4], last[0].origin_ecef_m, a.repeats)
 
 
 if __name__ == "__main__":
