@@ -169,11 +169,14 @@ def perceive_levels(sim, wls, cfg: dict, headings_rad: list, height_lists: list)
     heading. A level's heading is the INS yaw everywhere the drive uses one
     (perception, the window prior's dead-reckoned step, the map's pose), and its
     height list is the one Algorithm 2 reads, so a level differs from level 0
-    only in the noise the study adds. Each scan is generated once for all levels.
+    only in the noise the study adds. With ``lidar.heading_filter: lidar`` (default)
+    each level's frames are turned to the heading smoothed from that level's INS
+    yaw and the scans (:mod:`fgnlos.lidar.heading_filter`), which also poses its
+    map. Each scan is generated once for all levels.
     """
     import copy
 
-    from fgnlos.drives.sim import _height_priors, perception_settings
+    from fgnlos.drives.sim import _height_priors, filter_frames_heading, perception_settings
     from fgnlos.lidar.workers import nearest_frames
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad
     from fgnlos.lidar.heights import PointHeightList
@@ -211,9 +214,12 @@ def perceive_levels(sim, wls, cfg: dict, headings_rad: list, height_lists: list)
             llh = (float(np.degrees(la)), float(np.degrees(lo)), float(hh))
             pose = SensorPose(heading_rad=float(v.heading_meas_rad[k]), body_T_lidar=sim.body_T_lidar)
             out[i][int(k)], _, _ = detect_facades(scan, st.params, pose=pose, height_list=lists[i], receiver_llh=llh)
+    # lidar.heading_filter: each level's frames turned to its LiDAR-smoothed heading, which also poses the map
+    filtered = [filter_frames_heading(frames, v.heading_meas_rad, st) for frames, v in zip(out, views)]
+    out = [f for f, _ in filtered]
     if st.map_s > 0:
         out = [map_facades([Facades.empty() if f is None else f for f in frames], sim.epoch_time_s, sim.speed_mps,
-                           v.heading_meas_rad, st.mparams, sim.params.seed) for frames, v in zip(out, views)]
+                           hd, st.mparams, sim.params.seed) for frames, (_, hd) in zip(out, filtered)]
     return out
 
 

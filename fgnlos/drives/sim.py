@@ -26,8 +26,16 @@ from fgnlos.lidar.workers import nearest_frames
 
 from . import Drive, NlosTruth
 
-PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s", "heading", "workers")
+PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s", "heading", "heading_filter",
+                   "workers")
 HEADINGS = ("estimate", "ins", "truth", "track")
+# lidar.heading_filter: 'lidar' (default) fuses the measured heading with the scans' frame-to-frame
+# yaw change (fgnlos.lidar.heading_filter) before the walls go to ENU and into the facade map; 'off'
+# uses the measured heading as it is. The default is 'lidar' because the filter passes the heading
+# through unchanged when its own noise estimate says the heading is exact (below 0.1 deg: the
+# simulation's presets, sim.noise.yaw_deg 0, give identical results), and removes white yaw noise
+# when there is some (the Table 7 sweep); lidar.heading: truth is never filtered.
+HEADING_FILTERS = ("lidar", "off")
 PRIORS = ("wls", "window")
 # Evaluation only (``python -m fgnlos.facade_map_study``): when a dict, perceive_drive keeps the
 # per-frame facades of each (drive, prior, params) so that runs differing only in the map reuse them.
@@ -61,6 +69,7 @@ class PerceptionSettings:
     max_age_s: float
     heading: str
     workers: int = 1
+    heading_filter: str = "lidar"
 
 
 def perception_settings(lcfg: dict) -> PerceptionSettings:
@@ -100,10 +109,25 @@ def perception_settings(lcfg: dict) -> PerceptionSettings:
         max_age_s = float("nan")
     if not (np.isfinite(max_age_s) and max_age_s >= 0):
         raise ConfigError("lidar.max_age_s", f"must be a number of seconds >= 0, got {lcfg.get('max_age_s')!r}")
+    heading_filter = lcfg.get("heading_filter", "lidar")
+    if heading_filter not in HEADING_FILTERS:
+        raise ConfigError("lidar.heading_filter", f"must be one of {', '.join(HEADING_FILTERS)}, got {heading_filter!r}")
     workers = lcfg.get("workers", 1)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ConfigError("lidar.workers", f"must be a positive integer (perception processes), got {workers!r}")
-    return PerceptionSettings(source, prior, map_s, mparams, params, max_age_s, heading, workers)
+    return PerceptionSettings(source, prior, map_s, mparams, params, max_age_s, heading, workers, heading_filter)
+
+
+def filter_frames_heading(frames: list, heading_rad, st: PerceptionSettings, heading_src: str | None = None):
+    """(frames, heading): with ``lidar.heading_filter: lidar`` the per-frame facades (detected with
+    ``heading_rad``) turned to the LiDAR-smoothed heading, and that heading
+    (:func:`fgnlos.lidar.heading_filter.apply_heading_filter`); else both as given."""
+    if st.heading_filter == "off" or (heading_src or st.heading) == "truth":
+        return frames, np.asarray(heading_rad, float)
+    from fgnlos.lidar.heading_filter import apply_heading_filter
+
+    out, res = apply_heading_filter(heading_rad, frames)
+    return out, res.heading_rad
 
 
 def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
@@ -142,12 +166,16 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
         frames = _perceive_frames(sim, params, priors, heading, progress, max_age_s, st.workers)
         if key is not None:
             FRAME_CACHE[key] = frames
+    # the walls to ENU and the map's pose with the LiDAR-smoothed heading (lidar.heading_filter);
+    # the height priors' dead reckoning above keeps the INS yaw (heights only, cm-level steps)
+    frames, heading = filter_frames_heading(frames, heading, st)
     if map_s > 0:
         # a missing frame contributes nothing new, but the map still carries the remembered facades
         from fgnlos.lidar.types import Facades
 
         frames = [Facades.empty() if f is None else f for f in frames]
-        frames = map_facades(frames, sim.epoch_time_s, sim.speed_mps, sim.heading_meas_rad, mparams, sim.params.seed)
+        map_heading = heading if heading_src in ("estimate", "ins") else sim.heading_meas_rad
+        frames = map_facades(frames, sim.epoch_time_s, sim.speed_mps, map_heading, mparams, sim.params.seed)
     return frames, time.perf_counter() - t0
 
 

@@ -1,0 +1,245 @@
+"""LiDAR-aided heading: the INS yaw fused with the scans' frame-to-frame yaw change.
+
+The walls a scan sees are fixed in the world, so their directions in the body
+frame change between two frames by minus the vehicle's yaw change (mod 180 deg:
+a wall line has no sign). A frame's facades, detected with the INS heading h_k,
+give each wall's body-frame direction as its ENU normal angle plus h_k
+(:func:`body_wall_angles`); the yaw change between frames j < k is the common
+difference of their walls' body angles (:func:`relative_yaw`), found as the mode
+over all wall pairs within a gate around the INS's own change, so walls that
+appear or disappear, cross streets (90 deg off) and turns do not need wall
+identities: parallel walls (both sides of a street) give the same difference.
+
+The smoother (:func:`smooth_heading`) solves, over the whole drive, for the
+correction c_k = h_k - h_ins_k:
+
+    c_k = 0                       +- sigma_ins   (the INS yaw, one per epoch)
+    c_k - c_j = dh_lidar - dh_ins +- sigma_link  (one per LiDAR link j -> k)
+
+a sparse linear least squares problem (for links between consecutive epochs
+only, the Rauch-Tung-Striebel smoother of the scalar random walk). The noises
+come from the data, never from the truth or the configured noise: a link's
+sigma_link from the spread of the wall pairs that support it
+(:func:`relative_yaw`), and sigma_ins from the link residuals
+r = dh_lidar - dh_ins = -(e_k - e_j) + link noise, whose variance over the
+links between consecutive epochs is 2 sigma_ins^2 + sigma_link^2 for white INS
+yaw errors e (a robust MAD estimate). When the estimated INS noise does not
+stand out (``HeadingFilterParams.min_ins_sigma_deg``, ``min_ratio``: an exact
+INS, as in the simulation's presets, or a drive whose walls do not show it),
+the INS yaw is returned unchanged. The scans cannot tell a constant or slowly
+drifting yaw error from a turn of the world: only the white part is removed.
+
+:func:`rotate_facades` then moves a frame's facades to the corrected heading:
+with p_enu = R_z(yaw) R_pitch R_roll (p_body - lever arm) (``fgnlos.frames.enu_R_body``,
+``fgnlos.lidar.transform``), changing the heading by d turns every point of the
+antenna-centred ENU frame by -d about its vertical axis through the antenna,
+exactly, so this equals detecting again with the corrected heading except for
+the height-list lookup (done at the INS-posed facade's place).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .types import Facades
+
+
+@dataclass(frozen=True)
+class HeadingFilterParams:
+    """Settings of :func:`smooth_heading` (chosen by reasoning, not fitted; see each).
+
+    max_lag 3: each frame is linked to the 3 frames before it (1-3 s at 1 Hz);
+      the longer links tie the estimate over a frame without walls and give the
+      loop sums that measure the link noise.
+    gate_deg 30: a link's yaw change lies within 30 deg of the INS's own change
+      (3 sigma of the difference of two 8 deg INS errors is 34 deg); walls 90 deg
+      off (cross streets) fall outside it.
+    tol_deg 1.0: pairs within 1 deg of the mode support it (a 6 m wall fitted to
+      rms 0.15 m is known to ~1.4 deg at worst, a long one to 0.1 deg).
+    min_support_m 20: the supporting walls (the shorter of each pair) sum to at
+      least 20 m: one long wall or a few short ones.
+    floor_deg 0.05: the least std of a link (a single wall pair shows no spread;
+      the plane fit of a wall, its voxelisation and the scan's 0.05 s offset from
+      the epoch leave a few hundredths of a degree).
+    min_links 10: fewer links between consecutive epochs than this estimate no
+      noise: the INS yaw is kept.
+    min_ins_sigma_deg 0.1, min_ratio 1.0: the correction is applied only when the
+      estimated INS noise exceeds 0.1 deg and the median link std. A 0.1 deg yaw
+      error moves an edge end 100 m away by 0.17 m across the line of sight, a third
+      of the end's own std (``PerceptionParams.end_sigma_m`` 0.5 m): below it there is
+      nothing to gain and the INS yaw passes through unchanged (an exact INS, as in
+      the simulation's presets, gives results identical to no filter).
+    outlier_sigma 4: links whose residual after the solve exceeds 4 robust stds of
+      all links' residuals are dropped and the problem solved once more.
+    """
+
+    max_lag: int = 3
+    gate_deg: float = 30.0
+    tol_deg: float = 1.0
+    min_support_m: float = 20.0
+    floor_deg: float = 0.05
+    min_links: int = 10
+    min_ins_sigma_deg: float = 0.1
+    min_ratio: float = 1.0
+    outlier_sigma: float = 4.0
+
+
+@dataclass
+class HeadingFilterResult:
+    """The smoothed heading and what the smoother measured.
+
+    heading_rad: (n,) clockwise from north, [0, 2pi) (the INS yaw where not applied)
+    ins_sigma_deg / link_sigma_deg: the noise estimates from the link residuals (NaN: too few links)
+    n_links: LiDAR links used; applied: whether the correction was applied
+    """
+
+    heading_rad: np.ndarray
+    ins_sigma_deg: float
+    link_sigma_deg: float
+    n_links: int
+    applied: bool
+
+
+def _wrap_half_pi(a):
+    """Angles to [-pi/2, pi/2) (lines: mod pi)."""
+    return np.mod(np.asarray(a, float) + np.pi / 2, np.pi) - np.pi / 2
+
+
+def _wrap_pi(a):
+    return np.mod(np.asarray(a, float) + np.pi, 2 * np.pi) - np.pi
+
+
+def body_wall_angles(fac: Facades | None, heading_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """(body-frame direction of each building wall's normal, mod pi [rad]; its length [m]).
+
+    The ENU normal's angle counterclockwise from east is pi/2 - heading + the body
+    angle, so the body angle is that angle + heading - pi/2 (``fgnlos.frames``).
+    Temporary blockers (buses) are left out: they move.
+    """
+    if fac is None or fac.n == 0:
+        return np.zeros(0), np.zeros(0)
+    keep = ~fac.temporary_mask
+    n = np.asarray(fac.normal_enu, float)[keep]
+    phi = np.arctan2(n[:, 1], n[:, 0])
+    length = np.linalg.norm((np.asarray(fac.f_enu_m) - np.asarray(fac.e_enu_m))[keep, :2], axis=1)
+    return _wrap_half_pi(phi + heading_rad - np.pi / 2), length
+
+
+def relative_yaw(ang_j, len_j, ang_k, len_k, dh_ins_rad: float, p: HeadingFilterParams) -> tuple[float, float] | None:
+    """(yaw change h_k - h_j the walls of two frames show, its std) [rad], or None (no consistent walls).
+
+    Every pair (wall of j, wall of k) proposes the change ang_k - ang_j taken mod pi
+    nearest the INS's change ``dh_ins_rad``; pairs beyond ``gate_deg`` are dropped. The
+    proposal with the most support (sum of the shorter wall's length over pairs within
+    ``tol_deg``) wins, its supporters' length-weighted mean is the result. Its std is the
+    supporters' weighted spread over the square root of their number (the walls' angle
+    errors are independent), at least ``floor_deg`` (a single pair shows no spread).
+    """
+    if len(ang_j) == 0 or len(ang_k) == 0:
+        return None
+    res = _wrap_half_pi(np.subtract.outer(ang_k, ang_j) - dh_ins_rad).ravel()
+    w = np.minimum.outer(len_k, len_j).ravel()
+    ok = np.abs(res) <= np.radians(p.gate_deg)
+    res, w = res[ok], w[ok]
+    if len(res) == 0:
+        return None
+    tol = np.radians(p.tol_deg)
+    near = np.abs(res[:, None] - res[None, :]) <= tol
+    support = near @ w
+    best = int(np.argmax(support))
+    if support[best] < p.min_support_m:
+        return None
+    sel = near[best]
+    ws, rs = w[sel], res[sel]
+    mean = float(np.sum(ws * rs) / np.sum(ws))
+    spread = float(np.sqrt(np.sum(ws * (rs - mean) ** 2) / np.sum(ws)))
+    return dh_ins_rad + mean, max(spread / np.sqrt(len(rs)), np.radians(p.floor_deg))
+
+
+def _mad_var(x) -> float:
+    x = np.asarray(x, float)
+    return float((1.4826 * np.median(np.abs(x - np.median(x)))) ** 2)
+
+
+def _solve(n: int, links: list, sig_ins: float) -> np.ndarray:
+    """Corrections c (n,) of the least squares in the module doc (links: (j, k, r, sigma))."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.linalg import spsolve
+
+    wi = 1.0 / sig_ins**2
+    rows, cols, vals = list(range(n)), list(range(n)), [wi] * n
+    b = np.zeros(n)
+    for j, k, r, sig in links:
+        wl = 1.0 / sig**2
+        rows += [j, k, j, k]
+        cols += [j, k, k, j]
+        vals += [wl, wl, -wl, -wl]
+        b[k] += wl * r
+        b[j] -= wl * r
+    A = coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsc()
+    return np.asarray(spsolve(A, b))
+
+
+def smooth_heading(ins_heading_rad, frames: list, params: HeadingFilterParams | None = None) -> HeadingFilterResult:
+    """The drive's heading from the INS yaw and the LiDAR links (module doc).
+
+    ``frames[k]`` are epoch k's facades detected with ``ins_heading_rad[k]`` (None: no frame).
+    """
+    p = params or HeadingFilterParams()
+    h = np.asarray(ins_heading_rad, float)
+    n = len(h)
+    if len(frames) != n:
+        raise ValueError("smooth_heading: one frame (or None) per heading")
+    angles = [body_wall_angles(f, float(h[k])) if np.isfinite(h[k]) else (np.zeros(0), np.zeros(0))
+              for k, f in enumerate(frames)]
+    links = []  # (j, k, residual r = dh_lidar - dh_ins, its std)
+    for k in range(n):
+        for j in range(max(0, k - p.max_lag), k):
+            if not (np.isfinite(h[j]) and np.isfinite(h[k])):
+                continue
+            dh_ins = float(_wrap_pi(h[k] - h[j]))
+            d = relative_yaw(angles[j][0], angles[j][1], angles[k][0], angles[k][1], dh_ins, p)
+            if d is not None:
+                links.append((j, k, d[0] - dh_ins, d[1]))
+    keep = HeadingFilterResult(h.copy(), float("nan"), float("nan"), len(links), False)
+    lag1 = np.array([(r, sig) for j, k, r, sig in links if k - j == 1]).reshape(-1, 2)
+    if len(lag1) < p.min_links:
+        return keep
+    # var(r) = 2 sigma_ins^2 + sigma_link^2 on the links between consecutive epochs (module doc)
+    var_link = float(np.median(lag1[:, 1] ** 2))
+    sig_ins = float(np.sqrt(max((_mad_var(lag1[:, 0]) - var_link) / 2.0, 0.0)))
+    keep.ins_sigma_deg, keep.link_sigma_deg = float(np.degrees(sig_ins)), float(np.degrees(np.sqrt(var_link)))
+    if not sig_ins > max(np.radians(p.min_ins_sigma_deg), p.min_ratio * np.sqrt(var_link)):
+        return keep
+    c = _solve(n, links, sig_ins)
+    post = np.array([r - (c[k] - c[j]) for j, k, r, _ in links])
+    lim = p.outlier_sigma * max(np.sqrt(_mad_var(post)), np.radians(p.floor_deg))
+    good = [lk for lk, e in zip(links, post) if abs(e) <= lim]
+    if len(good) < len(links):
+        c = _solve(n, good, sig_ins)
+    out = np.where(np.isfinite(h), np.mod(h + c, 2 * np.pi), h)
+    return HeadingFilterResult(out, keep.ins_sigma_deg, keep.link_sigma_deg, len(good), True)
+
+
+def rotate_facades(fac: Facades | None, dheading_rad: float) -> Facades | None:
+    """``fac`` as detected with a heading larger by ``dheading_rad`` (clockwise): every corner and
+    normal turned by -dheading about the antenna's vertical (module doc); distances, heights,
+    sigmas and flags unchanged."""
+    if fac is None or fac.n == 0 or dheading_rad == 0.0:
+        return fac
+    a = -float(dheading_rad)  # ENU yaw is counterclockwise
+    c, s = np.cos(a), np.sin(a)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return replace(fac, e_enu_m=np.asarray(fac.e_enu_m, float) @ R.T, f_enu_m=np.asarray(fac.f_enu_m, float) @ R.T,
+                   normal_enu=np.asarray(fac.normal_enu, float) @ R.T)
+
+
+def apply_heading_filter(ins_heading_rad, frames: list, params: HeadingFilterParams | None = None):
+    """(frames turned to the smoothed heading, HeadingFilterResult)."""
+    res = smooth_heading(ins_heading_rad, frames, params)
+    if not res.applied:
+        return list(frames), res
+    d = _wrap_pi(res.heading_rad - np.asarray(ins_heading_rad, float))
+    return [rotate_facades(f, float(d[k])) for k, f in enumerate(frames)], res
