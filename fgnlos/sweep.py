@@ -169,14 +169,16 @@ def perceive_levels(sim, wls, cfg: dict, headings_rad: list, height_lists: list)
     heading. A level's heading is the INS yaw everywhere the drive uses one
     (perception, the window prior's dead-reckoned step, the map's pose), and its
     height list is the one Algorithm 2 reads, so a level differs from level 0
-    only in the noise the study adds. With ``lidar.heading_filter: lidar`` (default)
-    each level's frames are turned to the heading smoothed from that level's INS
-    yaw and the scans (:mod:`fgnlos.lidar.heading_filter`), which also poses its
-    map. Each scan is generated once for all levels.
+    only in the noise the study adds. With ``lidar.heading_filter`` (default 'lidar',
+    :data:`fgnlos.drives.sim.HEADING_FILTERS`) a level whose INS yaw the scans show
+    noisy is perceived again with the heading smoothed from that yaw and the scans
+    (:mod:`fgnlos.lidar.heading_filter`), which then stands for the INS yaw everywhere
+    above. Each scan is generated once per pass.
     """
     import copy
 
-    from fgnlos.drives.sim import _height_priors, filter_frames_heading, perception_settings
+    from fgnlos.drives.sim import _height_priors, perception_settings, smoothed_heading, window_fix
+    from fgnlos.lidar.heading_filter import rotate_facades
     from fgnlos.lidar.workers import nearest_frames
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad
     from fgnlos.lidar.heights import PointHeightList
@@ -198,28 +200,53 @@ def perceive_levels(sim, wls, cfg: dict, headings_rad: list, height_lists: list)
         v = copy.copy(sim)  # the drive as its level sees it: same scans and truth, the level's yaw and heights
         v.heading_meas_rad, v.height_list = np.asarray(h, float), hl
         views.append(v)
-    priors, by_heading = [], {}
-    for v in views:
-        key = v.heading_meas_rad.tobytes() if st.prior == "window" else b""
-        if key not in by_heading:
-            by_heading[key] = _height_priors(v, wls, cfg, st.prior, st.mparams)
-        priors.append(by_heading[key])
+    win = window_fix(sim, wls, cfg) if st.prior == "window" else None
     lists = [PointHeightList(np.asarray(la), np.asarray(lo), np.asarray(h)) for _, la, lo, h in height_lists]
     k_scan, has_frame = nearest_frames(sim.lidar_times_s, sim.epoch_time_s, st.max_age_s)
-    out = [[None] * sim.n_epochs for _ in views]
-    for k in np.flatnonzero(has_frame):
-        scan = sim.lidar_scan(int(k_scan[k]))
-        for i, v in enumerate(views):
-            la, lo, hh = ecef_to_geodetic_rad(priors[i][k])
-            llh = (float(np.degrees(la)), float(np.degrees(lo)), float(hh))
-            pose = SensorPose(heading_rad=float(v.heading_meas_rad[k]), body_T_lidar=sim.body_T_lidar)
-            out[i][int(k)], _, _ = detect_facades(scan, st.params, pose=pose, height_list=lists[i], receiver_llh=llh)
-    # lidar.heading_filter: each level's frames turned to its LiDAR-smoothed heading, which also poses the map
-    filtered = [filter_frames_heading(frames, v.heading_meas_rad, st) for frames, v in zip(out, views)]
-    out = [f for f, _ in filtered]
+
+    def priors_of(headings: list) -> list:
+        by_heading = {}
+        for hd in headings:
+            key = hd.tobytes() if st.prior == "window" else b""
+            if key not in by_heading:
+                by_heading[key] = _height_priors(sim, wls, cfg, st.prior, st.mparams, hd, win)
+        return [by_heading[hd.tobytes() if st.prior == "window" else b""] for hd in headings]
+
+    def detect(headings: list, which: list) -> list:
+        """Frames of the levels ``which`` (others None) with their headings and dead-reckoned priors."""
+        pri = priors_of([headings[i] for i in which])
+        out = [[None] * sim.n_epochs if i in which else None for i in range(len(views))]
+        for k in np.flatnonzero(has_frame):
+            scan = sim.lidar_scan(int(k_scan[k]))
+            for i, pr in zip(which, pri):
+                la, lo, hh = ecef_to_geodetic_rad(pr[k])
+                llh = (float(np.degrees(la)), float(np.degrees(lo)), float(hh))
+                pose = SensorPose(heading_rad=float(headings[i][k]), body_T_lidar=sim.body_T_lidar)
+                out[i][int(k)], _, _ = detect_facades(scan, st.params, pose=pose, height_list=lists[i], receiver_llh=llh)
+        return out
+
+    headings = [v.heading_meas_rad for v in views]
+    out = detect(headings, list(range(len(views))))
+    # lidar.heading_filter: a level whose smoother corrects its INS yaw is detected again with the
+    # smoothed heading ('lidar') or has its frames turned to it ('rotate'); that heading poses its map
+    redo = []
+    for i, frames in enumerate(out):
+        res = smoothed_heading(frames, headings[i], st)
+        if res is None or not res.applied:
+            continue
+        if st.heading_filter == "rotate":
+            d = np.mod(res.heading_rad - headings[i] + np.pi, 2 * np.pi) - np.pi
+            out[i] = [rotate_facades(f, float(d[k])) for k, f in enumerate(frames)]
+        else:
+            redo.append(i)
+        headings[i] = res.heading_rad
+    if redo:
+        for i, frames in enumerate(detect(headings, redo)):
+            if frames is not None:
+                out[i] = frames
     if st.map_s > 0:
         out = [map_facades([Facades.empty() if f is None else f for f in frames], sim.epoch_time_s, sim.speed_mps,
-                           hd, st.mparams, sim.params.seed) for frames, (_, hd) in zip(out, filtered)]
+                           hd, st.mparams, sim.params.seed) for frames, hd in zip(out, headings)]
     return out
 
 

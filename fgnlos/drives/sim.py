@@ -29,13 +29,18 @@ from . import Drive, NlosTruth
 PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s", "heading", "heading_filter",
                    "workers")
 HEADINGS = ("estimate", "ins", "truth", "track")
-# lidar.heading_filter: 'lidar' (default) fuses the measured heading with the scans' frame-to-frame
-# yaw change (fgnlos.lidar.heading_filter) before the walls go to ENU and into the facade map; 'off'
-# uses the measured heading as it is. The default is 'lidar' because the filter passes the heading
-# through unchanged when its own noise estimate says the heading is exact (below 0.1 deg: the
-# simulation's presets, sim.noise.yaw_deg 0, give identical results), and removes white yaw noise
-# when there is some (the Table 7 sweep); lidar.heading: truth is never filtered.
-HEADING_FILTERS = ("lidar", "off")
+# lidar.heading_filter: how the measured heading is fused with the scans' frame-to-frame yaw change
+# (fgnlos.lidar.heading_filter) before the walls go to ENU, the heights are looked up and the facade
+# map is posed. 'lidar' (default): the frames are detected once with the measured heading, the
+# smoothed heading estimated from them, and, where the smoother applies a correction, detected again
+# with it (heights looked up at the facades' corrected places; a second perception pass only on a
+# noisy heading). 'rotate': the first detection's facades are turned to the smoothed heading instead
+# (no second pass; heights stay those looked up at the INS-posed places). 'off': the measured heading
+# as it is. The default is 'lidar' because the smoother passes the heading through unchanged when its
+# own noise estimate says the heading is exact (below 0.1 deg: the simulation's presets,
+# sim.noise.yaw_deg 0, give identical results at no extra cost) and removes white yaw noise where
+# there is some (the Table 7 sweep). lidar.heading: truth is never filtered.
+HEADING_FILTERS = ("lidar", "rotate", "off")
 PRIORS = ("wls", "window")
 # Evaluation only (``python -m fgnlos.facade_map_study``): when a dict, perceive_drive keeps the
 # per-frame facades of each (drive, prior, params) so that runs differing only in the map reuse them.
@@ -118,16 +123,15 @@ def perception_settings(lcfg: dict) -> PerceptionSettings:
     return PerceptionSettings(source, prior, map_s, mparams, params, max_age_s, heading, workers, heading_filter)
 
 
-def filter_frames_heading(frames: list, heading_rad, st: PerceptionSettings, heading_src: str | None = None):
-    """(frames, heading): with ``lidar.heading_filter: lidar`` the per-frame facades (detected with
-    ``heading_rad``) turned to the LiDAR-smoothed heading, and that heading
-    (:func:`fgnlos.lidar.heading_filter.apply_heading_filter`); else both as given."""
+def smoothed_heading(frames: list, heading_rad, st: PerceptionSettings, heading_src: str | None = None):
+    """The LiDAR-smoothed heading of frames detected with ``heading_rad``
+    (:class:`fgnlos.lidar.heading_filter.HeadingFilterResult`), or None with
+    ``lidar.heading_filter: off`` or ``lidar.heading: truth``."""
     if st.heading_filter == "off" or (heading_src or st.heading) == "truth":
-        return frames, np.asarray(heading_rad, float)
-    from fgnlos.lidar.heading_filter import apply_heading_filter
+        return None
+    from fgnlos.lidar.heading_filter import smooth_heading
 
-    out, res = apply_heading_filter(heading_rad, frames)
-    return out, res.heading_rad
+    return smooth_heading(heading_rad, frames)
 
 
 def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
@@ -153,7 +157,7 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
     if source == "truth":
         return [sim.truth_facades(k) for k in range(n)], time.perf_counter() - t0
     heading = sim_heading_rad(sim, wls, heading_src)
-    key = None
+    key, win = None, None
     if FRAME_CACHE is not None:
         import json
 
@@ -162,25 +166,45 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
     if key is not None and key in FRAME_CACHE:
         frames = FRAME_CACHE[key]
     else:
-        priors = _height_priors(sim, wls, cfg, prior, mparams)
+        win = window_fix(sim, wls, cfg) if prior == "window" else None
+        priors = _height_priors(sim, wls, cfg, prior, mparams, None, win)
         frames = _perceive_frames(sim, params, priors, heading, progress, max_age_s, st.workers)
         if key is not None:
             FRAME_CACHE[key] = frames
-    # the walls to ENU and the map's pose with the LiDAR-smoothed heading (lidar.heading_filter);
-    # the height priors' dead reckoning above keeps the INS yaw (heights only, cm-level steps)
-    frames, heading = filter_frames_heading(frames, heading, st)
+    # lidar.heading_filter: the walls to ENU, the height lookups and the map's pose with the
+    # LiDAR-smoothed heading (its dead reckoning too, where the heading is the INS yaw)
+    map_heading = sim.heading_meas_rad
+    res = smoothed_heading(frames, heading, st, heading_src)
+    if res is not None and res.applied:
+        from fgnlos.lidar.heading_filter import rotate_facades
+
+        d = np.mod(res.heading_rad - heading + np.pi, 2 * np.pi) - np.pi
+        if st.heading_filter == "rotate":
+            frames = [rotate_facades(f, float(d[k])) for k, f in enumerate(frames)]
+        else:
+            ins_yaw = heading_src in ("estimate", "ins")
+            if prior == "window" and win is None:
+                win = window_fix(sim, wls, cfg)
+            priors = _height_priors(sim, wls, cfg, prior, mparams, res.heading_rad if ins_yaw else None, win)
+            frames = _perceive_frames(sim, params, priors, res.heading_rad, progress, max_age_s, st.workers)
+        heading = res.heading_rad
+        if heading_src in ("estimate", "ins"):
+            map_heading = heading
     if map_s > 0:
         # a missing frame contributes nothing new, but the map still carries the remembered facades
         from fgnlos.lidar.types import Facades
 
         frames = [Facades.empty() if f is None else f for f in frames]
-        map_heading = heading if heading_src in ("estimate", "ins") else sim.heading_meas_rad
         frames = map_facades(frames, sim.epoch_time_s, sim.speed_mps, map_heading, mparams, sim.params.seed)
     return frames, time.perf_counter() - t0
 
 
-def _height_priors(sim, wls: Solution, cfg: dict, prior: str, mparams) -> np.ndarray:
-    """(n,3) ECEF receiver prior per epoch for the height lookup (``perceive_drive`` doc)."""
+def _height_priors(sim, wls: Solution, cfg: dict, prior: str, mparams, heading_rad=None, win=None) -> np.ndarray:
+    """(n,3) ECEF receiver prior per epoch for the height lookup (``perceive_drive`` doc).
+
+    ``heading_rad``: the heading of the 'window' prior's dead reckoning (default the INS
+    yaw ``sim.heading_meas_rad``); ``win``: the window's solution when already computed
+    (:func:`window_fix`; it does not depend on the heading)."""
     n = sim.n_epochs
     out = np.empty((n, 3))
     last_fix = None
@@ -190,16 +214,22 @@ def _height_priors(sim, wls: Solution, cfg: dict, prior: str, mparams) -> np.nda
         out[k] = last_fix if last_fix is not None else sim.origin_ecef_m  # prior: previous fix (Algorithm 2)
     if prior == "wls":
         return out
-    from fgnlos.graph import run_graph
     from fgnlos.nlos.facade_map import dead_reckon, noisy_odometer
 
     from .odometry import dead_reckoned_priors
 
-    win = run_graph(_weighted(sim.ranges, cfg), "fgo_window_huber", cfg.get("graph") or {}, init=wls)
+    win = window_fix(sim, wls, cfg) if win is None else win
     v = noisy_odometer(sim.speed_mps, sim.params.seed, mparams.odo_scale_sigma, mparams.odo_white_sigma_mps,
                        mparams.odo_seed)
-    dr = dead_reckon(sim.epoch_time_s, v, sim.heading_meas_rad)
+    dr = dead_reckon(sim.epoch_time_s, v, sim.heading_meas_rad if heading_rad is None else heading_rad)
     return dead_reckoned_priors(win.pos_ecef_m, win.solved, dr, out)
+
+
+def window_fix(sim, wls: Solution, cfg: dict) -> Solution:
+    """``fgo_window_huber`` on the drive's uncorrected table: the 'window' prior's fixes."""
+    from fgnlos.graph import run_graph
+
+    return run_graph(_weighted(sim.ranges, cfg), "fgo_window_huber", cfg.get("graph") or {}, init=wls)
 
 
 def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.ndarray, progress: bool, max_age_s: float = 0.15,
