@@ -177,7 +177,7 @@ def perceive_levels(sim, wls, cfg: dict, headings_rad: list, height_lists: list)
     """
     import copy
 
-    from fgnlos.drives.sim import _height_priors, perception_settings, smoothed_heading, window_fix
+    from fgnlos.drives.sim import _height_priors, perception_settings, sim_doppler_course, smoothed_heading, window_fix
     from fgnlos.lidar.heading_filter import rotate_facades
     from fgnlos.lidar.workers import nearest_frames
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad
@@ -230,8 +230,9 @@ def perceive_levels(sim, wls, cfg: dict, headings_rad: list, height_lists: list)
     # lidar.heading_filter: a level whose smoother corrects its INS yaw is detected again with the
     # smoothed heading ('lidar') or has its frames turned to it ('rotate'); that heading poses its map
     redo = []
+    course = sim_doppler_course(sim, wls, cfg)
     for i, frames in enumerate(out):
-        res = smoothed_heading(frames, headings[i], st)
+        res = smoothed_heading(frames, headings[i], st, None, course)
         if res is None or not res.applied:
             continue
         if st.heading_filter == "rotate":

@@ -146,6 +146,14 @@ class Odometer:
     source: str
 
 
+def doppler_course(table, pos_ecef_m) -> tuple[np.ndarray, np.ndarray]:
+    """(course over ground [rad, clockwise from north], horizontal speed [m/s]) per epoch from the
+    Doppler velocity WLS (:func:`doppler_velocity_wls`) at ``pos_ecef_m``; NaN where unsolved."""
+    vel = doppler_velocity_wls(table, pos_ecef_m)
+    venu = _ecef_to_enu_rows(vel, pos_ecef_m)
+    return np.mod(np.arctan2(venu[:, 0], venu[:, 1]), 2 * np.pi), np.hypot(venu[:, 0], venu[:, 1])
+
+
 def heading_inputs(cfg: dict) -> str | None:
     """Where the recorded drive's dead-reckoning heading comes from (config alone), or None."""
     if (cfg.get("lidar") or {}).get("heading_file"):

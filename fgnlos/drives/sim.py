@@ -26,21 +26,26 @@ from fgnlos.lidar.workers import nearest_frames
 
 from . import Drive, NlosTruth
 
-PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s", "heading", "heading_filter",
-                   "workers")
+PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s", "heading", "workers")
+# lidar: keys of a simulated drive only. A recording's own check (fgnlos.drives.rinex) knows PERCEPTION_KEYS
+# only, so it refuses these by name: recorded drives do not filter their heading table.
+SIM_PERCEPTION_KEYS = ("heading_filter",)
 HEADINGS = ("estimate", "ins", "truth", "track")
 # lidar.heading_filter: how the measured heading is fused with the scans' frame-to-frame yaw change
 # (fgnlos.lidar.heading_filter) before the walls go to ENU, the heights are looked up and the facade
-# map is posed. 'lidar' (default): the frames are detected once with the measured heading, the
-# smoothed heading estimated from them, and, where the smoother applies a correction, detected again
-# with it (heights looked up at the facades' corrected places; a second perception pass only on a
-# noisy heading). 'rotate': the first detection's facades are turned to the smoothed heading instead
-# (no second pass; heights stay those looked up at the INS-posed places). 'off': the measured heading
-# as it is. The default is 'lidar' because the smoother passes the heading through unchanged when its
-# own noise estimate says the heading is exact (below 0.1 deg: the simulation's presets,
-# sim.noise.yaw_deg 0, give identical results at no extra cost) and removes white yaw noise where
-# there is some (the Table 7 sweep). lidar.heading: truth is never filtered.
-HEADING_FILTERS = ("lidar", "rotate", "off")
+# map is posed. 'lidar': the frames are detected once with the measured heading, the smoothed
+# heading estimated from them, and, where the smoother applies a correction, detected again with it
+# (heights looked up at the facades' corrected places; a second perception pass only on a noisy
+# heading). 'lidar+doppler' (default): the same, with the GNSS Doppler velocity's course over ground
+# on straight stretches as an absolute reference, which the scans lack (they leave the mean INS
+# error over the drive). 'rotate': as 'lidar', but the first detection's facades are turned to the
+# smoothed heading instead of a second pass (heights stay those looked up at the INS-posed places).
+# 'off': the measured heading as it is. The default filters because the smoother passes the heading
+# through unchanged when its own noise estimate says the heading is exact (below 0.1 deg: the
+# simulation's presets, sim.noise.yaw_deg 0, give identical results at no extra cost) and removes
+# white yaw noise where there is some (the Table 7 sweep). lidar.heading: truth is never filtered.
+HEADING_FILTERS = ("lidar+doppler", "lidar", "rotate", "off")
+DEFAULT_HEADING_FILTER = "lidar+doppler"
 PRIORS = ("wls", "window")
 # Evaluation only (``python -m fgnlos.facade_map_study``): when a dict, perceive_drive keeps the
 # per-frame facades of each (drive, prior, params) so that runs differing only in the map reuse them.
@@ -74,7 +79,7 @@ class PerceptionSettings:
     max_age_s: float
     heading: str
     workers: int = 1
-    heading_filter: str = "lidar"
+    heading_filter: str = "lidar+doppler"
 
 
 def perception_settings(lcfg: dict) -> PerceptionSettings:
@@ -83,9 +88,10 @@ def perception_settings(lcfg: dict) -> PerceptionSettings:
     from fgnlos.lidar.perception import PerceptionParams
     from fgnlos.nlos.facade_map import FacadeMapParams
 
-    unknown = set(lcfg) - set(PERCEPTION_KEYS)
+    known = PERCEPTION_KEYS + SIM_PERCEPTION_KEYS
+    unknown = set(lcfg) - set(known)
     if unknown:
-        raise ConfigError(f"lidar.{sorted(unknown)[0]}", f"no such config key (known: {', '.join(PERCEPTION_KEYS)})")
+        raise ConfigError(f"lidar.{sorted(unknown)[0]}", f"no such config key (known: {', '.join(known)})")
     source = lcfg.get("source", "scan")
     if source not in ("scan", "truth"):
         raise ConfigError("lidar.source", f"must be 'scan' or 'truth', got {source!r}")
@@ -114,7 +120,9 @@ def perception_settings(lcfg: dict) -> PerceptionSettings:
         max_age_s = float("nan")
     if not (np.isfinite(max_age_s) and max_age_s >= 0):
         raise ConfigError("lidar.max_age_s", f"must be a number of seconds >= 0, got {lcfg.get('max_age_s')!r}")
-    heading_filter = lcfg.get("heading_filter", "lidar")
+    heading_filter = lcfg.get("heading_filter", DEFAULT_HEADING_FILTER)
+    if heading_filter is False:  # YAML reads a bare `off` as false
+        heading_filter = "off"
     if heading_filter not in HEADING_FILTERS:
         raise ConfigError("lidar.heading_filter", f"must be one of {', '.join(HEADING_FILTERS)}, got {heading_filter!r}")
     workers = lcfg.get("workers", 1)
@@ -123,15 +131,30 @@ def perception_settings(lcfg: dict) -> PerceptionSettings:
     return PerceptionSettings(source, prior, map_s, mparams, params, max_age_s, heading, workers, heading_filter)
 
 
-def smoothed_heading(frames: list, heading_rad, st: PerceptionSettings, heading_src: str | None = None):
+def smoothed_heading(frames: list, heading_rad, st: PerceptionSettings, heading_src: str | None = None, course=None):
     """The LiDAR-smoothed heading of frames detected with ``heading_rad``
     (:class:`fgnlos.lidar.heading_filter.HeadingFilterResult`), or None with
-    ``lidar.heading_filter: off`` or ``lidar.heading: truth``."""
+    ``lidar.heading_filter: off`` or ``lidar.heading: truth``. ``course``: the
+    (course_rad, speed_mps) of :func:`sim_doppler_course`, used with 'lidar+doppler'."""
     if st.heading_filter == "off" or (heading_src or st.heading) == "truth":
         return None
     from fgnlos.lidar.heading_filter import smooth_heading
 
+    if st.heading_filter == "lidar+doppler" and course is not None:
+        return smooth_heading(heading_rad, frames, None, *course)
     return smooth_heading(heading_rad, frames)
+
+
+def sim_doppler_course(sim, wls: Solution, cfg: dict):
+    """(course [rad], speed [m/s]) per epoch of the Doppler velocity at the previous WLS fix
+    (``fgnlos.drives.odometry.doppler_course``), or None unless ``lidar.heading_filter`` is 'lidar+doppler'."""
+    if perception_settings(cfg.get("lidar") or {}).heading_filter != "lidar+doppler":
+        return None
+    from .odometry import doppler_course
+    from .rinex import previous_fixes
+
+    table = _weighted(sim.ranges, cfg)
+    return doppler_course(table, previous_fixes(wls, table, sim.origin_ecef_m))
 
 
 def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
@@ -174,7 +197,7 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
     # lidar.heading_filter: the walls to ENU, the height lookups and the map's pose with the
     # LiDAR-smoothed heading (its dead reckoning too, where the heading is the INS yaw)
     map_heading = sim.heading_meas_rad
-    res = smoothed_heading(frames, heading, st, heading_src)
+    res = smoothed_heading(frames, heading, st, heading_src, sim_doppler_course(sim, wls, cfg))
     if res is not None and res.applied:
         from fgnlos.lidar.heading_filter import rotate_facades
 

@@ -27,7 +27,12 @@ yaw errors e (a robust MAD estimate). When the estimated INS noise does not
 stand out (``HeadingFilterParams.min_ins_sigma_deg``, ``min_ratio``: an exact
 INS, as in the simulation's presets, or a drive whose walls do not show it),
 the INS yaw is returned unchanged. The scans cannot tell a constant or slowly
-drifting yaw error from a turn of the world: only the white part is removed.
+drifting yaw error from a turn of the world: tied together by the links, the
+epochs keep one common error, the mean of the INS errors (sigma_ins / sqrt(n)
+over n linked epochs). An optional course over ground (the GNSS Doppler
+velocity's direction) adds c_k = course_k - h_ins_k +- sigma_course on epochs
+of straight driving, an absolute reference that averages that offset down
+(:func:`_course_terms`; sigma_course from its residuals, too).
 
 :func:`rotate_facades` then moves a frame's facades to the corrected heading:
 with p_enu = R_z(yaw) R_pitch R_roll (p_body - lever arm) (``fgnlos.frames.enu_R_body``,
@@ -71,6 +76,11 @@ class HeadingFilterParams:
       of the end's own std (``PerceptionParams.end_sigma_m`` 0.5 m): below it there is
       nothing to gain and the INS yaw passes through unchanged (an exact INS, as in
       the simulation's presets, gives results identical to no filter).
+    course_min_speed_mps 2: slower, a few cm/s of Doppler velocity error turn the
+      course by degrees (and a standing vehicle has none).
+    course_max_turn_deg 1.0: the course over ground stands for the heading only where the
+      vehicle drives straight (the smoothed heading turns by at most 1 deg per epoch;
+      in a turn, the antenna's lever arm and the tyres' slip angle set them apart).
     outlier_sigma 4: links whose residual after the solve exceeds 4 robust stds of
       all links' residuals are dropped and the problem solved once more.
     """
@@ -83,6 +93,8 @@ class HeadingFilterParams:
     min_links: int = 10
     min_ins_sigma_deg: float = 0.1
     min_ratio: float = 1.0
+    course_min_speed_mps: float = 2.0
+    course_max_turn_deg: float = 1.0
     outlier_sigma: float = 4.0
 
 
@@ -93,6 +105,7 @@ class HeadingFilterResult:
     heading_rad: (n,) clockwise from north, [0, 2pi) (the INS yaw where not applied)
     ins_sigma_deg / link_sigma_deg: the noise estimates from the link residuals (NaN: too few links)
     n_links: LiDAR links used; applied: whether the correction was applied
+    course_sigma_deg / n_course: the course terms' estimated std and number (NaN / 0: none used)
     """
 
     heading_rad: np.ndarray
@@ -100,6 +113,8 @@ class HeadingFilterResult:
     link_sigma_deg: float
     n_links: int
     applied: bool
+    course_sigma_deg: float = float("nan")
+    n_course: int = 0
 
 
 def _wrap_half_pi(a):
@@ -163,14 +178,21 @@ def _mad_var(x) -> float:
     return float((1.4826 * np.median(np.abs(x - np.median(x)))) ** 2)
 
 
-def _solve(n: int, links: list, sig_ins: float) -> np.ndarray:
-    """Corrections c (n,) of the least squares in the module doc (links: (j, k, r, sigma))."""
+def _solve(n: int, links: list, sig_ins: float, course=None) -> np.ndarray:
+    """Corrections c (n,) of the least squares in the module doc (links: (j, k, r, sigma);
+    course: (epochs, course - INS yaw, sigma) or None)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.linalg import spsolve
 
     wi = 1.0 / sig_ins**2
     rows, cols, vals = list(range(n)), list(range(n)), [wi] * n
     b = np.zeros(n)
+    if course is not None:
+        ks, q, sig = course
+        rows += list(ks)
+        cols += list(ks)
+        vals += list(1.0 / sig**2)
+        np.add.at(b, ks, q / sig**2)
     for j, k, r, sig in links:
         wl = 1.0 / sig**2
         rows += [j, k, j, k]
@@ -182,10 +204,15 @@ def _solve(n: int, links: list, sig_ins: float) -> np.ndarray:
     return np.asarray(spsolve(A, b))
 
 
-def smooth_heading(ins_heading_rad, frames: list, params: HeadingFilterParams | None = None) -> HeadingFilterResult:
+def smooth_heading(ins_heading_rad, frames: list, params: HeadingFilterParams | None = None,
+                   course_rad=None, speed_mps=None) -> HeadingFilterResult:
     """The drive's heading from the INS yaw and the LiDAR links (module doc).
 
     ``frames[k]`` are epoch k's facades detected with ``ins_heading_rad[k]`` (None: no frame).
+    ``course_rad`` (n,), optional: the course over ground (e.g. of the GNSS Doppler
+    velocity; NaN where unknown), an absolute reference of the heading where the
+    vehicle drives straight (module doc), with ``speed_mps`` (n,) the speed it was
+    taken at (a velocity error of sigma_v turns the course by sigma_v / speed).
     """
     p = params or HeadingFilterParams()
     h = np.asarray(ins_heading_rad, float)
@@ -219,8 +246,43 @@ def smooth_heading(ins_heading_rad, frames: list, params: HeadingFilterParams | 
     good = [lk for lk, e in zip(links, post) if abs(e) <= lim]
     if len(good) < len(links):
         c = _solve(n, good, sig_ins)
-    out = np.where(np.isfinite(h), np.mod(h + c, 2 * np.pi), h)
-    return HeadingFilterResult(out, keep.ins_sigma_deg, keep.link_sigma_deg, len(good), True)
+    res = HeadingFilterResult(np.where(np.isfinite(h), np.mod(h + c, 2 * np.pi), h), keep.ins_sigma_deg,
+                              keep.link_sigma_deg, len(good), True)
+    if course_rad is not None:
+        spd = np.ones(n) if speed_mps is None else np.asarray(speed_mps, float)
+        cr = _course_terms(np.asarray(course_rad, float), spd, h, c, p)
+        if cr is not None:
+            c = _solve(n, good, sig_ins, cr)
+            res.heading_rad = np.where(np.isfinite(h), np.mod(h + c, 2 * np.pi), h)
+            res.course_sigma_deg, res.n_course = float(np.degrees(np.median(cr[2]))), len(cr[0])
+    return res
+
+
+def _course_terms(course, speed, h, c, p: HeadingFilterParams):
+    """(epochs, course - INS yaw, sigma per epoch) of the course terms, or None (too few).
+
+    Only epochs faster than ``course_min_speed_mps`` where the smoothed heading (``h + c``)
+    turns less than ``course_max_turn_deg`` from the epoch before and to the one after
+    (straight driving: no lever-arm or slip difference between course and heading). An
+    epoch's sigma is sigma_v / speed, sigma_v the robust spread of (course minus the
+    LiDAR-smoothed heading) x speed (the smoothed heading's own error is a constant and
+    hundredths of a degree); terms beyond ``outlier_sigma`` of it (a multipath-bent
+    Doppler fix) are dropped."""
+    hs = h + c
+    turn = np.abs(_wrap_pi(np.diff(hs)))
+    straight = np.zeros(len(h), bool)
+    lim = np.radians(p.course_max_turn_deg)
+    straight[1:-1] = (turn[:-1] <= lim) & (turn[1:] <= lim)
+    ks = np.flatnonzero(straight & np.isfinite(course) & np.isfinite(h) & (speed >= p.course_min_speed_mps))
+    if len(ks) < p.min_links:
+        return None
+    q = _wrap_pi(course[ks] - h[ks])  # the correction c_k the course asks for
+    d = (q - c[ks]) * speed[ks]  # velocity-scaled residual [m/s rad]
+    sig_v = max(np.sqrt(_mad_var(d)), 1e-6)
+    ok = np.abs(d - np.median(d)) <= p.outlier_sigma * sig_v
+    if ok.sum() < p.min_links:
+        return None
+    return ks[ok], q[ok], sig_v / speed[ks[ok]]
 
 
 def rotate_facades(fac: Facades | None, dheading_rad: float) -> Facades | None:

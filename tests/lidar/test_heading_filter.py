@@ -141,3 +141,26 @@ def test_exact_ins_passes_through_unchanged():
     assert not res.applied and res.ins_sigma_deg < 0.1
     np.testing.assert_array_equal(res.heading_rad, true_h)
     assert all(a is b for a, b in zip(out, frames))
+
+
+def test_course_over_ground_removes_the_common_offset():
+    """The offset the scans leave (the mean INS error) is averaged down by a course over ground with
+    0.3 deg white noise at 8 m/s on the straight stretches (in the turn it is not used: there a
+    course 5 deg off the heading changes nothing)."""
+    rng = np.random.default_rng(5)
+    pos, true_h = _trajectory(100)
+    ins_h = np.mod(true_h + np.radians(4.0) * rng.standard_normal(len(true_h)), 2 * np.pi)
+    frames = _frames(pos, true_h, ins_h, rng)
+    course = true_h + np.radians(0.3) * rng.standard_normal(len(true_h))
+    turning = np.r_[False, np.abs(np.diff(true_h)) > 1e-9] | np.r_[np.abs(np.diff(true_h)) > 1e-9, False]
+    course[turning] += np.radians(5.0)  # lever arm / slip in the turn: must be left out
+    speed = np.full(len(true_h), 8.0)
+    lone = smooth_heading(ins_h, frames)
+    both = smooth_heading(ins_h, frames, None, course, speed)
+    off_lone = abs(np.mean(np.degrees(_wrap(lone.heading_rad - true_h))))
+    off_both = abs(np.mean(np.degrees(_wrap(both.heading_rad - true_h))))
+    # measured (seed 5): 0.90 deg -> 0.03 deg (the course's 0.3 deg / sqrt(92 straight epochs))
+    assert off_lone > 0.5
+    assert off_both < 0.1, (off_lone, off_both)
+    assert both.n_course >= 80 and abs(both.course_sigma_deg - 0.3) < 0.1
+    assert np.std(np.degrees(_wrap(both.heading_rad - true_h))) < 0.1
