@@ -230,7 +230,13 @@ def perceive_levels(sim, wls, cfg: dict, headings_rad: list, height_lists: list)
     # lidar.heading_filter: a level whose smoother corrects its INS yaw is detected again with the
     # smoothed heading ('lidar') or has its frames turned to it ('rotate'); that heading poses its map
     redo = []
-    course = sim_doppler_course(sim, wls, cfg)
+    memo: dict = {}
+
+    def course():
+        if "c" not in memo:
+            memo["c"] = sim_doppler_course(sim, wls, cfg)
+        return memo["c"]
+
     for i, frames in enumerate(out):
         res = smoothed_heading(frames, headings[i], st, None, course)
         if res is None or not res.applied:

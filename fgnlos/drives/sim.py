@@ -134,22 +134,22 @@ def perception_settings(lcfg: dict) -> PerceptionSettings:
 def smoothed_heading(frames: list, heading_rad, st: PerceptionSettings, heading_src: str | None = None, course=None):
     """The LiDAR-smoothed heading of frames detected with ``heading_rad``
     (:class:`fgnlos.lidar.heading_filter.HeadingFilterResult`), or None with
-    ``lidar.heading_filter: off`` or ``lidar.heading: truth``. ``course``: the
-    (course_rad, speed_mps) of :func:`sim_doppler_course`, used with 'lidar+doppler'."""
+    ``lidar.heading_filter: off`` or ``lidar.heading: truth``. ``course``: a callable
+    giving the (course_rad, speed_mps) of :func:`sim_doppler_course`, called with
+    'lidar+doppler' only where the smoother applies a correction."""
     if st.heading_filter == "off" or (heading_src or st.heading) == "truth":
         return None
     from fgnlos.lidar.heading_filter import smooth_heading
 
-    if st.heading_filter == "lidar+doppler" and course is not None:
-        return smooth_heading(heading_rad, frames, None, *course)
-    return smooth_heading(heading_rad, frames)
+    res = smooth_heading(heading_rad, frames)
+    if res.applied and st.heading_filter == "lidar+doppler" and course is not None:
+        res = smooth_heading(heading_rad, frames, None, *course())
+    return res
 
 
 def sim_doppler_course(sim, wls: Solution, cfg: dict):
     """(course [rad], speed [m/s]) per epoch of the Doppler velocity at the previous WLS fix
-    (``fgnlos.drives.odometry.doppler_course``), or None unless ``lidar.heading_filter`` is 'lidar+doppler'."""
-    if perception_settings(cfg.get("lidar") or {}).heading_filter != "lidar+doppler":
-        return None
+    (``fgnlos.drives.odometry.doppler_course``)."""
     from .odometry import doppler_course
     from .rinex import previous_fixes
 
@@ -197,7 +197,7 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
     # lidar.heading_filter: the walls to ENU, the height lookups and the map's pose with the
     # LiDAR-smoothed heading (its dead reckoning too, where the heading is the INS yaw)
     map_heading = sim.heading_meas_rad
-    res = smoothed_heading(frames, heading, st, heading_src, sim_doppler_course(sim, wls, cfg))
+    res = smoothed_heading(frames, heading, st, heading_src, lambda: sim_doppler_course(sim, wls, cfg))
     if res is not None and res.applied:
         from fgnlos.lidar.heading_filter import rotate_facades
 

@@ -65,9 +65,11 @@ class HeadingFilterParams:
       rms 0.15 m is known to ~1.4 deg at worst, a long one to 0.1 deg).
     min_support_m 20: the supporting walls (the shorter of each pair) sum to at
       least 20 m: one long wall or a few short ones.
-    floor_deg 0.05: the least std of a link (a single wall pair shows no spread;
-      the plane fit of a wall, its voxelisation and the scan's 0.05 s offset from
-      the epoch leave a few hundredths of a degree).
+    floor_deg 0.02: the least std of a link (a single wall pair shows no spread).
+      On a drive with an exact yaw the link residuals' spread is all link noise:
+      var(r) = 2 sigma_ins^2 + sigma_link^2 gave an "INS noise" of 0.009 deg on
+      tuning seed 11 of canyon2, so the links are good to ~0.015 deg there; a
+      looser floor lets the course terms bend the chain of links.
     min_links 10: fewer links between consecutive epochs than this estimate no
       noise: the INS yaw is kept.
     min_ins_sigma_deg 0.1, min_ratio 1.0: the correction is applied only when the
@@ -89,7 +91,7 @@ class HeadingFilterParams:
     gate_deg: float = 30.0
     tol_deg: float = 1.0
     min_support_m: float = 20.0
-    floor_deg: float = 0.05
+    floor_deg: float = 0.02
     min_links: int = 10
     min_ins_sigma_deg: float = 0.1
     min_ratio: float = 1.0

@@ -164,3 +164,16 @@ def test_course_over_ground_removes_the_common_offset():
     assert off_both < 0.1, (off_lone, off_both)
     assert both.n_course >= 80 and abs(both.course_sigma_deg - 0.3) < 0.1
     assert np.std(np.degrees(_wrap(both.heading_rad - true_h))) < 0.1
+
+
+def test_heading_filter_key_is_checked_and_refused_on_recordings():
+    from fgnlos.drives.rinex import recorded_lidar_settings
+    from fgnlos.drives.sim import perception_settings
+    from fgnlos.errors import ConfigError
+
+    assert perception_settings({}).heading_filter == "lidar+doppler"
+    assert perception_settings({"heading_filter": False}).heading_filter == "off"  # YAML's bare `off`
+    with pytest.raises(ConfigError, match="lidar.heading_filter"):
+        perception_settings({"heading_filter": "kalman"})
+    with pytest.raises(ConfigError, match="lidar.heading_filter"):
+        recorded_lidar_settings({"lidar": {"heading_filter": "lidar"}, "data": {}})
