@@ -3,7 +3,8 @@
 :func:`load_sim` simulates the drive (``fgnlos.sim``) and yields the same
 providers as a recorded drive: the weighted RangeTable and its WLS, a facade
 provider (Algorithms 1-2 on the simulated HDL-32E scan nearest each GNSS epoch,
-with the measured heading of ``lidar.heading``, the exported building height
+with the measured heading of ``lidar.heading`` smoothed with the scans' own
+yaw changes (``lidar.heading_filter``), the exported building height
 list and the previous WLS fix; or, with ``lidar.source: truth``, the city's
 exact facades), an IMU provider (:func:`fgnlos.sim.imu.simulate_imu`), truth
 and the per-row NLOS truth. Nothing here looks at the simulation's truth
@@ -169,6 +170,9 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
     ``lidar.map_s`` > 0: feed detection the union of the frame's facades and those
     remembered over the last map_s seconds (``fgnlos.nlos.facade_map``,
     settings ``lidar.map``). Both apply to ``lidar.source: scan`` only.
+    ``lidar.heading_filter`` (see :data:`HEADING_FILTERS`): where the smoother finds
+    the heading noisy, the frames are perceived again with (or turned to) the smoothed
+    heading, which then also dead-reckons the window prior and poses the map.
     """
     from fgnlos.nlos.facade_map import map_facades
 

@@ -17,7 +17,9 @@ correction c_k = h_k - h_ins_k:
     c_k - c_j = dh_lidar - dh_ins +- sigma_link  (one per LiDAR link j -> k)
 
 a sparse linear least squares problem (for links between consecutive epochs
-only, the Rauch-Tung-Striebel smoother of the scalar random walk). The noises
+only, the Rauch-Tung-Striebel smoother of the scalar random walk). Like the
+window prior (``lidar.prior: window``), it is a post-processing estimate: epoch
+k's heading uses the frames after k. The noises
 come from the data, never from the truth or the configured noise: a link's
 sigma_link from the spread of the wall pairs that support it
 (:func:`relative_yaw`), and sigma_ins from the link residuals
@@ -53,11 +55,11 @@ from .types import Facades
 
 @dataclass(frozen=True)
 class HeadingFilterParams:
-    """Settings of :func:`smooth_heading` (chosen by reasoning, not fitted; see each).
+    """Settings of :func:`smooth_heading` (by reasoning, or measured on tuning seeds where said).
 
     max_lag 3: each frame is linked to the 3 frames before it (1-3 s at 1 Hz);
-      the longer links tie the estimate over a frame without walls and give the
-      loop sums that measure the link noise.
+      the longer links tie the estimate over a frame without walls (longer lags
+      leave more yaw change than the gate allows in a turn at 8 deg INS noise).
     gate_deg 30: a link's yaw change lies within 30 deg of the INS's own change
       (3 sigma of the difference of two 8 deg INS errors is 34 deg); walls 90 deg
       off (cross streets) fall outside it.
