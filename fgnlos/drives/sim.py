@@ -3,7 +3,8 @@
 :func:`load_sim` simulates the drive (``fgnlos.sim``) and yields the same
 providers as a recorded drive: the weighted RangeTable and its WLS, a facade
 provider (Algorithms 1-2 on the simulated HDL-32E scan nearest each GNSS epoch,
-with the measured heading of ``lidar.heading``, the exported building height
+with the measured heading of ``lidar.heading`` smoothed with the scans' own
+yaw changes (``lidar.heading_filter``), the exported building height
 list and the previous WLS fix; or, with ``lidar.source: truth``, the city's
 exact facades), an IMU provider (:func:`fgnlos.sim.imu.simulate_imu`), truth
 and the per-row NLOS truth. Nothing here looks at the simulation's truth
@@ -27,7 +28,25 @@ from fgnlos.lidar.workers import nearest_frames
 from . import Drive, NlosTruth
 
 PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s", "heading", "workers")
+# lidar: keys of a simulated drive only. A recording's own check (fgnlos.drives.rinex) knows PERCEPTION_KEYS
+# only, so it refuses these by name: recorded drives do not filter their heading table.
+SIM_PERCEPTION_KEYS = ("heading_filter",)
 HEADINGS = ("estimate", "ins", "truth", "track")
+# lidar.heading_filter: how the measured heading is fused with the scans' frame-to-frame yaw change
+# (fgnlos.lidar.heading_filter) before the walls go to ENU, the heights are looked up and the facade
+# map is posed. 'lidar': the frames are detected once with the measured heading, the smoothed
+# heading estimated from them, and, where the smoother applies a correction, detected again with it
+# (heights looked up at the facades' corrected places; a second perception pass only on a noisy
+# heading). 'lidar+doppler' (default): the same, with the GNSS Doppler velocity's course over ground
+# on straight stretches as an absolute reference, which the scans lack (they leave the mean INS
+# error over the drive). 'rotate': as 'lidar', but the first detection's facades are turned to the
+# smoothed heading instead of a second pass (heights stay those looked up at the INS-posed places).
+# 'off': the measured heading as it is. The default filters because the smoother passes the heading
+# through unchanged when its own noise estimate says the heading is exact (below 0.1 deg: the
+# simulation's presets, sim.noise.yaw_deg 0, give identical results at no extra cost) and removes
+# white yaw noise where there is some (the Table 7 sweep). lidar.heading: truth is never filtered.
+HEADING_FILTERS = ("lidar+doppler", "lidar", "rotate", "off")
+DEFAULT_HEADING_FILTER = "lidar+doppler"
 PRIORS = ("wls", "window")
 # Evaluation only (``python -m fgnlos.facade_map_study``): when a dict, perceive_drive keeps the
 # per-frame facades of each (drive, prior, params) so that runs differing only in the map reuse them.
@@ -61,6 +80,7 @@ class PerceptionSettings:
     max_age_s: float
     heading: str
     workers: int = 1
+    heading_filter: str = "lidar+doppler"
 
 
 def perception_settings(lcfg: dict) -> PerceptionSettings:
@@ -69,9 +89,10 @@ def perception_settings(lcfg: dict) -> PerceptionSettings:
     from fgnlos.lidar.perception import PerceptionParams
     from fgnlos.nlos.facade_map import FacadeMapParams
 
-    unknown = set(lcfg) - set(PERCEPTION_KEYS)
+    known = PERCEPTION_KEYS + SIM_PERCEPTION_KEYS
+    unknown = set(lcfg) - set(known)
     if unknown:
-        raise ConfigError(f"lidar.{sorted(unknown)[0]}", f"no such config key (known: {', '.join(PERCEPTION_KEYS)})")
+        raise ConfigError(f"lidar.{sorted(unknown)[0]}", f"no such config key (known: {', '.join(known)})")
     source = lcfg.get("source", "scan")
     if source not in ("scan", "truth"):
         raise ConfigError("lidar.source", f"must be 'scan' or 'truth', got {source!r}")
@@ -100,10 +121,41 @@ def perception_settings(lcfg: dict) -> PerceptionSettings:
         max_age_s = float("nan")
     if not (np.isfinite(max_age_s) and max_age_s >= 0):
         raise ConfigError("lidar.max_age_s", f"must be a number of seconds >= 0, got {lcfg.get('max_age_s')!r}")
+    heading_filter = lcfg.get("heading_filter", DEFAULT_HEADING_FILTER)
+    if heading_filter is False:  # YAML reads a bare `off` as false
+        heading_filter = "off"
+    if heading_filter not in HEADING_FILTERS:
+        raise ConfigError("lidar.heading_filter", f"must be one of {', '.join(HEADING_FILTERS)}, got {heading_filter!r}")
     workers = lcfg.get("workers", 1)
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ConfigError("lidar.workers", f"must be a positive integer (perception processes), got {workers!r}")
-    return PerceptionSettings(source, prior, map_s, mparams, params, max_age_s, heading, workers)
+    return PerceptionSettings(source, prior, map_s, mparams, params, max_age_s, heading, workers, heading_filter)
+
+
+def smoothed_heading(frames: list, heading_rad, st: PerceptionSettings, heading_src: str | None = None, course=None):
+    """The LiDAR-smoothed heading of frames detected with ``heading_rad``
+    (:class:`fgnlos.lidar.heading_filter.HeadingFilterResult`), or None with
+    ``lidar.heading_filter: off`` or ``lidar.heading: truth``. ``course``: a callable
+    giving the (course_rad, speed_mps) of :func:`sim_doppler_course`, called with
+    'lidar+doppler' only where the smoother applies a correction."""
+    if st.heading_filter == "off" or (heading_src or st.heading) == "truth":
+        return None
+    from fgnlos.lidar.heading_filter import smooth_heading
+
+    res = smooth_heading(heading_rad, frames)
+    if res.applied and st.heading_filter == "lidar+doppler" and course is not None:
+        res = smooth_heading(heading_rad, frames, None, *course())
+    return res
+
+
+def sim_doppler_course(sim, wls: Solution, cfg: dict):
+    """(course [rad], speed [m/s]) per epoch of the Doppler velocity at the previous WLS fix
+    (``fgnlos.drives.odometry.doppler_course``)."""
+    from .odometry import doppler_course
+    from .rinex import previous_fixes
+
+    table = _weighted(sim.ranges, cfg)
+    return doppler_course(table, previous_fixes(wls, table, sim.origin_ecef_m))
 
 
 def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
@@ -118,6 +170,9 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
     ``lidar.map_s`` > 0: feed detection the union of the frame's facades and those
     remembered over the last map_s seconds (``fgnlos.nlos.facade_map``,
     settings ``lidar.map``). Both apply to ``lidar.source: scan`` only.
+    ``lidar.heading_filter`` (see :data:`HEADING_FILTERS`): where the smoother finds
+    the heading noisy, the frames are perceived again with (or turned to) the smoothed
+    heading, which then also dead-reckons the window prior and poses the map.
     """
     from fgnlos.nlos.facade_map import map_facades
 
@@ -129,7 +184,7 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
     if source == "truth":
         return [sim.truth_facades(k) for k in range(n)], time.perf_counter() - t0
     heading = sim_heading_rad(sim, wls, heading_src)
-    key = None
+    key, win = None, None
     if FRAME_CACHE is not None:
         import json
 
@@ -138,21 +193,45 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
     if key is not None and key in FRAME_CACHE:
         frames = FRAME_CACHE[key]
     else:
-        priors = _height_priors(sim, wls, cfg, prior, mparams)
+        win = window_fix(sim, wls, cfg) if prior == "window" else None
+        priors = _height_priors(sim, wls, cfg, prior, mparams, None, win)
         frames = _perceive_frames(sim, params, priors, heading, progress, max_age_s, st.workers)
         if key is not None:
             FRAME_CACHE[key] = frames
+    # lidar.heading_filter: the walls to ENU, the height lookups and the map's pose with the
+    # LiDAR-smoothed heading (its dead reckoning too, where the heading is the INS yaw)
+    map_heading = sim.heading_meas_rad
+    res = smoothed_heading(frames, heading, st, heading_src, lambda: sim_doppler_course(sim, wls, cfg))
+    if res is not None and res.applied:
+        from fgnlos.lidar.heading_filter import rotate_facades
+
+        d = np.mod(res.heading_rad - heading + np.pi, 2 * np.pi) - np.pi
+        if st.heading_filter == "rotate":
+            frames = [rotate_facades(f, float(d[k])) for k, f in enumerate(frames)]
+        else:
+            ins_yaw = heading_src in ("estimate", "ins")
+            if prior == "window" and win is None:
+                win = window_fix(sim, wls, cfg)
+            priors = _height_priors(sim, wls, cfg, prior, mparams, res.heading_rad if ins_yaw else None, win)
+            frames = _perceive_frames(sim, params, priors, res.heading_rad, progress, max_age_s, st.workers)
+        heading = res.heading_rad
+        if heading_src in ("estimate", "ins"):
+            map_heading = heading
     if map_s > 0:
         # a missing frame contributes nothing new, but the map still carries the remembered facades
         from fgnlos.lidar.types import Facades
 
         frames = [Facades.empty() if f is None else f for f in frames]
-        frames = map_facades(frames, sim.epoch_time_s, sim.speed_mps, sim.heading_meas_rad, mparams, sim.params.seed)
+        frames = map_facades(frames, sim.epoch_time_s, sim.speed_mps, map_heading, mparams, sim.params.seed)
     return frames, time.perf_counter() - t0
 
 
-def _height_priors(sim, wls: Solution, cfg: dict, prior: str, mparams) -> np.ndarray:
-    """(n,3) ECEF receiver prior per epoch for the height lookup (``perceive_drive`` doc)."""
+def _height_priors(sim, wls: Solution, cfg: dict, prior: str, mparams, heading_rad=None, win=None) -> np.ndarray:
+    """(n,3) ECEF receiver prior per epoch for the height lookup (``perceive_drive`` doc).
+
+    ``heading_rad``: the heading of the 'window' prior's dead reckoning (default the INS
+    yaw ``sim.heading_meas_rad``); ``win``: the window's solution when already computed
+    (:func:`window_fix`; it does not depend on the heading)."""
     n = sim.n_epochs
     out = np.empty((n, 3))
     last_fix = None
@@ -162,16 +241,22 @@ def _height_priors(sim, wls: Solution, cfg: dict, prior: str, mparams) -> np.nda
         out[k] = last_fix if last_fix is not None else sim.origin_ecef_m  # prior: previous fix (Algorithm 2)
     if prior == "wls":
         return out
-    from fgnlos.graph import run_graph
     from fgnlos.nlos.facade_map import dead_reckon, noisy_odometer
 
     from .odometry import dead_reckoned_priors
 
-    win = run_graph(_weighted(sim.ranges, cfg), "fgo_window_huber", cfg.get("graph") or {}, init=wls)
+    win = window_fix(sim, wls, cfg) if win is None else win
     v = noisy_odometer(sim.speed_mps, sim.params.seed, mparams.odo_scale_sigma, mparams.odo_white_sigma_mps,
                        mparams.odo_seed)
-    dr = dead_reckon(sim.epoch_time_s, v, sim.heading_meas_rad)
+    dr = dead_reckon(sim.epoch_time_s, v, sim.heading_meas_rad if heading_rad is None else heading_rad)
     return dead_reckoned_priors(win.pos_ecef_m, win.solved, dr, out)
+
+
+def window_fix(sim, wls: Solution, cfg: dict) -> Solution:
+    """``fgo_window_huber`` on the drive's uncorrected table: the 'window' prior's fixes."""
+    from fgnlos.graph import run_graph
+
+    return run_graph(_weighted(sim.ranges, cfg), "fgo_window_huber", cfg.get("graph") or {}, init=wls)
 
 
 def _perceive_frames(sim, params, priors_ecef_m: np.ndarray, heading_rad: np.ndarray, progress: bool, max_age_s: float = 0.15,
