@@ -298,4 +298,30 @@ def resolve_params(method: str, params: dict | GraphParams | None) -> GraphParam
     base = parse_method(method)
     if isinstance(params, GraphParams):
         return replace(params, mode=base.mode, method=base.method)
-    return params_from_dict(base, params)
+    p = params_from_dict(base, params)
+    if p.gnc:
+        _refuse_robust_under_gnc(p)
+    return p
+
+
+def _refuse_robust_under_gnc(p: GraphParams) -> None:
+    """A ``_gnc`` method with an m-estimator model on a factor kind: refused naming the key.
+
+    GTSAM's GncOptimizer replaces every factor's robust noise model by its
+    Gaussian base when it is built, so such a model would be dropped without
+    a word (the INS ``_gnc`` methods refuse the same, fgnlos.ins.params). A
+    max-mixture keeps its own form (a CustomFactor with unit noise) and is
+    taken.
+    """
+    from fgnlos.error_models import as_m_estimator_model
+
+    kinds = dict.fromkeys([*p.error_models, "doppler", "tdcp"])
+    for kind in kinds:
+        if kind == "pseudorange":
+            continue  # a _gnc method keeps Gaussian pseudoranges (GraphParams.error_model); GNC weighs them
+        em = as_m_estimator_model(p.error_model(kind))
+        if em is None or not em.robust:
+            continue
+        key = f"graph.error_models.{kind}" if kind in p.error_models else f"graph.{kind}_kernel"
+        raise ConfigError(key, f"'{p.method}': GTSAM's GNC replaces every factor's robust model ({em.kernel}) by its Gaussian; "
+                               f"use a Gaussian or max-mixture model here, or a method with a kernel suffix")

@@ -143,3 +143,15 @@ def test_a_max_mixture_puts_exactly_the_injected_outliers_into_its_wide_componen
     np.testing.assert_array_equal(np.flatnonzero(res.row_weight < 0.1), np.sort(rows))
     assert np.all(np.isin(res.row_weight[np.isfinite(res.row_weight)], [1.0, 1.0 / 2500]))
     assert res.sources["pseudorange"].rejected == res.sources["pseudorange"].downweighted == len(rows)
+
+
+@pytest.mark.parametrize("cfg, key", [({"doppler_kernel": "huber"}, "graph.doppler_kernel"),
+                                      ({"error_models": {"doppler": "cauchy"}}, "graph.error_models.doppler"),
+                                      ({"error_models": {"motion": "switchable"}}, "graph.error_models.motion")])
+def test_gnc_refuses_a_robust_model_it_would_drop(cfg, key):
+    # GTSAM's GncOptimizer swaps every robust noise model for its Gaussian base: such a model would be dropped silently
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        resolve_params("fgo_batch_gnc", cfg)
+    resolve_params("fgo_batch_cauchy", cfg)  # an LM batch keeps it
+    mix = {"model": "maxmixture", "weights": [0.9, 0.1], "means": [0.0, 0.0], "sigmas": [1.0, 10.0]}
+    assert isinstance(resolve_params("fgo_batch_gnc", {"error_models": {"doppler": mix}}).error_model("doppler"), MaxMixture)
