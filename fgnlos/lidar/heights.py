@@ -103,7 +103,7 @@ class PointHeightList:
         a = np.array(rows)
         return PointHeightList(a[:, 0], a[:, 1], a[:, 2], path=path, **kw)
 
-    def lookup(self, centre_enu_m, normal_enu, receiver_llh, half_length_m=None) -> np.ndarray:
+    def lookup(self, centre_enu_m, normal_enu, receiver_llh, half_length_m=None, return_depth: bool = False):
         """Height [m] per facade (NaN where no building lies within radius_m).
 
         centre_enu_m, normal_enu : (k,3) facade centres and normals (toward the
@@ -111,10 +111,12 @@ class PointHeightList:
         half_length_m : (k,) half the scanned facade length. When given, a
         facade takes the tallest list building behind it (``skyline``); the
         nearest-probe rule remains for facades with none behind them.
+        return_depth : also return (k,) how far behind the facade's plane the
+        chosen building's point lies [m] (NaN where none), as ``(height, depth)``.
         """
         c = np.asarray(centre_enu_m, float).reshape(-1, 3)
         if len(c) == 0:
-            return np.zeros(0)
+            return (np.zeros(0), np.zeros(0)) if return_depth else np.zeros(0)
         nrm = np.asarray(normal_enu, float).reshape(-1, 3)
         probe = c - self.behind_m * nrm
         xy = self.frame.from_antenna_enu(probe, receiver_llh)
@@ -122,13 +124,31 @@ class PointHeightList:
         ok = np.isfinite(d)
         out = np.full(len(c), np.nan)
         out[ok] = self.height_m[i[ok]]
+        depth = np.full(len(c), np.nan)
+        if return_depth and ok.any():
+            cxy, nxy = self._plane_frame(c, nrm, receiver_llh)
+            depth[ok] = np.einsum("ij,ij->i", self._xy[i[ok]] - cxy[ok], nxy[ok])
         if half_length_m is not None:
-            sky = self.skyline(c, nrm, np.asarray(half_length_m, float).reshape(-1), receiver_llh)
+            sky, sky_depth = self.skyline(c, nrm, np.asarray(half_length_m, float).reshape(-1), receiver_llh,
+                                          return_depth=True)
             out = np.where(np.isfinite(sky), sky, out)
-        return out
+            depth = np.where(np.isfinite(sky), sky_depth, depth)
+        return (out, depth) if return_depth else out
+
+    def _plane_frame(self, c, normal, receiver_llh):
+        """Facade centres and unit normals (pointing behind the facade) in the list frame."""
+        n = np.asarray(normal, float).reshape(-1, 3)[:, :2]
+        n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+        cxy = self.frame.from_antenna_enu(c, receiver_llh)
+        # the normal in the list frame: the antenna ENU and list ENU axes differ by
+        # the meridian convergence (1e-4 rad over km), so one probe 1 m away gives it
+        nxy = self.frame.from_antenna_enu(c - np.c_[n, np.zeros(len(n))], receiver_llh) - cxy
+        nxy /= np.maximum(np.linalg.norm(nxy, axis=1, keepdims=True), 1e-12)
+        return cxy, nxy
 
     def skyline(self, centre_enu_m, normal_enu, half_length_m, receiver_llh,
-                max_depth_m: float = SKYLINE_DEPTH_M, end_margin_m: float = SKYLINE_END_MARGIN_M) -> np.ndarray:
+                max_depth_m: float = SKYLINE_DEPTH_M, end_margin_m: float = SKYLINE_END_MARGIN_M,
+                return_depth: bool = False):
         """Tallest list building behind each facade [m], NaN where none.
 
         A list point is a footprint centre, half a building depth behind the
@@ -137,18 +157,14 @@ class PointHeightList:
         bounds the sky above the facade (the tower's top seen over the
         podium), so the facade takes the tallest point whose position is
         behind its plane by at most ``max_depth_m`` and along it within the
-        scanned extent plus ``end_margin_m``.
+        scanned extent plus ``end_margin_m``. ``return_depth``: also the depth
+        of that point behind the plane [m], as ``(height, depth)``.
         """
         c = np.asarray(centre_enu_m, float).reshape(-1, 3)
-        n = np.asarray(normal_enu, float).reshape(-1, 3)[:, :2]
-        n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-        cxy = self.frame.from_antenna_enu(c, receiver_llh)
-        # the normal in the list frame: the antenna ENU and list ENU axes differ by
-        # the meridian convergence (1e-4 rad over km), so one probe 1 m away gives it
-        nxy = self.frame.from_antenna_enu(c - np.c_[n, np.zeros(len(n))], receiver_llh) - cxy
-        nxy /= np.maximum(np.linalg.norm(nxy, axis=1, keepdims=True), 1e-12)
+        cxy, nxy = self._plane_frame(c, normal_enu, receiver_llh)
         along = np.stack([-nxy[:, 1], nxy[:, 0]], axis=1)
         out = np.full(len(c), np.nan)
+        out_depth = np.full(len(c), np.nan)
         reach = np.hypot(half_length_m + end_margin_m, max_depth_m)
         for k, idx in enumerate(self._tree.query_ball_point(cxy, reach)):
             if not idx:
@@ -158,8 +174,11 @@ class PointHeightList:
             s = rel @ along[k]
             sel = (depth > 0) & (depth <= max_depth_m) & (np.abs(s) <= half_length_m[k] + end_margin_m)
             if sel.any():
-                out[k] = float(self.height_m[np.asarray(idx)[sel]].max())
-        return out
+                hs = self.height_m[np.asarray(idx)[sel]]
+                j = int(np.argmax(hs))
+                out[k] = float(hs[j])
+                out_depth[k] = float(depth[sel][j])
+        return (out, out_depth) if return_depth else out
 
 
 class FootprintHeightList:

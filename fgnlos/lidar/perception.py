@@ -115,6 +115,17 @@ class PerceptionParams:
         reaching past the other's line is never cut back: that is no corner of
         the two (a T-junction, a tower's side wall above a podium); cutting it
         made wls_nc_reflector worse on tuning seed 13 of canyon 2 (15.3 -> 15.8 m).
+    Far tops (``Facades.far_tops_enu_m``, kept by the facade map to give a podium its own top)
+      far_tops True: the highest return of every far_top_cell_m 1 m ground cell
+        between far_top_min_range_m 40 and far_top_max_range_m 100 (horizontal,
+        returns above the sensor's horizontal only) is output with whether its top
+        is seen: seen when that return came from a beam below the top one
+        (elevation below fov_top_deg - fov_margin_deg), so the next beam up passed
+        over the cell; a return of the top beam is a lower bound. Why so far: the
+        top beam (+10.67 deg) reaches 2 + 0.19 r m at horizontal distance r, so a
+        10-25 m podium's top is seen from 40-100 m only, beyond the 80 m the walls
+        are segmented to (max_range_m); 100 m is the HDL-32E's rated range, 40 m
+        the distance below which the top beam stays under 10 m.
     Temporary blockers (``Facades.temporary``)
       blockers True: a cluster that gave no building surface and whose eq. 1 box
         is bus-sized (length blocker_len_m 8-15, width <= blocker_wid_m 3.5,
@@ -161,6 +172,10 @@ class PerceptionParams:
     join_open_fraction: float = 0.2
     join_min_points: int = 10
     corner_gap_m: float = 1.5
+    far_tops: bool = True
+    far_top_min_range_m: float = 40.0
+    far_top_max_range_m: float = 100.0
+    far_top_cell_m: float = 1.0
     blockers: bool = True
     blocker_len_min_m: float = 8.0
     blocker_len_max_m: float = 15.0
@@ -171,7 +186,7 @@ class PerceptionParams:
 
     def __post_init__(self):
         for k, v in asdict(self).items():
-            if k in ("skyline_heights", "blockers"):
+            if k in ("skyline_heights", "blockers", "far_tops"):
                 if not isinstance(v, (bool, np.bool_)):
                     raise ConfigError(f"lidar.params.{k}", f"must be true or false, got {v!r}")
                 continue
@@ -183,6 +198,8 @@ class PerceptionParams:
             raise ConfigError("lidar.min_range_m", "must be below lidar.max_range_m")
         if self.join_open_fraction > 1:
             raise ConfigError("lidar.join_open_fraction", f"must be in (0, 1], got {self.join_open_fraction!r}")
+        if self.far_top_min_range_m >= self.far_top_max_range_m:
+            raise ConfigError("lidar.params.far_top_min_range_m", "must be below lidar.params.far_top_max_range_m")
         if self.blocker_len_min_m >= self.blocker_len_max_m or self.blocker_hei_min_m >= self.blocker_hei_max_m:
             raise ConfigError("lidar.blocker_len_min_m", "the blocker ranges need min < max (blocker_len_*, blocker_hei_*)")
 
@@ -281,14 +298,17 @@ def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: fl
     t6 = time.perf_counter()
     times.transform_s = t6 - t5
     ext_h = np.full(len(kept), np.nan)
+    list_depth = np.full(len(kept), np.nan)
     if height_list is not None and kept:
-        ext_h = _lookup_heights(height_list, geo, llh, p)
+        ext_h, list_depth = _lookup_heights(height_list, geo, llh, p)
     t7 = time.perf_counter()
     times.heights_s = t7 - t6
     _join_walls(geo, xyz, is_ground, p, *_tops(kept, geo, ext_h, p))
-    facades, records = _assemble(kept, cl, geo, ext_h, pose, p, getattr(height_list, "source", "list"))
+    facades, records = _assemble(kept, cl, geo, ext_h, pose, p, getattr(height_list, "source", "list"), list_depth)
     if p.blockers:
         facades = _with_blockers(facades, cl, ground, pose, p, cand, {s.cluster for s in kept})
+    if p.far_tops:
+        facades.far_tops_enu_m = far_tops(points_xyz, pose, p)
     times.transform_s += time.perf_counter() - t7
     return Perception(facades, records, times, cl, ground, segs, [r for _, r in verdict],
                       n_input, n_bad, int(is_ground.sum()))
@@ -303,13 +323,51 @@ def detect_facades(points_xyz, params: PerceptionParams | None = None, heading_r
     return r.facades, r.surfaces, r.times
 
 
-def _lookup_heights(height_list, geo: dict, llh, p: PerceptionParams) -> np.ndarray:
-    """getHeight (Algorithm 2 line 6) per kept segment; lists that can use the
-    scanned extent (``PointHeightList.skyline``) get it when ``skyline_heights``."""
-    if p.skyline_heights and hasattr(height_list, "skyline"):
-        half = 0.5 * np.linalg.norm(geo["right"] - geo["left"], axis=1)
-        return height_list.lookup(geo["centre_enu"], geo["normal_enu"], llh, half_length_m=half)
-    return height_list.lookup(geo["centre_enu"], geo["normal_enu"], llh)
+def _lookup_heights(height_list, geo: dict, llh, p: PerceptionParams):
+    """getHeight (Algorithm 2 line 6) per kept segment: (height [m], depth [m] of the list
+    point behind the facade's plane, NaN where the list gives none or no depth). Lists that
+    can use the scanned extent (``PointHeightList.skyline``) get it when ``skyline_heights``."""
+    if hasattr(height_list, "skyline"):
+        half = 0.5 * np.linalg.norm(geo["right"] - geo["left"], axis=1) if p.skyline_heights else None
+        return height_list.lookup(geo["centre_enu"], geo["normal_enu"], llh, half_length_m=half, return_depth=True)
+    h = height_list.lookup(geo["centre_enu"], geo["normal_enu"], llh)
+    return h, np.full(len(h), np.nan)
+
+
+def far_tops(points_xyz, pose: SensorPose, p: PerceptionParams) -> np.ndarray:
+    """(m,5) far tops of one scan: (east, north, up) of the highest return per ground cell, seen, free_m.
+
+    See ``PerceptionParams`` (far tops). Returns above the sensor's horizontal
+    between far_top_min_range_m and far_top_max_range_m; per far_top_cell_m cell
+    of the antenna ENU plane the highest one, with seen = 1 when it is not a
+    return of the top beam (the beam above it passed over the cell). free_m: the
+    horizontal range from the antenna up to which that beam above travels within
+    far_top_max_range_m (its slant range); 0 where not seen.
+    """
+    a = np.asarray(points_xyz, dtype=float)
+    if a.ndim != 2 or len(a) == 0:
+        return np.zeros((0, 5))
+    z = a[:, 2]
+    r2 = a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1]
+    # horizontal limit: the top beam's slant range r / cos(fov_top) within far_top_max_range_m, so a
+    # column's lower beams never stand alone where the top beam's return is out of range
+    r_max = p.far_top_max_range_m * np.cos(np.radians(p.fov_top_deg))
+    m = (z > 0) & (r2 >= p.far_top_min_range_m ** 2) & (r2 <= r_max * r_max)
+    if not m.any():
+        return np.zeros((0, 5))
+    q = a[m, :3]
+    el_deg = np.degrees(np.arctan2(q[:, 2], np.sqrt(r2[m])))
+    seen = el_deg < p.fov_top_deg - p.fov_margin_deg
+    enu = pose.lidar_to_enu(q)
+    cell = np.floor(enu[:, :2] / p.far_top_cell_m).astype(np.int64)
+    key = cell[:, 0] * 1_000_003 + cell[:, 1]
+    order = np.lexsort((enu[:, 2], key))
+    k_sorted = key[order]
+    last = np.r_[k_sorted[1:] != k_sorted[:-1], True]
+    top = order[last]  # the highest return of each cell
+    el_up = np.radians(np.minimum(el_deg[top] + p.beam_spacing_deg, p.fov_top_deg))
+    free = np.where(seen[top], p.far_top_max_range_m * np.cos(el_up), 0.0)
+    return np.c_[enu[top], seen[top].astype(float), free]
 
 
 def _refine_ends(kept: list[Segment], cl: Clusters, obj: np.ndarray, vox_of_point: np.ndarray,
@@ -390,7 +448,7 @@ def _tops(kept, g, ext_h, p: PerceptionParams):
     return g["bottom"] + height, top_sigma, ~has & reaches
 
 
-def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParams, source: str):
+def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParams, source: str, list_depth=None):
     k = len(kept)
     if k == 0:
         return Facades.empty(), []
@@ -416,6 +474,11 @@ def _assemble(kept, cl: Clusters, g, ext_h, pose: SensorPose, p: PerceptionParam
     r_ends = np.c_[np.linalg.norm(e_e[:, :2], axis=1), np.linalg.norm(f_e[:, :2], axis=1)]
     end_sigma = np.hypot(p.end_sigma_m, r_ends * np.radians(p.yaw_sigma_deg))
     facades = Facades(e_e, f_e, bottom_u, n_e, dist, alpha, truncated, np.arange(k), end_sigma, top_sigma)
+    # the scanned top's up coordinate, and the list point's depth where the list raised the top
+    facades.scanned_top_z_m = 0.5 * (pose.lidar_to_enu(np.c_[g["left"], g["top"]])[:, 2]
+                                     + pose.lidar_to_enu(np.c_[g["right"], g["top"]])[:, 2])
+    depth = np.full(k, np.nan) if list_depth is None else np.asarray(list_depth, float)
+    facades.list_depth_m = np.where(has & (ext_h > scanned_h), depth, np.nan)
     recs = []
     for i, s in enumerate(kept):
         box = oriented_box(cl.points_m[s.idx])  # eq. 1 of the scanned part
@@ -593,7 +656,8 @@ def _with_blockers(fac: Facades, cl: Clusters, ground, pose: SensorPose, p: Perc
     alpha = np.linalg.norm(pose.lidar_to_enu(np.c_[0.5 * (a + b), 0.5 * (g0 + top)]), axis=1)
     kb = len(rows)
     blk = Facades(a_e, b_e, bottom_u, n_e, dist, alpha, np.zeros(kb, bool), np.arange(fac.n, fac.n + kb),
-                  np.full((kb, 2), p.end_sigma_m), _beam_top_sigma_m(g, p), np.ones(kb, bool))
+                  np.full((kb, 2), p.end_sigma_m), _beam_top_sigma_m(g, p), np.ones(kb, bool),
+                  0.5 * (a_e[:, 2] + b_e[:, 2]), np.full(kb, np.nan))
     if fac.n == 0:
         return blk
     return Facades(np.vstack([fac.e_enu_m, blk.e_enu_m]), np.vstack([fac.f_enu_m, blk.f_enu_m]),
@@ -601,4 +665,10 @@ def _with_blockers(fac: Facades, cl: Clusters, ground, pose: SensorPose, p: Perc
                    np.r_[fac.normal_distance_m, blk.normal_distance_m], np.r_[fac.alpha_m, blk.alpha_m],
                    np.r_[fac.truncated, blk.truncated], np.r_[fac.ids, blk.ids],
                    np.vstack([fac.end_sigma_m, blk.end_sigma_m]), np.r_[fac.top_sigma_m, blk.top_sigma_m],
-                   np.r_[fac.temporary_mask, blk.temporary])
+                   np.r_[fac.temporary_mask, blk.temporary], _cat_opt(fac.scanned_top_z_m, blk.scanned_top_z_m, fac.n, kb),
+                   _cat_opt(fac.list_depth_m, blk.list_depth_m, fac.n, kb))
+
+
+def _cat_opt(a, b, na: int, nb: int):
+    """Concatenate two optional (n,) arrays, NaN for a missing one."""
+    return np.r_[np.full(na, np.nan) if a is None else a, np.full(nb, np.nan) if b is None else b]

@@ -34,6 +34,18 @@ class Facades:
     # sees now (a parked or moving double-decker), not a building. It blocks in its own frame,
     # is never kept in the facade map and its top is the scanned one (no height-list extension).
     temporary: np.ndarray | None = None
+    # Where the top came from (perception fills these; None: unknown). ``scanned_top_z_m`` (k,) the
+    # up coordinate of the highest return on the facade (a lower bound of its top); ``list_depth_m``
+    # (k,) how far behind the facade's plane the height-list building that gave its top stands
+    # (its footprint centre) [m], NaN where the top is the scanned one.
+    scanned_top_z_m: np.ndarray | None = None
+    list_depth_m: np.ndarray | None = None
+    # Frame-level, not per facade: the far tops this frame's scan saw (``lidar.perception.far_tops``),
+    # (m,5) rows (east, north, up of the highest return in a ground cell, seen, free_m) in antenna
+    # ENU; seen 1 where the beam above that return passed over the cell (the top is the return), 0
+    # where the top beam itself made it (a lower bound); free_m the horizontal range from the antenna
+    # to which that beam above travels within the sensor's range. The facade map keeps them.
+    far_tops_enu_m: np.ndarray | None = None
 
     def __post_init__(self):
         if self.ids is None:

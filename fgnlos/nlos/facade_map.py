@@ -49,6 +49,23 @@ was seen, and its ends never get a smaller margin than Table 1's theta
 (``remembered_end_deg``). Algorithm 3 turns these into its margins
 (``fgnlos.nlos.detection.facade_margins``).
 
+Podiums (``podium_tops``): a height list gives a podium wall at the street
+line the roof height of the tower set back behind it, so the list-completed
+edge stands 40-150 m too high at the podium's plane and a ray passing over
+the podium is called NLOS. The scan sees the podium's real top from afar
+(``lidar.params.far_tops``: 40-100 m along the street the top beam clears a
+10-25 m podium) before the wall is near enough to be segmented, where the top
+beam cuts it. The map keeps those far tops (``Facades.far_tops_enu_m``, one
+highest return per ground cell, over the horizon) and, for each facade whose
+top the list raised (``Facades.list_depth_m``), reads the cells on its line:
+where tops are seen on it well below the listed top, the facade gets the
+seen top, and the listed top moves onto a set-back edge, parallel, behind it
+by the setback the scan measures (returns above the podium top behind the
+wall), or, unmeasured, by the list point's depth: that point is the
+footprint centre of the building the height belongs to, and its face stands
+in front of its centre, so the edge placed there is never higher on the sky
+than the real face (no satellite it blocks is visible past the real one).
+
 Public API:
   FacadeMapParams, noisy_odometer(speed_mps, seed, ...), dead_reckon(t_s, speed_mps, heading_rad),
   FacadeMap(params).update(t_s, pos_m, facades) -> Facades, map_facades(...) (whole drive)
@@ -64,6 +81,8 @@ from fgnlos.errors import ConfigError
 from fgnlos.lidar.types import Facades
 
 MAP_ID_OFFSET = 100_000  # ids of remembered facades: offset + map slot (frame facades keep their ids)
+SETBACK_ID_OFFSET = 1_000_000  # ids of set-back edges (``podium_tops``): offset + the podium facade's id
+_CELL_M = 1.0  # far-top cells of the map [m] (perception's lidar.params.far_top_cell_m default)
 
 
 @dataclass(frozen=True)
@@ -85,6 +104,22 @@ class FacadeMapParams:
         facade itself (observation-weighted mean plane and tops, union extent,
         merged uncertainty): one wall seen over many frames is one facade whose
         pose averages the frames' yaw errors. Takes precedence over extend_seen.
+    podium_tops : give a podium its seen far top and move the listed top onto a set-back
+        edge (module doc, ``podium_tops``); False: the listed top stays on the wall
+    podium_line_tol_m : a far top is on a facade's line within this of its plane [m]:
+        the plane fit's and the dead reckoning's error (0.1-0.5 m) plus the 1 m cells'
+        half diagonal would be 1.2; 0.75 keeps the returns of a set-back face 1 m behind
+        off the line while a wall's own returns (their exact positions, not cell
+        centres, are kept) stay on it
+    podium_min_cells : at least this many seen tops on the line (and within the facade's
+        extent, 1 m in from each end) before its top is replaced: one cell can be a
+        lamp post or a tree seen in front of the wall; 3 cells span 3 m of wall
+    podium_drop_m : the seen top must lie this far below the listed top [m]; 6 m is
+        2 x the list top's own sigma (``lidar.params.top_sigma_list_m`` 3 m), so a
+        plain building whose list height is right is never cut
+    far_top_sigma_m : std of a top seen from afar [m]: between the highest return and
+        the next beam up lie r (tan(el + 1.33 deg) - tan(el)) = 0.9-2.3 m at 40-100 m,
+        uniform: std 0.3-0.7 m; 0.7 the far end
     remembered_end_deg : the end of a remembered facade (not in this frame) is given
         at least the sigma that, at Algorithm 3's default 2 sigma, is Table 1's
         theta_thres (5 deg) at its distance: that end is not re-measured now, and
@@ -104,14 +139,20 @@ class FacadeMapParams:
     extend_seen: bool = True
     fuse_seen: bool = False
     remembered_end_deg: float = 5.0
+    podium_tops: bool = True
+    podium_line_tol_m: float = 0.75
+    podium_min_cells: int = 3
+    podium_drop_m: float = 6.0
+    far_top_sigma_m: float = 0.7
 
     def __post_init__(self):
         for k in ("horizon_s", "merge_angle_deg", "merge_dist_m", "min_overlap", "max_range_m",
-                  "min_distance_m", "odo_scale_sigma", "odo_white_sigma_mps", "remembered_end_deg"):
+                  "min_distance_m", "odo_scale_sigma", "odo_white_sigma_mps", "remembered_end_deg",
+                  "podium_line_tol_m", "podium_min_cells", "podium_drop_m", "far_top_sigma_m"):
             v = getattr(self, k)
             if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0):
                 raise ConfigError(f"lidar.map.{k}", f"must be a finite number >= 0, got {v!r}")
-        for k in ("extend_seen", "fuse_seen"):
+        for k in ("extend_seen", "fuse_seen", "podium_tops"):
             if not isinstance(getattr(self, k), (bool, np.bool_)):
                 raise ConfigError(f"lidar.map.{k}", f"must be true or false, got {getattr(self, k)!r}")
         if self.min_overlap > 1:
@@ -161,6 +202,14 @@ class FacadeMap:
         # uncertainty (``Facades.end_sigma_m`` / ``top_sigma_m``; NaN when the frame had none) and
         # the DR position at which each facade was last seen (dead-reckoning drift since then)
         self.end_sig, self.top_sig, self.seen_xy = z2.copy(), z.copy(), z2.copy()
+        # where each map facade's top came from (``Facades.list_depth_m``, ``scanned_top_z_m``; NaN unknown)
+        self.list_depth, self.scan_top = z.copy(), z.copy()
+        # far tops (``Facades.far_tops_enu_m``): per DR-frame cell key, the highest return's
+        # position (DR frame), up coordinate, seen flag, and when it was last observed
+        self.top_key = np.zeros(0, np.int64)
+        self.top_xy, self.top_z, self.top_seen, self.top_s = z2.copy(), z.copy(), np.zeros(0, bool), z.copy()
+        # and, for the highest return, where the antenna was (DR frame) and the beam above's free range
+        self.top_obs, self.top_free = z2.copy(), z.copy()
 
     @property
     def n(self) -> int:
@@ -188,6 +237,8 @@ class FacadeMap:
                 pairs.append((i, j))
         out_idx = np.flatnonzero(~seen)  # remembered, not in this frame (computed before appending)
         self._append(facades, np.asarray(new_rows, int), pos, t_s)
+        if self.p.podium_tops:
+            self._add_tops(facades.far_tops_enu_m, pos, t_s)
         if self.p.fuse_seen and pairs:
             # a wall seen again is output as the map's merged facade (the observation-weighted
             # mean of its planes and tops over the horizon, the union extent): the frame's own
@@ -200,7 +251,40 @@ class FacadeMap:
             frame = _concat(_take(facades, rest), fused)
         else:
             frame = self._extend(facades, pairs, pos) if self.p.extend_seen and pairs else facades
-        return _concat(frame, self._facades_at(pos, out_idx))
+        out = _concat(frame, self._facades_at(pos, out_idx))
+        if self.p.podium_tops and len(self.top_z):
+            tops = np.c_[self.top_xy - pos, self.top_z, self.top_seen, self.top_free, self.top_obs - pos]
+            out = podium_tops(out, tops, self.p)
+        return out
+
+    def _add_tops(self, tops, pos, t_s: float):
+        """Keep the frame's far tops (antenna ENU at ``pos``) in the DR frame: per cell the
+        highest return over the horizon and its seen flag; forget cells older than the horizon."""
+        keep = self.top_s >= t_s - self.p.horizon_s
+        key, xy, z, sn, ts = self.top_key[keep], self.top_xy[keep], self.top_z[keep], self.top_seen[keep], self.top_s[keep]
+        obs, free = self.top_obs[keep], self.top_free[keep]
+        if tops is not None and len(tops):
+            t = np.asarray(tops, float)
+            txy = t[:, :2] + pos
+            c = np.floor(txy / _CELL_M).astype(np.int64)
+            key = np.r_[key, c[:, 0] * 1_000_003 + c[:, 1]]
+            xy = np.vstack([xy, txy])
+            z = np.r_[z, t[:, 2]]
+            sn = np.r_[sn, t[:, 3] > 0.5]
+            ts = np.r_[ts, np.full(len(t), float(t_s))]
+            obs = np.vstack([obs, np.broadcast_to(pos, (len(t), 2))])
+            free = np.r_[free, t[:, 4] if t.shape[1] > 4 else np.zeros(len(t))]
+            order = np.lexsort((z, key))
+            ks = key[order]
+            last = np.r_[ks[1:] != ks[:-1], True]
+            top = order[last]  # the highest return of each cell
+            # a cell is as recent as its newest observation
+            grp = np.cumsum(np.r_[True, ks[1:] != ks[:-1]]) - 1
+            newest = np.zeros(int(grp[-1]) + 1)
+            np.maximum.at(newest, grp, ts[order])
+            key, xy, z, sn, ts, obs, free = key[top], xy[top], z[top], sn[top], newest, obs[top], free[top]
+        self.top_key, self.top_xy, self.top_z, self.top_seen, self.top_s = key, xy, z, sn, ts
+        self.top_obs, self.top_free = obs, free
 
     # ----- internals ------------------------------------------------------------------
     def _extend(self, fac: Facades, pairs, pos) -> Facades:
@@ -226,11 +310,11 @@ class FacadeMap:
             e0 = e[i, :2].copy()
             e[i, :2], f[i, :2] = e0 + lo * u, e0 + hi * u
         return Facades(e, f, fac.bottom_z_m, fac.normal_enu, fac.normal_distance_m, fac.alpha_m, fac.truncated,
-                       fac.ids, *_out_sigmas(es, ts), fac.temporary)
+                       fac.ids, *_out_sigmas(es, ts), fac.temporary, fac.scanned_top_z_m, fac.list_depth_m)
 
     def _select(self, m):
         for name in ("e_xy", "f_xy", "normal", "e_z", "f_z", "bottom_z", "centre_z2", "n_obs", "last_s", "truncated",
-                     "end_sig", "top_sig", "seen_xy"):
+                     "end_sig", "top_sig", "seen_xy", "list_depth", "scan_top"):
             setattr(self, name, getattr(self, name)[m])
 
     def _match(self, fac: Facades, i: int, pos) -> int:
@@ -298,6 +382,10 @@ class FacadeMap:
         self.n_obs[j] = w
         self.last_s[j] = t_s
         self.truncated[j] = bool(fac.truncated[i])
+        ld, st = _origins(fac)
+        if np.isfinite(ld[i]):
+            self.list_depth[j] = ld[i]
+        self.scan_top[j] = np.fmax(self.scan_top[j], st[i])
 
     def _append(self, fac: Facades, rows, pos, t_s: float):
         if len(rows) == 0:
@@ -317,6 +405,9 @@ class FacadeMap:
         self.end_sig = np.vstack([self.end_sig, es[rows]])
         self.top_sig = np.r_[self.top_sig, ts[rows]]
         self.seen_xy = np.vstack([self.seen_xy, np.broadcast_to(pos, (len(rows), 2))])
+        ld, st = _origins(fac)
+        self.list_depth = np.r_[self.list_depth, ld[rows]]
+        self.scan_top = np.r_[self.scan_top, st[rows]]
 
     def _facades_at(self, pos, idx, keep_all: bool = False) -> Facades:
         """Map facades ``idx`` in the antenna ENU frame at DR position ``pos``, range-filtered
@@ -352,7 +443,8 @@ class FacadeMap:
             r_end = np.c_[np.linalg.norm(e, axis=1), np.linalg.norm(f, axis=1)]
             es = np.fmax(es, r_end * np.tan(np.radians(self.p.remembered_end_deg)) / 2.0)
         return Facades(e3, f3, self.bottom_z[idx].copy(), np.c_[n, np.zeros(len(n))], dist, alpha, self.truncated[idx].copy(),
-                       MAP_ID_OFFSET + idx, *_out_sigmas(es, self.top_sig[idx].copy()))
+                       MAP_ID_OFFSET + idx, *_out_sigmas(es, self.top_sig[idx].copy()), None,
+                       self.scan_top[idx].copy(), self.list_depth[idx].copy())
 
     def _drift_m(self, idx, pos):
         """Dead-reckoning error [m] accumulated since facade(s) ``idx`` were last seen: the
@@ -374,8 +466,17 @@ def _take(fac: Facades, rows) -> Facades:
     rows = np.asarray(rows, int)
     sig = (None, None) if not fac.has_sigma else (np.asarray(fac.end_sigma_m)[rows], np.asarray(fac.top_sigma_m)[rows])
     tmp = None if fac.temporary is None else fac.temporary_mask[rows]
+    ld, st = _origins(fac)
     return Facades(fac.e_enu_m[rows], fac.f_enu_m[rows], fac.bottom_z_m[rows], fac.normal_enu[rows],
-                   fac.normal_distance_m[rows], fac.alpha_m[rows], fac.truncated[rows], np.asarray(fac.ids)[rows], *sig, tmp)
+                   fac.normal_distance_m[rows], fac.alpha_m[rows], fac.truncated[rows], np.asarray(fac.ids)[rows], *sig, tmp,
+                   st[rows], ld[rows])
+
+
+def _origins(fac: Facades):
+    """(list_depth_m (k,), scanned_top_z_m (k,)) of a frame's facades, NaN where it carries none."""
+    ld = np.full(fac.n, np.nan) if fac.list_depth_m is None else np.asarray(fac.list_depth_m, float).reshape(fac.n)
+    st = np.full(fac.n, np.nan) if fac.scanned_top_z_m is None else np.asarray(fac.scanned_top_z_m, float).reshape(fac.n)
+    return ld, st
 
 
 def _sigmas(fac: Facades):
@@ -418,10 +519,130 @@ def _concat(a: Facades, b: Facades) -> Facades:
     if a.has_sigma and b.has_sigma:
         sig = (np.vstack([a.end_sigma_m, b.end_sigma_m]), np.r_[a.top_sigma_m, b.top_sigma_m])
     tmp = None if a.temporary is None and b.temporary is None else np.r_[a.temporary_mask, b.temporary_mask]
+    (lda, sta), (ldb, stb) = _origins(a), _origins(b)
     return Facades(np.vstack([a.e_enu_m, b.e_enu_m]), np.vstack([a.f_enu_m, b.f_enu_m]),
                    np.r_[a.bottom_z_m, b.bottom_z_m], np.vstack([a.normal_enu, b.normal_enu]),
                    np.r_[a.normal_distance_m, b.normal_distance_m], np.r_[a.alpha_m, b.alpha_m],
-                   np.r_[a.truncated, b.truncated], np.r_[a.ids, b.ids], *sig, tmp)
+                   np.r_[a.truncated, b.truncated], np.r_[a.ids, b.ids], *sig, tmp, np.r_[sta, stb], np.r_[lda, ldb])
+
+
+def _free_depth(tops, e_xy, u, n, length: float) -> float:
+    """Depth behind a wall [m] up to which the scan saw no set-back face over it.
+
+    Each seen top's beam above passed over the wall at that cell and returned
+    nothing (no return behind, else the setback is measured) up to its free
+    range: from the cell on it runs behind the wall at the angle gamma between
+    its ray and the wall, so over the wall's extent no face rises before depth
+    (free - r1) sin(gamma), r1 the cell's range, the run cut where the ray
+    leaves the extent. The largest over the seen tops (the tower is one face
+    over the extent).
+    """
+    if len(tops) == 0 or tops.shape[1] < 7:
+        return 0.0
+    ray = tops[:, :2] - tops[:, 5:7]  # observer -> cell
+    r1 = np.linalg.norm(ray, axis=1)
+    w = ray / np.maximum(r1, 1e-9)[:, None]
+    cos_g = w @ u
+    sin_g = np.abs(w @ n)
+    s = (tops[:, :2] - e_xy) @ u
+    to_end = np.where(cos_g > 0, length - s, s)  # along the wall to the end the ray runs toward
+    run = np.minimum(np.maximum(tops[:, 4] - r1, 0.0), to_end / np.maximum(np.abs(cos_g), 1e-9))
+    return float(np.max(run * sin_g))
+
+
+def podium_tops(fac: Facades, tops, p: FacadeMapParams) -> Facades:
+    """Facades with podiums given their seen far tops, followed by the set-back edges (module doc).
+
+    ``tops`` (m,7): far tops (east, north, up, seen, free_m, observer east, north)
+    in the same antenna ENU frame as ``fac`` (``Facades.far_tops_enu_m`` with the
+    antenna position of the frame that saw each one). A facade is a podium when its top came from the height list
+    (``list_depth_m`` finite, top above its scanned one), at least
+    ``podium_min_cells`` seen tops lie on its line within its extent (1 m in from
+    each end), none of the tops there is a cut return above the highest seen one
+    (the wall would rise there), and that seen top is at least ``podium_drop_m``
+    below the listed top. Its top becomes max(seen, scanned) with sigma
+    ``far_top_sigma_m``; the listed top moves onto a parallel edge behind it, at
+    the setback the tops measure (the 10th percentile depth of the returns higher
+    than the podium top + 1 m behind the wall and within its extent, when there
+    are ``podium_min_cells`` of them), else at the depth the scan saw free
+    (``_free_depth``), at most the list point's depth. The edge's
+    face spans from the podium top to the listed top, with the podium's ends and
+    their sigmas.
+    """
+    if fac.n == 0 or fac.list_depth_m is None or tops is None or len(tops) == 0:
+        return fac
+    ld, st = _origins(fac)
+    cand = np.flatnonzero(np.isfinite(ld) & ~fac.temporary_mask)
+    if len(cand) == 0:
+        return fac
+    t = np.asarray(tops, float)
+    e_all = np.asarray(fac.e_enu_m, float).copy()
+    f_all = np.asarray(fac.f_enu_m, float).copy()
+    top_sig = None if fac.top_sigma_m is None else np.asarray(fac.top_sigma_m, float).copy()
+    rows = []
+    for i in cand:
+        e, f = e_all[i], f_all[i]
+        d = f[:2] - e[:2]
+        length = float(np.linalg.norm(d))
+        if length < 2.0 + 1e-6:
+            continue
+        u = d / length
+        n = np.asarray(fac.normal_enu[i, :2], float)
+        n = n / max(float(np.linalg.norm(n)), 1e-12)
+        rel = t[:, :2] - e[:2]
+        s = rel @ u
+        inside = (s >= 1.0) & (s <= length - 1.0)
+        if not inside.any():
+            continue
+        o = rel @ n  # > 0 toward the antenna, < 0 behind the wall
+        on_line = inside & (np.abs(o) <= p.podium_line_tol_m)
+        seen = on_line & (t[:, 3] > 0.5)
+        if np.count_nonzero(seen) < p.podium_min_cells:
+            continue
+        listed = 0.5 * (e[2] + f[2])
+        seen_top = float(t[seen, 2].max())
+        if np.any(t[on_line & ~seen, 2] > seen_top + 1.0):
+            continue  # a cut return above: the wall rises higher somewhere along it
+        if seen_top > listed - p.podium_drop_m:
+            continue
+        new_top = float(np.fmax(seen_top, st[i])) if np.isfinite(st[i]) else seen_top
+        behind = inside & (o < -p.podium_line_tol_m) & (-o <= ld[i] + p.podium_line_tol_m) & (t[:, 2] > new_top + 1.0)
+        if np.count_nonzero(behind) >= p.podium_min_cells:
+            setback = float(np.percentile(-o[behind], 10))
+        else:
+            setback = min(_free_depth(t[seen], e[:2], u, n, length), float(ld[i]))
+        e_all[i, 2] = f_all[i, 2] = new_top
+        if top_sig is not None:
+            top_sig[i] = p.far_top_sigma_m
+        rows.append((i, setback, listed, new_top))
+    if not rows:
+        return fac
+    idx = np.array([r[0] for r in rows])
+    back = np.array([r[1] for r in rows])
+    listed = np.array([r[2] for r in rows])
+    base = np.array([r[3] for r in rows])
+    n3 = np.asarray(fac.normal_enu, float)[idx].copy()
+    n3[:, 2] = 0.0
+    n3 /= np.maximum(np.linalg.norm(n3, axis=1, keepdims=True), 1e-12)
+    e_t = e_all[idx] - back[:, None] * n3
+    f_t = f_all[idx] - back[:, None] * n3
+    e_t[:, 2] = f_t[:, 2] = listed
+    centre = 0.5 * (e_t + f_t)
+    centre[:, 2] = 0.5 * (base + listed)
+    sig = (None, None)
+    if fac.has_sigma:
+        sig = (np.asarray(fac.end_sigma_m, float)[idx].copy(), np.asarray(fac.top_sigma_m, float)[idx].copy())
+    k = len(idx)
+    setback_edges = Facades(e_t, f_t, base, n3, np.asarray(fac.normal_distance_m, float)[idx] + back,
+                            np.linalg.norm(centre, axis=1), np.zeros(k, bool), SETBACK_ID_OFFSET + np.asarray(fac.ids)[idx],
+                            *sig, np.zeros(k, bool), np.full(k, np.nan), np.full(k, np.nan))
+    ld_out = ld.copy()
+    ld_out[idx] = np.nan  # resolved: the list height now stands on its own edge
+    st_out = st.copy()
+    sig0 = (None, None) if not fac.has_sigma else (fac.end_sigma_m, top_sig)
+    podiums = Facades(e_all, f_all, fac.bottom_z_m, fac.normal_enu, fac.normal_distance_m, fac.alpha_m, fac.truncated,
+                      fac.ids, *sig0, fac.temporary, st_out, ld_out)
+    return _concat(podiums, setback_edges)
 
 
 def map_facades(frames: list, t_s, speed_mps, heading_rad, params: FacadeMapParams, seed: int) -> list:
