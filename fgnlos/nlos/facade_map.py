@@ -155,6 +155,8 @@ class FacadeMapParams:
         for k in ("extend_seen", "fuse_seen", "podium_tops"):
             if not isinstance(getattr(self, k), (bool, np.bool_)):
                 raise ConfigError(f"lidar.map.{k}", f"must be true or false, got {getattr(self, k)!r}")
+        if self.podium_min_cells < 1:
+            raise ConfigError("lidar.map.podium_min_cells", f"must be >= 1, got {self.podium_min_cells!r}")
         if self.min_overlap > 1:
             raise ConfigError("lidar.map.min_overlap", f"must be in [0, 1], got {self.min_overlap!r}")
 
@@ -610,7 +612,10 @@ def podium_tops(fac: Facades, tops, p: FacadeMapParams) -> Facades:
         if np.count_nonzero(behind) >= p.podium_min_cells:
             setback = float(np.percentile(-o[behind], 10))
         else:
+            # no face seen: as deep as the scan saw free, never past a return seen behind or the list point
             setback = min(_free_depth(t[seen], e[:2], u, n, length), float(ld[i]))
+            if np.count_nonzero(behind):
+                setback = min(setback, float((-o[behind]).min()))
         e_all[i, 2] = f_all[i, 2] = new_top
         if top_sig is not None:
             top_sig[i] = p.far_top_sigma_m

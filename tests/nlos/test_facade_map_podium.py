@@ -68,3 +68,17 @@ def test_walls_that_are_not_podiums_keep_the_list_top():
     # a top not from the list (NaN depth), or the rule switched off
     assert podium_tops(_wall(78.0, list_depth=np.nan), seen, p).n == 1
     assert podium_tops(_wall(78.0), seen, FacadeMapParams(podium_tops=True, podium_min_cells=50)).n == 1
+
+
+def test_bad_settings_name_their_key():
+    import pytest
+
+    from fgnlos.errors import ConfigError
+    from fgnlos.lidar.perception import PerceptionParams
+
+    with pytest.raises(ConfigError, match="podium_min_cells"):
+        FacadeMapParams(podium_min_cells=0)
+    with pytest.raises(ConfigError, match="podium_tops"):
+        FacadeMapParams(podium_tops="yes")
+    with pytest.raises(ConfigError, match="far_top_min_range_m"):
+        PerceptionParams(far_top_min_range_m=120.0)
