@@ -365,9 +365,19 @@ def far_tops(points_xyz, pose: SensorPose, p: PerceptionParams) -> np.ndarray:
     k_sorted = key[order]
     last = np.r_[k_sorted[1:] != k_sorted[:-1], True]
     top = order[last]  # the highest return of each cell
+    # seen only where no top-beam return lies in the cell or its 8 neighbours: range noise at a
+    # grazing view spreads one column's returns along the wall (2 cm / sin 6 deg = 0.2 m), so its
+    # top-beam return may land in the next cell while its lower beams stay in this one
+    cut = ~seen
+    if cut.any():
+        cc = np.unique(cell[cut], axis=0)
+        near = np.concatenate([(cc[:, 0] + dx) * 1_000_003 + (cc[:, 1] + dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)])
+        seen_top = seen[top] & ~np.isin(key[top], near)
+    else:
+        seen_top = seen[top]
     el_up = np.radians(np.minimum(el_deg[top] + p.beam_spacing_deg, p.fov_top_deg))
-    free = np.where(seen[top], p.far_top_max_range_m * np.cos(el_up), 0.0)
-    return np.c_[enu[top], seen[top].astype(float), free]
+    free = np.where(seen_top, p.far_top_max_range_m * np.cos(el_up), 0.0)
+    return np.c_[enu[top], seen_top.astype(float), free]
 
 
 def _refine_ends(kept: list[Segment], cl: Clusters, obj: np.ndarray, vox_of_point: np.ndarray,

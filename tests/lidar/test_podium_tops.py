@@ -28,7 +28,10 @@ def _boxes(shift_x: float):
     pod = Box(cx, FACE_Y + DEPTH / 2, -SENSOR_H, X1 - X0, DEPTH, PODIUM_TOP)
     tw = Box(cx, FACE_Y + SETBACK + (DEPTH - SETBACK) / 2, -SENSOR_H + PODIUM_TOP, X1 - X0, DEPTH - SETBACK,
              TOWER_TOP - PODIUM_TOP)
-    return [pod, tw]
+    # across the street and farther along, a plain 90 m building: the top beam cuts it everywhere,
+    # out to where its slant range passes the sensor's 100 m
+    plain = Box(37.5 - shift_x, -FACE_Y - 10.0, -SENSOR_H, 45.0, 20.0, 90.0)
+    return [pod, tw, plain]
 
 
 @pytest.fixture(scope="module")
@@ -56,8 +59,15 @@ def test_far_frame_sees_the_podium_top_and_the_tower_face(frames):
     # ENU up is relative to the sensor (the antenna here): the podium top is PODIUM_TOP - SENSOR_H
     assert on_podium.sum() >= 3
     assert abs(t[on_podium, 2].max() - (PODIUM_TOP - SENSOR_H)) < 0.5
-    tower = np.abs(east + FACE_Y + SETBACK) < 0.5
+    north = t[:, 1]  # heading 0: along the street
+    inside = (north > X0 - frames["far_x"] + 1.0) & (north < X1 - frames["far_x"] - 1.0)
+    tower = (np.abs(east + FACE_Y + SETBACK) < 0.5) & inside  # the end faces at X0, X1 excluded
     assert tower.sum() >= 3 and t[tower, 2].min() > PODIUM_TOP - SENSOR_H
+    # the plain building's top is never seen: the top beam cuts it; where that beam's return is
+    # beyond the 100 m range its column is dropped, not taken as seen from the beams below
+    tall = np.abs(east - FACE_Y) < 0.5
+    assert tall.sum() >= 10 and not t[tall, 3].any()
+    assert np.hypot(t[tall, 0], t[tall, 1]).max() > 90.0
 
 
 def test_map_gives_the_podium_its_top_and_the_tower_edge_its_setback(frames):
