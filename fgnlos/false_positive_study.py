@@ -17,6 +17,12 @@ what was wrong:
 * ``inside``: P lies on a true wall below its top, yet the truth row is LOS
   (the ray passes the wall's plane there only because our plane is off).
 
+Each false positive is also counted by where its blocking facade's top came
+from (``ORIGINS``): ``scan`` (the scanned top), ``list`` (raised by the height
+list on the wall itself), ``podium`` (a podium given its far top by the facade
+map, ``nlos.facade_map.podium_tops``), ``setback`` (the set-back edge carrying
+the listed top).
+
 Run ``python -m fgnlos.false_positive_study --canyons canyon1,canyon2 --seeds 11,12``
 for the per-drive counts (the presets' LiDAR-only chain, ``wls_nc``'s detection).
 """
@@ -31,6 +37,21 @@ from fgnlos.frames import az_el_to_enu
 from fgnlos.lidar.types import Facades
 
 CAUSES = ("top", "end", "no_wall", "inside")
+ORIGINS = ("scan", "list", "podium", "setback")
+
+
+def top_origin(fac: Facades, j: int) -> str:
+    """Where facade ``j``'s top came from (module doc, ``ORIGINS``)."""
+    from fgnlos.nlos.facade_map import SETBACK_ID_OFFSET
+
+    ids = np.asarray(fac.ids)
+    if ids[j] >= SETBACK_ID_OFFSET:
+        return "setback"
+    if np.any(ids == SETBACK_ID_OFFSET + ids[j]):
+        return "podium"
+    if fac.list_depth_m is not None and np.isfinite(fac.list_depth_m[j]):
+        return "list"
+    return "scan"
 
 
 def false_positive_cause(az_rad: float, el_rad: float, blocking: Facades, j: int, truth: Facades,
@@ -83,17 +104,19 @@ def drive_false_positives(canyon: str, seed: int, sets=()) -> dict:
     flag = a.table.nlos.flag & u
     fp = np.flatnonzero(flag & ~truth_nlos)
     out = {c: 0 for c in CAUSES}
+    origin = {c: 0 for c in ORIGINS}
     excess = {c: [] for c in CAUSES}
     for row in fp:
         k = int(table.epoch_idx[row])
         c, x = false_positive_cause(table.azim_rad[row], table.elev_rad[row], facades[k], int(a.blocking_facade[row]),
                                     sim.truth_facades(k))
         out[c] += 1
+        origin[top_origin(facades[k], int(a.blocking_facade[row]))] += 1
         if np.isfinite(x):
             excess[c].append(x)
     tp = int(np.sum(flag & truth_nlos))
     return {"canyon": canyon, "seed": seed, "tp": tp, "fp": len(fp), "precision": tp / max(tp + len(fp), 1),
-            "causes": out, "median_excess_m": {c: float(np.median(v)) for c, v in excess.items() if v}}
+            "causes": out, "origins": origin, "median_excess_m": {c: float(np.median(v)) for c, v in excess.items() if v}}
 
 
 def main(argv=None) -> int:
@@ -103,13 +126,14 @@ def main(argv=None) -> int:
     ap.add_argument("--set", action="append", default=[], help="config override (key=value)")
     a = ap.parse_args(argv)
     print(f"{'canyon':<9}{'seed':>5}{'tp':>6}{'fp':>5}{'prec':>8}" + "".join(f"{c:>9}" for c in CAUSES)
-          + "   median excess [m]")
+          + " |" + "".join(f"{c:>8}" for c in ORIGINS) + "   median excess [m]")
     for canyon in a.canyons.split(","):
         for seed in (int(s) for s in a.seeds.split(",")):
             r = drive_false_positives(canyon, seed, a.set)
             ex = ", ".join(f"{c} {v:.1f}" for c, v in r["median_excess_m"].items())
             print(f"{canyon:<9}{seed:>5}{r['tp']:>6}{r['fp']:>5}{r['precision']:>8.4f}"
-                  + "".join(f"{r['causes'][c]:>9}" for c in CAUSES) + f"   {ex}")
+                  + "".join(f"{r['causes'][c]:>9}" for c in CAUSES) + " |"
+                  + "".join(f"{r['origins'][c]:>8}" for c in ORIGINS) + f"   {ex}")
     return 0
 
 

@@ -82,3 +82,13 @@ def test_bad_settings_name_their_key():
         FacadeMapParams(podium_tops="yes")
     with pytest.raises(ConfigError, match="far_top_min_range_m"):
         PerceptionParams(far_top_min_range_m=120.0)
+
+
+def test_false_positive_study_names_where_a_top_came_from():
+    from fgnlos.false_positive_study import top_origin
+
+    tops = np.vstack([_tops(-D - 0.1, np.arange(15.0, 45.0, 3.0), 10.0, True, 95.0)])
+    out = podium_tops(_wall(78.0), tops, FacadeMapParams())
+    assert [top_origin(out, j) for j in range(out.n)] == ["podium", "setback"]
+    assert top_origin(_wall(78.0), 0) == "list"
+    assert top_origin(_wall(78.0, list_depth=np.nan), 0) == "scan"
