@@ -344,19 +344,21 @@ def far_tops(points_xyz, pose: SensorPose, p: PerceptionParams) -> np.ndarray:
     horizontal range from the antenna up to which that beam above travels within
     far_top_max_range_m (its slant range); 0 where not seen.
     """
-    a = np.asarray(points_xyz, dtype=float)
+    a = np.asarray(points_xyz)  # float32 scans stay float32 until the few far returns are taken
     if a.ndim != 2 or len(a) == 0:
         return np.zeros((0, 5))
-    z = a[:, 2]
-    r2 = a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1]
+    x, y, z = a[:, 0], a[:, 1], a[:, 2]
+    r2 = x * x + y * y
     # horizontal limit: the top beam's slant range r / cos(fov_top) within far_top_max_range_m, so a
-    # column's lower beams never stand alone where the top beam's return is out of range
+    # column's lower beams never stand alone where the top beam's return is out of range; only
+    # returns above the sensor's horizontal (the rest never shows a far top)
     r_max = p.far_top_max_range_m * np.cos(np.radians(p.fov_top_deg))
-    m = (z > 0) & (r2 >= p.far_top_min_range_m ** 2) & (r2 <= r_max * r_max)
-    if not m.any():
+    idx = np.flatnonzero((z > 0) & (r2 >= p.far_top_min_range_m ** 2) & (r2 <= r_max * r_max))
+    if len(idx) == 0:
         return np.zeros((0, 5))
-    q = a[m, :3]
-    el_deg = np.degrees(np.arctan2(q[:, 2], np.sqrt(r2[m])))
+    q = a[idx, :3].astype(float)
+    r2 = r2[idx].astype(float)
+    el_deg = np.degrees(np.arctan2(q[:, 2], np.sqrt(r2)))
     seen = el_deg < p.fov_top_deg - p.fov_margin_deg
     enu = pose.lidar_to_enu(q)
     cell = np.floor(enu[:, :2] / p.far_top_cell_m).astype(np.int64)
