@@ -558,7 +558,7 @@ def podium_tops(fac: Facades, tops, p: FacadeMapParams) -> Facades:
     ``tops`` (m,7): far tops (east, north, up, seen, free_m, observer east, north)
     in the same antenna ENU frame as ``fac`` (``Facades.far_tops_enu_m`` with the
     antenna position of the frame that saw each one). A facade is a podium when its top came from the height list
-    (``list_depth_m`` finite, top above its scanned one), at least
+    (``list_depth_m`` finite and behind its plane, top above its scanned one), at least
     ``podium_min_cells`` seen tops lie on its line within its extent (1 m in from
     each end), none of the tops there is a cut return above the highest seen one
     (the wall would rise there), and that seen top is at least ``podium_drop_m``
@@ -574,7 +574,9 @@ def podium_tops(fac: Facades, tops, p: FacadeMapParams) -> Facades:
     if fac.n == 0 or fac.list_depth_m is None or tops is None or len(tops) == 0:
         return fac
     ld, st = _origins(fac)
-    cand = np.flatnonzero(np.isfinite(ld) & ~fac.temporary_mask)
+    # a list point in front of the wall's plane (the nearest-probe rule can pick one) is no building
+    # standing behind it: its height is the wall's own or a neighbour's, not a set-back tower's
+    cand = np.flatnonzero(np.isfinite(ld) & (ld > p.podium_line_tol_m) & ~fac.temporary_mask)
     if len(cand) == 0:
         return fac
     t = np.asarray(tops, float)

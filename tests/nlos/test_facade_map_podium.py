@@ -92,3 +92,9 @@ def test_false_positive_study_names_where_a_top_came_from():
     assert [top_origin(out, j) for j in range(out.n)] == ["podium", "setback"]
     assert top_origin(_wall(78.0), 0) == "list"
     assert top_origin(_wall(78.0, list_depth=np.nan), 0) == "scan"
+
+
+def test_list_point_in_front_of_the_wall_is_no_set_back_tower():
+    seen = _tops(-D, np.arange(15.0, 45.0, 3.0), 10.0, True, 95.0)
+    out = podium_tops(_wall(78.0, list_depth=-6.0), seen, FacadeMapParams())
+    assert out.n == 1 and out.e_enu_m[0, 2] == 78.0
