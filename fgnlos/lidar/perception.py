@@ -115,7 +115,8 @@ class PerceptionParams:
         reaching past the other's line is never cut back: that is no corner of
         the two (a T-junction, a tower's side wall above a podium); cutting it
         made wls_nc_reflector worse on tuning seed 13 of canyon 2 (15.3 -> 15.8 m).
-    Far tops (``Facades.far_tops_enu_m``, kept by the facade map to give a podium its own top)
+    Far tops (``Facades.far_tops_enu_m``, kept by the facade map to give a podium its own top
+    when ``lidar.map.podium_tops`` is on; 0.9 ms on a 70k-point frame)
       far_tops True: the highest return of every far_top_cell_m 1 m ground cell
         between far_top_min_range_m 40 and far_top_max_range_m 100 (horizontal,
         returns above the sensor's horizontal only) is output with whether its top

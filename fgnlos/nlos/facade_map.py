@@ -105,7 +105,20 @@ class FacadeMapParams:
         merged uncertainty): one wall seen over many frames is one facade whose
         pose averages the frames' yaw errors. Takes precedence over extend_seen.
     podium_tops : give a podium its seen far top and move the listed top onto a set-back
-        edge (module doc, ``podium_tops``); False: the listed top stays on the wall
+        edge (module doc, ``podium_tops``); False (default): the listed top stays on the
+        wall (the paper's Algorithm 2). Off by default because, measured on tuning seeds
+        11-20 (LiDAR only, ``python -m fgnlos.map_study --lidar --sources lidar --seeds
+        11,...,20 [--set lidar.map.podium_tops=true]``), it raises precision (mean canyon1
+        0.986 -> 0.990, every seed up or equal; canyon2 0.994 -> 0.995) but lowers
+        recall_over_2m (canyon1 0.883 -> 0.874, canyon2 0.854 -> 0.846): the podiums'
+        tops are right (median error -0.07 m against the city, canyon2 seed 12) but the
+        tower face over them is never seen from the street (the beams clearing a podium
+        reach its plane beyond 100 m), so its edge stands where the scan saw free space,
+        in front of the real face (median 8 m), and its ends get Algorithm 3's margins; the
+        list height on the podium had also flagged rows that walls the scan never saw
+        (across the street, a tower's side) truly block, 14 of the 24 lost on canyon2
+        seed 13. wls_nc_reflector / wls 0.66 -> 0.64 (canyon1), 0.82 -> 0.83 (canyon2);
+        fgo_window_nc_reflector_huber / fgo_window_huber 0.51 -> 0.50, 0.52 -> 0.50
     podium_line_tol_m : a far top is on a facade's line within this of its plane [m]:
         the plane fit's and the dead reckoning's error (0.1-0.5 m) plus the 1 m cells'
         half diagonal would be 1.2; 0.75 keeps the returns of a set-back face 1 m behind
@@ -139,7 +152,7 @@ class FacadeMapParams:
     extend_seen: bool = True
     fuse_seen: bool = False
     remembered_end_deg: float = 5.0
-    podium_tops: bool = True
+    podium_tops: bool = False
     podium_line_tol_m: float = 0.75
     podium_min_cells: int = 3
     podium_drop_m: float = 6.0

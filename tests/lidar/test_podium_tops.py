@@ -78,7 +78,7 @@ def test_map_gives_the_podium_its_top_and_the_tower_edge_its_setback(frames):
     wall = int(np.argmin(np.abs(near.normal_distance_m - FACE_Y)))
     # the near wall is cut by the top beam: the list raised it to the tower's roof
     assert abs(near.e_enu_m[wall, 2] - (TOWER_TOP - SENSOR_H)) < 0.5 and np.isfinite(near.list_depth_m[wall])
-    m = FacadeMap(FacadeMapParams())
+    m = FacadeMap(FacadeMapParams(podium_tops=True))
     m.update(0.0, np.zeros(2), far)
     out = m.update(7.0, np.array([0.0, DRIVE_M]), near)
     pod = int(np.flatnonzero(np.asarray(out.ids) == near.ids[wall])[0])
@@ -91,6 +91,11 @@ def test_map_gives_the_podium_its_top_and_the_tower_edge_its_setback(frames):
     assert abs(out.e_enu_m[j, 2] - (TOWER_TOP - SENSOR_H)) < 0.5
     assert abs(out.bottom_z_m[j] - (PODIUM_TOP - SENSOR_H)) < 0.6
     # without the far frame nothing tells the podium from a wall: the paper's list top stays
-    m2 = FacadeMap(FacadeMapParams())
+    m2 = FacadeMap(FacadeMapParams(podium_tops=True))
     out2 = m2.update(7.0, np.array([0.0, DRIVE_M]), near)
     assert out2.n == near.n and abs(out2.e_enu_m[wall, 2] - (TOWER_TOP - SENSOR_H)) < 0.5
+    # the default keeps the paper's rule: the list top on the wall, no set-back edge
+    out3 = FacadeMap(FacadeMapParams())
+    out3.update(0.0, np.zeros(2), far)
+    out3 = out3.update(7.0, np.array([0.0, DRIVE_M]), near)
+    assert not np.any(np.asarray(out3.ids) >= SETBACK_ID_OFFSET)
