@@ -49,7 +49,7 @@ was seen, and its ends never get a smaller margin than Table 1's theta
 (``remembered_end_deg``). Algorithm 3 turns these into its margins
 (``fgnlos.nlos.detection.facade_margins``).
 
-Podiums (``podium_tops``): a height list gives a podium wall at the street
+Podiums (``podium_tops``, ``FacadeMapParams.podium_tops``, off by default): a height list gives a podium wall at the street
 line the roof height of the tower set back behind it, so the list-completed
 edge stands 40-150 m too high at the podium's plane and a ray passing over
 the podium is called NLOS. The scan sees the podium's real top from afar
