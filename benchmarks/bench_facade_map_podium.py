@@ -3,7 +3,7 @@
     PYTHONPATH=. .venv/bin/python benchmarks/bench_facade_map_podium.py [--canyon canyon2] [--seed 11]
 
 Perceives every epoch of the preset's LiDAR-only drive (``configs/sim_<canyon>.yaml``,
-heights looked up at the true position: speed only), then feeds the frames to
+far tops on, heights looked up at the true position: speed only), then feeds the frames to
 ``FacadeMap.update`` twice in this process: ``lidar.map.podium_tops`` on (the far
 tops kept, podiums and set-back edges) and off. Prints the median and 90th
 percentile us per epoch of each and their ratio. Target: <= 2 ms per epoch.
@@ -61,7 +61,8 @@ def main(argv=None):
         p = sim.pos_enu_m[k]
         llh = pymap3d.enu2geodetic(p[0], p[1], p[2], c.origin_lat_deg, c.origin_lon_deg, c.origin_height_m)
         pose = SensorPose(heading_rad=float(sim.heading_meas_rad[k]), body_T_lidar=sim.body_T_lidar)
-        frames.append(detect_facades(sim.lidar_scan(int(k_scan[k])), st.params, pose=pose, height_list=heights,
+        frames.append(detect_facades(sim.lidar_scan(int(k_scan[k])), dataclasses.replace(st.params, far_tops=True),
+                                     pose=pose, height_list=heights,
                                      receiver_llh=llh)[0])
     pos = dead_reckon(sim.epoch_time_s, noisy_odometer(sim.speed_mps, a.seed), sim.heading_meas_rad)
     res = {}

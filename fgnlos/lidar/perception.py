@@ -116,8 +116,8 @@ class PerceptionParams:
         the two (a T-junction, a tower's side wall above a podium); cutting it
         made wls_nc_reflector worse on tuning seed 13 of canyon 2 (15.3 -> 15.8 m).
     Far tops (``Facades.far_tops_enu_m``, kept by the facade map to give a podium its own top
-    when ``lidar.map.podium_tops`` is on; 0.9 ms on a 70k-point frame)
-      far_tops True: the highest return of every far_top_cell_m 1 m ground cell
+    when ``lidar.map.podium_tops`` is on, which needs them)
+      far_tops False: True outputs the highest return of every far_top_cell_m 1 m ground cell
         between far_top_min_range_m 40 and far_top_max_range_m 100 (horizontal,
         returns above the sensor's horizontal only) is output with whether its top
         is seen: seen when that return came from a beam below the top one
@@ -126,7 +126,9 @@ class PerceptionParams:
         top beam (+10.67 deg) reaches 2 + 0.19 r m at horizontal distance r, so a
         10-25 m podium's top is seen from 40-100 m only, beyond the 80 m the walls
         are segmented to (max_range_m); 100 m is the HDL-32E's rated range, 40 m
-        the distance below which the top beam stays under 10 m.
+        the distance below which the top beam stays under 10 m. Off by default, as
+        lidar.map.podium_tops is (``FacadeMapParams``): they cost 0.9 ms on a 70k-point
+        frame (benchmarks/bench_lidar.py: ratio to the baseline 1.46 -> 1.56).
     Temporary blockers (``Facades.temporary``)
       blockers True: a cluster that gave no building surface and whose eq. 1 box
         is bus-sized (length blocker_len_m 8-15, width <= blocker_wid_m 3.5,
@@ -173,7 +175,7 @@ class PerceptionParams:
     join_open_fraction: float = 0.2
     join_min_points: int = 10
     corner_gap_m: float = 1.5
-    far_tops: bool = True
+    far_tops: bool = False
     far_top_min_range_m: float = 40.0
     far_top_max_range_m: float = 100.0
     far_top_cell_m: float = 1.0

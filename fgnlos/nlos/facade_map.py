@@ -105,7 +105,8 @@ class FacadeMapParams:
         merged uncertainty): one wall seen over many frames is one facade whose
         pose averages the frames' yaw errors. Takes precedence over extend_seen.
     podium_tops : give a podium its seen far top and move the listed top onto a set-back
-        edge (module doc, ``podium_tops``); False (default): the listed top stays on the
+        edge (module doc, ``podium_tops``); needs the frames' far tops
+        (``lidar.params.far_tops: true``); False (default): the listed top stays on the
         wall (the paper's Algorithm 2). Off by default because, measured on tuning seeds
         11-20 (LiDAR only, ``python -m fgnlos.map_study --lidar --sources lidar --seeds
         11,...,20 [--set lidar.map.podium_tops=true]``), it raises precision (mean canyon1

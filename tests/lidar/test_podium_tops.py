@@ -54,6 +54,7 @@ def _heights(near_x: float) -> PointHeightList:
 
 def test_far_frame_sees_the_podium_top_and_the_tower_face(frames):
     t = far_tops(frames["far"], SensorPose(0.0), PerceptionParams())
+    assert perceive(frames["far"], PerceptionParams(), pose=SensorPose(0.0)).facades.far_tops_enu_m is None  # off by default
     east = t[:, 0]
     on_podium = (np.abs(east + FACE_Y) < 0.5) & (t[:, 3] > 0.5)
     # ENU up is relative to the sensor (the antenna here): the podium top is PODIUM_TOP - SENSOR_H
@@ -71,7 +72,7 @@ def test_far_frame_sees_the_podium_top_and_the_tower_face(frames):
 
 
 def test_map_gives_the_podium_its_top_and_the_tower_edge_its_setback(frames):
-    p = PerceptionParams()
+    p = PerceptionParams(far_tops=True)
     far = perceive(frames["far"], p, pose=SensorPose(0.0)).facades
     near = perceive(frames["near"], p, pose=SensorPose(0.0), height_list=_heights(frames["near_x"]),
                     receiver_llh=RX_LLH).facades
