@@ -60,7 +60,8 @@ def test_inmemory_and_recorded_bag_agree(tmp_path):
     from fgnlos.sim.record import record_drive
 
     # a noisy INS yaw: the bag's INSPVAX carries the true heading, the INS heading travels in heading.csv beside it
-    cfg = load_config(ROOT / "configs" / "sim_canyon1.yaml", SETS + ["sim.noise.yaw_deg=0.5"])
+    # (recorded drives run no lidar.heading_filter, so the in-memory job runs without it too)
+    cfg = load_config(ROOT / "configs" / "sim_canyon1.yaml", SETS + ["sim.noise.yaw_deg=0.5", "lidar.heading_filter=off"])
     rec = record_drive(cfg, tmp_path / "rec", bag=True, progress=False)
     d = bag_to_drive(rec.bag, tmp_path / "drive", BagDriveParams(span="bag"))
     folder = load_config(rec.config)
