@@ -150,7 +150,8 @@ class InsDopplerSource:
     The antenna velocity is ``R_en (v + R_nb (w x l))``; the lever-arm term
     uses the predicted attitude and the bias-corrected gyro sample at the
     epoch (held fixed, a 1-2 cm/s effect at car turn rates), so the rows stay
-    linear in the states. Skipped at a chain start. Context: ``ctx.guess``
+    linear in the states. Skipped at a chain start. Excluded rows, as above: ``no_doppler``,
+    ``chain_start``. Context: ``ctx.guess``
     (pose, bias), ``ctx.imu``, ``ctx.R_ecef_nav``, ``ctx.antenna_ecef()``.
     """
 
@@ -166,11 +167,14 @@ class InsDopplerSource:
         return self._table
 
     def add(self, ctx) -> None:
-        if ctx.start or not ctx.params.use_doppler:
+        if not ctx.params.use_doppler:
             return
         t = ctx.table
-        rows = ctx.rows[ctx.doppler_ok[ctx.rows]]
-        if len(rows) == 0:
+        ok = ctx.doppler_ok[ctx.rows]
+        rows = ctx.rows[ok]
+        n_no = len(ok) - len(rows)
+        if ctx.start or len(rows) == 0:
+            report_excluded(ctx, self.name, {"no_doppler": n_no, "chain_start": len(rows) if ctx.start else 0})
             return
         _, lam_dop, drift, system = self._per_row(t)
         R_en = ctx.R_ecef_nav
@@ -185,3 +189,5 @@ class InsDopplerSource:
         A_nav = A_v @ R_en
         _per_system(ctx.linear, system[rows], ctx.keys.v, ctx.prev.clocks, ctx.keys.clocks, A_nav, a_clk, rhs, ctx.params.doppler_sigma_mps)
         ctx.report(LinearRowDiagnostics(self.name, "doppler", rows, ctx.graph.size()))
+        # after the rows' diagnostics: RobustInsDopplerSource takes those back as the one it finds first
+        report_excluded(ctx, self.name, {"no_doppler": n_no})

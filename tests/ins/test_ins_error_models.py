@@ -97,6 +97,10 @@ def test_a_doppler_entry_rejects_the_doppler_outliers(doppler_outliers, method, 
     g, r = gauss.sources["doppler"], robust.sources["doppler"]
     assert g.used == r.used > 0 and g.rejected == 0
     assert r.rejected == n_bad
+    # every pseudorange row of the drive counted once: the chain start's rows have no previous clock to difference
+    n_start = int(np.count_nonzero(t.usable & (t.epoch_idx == 0)))
+    assert g.excluded == r.excluded == {"chain_start": n_start}
+    assert g.used + g.n_excluded == gauss.sources["pseudorange_arm"].used
     # measured: window 0.016 m (cauchy), 0.017 m (mixture) against 4.84 m; batch (huber) 0.045 m against 5.02 m
     assert rms_robust <= 0.02 * rms_gauss
 
