@@ -13,7 +13,10 @@ correction of the paper, Algorithm 3 with the city's true facades, so that
 perception errors are not mixed in). Prints horizontal/3D RMSE, the error
 during the outage and epochs solved, then the speed (ms/epoch, lag 10 s):
 fgo_window_ins_huber and fgo_window_huber run alternately in this
-process, their ratio the median of the pairs'.
+process, their ratio the median of the pairs'. Last, GTSAM alone on each
+window's own factors (:func:`gtsam_alone`): both methods' smoother updates,
+marginal queries and IMU spans recorded once and replayed without fgnlos
+code, so the ratios say how much of each window's time is GTSAM's.
 """
 
 from __future__ import annotations
