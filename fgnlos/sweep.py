@@ -178,7 +178,7 @@ def perceive_levels(sim, wls, cfg: dict, headings_rad: list, height_lists: list)
     import copy
 
     from fgnlos.drives.sim import _height_priors, perception_settings, sim_doppler_course, smoothed_heading, window_fix
-    from fgnlos.lidar.heading_filter import rotate_facades
+    from fgnlos.lidar.heading_filter import turn_frames
     from fgnlos.lidar.workers import nearest_frames
     from fgnlos.gnss.geometry import ecef_to_geodetic_rad
     from fgnlos.lidar.heights import PointHeightList
@@ -242,8 +242,7 @@ def perceive_levels(sim, wls, cfg: dict, headings_rad: list, height_lists: list)
         if res is None or not res.applied:
             continue
         if st.heading_filter == "rotate":
-            d = np.mod(res.heading_rad - headings[i] + np.pi, 2 * np.pi) - np.pi
-            out[i] = [rotate_facades(f, float(d[k])) for k, f in enumerate(frames)]
+            out[i] = turn_frames(frames, headings[i], res.heading_rad)
         else:
             redo.append(i)
         headings[i] = res.heading_rad

@@ -203,11 +203,10 @@ def perceive_drive(sim, wls: Solution, cfg: dict, progress: bool = True):
     map_heading = sim.heading_meas_rad
     res = smoothed_heading(frames, heading, st, heading_src, lambda: sim_doppler_course(sim, wls, cfg))
     if res is not None and res.applied:
-        from fgnlos.lidar.heading_filter import rotate_facades
+        from fgnlos.lidar.heading_filter import turn_frames
 
-        d = np.mod(res.heading_rad - heading + np.pi, 2 * np.pi) - np.pi
         if st.heading_filter == "rotate":
-            frames = [rotate_facades(f, float(d[k])) for k, f in enumerate(frames)]
+            frames = turn_frames(frames, heading, res.heading_rad)
         else:
             ins_yaw = heading_src in ("estimate", "ins")
             if prior == "window" and win is None:

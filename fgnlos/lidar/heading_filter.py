@@ -302,10 +302,15 @@ def rotate_facades(fac: Facades | None, dheading_rad: float) -> Facades | None:
                    normal_enu=np.asarray(fac.normal_enu, float) @ R.T)
 
 
+def turn_frames(frames: list, from_heading_rad, to_heading_rad) -> list:
+    """Each frame's facades (detected with ``from_heading_rad[k]``) as detected with ``to_heading_rad[k]`` (:func:`rotate_facades`)."""
+    d = _wrap_pi(np.asarray(to_heading_rad, float) - np.asarray(from_heading_rad, float))
+    return [rotate_facades(f, float(d[k])) for k, f in enumerate(frames)]
+
+
 def apply_heading_filter(ins_heading_rad, frames: list, params: HeadingFilterParams | None = None):
     """(frames turned to the smoothed heading, HeadingFilterResult)."""
     res = smooth_heading(ins_heading_rad, frames, params)
     if not res.applied:
         return list(frames), res
-    d = _wrap_pi(res.heading_rad - np.asarray(ins_heading_rad, float))
-    return [rotate_facades(f, float(d[k])) for k, f in enumerate(frames)], res
+    return turn_frames(frames, ins_heading_rad, res.heading_rad), res
