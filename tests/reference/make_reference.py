@@ -5,6 +5,16 @@ estimator core (factors, loops, containers) can be shown to change no
 position by more than 1e-6 m. Regenerate it only for a deliberate change of
 a method's result, and say which methods moved and why in the commit.
 
+One file per OpenBLAS kernel family (``positions_<kernel>.npz``, :func:`blas_kernel`):
+numpy's and scipy's OpenBLAS pick their kernels by CPU at load time, and the
+robust and GNC iterations, which stop at a convergence threshold, carry the
+last-bit differences of two kernel families into the positions: Haswell
+(AVX2, chosen on AMD EPYC) against SkylakeX (AVX-512) moved fgo_snapshot_huber
+by 1.8 mm on TST and 0.25 mm on sim_canyon1, fgo_window_tukey by 0.09 mm, the
+GNC batches by 4-17 um (measured with OPENBLAS_CORETYPE on one AMD EPYC).
+Regenerating writes the file of the machine's own kernel; write the others
+with OPENBLAS_CORETYPE=SkylakeX (or Haswell) on a CPU that has the instructions.
+
 Run: PYTHONPATH=. .venv/bin/python tests/reference/make_reference.py
 """
 
@@ -17,7 +27,27 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
-OUT = HERE / "positions.npz"
+
+
+def blas_kernel() -> str:
+    """The OpenBLAS kernel family of numpy and scipy in this process (e.g. 'Haswell', 'SkylakeX';
+    two differing ones joined by '+')."""
+    import numpy.linalg  # noqa: F401  (loads numpy's OpenBLAS)
+    import scipy.linalg  # noqa: F401  (and scipy's)
+    from threadpoolctl import threadpool_info
+
+    arch = sorted({str(i.get("architecture")) for i in threadpool_info() if i.get("internal_api") == "openblas"})
+    return "+".join(arch) or "none"
+
+
+def reference_path(kernel: str) -> Path:
+    """The stored positions computed with OpenBLAS kernel family ``kernel``."""
+    return HERE / f"positions_{kernel}.npz"
+
+
+def stored_kernels() -> list[str]:
+    """Kernel families with a stored reference file."""
+    return sorted(p.stem.split("_", 1)[1] for p in HERE.glob("positions_*.npz"))
 
 # Every estimator path once: WLS, snapshot, window (each kernel family), batch (GNC), TDCP, map-aided
 TST_METHODS = ["wls", "fgo_snapshot", "fgo_snapshot_huber", "fgo_window", "fgo_window_huber", "fgo_window_cauchy",
@@ -55,8 +85,9 @@ def main() -> int:
         for method, pos in solve(drive).items():
             arrays[f"{drive}/{method}"] = pos
             print(f"{drive}/{method}: {np.isfinite(pos[:, 0]).sum()} epochs solved")
-    np.savez_compressed(OUT, **arrays)
-    print(f"wrote {OUT} ({OUT.stat().st_size} bytes)")
+    out = reference_path(blas_kernel())
+    np.savez_compressed(out, **arrays)
+    print(f"wrote {out} ({out.stat().st_size} bytes)")
     return 0
 
 
