@@ -8,6 +8,7 @@ each becomes a provider of the :class:`~fgnlos.drives.Drive`.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from pathlib import Path
@@ -165,7 +166,9 @@ def lidar_facades(cfg: dict, drive: Drive):
     (:func:`fgnlos.nlos.facade_map.map_facades`). Dead reckoning uses the
     recording's own odometer (:func:`fgnlos.drives.odometry.recorded_odometer`:
     Doppler speed, INS or IMU heading), to which no simulated odometer noise
-    is added.
+    is added. ``lidar.heading_filter`` (:data:`fgnlos.drives.sim.HEADING_FILTERS`, default
+    'lidar+doppler') smooths the heading of each epoch's frame as on a simulated drive
+    (:func:`_filter_heading`).
     """
     from fgnlos.io.recording import facades_per_epoch, heading_from_track, heading_source, open_frames
     from fgnlos.lidar.heights import load_height_list
@@ -187,6 +190,8 @@ def lidar_facades(cfg: dict, drive: Drive):
 
         from fgnlos.io.recording import HeadingTable
 
+        from .odometry import doppler_course
+
         wls = d.wls
         hd = heading
         odo = None
@@ -206,13 +211,26 @@ def lidar_facades(cfg: dict, drive: Drive):
                 lo.append(np.degrees(b))
             hd = heading_from_track(wls.epoch_time_s[ok], np.array(la), np.array(lo), "the WLS track (lidar.heading: estimate)")
         start = getattr(d.source, "approx_pos_ecef_m", None)  # the RINEX header's position, before the first fix
-        priors = previous_fixes(wls, d.table, start)
-        if st.prior == "window":
-            priors = window_priors(d, cfg, odo, priors)
+        fixes = previous_fixes(wls, d.table, start)
+        win = window_fix(d, cfg) if st.prior == "window" else None
+        priors = fixes if win is None else window_priors(win, odo, fixes)
         out = facades_per_epoch(frames, t, hd, priors, st.params, heights, st.max_age_s, workers, progress)
-        if st.map_s > 0:
-            import dataclasses
+        # lidar.heading_filter: perceived again with (or turned to) the LiDAR-smoothed heading, which also
+        # dead-reckons the window prior and the map where their heading is the one filtered (lidar.heading: ins)
+        filt = _filter_heading(out, frames, t, hd, st, lambda: doppler_course(d.table, fixes))
+        if filt is not None:
+            raw, smoothed, hd = filt
+            if odo is not None and st.heading == "ins":
+                odo = dataclasses.replace(odo, heading_rad=hd.at(odo.time_s))
+            if st.heading_filter == "rotate":
+                from fgnlos.lidar.heading_filter import turn_frames
 
+                out = turn_frames(out, raw, smoothed)
+            else:
+                if win is not None and st.heading == "ins":
+                    priors = window_priors(win, odo, fixes)
+                out = facades_per_epoch(frames, t, hd, priors, st.params, heights, st.max_age_s, workers, progress)
+        if st.map_s > 0:
             from fgnlos.lidar.types import Facades
             from fgnlos.nlos.facade_map import map_facades
 
@@ -223,6 +241,29 @@ def lidar_facades(cfg: dict, drive: Drive):
         return out
 
     return provide
+
+
+def _filter_heading(facades: list, frames, epoch_time_s, heading, st, course):
+    """``lidar.heading_filter`` after a recording's first perception pass: None (off, ``lidar.heading:
+    truth``, or the smoother left the heading as it is), else (the heading each epoch's frame was
+    detected with, the smoothed one [rad, clockwise from north; NaN for an epoch without a frame],
+    ``heading`` corrected by the smoother: a HeadingTable).
+
+    A frame was detected with the table at its own stamp (:func:`fgnlos.io.recording.facades_per_epoch`),
+    so the corrected table adds epoch k's correction (smoothed - raw) exactly at k's frame stamp and
+    interpolates it between stamps. The smoother is the simulated drive's
+    (:func:`fgnlos.drives.sim.smoothed_heading`; ``course``: the drive's Doppler course)."""
+    from .sim import smoothed_heading
+
+    k, ok = frames.nearest(epoch_time_s, st.max_age_s)
+    raw = np.full(len(ok), np.nan)
+    if ok.any():
+        raw[ok] = heading.at(frames.time_s[k[ok]])
+    res = smoothed_heading(facades, raw, st, None, course)
+    if res is None or not res.applied:
+        return None
+    corr = np.mod(res.heading_rad - raw + np.pi, 2 * np.pi) - np.pi  # NaN without a frame
+    return raw, res.heading_rad, heading.corrected(np.where(ok, frames.time_s[k], np.nan), corr)
 
 
 def previous_fixes(wls, table, start=None) -> np.ndarray:
@@ -239,16 +280,21 @@ def previous_fixes(wls, table, start=None) -> np.ndarray:
     return out
 
 
-def window_priors(drive: Drive, cfg: dict, odo, fallback_ecef_m: np.ndarray) -> np.ndarray:
-    """(E,3) height-lookup priors of ``lidar.prior: window``: the previous epoch's ``fgo_window_huber``
-    fix on the uncorrected table, moved to this epoch by the odometer's dead-reckoned step
-    (``fallback_ecef_m`` where the window has no previous fix); see :func:`fgnlos.drives.sim.perceive_drive`."""
+def window_fix(drive: Drive, cfg: dict):
+    """``fgo_window_huber`` on the drive's uncorrected table: the 'window' prior's fixes (Solution)."""
     from fgnlos.graph import run_graph
+
+    return run_graph(drive.table, "fgo_window_huber", cfg.get("graph") or {}, init=drive.wls)
+
+
+def window_priors(win, odo, fallback_ecef_m: np.ndarray) -> np.ndarray:
+    """(E,3) height-lookup priors of ``lidar.prior: window``: the previous epoch's fix of ``win``
+    (:func:`window_fix`), moved to this epoch by the odometer's dead-reckoned step
+    (``fallback_ecef_m`` where the window has no previous fix); see :func:`fgnlos.drives.sim.perceive_drive`."""
     from fgnlos.nlos.facade_map import dead_reckon
 
     from .odometry import dead_reckoned_priors
 
-    win = run_graph(drive.table, "fgo_window_huber", cfg.get("graph") or {}, init=drive.wls)
     dr = dead_reckon(odo.time_s, odo.speed_mps, odo.heading_rad)
     return dead_reckoned_priors(win.pos_ecef_m, win.solved, dr, fallback_ecef_m)
 

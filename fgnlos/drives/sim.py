@@ -27,10 +27,9 @@ from fgnlos.lidar.workers import nearest_frames
 
 from . import Drive, NlosTruth
 
-PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s", "heading", "workers")
-# lidar: keys of a simulated drive only. A recording's own check (fgnlos.drives.rinex) knows PERCEPTION_KEYS
-# only, so it refuses these by name: recorded drives do not filter their heading table.
-SIM_PERCEPTION_KEYS = ("heading_filter",)
+# lidar: the perception keys of simulated and recorded drives (a recording adds its files: fgnlos.drives.rinex)
+PERCEPTION_KEYS = ("source", "mode", "params", "prior", "map_s", "map", "max_age_s", "heading", "workers",
+                   "heading_filter")
 HEADINGS = ("estimate", "ins", "truth", "track")
 # lidar.heading_filter: how the measured heading is fused with the scans' frame-to-frame yaw change
 # (fgnlos.lidar.heading_filter) before the walls go to ENU, the heights are looked up and the facade
@@ -45,6 +44,7 @@ HEADINGS = ("estimate", "ins", "truth", "track")
 # through unchanged when its own noise estimate says the heading is exact (below 0.1 deg: the
 # simulation's presets, sim.noise.yaw_deg 0, give identical results at no extra cost) and removes
 # white yaw noise where there is some (the Table 7 sweep). lidar.heading: truth is never filtered.
+# Recorded drives filter their heading the same way (fgnlos.drives.rinex.lidar_facades).
 HEADING_FILTERS = ("lidar+doppler", "lidar", "rotate", "off")
 DEFAULT_HEADING_FILTER = "lidar+doppler"
 PRIORS = ("wls", "window")
@@ -89,10 +89,9 @@ def perception_settings(lcfg: dict) -> PerceptionSettings:
     from fgnlos.lidar.perception import PerceptionParams
     from fgnlos.nlos.facade_map import FacadeMapParams
 
-    known = PERCEPTION_KEYS + SIM_PERCEPTION_KEYS
-    unknown = set(lcfg) - set(known)
+    unknown = set(lcfg) - set(PERCEPTION_KEYS)
     if unknown:
-        raise ConfigError(f"lidar.{sorted(unknown)[0]}", f"no such config key (known: {', '.join(known)})")
+        raise ConfigError(f"lidar.{sorted(unknown)[0]}", f"no such config key (known: {', '.join(PERCEPTION_KEYS)})")
     source = lcfg.get("source", "scan")
     if source not in ("scan", "truth"):
         raise ConfigError("lidar.source", f"must be 'scan' or 'truth', got {source!r}")
@@ -135,9 +134,10 @@ def perception_settings(lcfg: dict) -> PerceptionSettings:
 def smoothed_heading(frames: list, heading_rad, st: PerceptionSettings, heading_src: str | None = None, course=None):
     """The LiDAR-smoothed heading of frames detected with ``heading_rad``
     (:class:`fgnlos.lidar.heading_filter.HeadingFilterResult`), or None with
-    ``lidar.heading_filter: off`` or ``lidar.heading: truth``. ``course``: a callable
-    giving the (course_rad, speed_mps) of :func:`sim_doppler_course`, called with
-    'lidar+doppler' only where the smoother applies a correction."""
+    ``lidar.heading_filter: off`` or ``lidar.heading: truth``; for simulated and recorded
+    drives alike (``heading_rad`` NaN where an epoch has no frame). ``course``: a callable
+    giving the (course_rad, speed_mps) of :func:`fgnlos.drives.odometry.doppler_course`,
+    called with 'lidar+doppler' only where the smoother applies a correction."""
     if st.heading_filter == "off" or (heading_src or st.heading) == "truth":
         return None
     from fgnlos.lidar.heading_filter import smooth_heading

@@ -329,6 +329,22 @@ class HeadingTable:
         h = np.interp(t, self.time_s, np.unwrap(self.heading_rad))
         return np.mod(h, 2.0 * np.pi)
 
+    def corrected(self, at_s, correction_rad) -> HeadingTable:
+        """This heading plus ``correction_rad`` [rad] given at the instants ``at_s`` [GPS s]
+        (e.g. ``lidar.heading_filter``'s per-epoch correction at each epoch's frame stamp): exact at
+        those instants, the correction interpolated between them (held beyond the ends) at the
+        table's own records. Non-finite corrections are left out; a repeated instant takes the mean."""
+        at = np.asarray(at_s, float)
+        c = np.asarray(correction_rad, float)
+        ok = np.isfinite(at) & np.isfinite(c)
+        if not ok.any():
+            return self
+        at, inv = np.unique(at[ok], return_inverse=True)
+        c = np.bincount(inv, c[ok]) / np.bincount(inv)  # a frame nearest two epochs: the mean correction
+        t = np.union1d(self.time_s, at)
+        h = self.at(t) + np.interp(t, at, c)
+        return HeadingTable(t, np.mod(h, 2.0 * np.pi), f"{self.source} (lidar.heading_filter)", self.max_gap_s)
+
 
 def read_heading_csv(path) -> HeadingTable:
     """``heading.csv``: columns ``time_s`` (GPS s) and ``heading_deg`` (clockwise from north)."""

@@ -54,14 +54,19 @@ def test_inmemory_and_recorded_folder_agree(name, tmp_path):
     assert worst["wls"] > 0.0  # two different computations: the code rounding shows
 
 
-def test_inmemory_and_recorded_bag_agree(tmp_path):
-    """record --bag -> bag2drive -> run: the user passes the sim job's settings with --set."""
+def test_inmemory_and_recorded_bag_agree_and_both_filter_the_heading(tmp_path, monkeypatch):
+    """record --bag -> bag2drive -> run: the user passes the sim job's settings with --set. Both jobs run the
+    default lidar.heading_filter (lidar+doppler) on a noisy INS yaw: the recording perceives its frames a second
+    time, with the heading.csv yaw corrected by the smoother, which brings it near the truth."""
+    import fgnlos.io.recording as recording
     from fgnlos.io.bag_drive import BagDriveParams, bag_to_drive
+    from fgnlos.io.recording import HeadingTable
+    from fgnlos.pipeline import run_config
     from fgnlos.sim.record import record_drive
 
     # a noisy INS yaw: the bag's INSPVAX carries the true heading, the INS heading travels in heading.csv beside it
-    # (recorded drives run no lidar.heading_filter, so the in-memory job runs without it too)
-    cfg = load_config(ROOT / "configs" / "sim_canyon1.yaml", SETS + ["sim.noise.yaw_deg=0.5", "lidar.heading_filter=off"])
+    cfg = load_config(ROOT / "configs" / "sim_canyon1.yaml", SETS + ["sim.noise.yaw_deg=0.5"])
+    assert "heading_filter" not in cfg["lidar"]
     rec = record_drive(cfg, tmp_path / "rec", bag=True, progress=False)
     d = bag_to_drive(rec.bag, tmp_path / "drive", BagDriveParams(span="bag"))
     folder = load_config(rec.config)
@@ -72,7 +77,33 @@ def test_inmemory_and_recorded_bag_agree(tmp_path):
     assert bcfg["ins"]["imu_T_antenna"] == LEVER  # from the extrinsic.yaml beside the bag
     assert bcfg["lidar"]["frames"].endswith("lidar/index.csv")  # the PCD folder bag2drive extracted
     assert bcfg["lidar"]["heading_file"] == str((tmp_path / "rec" / "heading.csv").resolve())
-    _assert_same(_run(cfg), _run(bcfg))
+    assert bcfg["lidar"]["heading"] == "ins" and "heading_filter" not in bcfg["lidar"]
+    mem = run_config(cfg, None, progress=False)
+    passes = []  # per perception pass of the recording: (stamps of the epochs' frames, the heading there [rad])
+    real = recording.facades_per_epoch
+
+    def spy(frames, epoch_time_s, heading, prior_ecef_m, params=None, height_list=None, max_age_s=0.15, *a, **k):
+        i, ok = frames.nearest(epoch_time_s, max_age_s)
+        passes.append((frames.time_s[i[ok]], heading.at(frames.time_s[i[ok]])))
+        return real(frames, epoch_time_s, heading, prior_ecef_m, params, height_list, max_age_s, *a, **k)
+
+    monkeypatch.setattr(recording, "facades_per_epoch", spy)
+    _assert_same({s.method: s for s in mem.solutions}, _run(bcfg))
+    assert len(passes) == 2  # the first pass with heading.csv, the second with the smoothed heading
+    (t0, h0), (t1, h1) = passes
+    assert np.array_equal(t0, t1) and len(t0) >= 15
+    sim = mem.extras["drive"].source
+    truth = HeadingTable(sim.epoch_time_s, sim.heading_rad, "sim").at(t0)
+
+    def rms_deg(h):
+        return float(np.sqrt(np.mean(np.degrees(np.mod(h - truth + np.pi, 2 * np.pi) - np.pi) ** 2)))
+
+    before, after = rms_deg(h0), rms_deg(h1)
+    print(f"recorded heading error vs truth: {before:.3f} deg rms -> {after:.3f} deg rms")
+    # measured (this test's print, canyon1 seed 1, 20 s): 0.501 deg -> 0.030 deg rms (with the correction's
+    # sign flipped: 1.000 deg, and the comparison with the in-memory job fails by 10 m)
+    assert before > 0.3  # the heading.csv noise, sim.noise.yaw_deg 0.5
+    assert after < 0.5 * before, (before, after)
 
 
 # ---------------------------------------------------------------------------- the facade map on a recording

@@ -135,6 +135,19 @@ def test_heading_csv_bad_line(tmp_path):
     assert e.value.line == 3
 
 
+def test_heading_table_corrected_exactly_at_the_frame_stamps():
+    """lidar.heading_filter's corrected table: a frame's heading at its own stamp gets its epoch's correction,
+    across north (359 deg + 2 deg = 1 deg); a frame nearest two epochs gets their mean correction."""
+    tab = HeadingTable(np.arange(0.0, 10.0), np.radians(np.full(10, 359.0) + np.arange(10) * 0.1), "heading.csv")
+    stamps = np.array([2.3, 5.7, 5.7, np.nan])
+    corr = np.radians([2.0, -1.0, -0.5, 7.0])  # NaN stamp (an epoch without a frame): left out
+    out = tab.corrected(stamps, corr)
+    got = np.degrees(out.at([2.3, 5.7, 4.0, 9.0]))
+    want = np.degrees(tab.at([2.3, 5.7, 4.0, 9.0])) + [2.0, -0.75, 2.0 - 2.75 * 1.7 / 3.4, -0.75]
+    np.testing.assert_allclose(np.mod(got - want + 180, 360) - 180, 0.0, atol=1e-9)
+    assert np.degrees(out.at(2.3))[0] < 5.0  # wrapped to [0, 360): 359.23 + 2 = 1.23 deg
+
+
 def test_track_heading_east():
     t = T0 + np.arange(4.0)
     h = heading_from_track(t, np.full(4, 22.3), 114.17 + 1e-4 * np.arange(4))

@@ -166,7 +166,7 @@ def test_course_over_ground_removes_the_common_offset():
     assert np.std(np.degrees(_wrap(both.heading_rad - true_h))) < 0.1
 
 
-def test_heading_filter_key_is_checked_and_refused_on_recordings():
+def test_heading_filter_key_is_checked_on_simulated_and_recorded_drives():
     from fgnlos.drives.rinex import recorded_lidar_settings
     from fgnlos.drives.sim import perception_settings
     from fgnlos.errors import ConfigError
@@ -175,5 +175,12 @@ def test_heading_filter_key_is_checked_and_refused_on_recordings():
     assert perception_settings({"heading_filter": False}).heading_filter == "off"  # YAML's bare `off`
     with pytest.raises(ConfigError, match="lidar.heading_filter"):
         perception_settings({"heading_filter": "kalman"})
+
+    def recorded(**lidar):
+        return recorded_lidar_settings({"lidar": {"height_list": "heights.csv", **lidar}, "data": {}})
+
+    assert recorded().heading_filter == "lidar+doppler"  # the simulated drive's default
+    assert recorded(heading_filter="rotate").heading_filter == "rotate"
+    assert recorded(heading_filter=False).heading_filter == "off"
     with pytest.raises(ConfigError, match="lidar.heading_filter"):
-        recorded_lidar_settings({"lidar": {"heading_filter": "lidar"}, "data": {}})
+        recorded(heading_filter="kalman")
