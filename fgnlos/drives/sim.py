@@ -137,15 +137,15 @@ def smoothed_heading(frames: list, heading_rad, st: PerceptionSettings, heading_
     ``lidar.heading_filter: off`` or ``lidar.heading: truth``; for simulated and recorded
     drives alike (``heading_rad`` NaN where an epoch has no frame). ``course``: a callable
     giving the (course_rad, speed_mps) of :func:`fgnlos.drives.odometry.doppler_course`,
-    called with 'lidar+doppler' only where the smoother applies a correction."""
+    called with 'lidar+doppler' (an absolute reference, which also shows a drifting INS yaw)."""
     if st.heading_filter == "off" or (heading_src or st.heading) == "truth":
         return None
     from fgnlos.lidar.heading_filter import smooth_heading
 
-    res = smooth_heading(heading_rad, frames)
-    if res.applied and st.heading_filter == "lidar+doppler" and course is not None:
-        res = smooth_heading(heading_rad, frames, None, *course())
-    return res
+    if st.heading_filter == "lidar+doppler" and course is not None:
+        # the course also shows a drifting INS yaw the links pass (HeadingFilterParams.drift_z)
+        return smooth_heading(heading_rad, frames, None, *course())
+    return smooth_heading(heading_rad, frames)
 
 
 def sim_doppler_course(sim, wls: Solution, cfg: dict):

@@ -34,7 +34,11 @@ epochs keep one common error, the mean of the INS errors (sigma_ins / sqrt(n)
 over n linked epochs). An optional course over ground (the GNSS Doppler
 velocity's direction) adds c_k = course_k - h_ins_k +- sigma_course on epochs
 of straight driving, an absolute reference that averages that offset down
-(:func:`_course_terms`; sigma_course from its residuals, too).
+(:func:`_course_terms`; sigma_course from its residuals, too). An INS yaw whose
+error drifts slowly (an IMU's yaw: gyro bias, alignment) shows no white noise in
+the links, so it would pass through; the course terms show its level, and where
+they stand out (``drift_z``) the same problem is solved with a weak INS prior
+(:func:`_drift_correction`).
 
 :func:`rotate_facades` then moves a frame's facades to the corrected heading:
 with p_enu = R_z(yaw) R_pitch R_roll (p_body - lever arm) (``fgnlos.frames.enu_R_body``,
@@ -87,6 +91,13 @@ class HeadingFilterParams:
       in a turn, the antenna's lever arm and the tyres' slip angle set them apart).
     outlier_sigma 4: links whose residual after the solve exceeds 4 robust stds of
       all links' residuals are dropped and the problem solved once more.
+    drift_z 4: where the links show no white INS noise, the course terms' weighted mean
+      of (course - INS yaw) farther from 0 than 4 of its standard errors is an INS yaw
+      off by a slowly drifting error (an IMU yaw's gyro bias, its alignment), which
+      consecutive links cannot see (:func:`_drift_correction`). 4: on the presets' exact
+      INS the statistic was 0.09-2.45 (seeds 1-5 and 11-15 of both presets, about 180
+      course terms each), so they pass through; an offset of 0.1 deg stands out over
+      180 straight epochs of a 0.26 deg course (standard error 0.02 deg).
     """
 
     max_lag: int = 3
@@ -100,6 +111,7 @@ class HeadingFilterParams:
     course_min_speed_mps: float = 2.0
     course_max_turn_deg: float = 1.0
     outlier_sigma: float = 4.0
+    drift_z: float = 4.0
 
 
 @dataclass
@@ -243,13 +255,8 @@ def smooth_heading(ins_heading_rad, frames: list, params: HeadingFilterParams | 
     sig_ins = float(np.sqrt(max((_mad_var(lag1[:, 0]) - var_link) / 2.0, 0.0)))
     keep.ins_sigma_deg, keep.link_sigma_deg = float(np.degrees(sig_ins)), float(np.degrees(np.sqrt(var_link)))
     if not sig_ins > max(np.radians(p.min_ins_sigma_deg), p.min_ratio * np.sqrt(var_link)):
-        return keep
-    c = _solve(n, links, sig_ins)
-    post = np.array([r - (c[k] - c[j]) for j, k, r, _ in links])
-    lim = p.outlier_sigma * max(np.sqrt(_mad_var(post)), np.radians(p.floor_deg))
-    good = [lk for lk, e in zip(links, post) if abs(e) <= lim]
-    if len(good) < len(links):
-        c = _solve(n, good, sig_ins)
+        return keep if course_rad is None else _drift_correction(keep, h, links, course_rad, speed_mps, p)
+    c, good = _solve_links(n, links, sig_ins, p)
     res = HeadingFilterResult(np.where(np.isfinite(h), np.mod(h + c, 2 * np.pi), h), keep.ins_sigma_deg,
                               keep.link_sigma_deg, len(good), True)
     if course_rad is not None:
@@ -260,6 +267,50 @@ def smooth_heading(ins_heading_rad, frames: list, params: HeadingFilterParams | 
             res.heading_rad = np.where(np.isfinite(h), np.mod(h + c, 2 * np.pi), h)
             res.course_sigma_deg, res.n_course = float(np.degrees(np.median(cr[2]))), len(cr[0])
     return res
+
+
+def _solve_links(n: int, links: list, sig_ins: float, p: HeadingFilterParams, course=None):
+    """(corrections c, the links kept): solved, links beyond ``outlier_sigma`` robust stds
+    of the residuals dropped, solved again."""
+    c = _solve(n, links, sig_ins, course)
+    post = np.array([r - (c[k] - c[j]) for j, k, r, _ in links])
+    lim = p.outlier_sigma * max(np.sqrt(_mad_var(post)), np.radians(p.floor_deg))
+    good = [lk for lk, e in zip(links, post) if abs(e) <= lim]
+    if len(good) < len(links):
+        c = _solve(n, good, sig_ins, course)
+    return c, good
+
+
+def _drift_correction(keep: HeadingFilterResult, h, links: list, course, speed, p: HeadingFilterParams):
+    """``keep`` (the INS yaw unchanged), or the heading corrected where the course over ground shows the
+    INS yaw off by a slowly varying error (``HeadingFilterParams.drift_z``).
+
+    Consecutive links see the INS error's changes only, so a gyro bias or an alignment
+    error, whose change per second is hundredths of a degree, passes the white-noise
+    test. The course terms see the error itself: where their weighted mean stands out,
+    the problem of the module doc is solved with the INS prior's sigma set to the rms of
+    (course - INS yaw) (the size of the INS error the course shows: a weak prior), so the
+    links carry the shape of the error and the course its level; the course terms are
+    then taken again about that solution (their noise re-estimated) and solved once more.
+    """
+    n = len(h)
+    spd = np.ones(n) if speed is None else np.asarray(speed, float)
+    course = np.asarray(course, float)
+    cr = _course_terms(course, spd, h, np.zeros(n), p)
+    if cr is None:
+        return keep
+    ks, q, sig = cr
+    w = 1.0 / sig**2
+    if not abs(np.sum(w * q) / np.sum(w)) > p.drift_z / np.sqrt(np.sum(w)):
+        return keep
+    sig_drift = float(np.sqrt(np.mean(q**2)))
+    c, good = _solve_links(n, links, sig_drift, p, cr)
+    cr2 = _course_terms(course, spd, h, c, p)
+    if cr2 is not None:
+        c, good = _solve_links(n, links, sig_drift, p, cr2)
+        cr = cr2
+    return HeadingFilterResult(np.where(np.isfinite(h), np.mod(h + c, 2 * np.pi), h), float(np.degrees(sig_drift)),
+                               keep.link_sigma_deg, len(good), True, float(np.degrees(np.median(cr[2]))), len(cr[0]))
 
 
 def _course_terms(course, speed, h, c, p: HeadingFilterParams):

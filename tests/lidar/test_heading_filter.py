@@ -184,3 +184,28 @@ def test_heading_filter_key_is_checked_on_simulated_and_recorded_drives():
     assert recorded(heading_filter=False).heading_filter == "off"
     with pytest.raises(ConfigError, match="lidar.heading_filter"):
         recorded(heading_filter="kalman")
+
+
+def test_course_over_ground_corrects_a_drifting_ins_yaw():
+    """An IMU-like yaw error (an offset of 1 deg drifting to 4 deg over 100 s, 0.01 deg white) changes by
+    hundredths of a degree between frames, so the links show no INS noise and the scans alone pass it
+    through; the Doppler course (0.3 deg white on the straights) shows its level and the drift is
+    removed. An exact INS with the same course stays untouched (HeadingFilterParams.drift_z)."""
+    rng = np.random.default_rng(7)
+    pos, true_h = _trajectory(100)
+    drift = np.radians(1.0 + 3.0 * np.arange(len(true_h)) / len(true_h))
+    ins_h = np.mod(true_h + drift + np.radians(0.01) * rng.standard_normal(len(true_h)), 2 * np.pi)
+    frames = _frames(pos, true_h, ins_h, rng)
+    course = true_h + np.radians(0.3) * rng.standard_normal(len(true_h))
+    speed = np.full(len(true_h), 8.0)
+    lone = smooth_heading(ins_h, frames)
+    assert not lone.applied and lone.ins_sigma_deg < 0.1
+    both = smooth_heading(ins_h, frames, None, course, speed)
+    err = np.degrees(_wrap(both.heading_rad - true_h))
+    # measured (seed 7): rms 2.63 deg before; after, mean +0.041 deg and std 0.017 deg (92 course terms)
+    assert both.applied and both.n_course >= 80
+    assert abs(np.mean(err)) < 0.1 and np.std(err) < 0.1, (np.mean(err), np.std(err))
+    exact_frames = _frames(pos, true_h, true_h, rng)
+    exact = smooth_heading(true_h, exact_frames, None, course, speed)
+    assert not exact.applied
+    np.testing.assert_array_equal(exact.heading_rad, true_h)
