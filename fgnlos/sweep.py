@@ -169,7 +169,7 @@ def perceive_levels(sim, wls, cfg: dict, headings_rad: list, height_lists: list)
     heading. A level's heading is the INS yaw everywhere the drive uses one
     (perception, the window prior's dead-reckoned step, the map's pose), and its
     height list is the one Algorithm 2 reads, so a level differs from level 0
-    only in the noise the study adds. With ``lidar.heading_filter`` (default 'lidar',
+    only in the noise the study adds. With ``lidar.heading_filter`` (default 'lidar+doppler',
     :data:`fgnlos.drives.sim.HEADING_FILTERS`) a level whose INS yaw the scans show
     noisy is perceived again with the heading smoothed from that yaw and the scans
     (:mod:`fgnlos.lidar.heading_filter`), which then stands for the INS yaw everywhere
