@@ -194,15 +194,22 @@ def _mad_var(x) -> float:
     return float((1.4826 * np.median(np.abs(x - np.median(x)))) ** 2)
 
 
-def _solve(n: int, links: list, sig_ins: float, course=None) -> np.ndarray:
+def _solve(n: int, links: list, sig_ins: float, course=None, free_offset: bool = False) -> np.ndarray:
     """Corrections c (n,) of the least squares in the module doc (links: (j, k, r, sigma);
-    course: (epochs, course - INS yaw, sigma) or None)."""
+    course: (epochs, course - INS yaw, sigma) or None). ``free_offset``: the INS prior is
+    c_k = o +- sigma_ins with o one unknown level (an INS error that is not zero-mean:
+    the level then comes from the course terms alone, which must be given)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.linalg import spsolve
 
     wi = 1.0 / sig_ins**2
     rows, cols, vals = list(range(n)), list(range(n)), [wi] * n
-    b = np.zeros(n)
+    m = n + 1 if free_offset else n
+    if free_offset:
+        rows += list(range(n)) + [n] * n + [n]
+        cols += [n] * n + list(range(n)) + [n]
+        vals += [-wi] * (2 * n) + [wi * n]
+    b = np.zeros(m)
     if course is not None:
         ks, q, sig = course
         rows += list(ks)
@@ -216,8 +223,8 @@ def _solve(n: int, links: list, sig_ins: float, course=None) -> np.ndarray:
         vals += [wl, wl, -wl, -wl]
         b[k] += wl * r
         b[j] -= wl * r
-    A = coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsc()
-    return np.asarray(spsolve(A, b))
+    A = coo_matrix((vals, (rows, cols)), shape=(m, m)).tocsc()
+    return np.asarray(spsolve(A, b))[:n]
 
 
 def smooth_heading(ins_heading_rad, frames: list, params: HeadingFilterParams | None = None,
@@ -255,7 +262,8 @@ def smooth_heading(ins_heading_rad, frames: list, params: HeadingFilterParams | 
     sig_ins = float(np.sqrt(max((_mad_var(lag1[:, 0]) - var_link) / 2.0, 0.0)))
     keep.ins_sigma_deg, keep.link_sigma_deg = float(np.degrees(sig_ins)), float(np.degrees(np.sqrt(var_link)))
     if not sig_ins > max(np.radians(p.min_ins_sigma_deg), p.min_ratio * np.sqrt(var_link)):
-        return keep if course_rad is None else _drift_correction(keep, h, links, course_rad, speed_mps, p)
+        drift = None if course_rad is None else _drift_correction(keep, h, links, course_rad, speed_mps, p)
+        return keep if drift is None else drift
     c, good = _solve_links(n, links, sig_ins, p)
     res = HeadingFilterResult(np.where(np.isfinite(h), np.mod(h + c, 2 * np.pi), h), keep.ins_sigma_deg,
                               keep.link_sigma_deg, len(good), True)
@@ -266,51 +274,61 @@ def smooth_heading(ins_heading_rad, frames: list, params: HeadingFilterParams | 
             c = _solve(n, good, sig_ins, cr)
             res.heading_rad = np.where(np.isfinite(h), np.mod(h + c, 2 * np.pi), h)
             res.course_sigma_deg, res.n_course = float(np.degrees(np.median(cr[2]))), len(cr[0])
+            # an IMU yaw: white noise the links see, and a slow error the white prior holds on to
+            drift = _drift_correction(res, h, good, course_rad, speed_mps, p, c, sig_ins)
+            if drift is not None:
+                return drift
     return res
 
 
-def _solve_links(n: int, links: list, sig_ins: float, p: HeadingFilterParams, course=None):
+def _solve_links(n: int, links: list, sig_ins: float, p: HeadingFilterParams, course=None, free_offset: bool = False):
     """(corrections c, the links kept): solved, links beyond ``outlier_sigma`` robust stds
     of the residuals dropped, solved again."""
-    c = _solve(n, links, sig_ins, course)
+    c = _solve(n, links, sig_ins, course, free_offset)
     post = np.array([r - (c[k] - c[j]) for j, k, r, _ in links])
     lim = p.outlier_sigma * max(np.sqrt(_mad_var(post)), np.radians(p.floor_deg))
     good = [lk for lk, e in zip(links, post) if abs(e) <= lim]
     if len(good) < len(links):
-        c = _solve(n, good, sig_ins, course)
+        c = _solve(n, good, sig_ins, course, free_offset)
     return c, good
 
 
-def _drift_correction(keep: HeadingFilterResult, h, links: list, course, speed, p: HeadingFilterParams):
-    """``keep`` (the INS yaw unchanged), or the heading corrected where the course over ground shows the
-    INS yaw off by a slowly varying error (``HeadingFilterParams.drift_z``).
+def _drift_correction(base: HeadingFilterResult, h, links: list, course, speed, p: HeadingFilterParams,
+                      c0=None, sig_floor_rad: float = 0.0):
+    """The heading corrected where the course over ground shows the INS yaw off by a slowly
+    varying error (``HeadingFilterParams.drift_z``), or None where it does not.
 
+    ``base``: the result so far, with corrections ``c0`` (None: the INS yaw unchanged).
     Consecutive links see the INS error's changes only, so a gyro bias or an alignment
     error, whose change per second is hundredths of a degree, passes the white-noise
-    test. The course terms see the error itself: where their weighted mean stands out,
-    the problem of the module doc is solved with the INS prior's sigma set to the rms of
-    (course - INS yaw) (the size of the INS error the course shows: a weak prior), so the
-    links carry the shape of the error and the course its level; the course terms are
+    test, and where the links do show white noise its prior (sigma_ins per epoch, on
+    every epoch) outweighs a few course terms. The course terms see the error itself:
+    where their weighted mean about ``c0`` stands out, the problem of the module doc is
+    solved with the INS prior about a free common level (``_solve``'s ``free_offset``), its
+    sigma the std of (course - INS yaw) (the size of the INS error's changes the course
+    shows: a weak prior; at least ``sig_floor_rad``), so the links carry the shape of the
+    error and the course alone its level; the course terms are
     then taken again about that solution (their noise re-estimated) and solved once more.
     """
     n = len(h)
     spd = np.ones(n) if speed is None else np.asarray(speed, float)
     course = np.asarray(course, float)
-    cr = _course_terms(course, spd, h, np.zeros(n), p)
+    c0 = np.zeros(n) if c0 is None else np.asarray(c0, float)
+    cr = _course_terms(course, spd, h, c0, p)
     if cr is None:
-        return keep
+        return None
     ks, q, sig = cr
     w = 1.0 / sig**2
-    if not abs(np.sum(w * q) / np.sum(w)) > p.drift_z / np.sqrt(np.sum(w)):
-        return keep
-    sig_drift = float(np.sqrt(np.mean(q**2)))
-    c, good = _solve_links(n, links, sig_drift, p, cr)
+    if not abs(np.sum(w * (q - c0[ks])) / np.sum(w)) > p.drift_z / np.sqrt(np.sum(w)):
+        return None
+    sig_drift = max(float(np.std(q)), sig_floor_rad)
+    c, good = _solve_links(n, links, sig_drift, p, cr, free_offset=True)
     cr2 = _course_terms(course, spd, h, c, p)
     if cr2 is not None:
-        c, good = _solve_links(n, links, sig_drift, p, cr2)
+        c, good = _solve_links(n, links, sig_drift, p, cr2, free_offset=True)
         cr = cr2
     return HeadingFilterResult(np.where(np.isfinite(h), np.mod(h + c, 2 * np.pi), h), float(np.degrees(sig_drift)),
-                               keep.link_sigma_deg, len(good), True, float(np.degrees(np.median(cr[2]))), len(cr[0]))
+                               base.link_sigma_deg, len(good), True, float(np.degrees(np.median(cr[2]))), len(cr[0]))
 
 
 def _course_terms(course, speed, h, c, p: HeadingFilterParams):

@@ -209,3 +209,19 @@ def test_course_over_ground_corrects_a_drifting_ins_yaw():
     exact = smooth_heading(true_h, exact_frames, None, course, speed)
     assert not exact.applied
     np.testing.assert_array_equal(exact.heading_rad, true_h)
+
+
+def test_course_sets_the_level_of_a_noisy_drifting_ins_yaw():
+    """An IMU yaw with both parts: 0.5 deg white noise (the links see it, the main rule applies) and a
+    slow error of 2 deg drifting to 3 deg. The white prior alone holds on to the slow error's level
+    against the course; the drift check frees that level, and the course sets it."""
+    rng = np.random.default_rng(8)
+    pos, true_h = _trajectory(100)
+    slow = np.radians(2.0 + 1.0 * np.arange(len(true_h)) / len(true_h))
+    ins_h = np.mod(true_h + slow + np.radians(0.5) * rng.standard_normal(len(true_h)), 2 * np.pi)
+    frames = _frames(pos, true_h, ins_h, rng)
+    course = true_h + np.radians(0.3) * rng.standard_normal(len(true_h))
+    res = smooth_heading(ins_h, frames, None, course, np.full(len(true_h), 8.0))
+    err = np.degrees(_wrap(res.heading_rad - true_h))
+    # measured (seed 8): mean -0.013 deg, std 0.037 deg (without the drift check: mean +0.77 deg)
+    assert res.applied and abs(np.mean(err)) < 0.1 and np.std(err) < 0.1, (np.mean(err), np.std(err))
