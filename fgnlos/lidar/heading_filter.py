@@ -285,6 +285,8 @@ def _solve_links(n: int, links: list, sig_ins: float, p: HeadingFilterParams, co
     """(corrections c, the links kept): solved, links beyond ``outlier_sigma`` robust stds
     of the residuals dropped, solved again."""
     c = _solve(n, links, sig_ins, course, free_offset)
+    if not links:
+        return c, []
     post = np.array([r - (c[k] - c[j]) for j, k, r, _ in links])
     lim = p.outlier_sigma * max(np.sqrt(_mad_var(post)), np.radians(p.floor_deg))
     good = [lk for lk, e in zip(links, post) if abs(e) <= lim]
@@ -305,7 +307,7 @@ def _drift_correction(base: HeadingFilterResult, h, links: list, course, speed, 
     every epoch) outweighs a few course terms. The course terms see the error itself:
     where their weighted mean about ``c0`` stands out, the problem of the module doc is
     solved with the INS prior about a free common level (``_solve``'s ``free_offset``), its
-    sigma the std of (course - INS yaw) (the size of the INS error's changes the course
+    sigma the robust std of (course - INS yaw) (the size of the INS error's changes the course
     shows: a weak prior; at least ``sig_floor_rad``), so the links carry the shape of the
     error and the course alone its level; the course terms are
     then taken again about that solution (their noise re-estimated) and solved once more.
@@ -321,7 +323,7 @@ def _drift_correction(base: HeadingFilterResult, h, links: list, course, speed, 
     w = 1.0 / sig**2
     if not abs(np.sum(w * (q - c0[ks])) / np.sum(w)) > p.drift_z / np.sqrt(np.sum(w)):
         return None
-    sig_drift = max(float(np.std(q)), sig_floor_rad)
+    sig_drift = max(float(np.sqrt(_mad_var(q))), sig_floor_rad)
     c, good = _solve_links(n, links, sig_drift, p, cr, free_offset=True)
     cr2 = _course_terms(course, spd, h, c, p)
     if cr2 is not None:

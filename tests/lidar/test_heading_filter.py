@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -225,3 +227,44 @@ def test_course_sets_the_level_of_a_noisy_drifting_ins_yaw():
     err = np.degrees(_wrap(res.heading_rad - true_h))
     # measured (seed 8): mean -0.013 deg, std 0.037 deg (without the drift check: mean +0.77 deg)
     assert res.applied and abs(np.mean(err)) < 0.1 and np.std(err) < 0.1, (np.mean(err), np.std(err))
+
+
+def test_doppler_course_against_the_real_tst_drive(tst_dir):
+    """The course terms on real multipath (UrbanNav TST, Hong Kong): the Doppler course at the previous
+    WLS fixes against the ground truth's track course. Its noise is what the terms estimate for
+    themselves, an exact heading is left alone (no false drift correction), and a 5 deg offset is found.
+
+    Measured (this test's numbers): 103 course terms; (course - truth) robust std 6.26 deg against the
+    terms' own median sigma 6.74 deg (the simulator's Doppler course: 0.25 deg); weighted mean
+    +0.89 deg, standard error 0.64 deg, so z = 1.39 < drift_z 4."""
+    from fgnlos.config import load_config
+    from fgnlos.drives.odometry import doppler_course
+    from fgnlos.drives.rinex import load_rinex_drive, previous_fixes
+    from fgnlos.io.recording import heading_from_track
+    from fgnlos.lidar.heading_filter import HeadingFilterParams, HeadingFilterResult, _course_terms, _drift_correction
+
+    from tests.conftest import require_shared
+
+    require_shared("urbannav-hk-tst-20190428")
+    root = Path(__file__).resolve().parents[2]
+    cfg = load_config(str(root / "configs" / "urbannav_tst_20190428.yaml"), ["methods=wls"])
+    _, _, table, wls, truth = load_rinex_drive(cfg)
+    course, speed = doppler_course(table, previous_fixes(wls, table))
+    t = table.epoch_time_s
+    track = heading_from_track(np.asarray(truth.time_s), np.asarray(truth.lat_deg), np.asarray(truth.lon_deg), "truth")
+    inside = (t >= truth.time_s[0]) & (t <= truth.time_s[-1])
+    h = np.full(len(t), np.nan)
+    h[inside] = track.at(t[inside])
+    p = HeadingFilterParams()
+    ks, q, sig = _course_terms(course, speed, h, np.zeros(len(t)), p)
+    rstd = np.degrees(1.4826 * np.median(np.abs(q - np.median(q))))
+    assert 90 <= len(ks) <= 115, len(ks)
+    assert 5.6 < rstd < 6.9 and 6.1 < np.degrees(np.median(sig)) < 7.4, (rstd, np.degrees(np.median(sig)))
+    base = HeadingFilterResult(h.copy(), float("nan"), float("nan"), 0, False)
+    assert _drift_correction(base, h, [], course, speed, p) is None
+    off = np.mod(h + np.radians(5.0), 2 * np.pi)
+    fixed = _drift_correction(base, off, [], course, speed, p)
+    assert fixed is not None and fixed.applied
+    err = np.degrees(_wrap(fixed.heading_rad - h))
+    # measured: 5 deg -> +0.91 deg (the course's own mean offset +0.89 deg; no LiDAR links here)
+    assert abs(np.nanmean(err)) < 1.0, np.nanmean(err)
