@@ -127,14 +127,14 @@ def facade_margins(facades: Facades, p: NlosParams, end_az_el_rad=None):
     (perception, the facade map), each end gets the angle its position error
     subtends, and the top edge an elevation margin from its height error:
 
-        theta_end = max(theta_min, atan(z sigma_end / r_end))
+        theta_end = max(theta_min, atan(z_end sigma_end / r_end))
         S_thr     = S_threshold + |EF| * degrees(z sigma_top r_mid / (r_mid^2 + H^2))
 
     r_end the end's horizontal distance (an end moved by d along the wall turns
     by at most d / r_end at O), r_mid and H the top edge midpoint's horizontal
     distance and height (the top's elevation moves by r / (r^2 + H^2) rad per
     metre of height), z =
-    ``margin_z`` (a satellite within z sigma of an end or of the top is not
+    ``margin_z``, z_end = ``end_margin_z`` (a satellite within z_end sigma of an end or z sigma of the top is not
     judged by that edge), theta_min = ``theta_min_deg`` (the plane's and the
     heading's angular error, which no distance shrinks). S = |EF| h for a satellite
     h degrees beyond the chord EF (``NlosParams.s_threshold_deg2``), so
@@ -155,8 +155,8 @@ def facade_margins(facades: Facades, p: NlosParams, end_az_el_rad=None):
     r_e = np.maximum(np.linalg.norm(e[:, :2], axis=1), 1e-3)
     r_f = np.maximum(np.linalg.norm(f[:, :2], axis=1), 1e-3)
     t_min = np.radians(p.theta_min_deg)
-    thr_e = np.maximum(t_min, np.arctan2(p.margin_z * sig[:, 0], r_e))
-    thr_f = np.maximum(t_min, np.arctan2(p.margin_z * sig[:, 1], r_f))
+    thr_e = np.maximum(t_min, np.arctan2(p.end_margin_z * sig[:, 0], r_e))
+    thr_f = np.maximum(t_min, np.arctan2(p.end_margin_z * sig[:, 1], r_f))
     r_mid = np.maximum(np.linalg.norm(0.5 * (e[:, :2] + f[:, :2]), axis=1), 1e-3)
     # elevation of a top at height H and horizontal distance r moves by r / (r^2 + H^2) rad per metre
     H = 0.5 * (e[:, 2] + f[:, 2])

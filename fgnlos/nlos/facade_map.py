@@ -455,7 +455,7 @@ class FacadeMap:
         es = np.hypot(self.end_sig[idx], drift[:, None])
         if not keep_all and self.p.remembered_end_deg > 0:
             # an end not in this frame is not re-measured: at least the error that turns it by
-            # remembered_end_deg at the antenna, at 2 sigma (NlosParams.margin_z's default)
+            # remembered_end_deg at the antenna at 2 sigma (Table 1's theta at NlosParams.end_margin_z 2)
             r_end = np.c_[np.linalg.norm(e, axis=1), np.linalg.norm(f, axis=1)]
             es = np.fmax(es, r_end * np.tan(np.radians(self.p.remembered_end_deg)) / 2.0)
         return Facades(e3, f3, self.bottom_z[idx].copy(), np.c_[n, np.zeros(len(n))], dist, alpha, self.truncated[idx].copy(),

@@ -105,9 +105,26 @@ class NlosParams:
         presets): recall over rows delayed > 2 m, worst seed, 0.848/0.828 ->
         0.860/0.857, at a worst precision of 0.9805/0.9786; the height-noise sweep
         (Table 6) keeps fewer of its noise-free detections at 8 m (98.1 -> 93.9 %).
-    margin_z : a satellite within margin_z standard deviations of an edge's end
-        or top is not judged by that edge. 2 (95 % of a normal error):
-        set by reasoning; on tuning seeds 11-13 it was checked, not fitted.
+    margin_z : a satellite within margin_z standard deviations of an edge's top
+        is not judged by that edge. 2 (95 % of a normal error): set by
+        reasoning; on tuning seeds 11-13 it was checked, not fitted. A top's
+        error is one-sided where the height list raised it (a tower's roof over a
+        podium: the false positives of ``fgnlos.false_positive_study`` are almost
+        all such tops), so the top keeps the wide margin; 1 lowered Table 6's P_s
+        at 2 m on tuning seeds 11-16 from 99.89 to 98.84 %.
+    end_margin_z : the same for an edge's ends (theta_end). 1: an end's error is
+        two-sided (voxel centroids, occluders, the heading), and a false positive
+        costs the fix about what a miss does (a LOS row given a 10-20 m correction,
+        an NLOS row left with its 10-30 m delay), so the margin is kept only as
+        wide as the precision the labels promise needs. Measured on tuning seeds
+        11-20, LiDAR only (``python -m fgnlos.map_study --lidar --sources lidar
+        --seeds 11,...,20 --set nlos.end_margin_z=...``), 2 -> 1: precision
+        canyon2 0.994 -> 0.993, canyon1 0.986 -> 0.986; recall_over_2m 0.854 ->
+        0.881, 0.883 -> 0.903; wls_nc_reflector / wls 0.82 -> 0.81, 0.66 -> 0.64;
+        fgo_window_nc_reflector_huber / fgo_window_huber 0.52 -> 0.47, 0.51 ->
+        0.50. The sweeps on tuning seeds 11-16 lose a little (Table 7 at 1 deg
+        99.79 -> 99.67 %, Table 6 at 8 m 97.77 -> 97.27 %, at 2 m 99.89 both):
+        rows nearer an end are labelled NLOS, and a few of those flip under noise.
     theta_min_deg : floor of the per-end theta [deg]: the angular error of the
         wall's azimuth that no distance shrinks (plane fit ~0.3 deg on a 10 m
         wall, the heading's error, the facade map's dead reckoning).
@@ -147,11 +164,12 @@ class NlosParams:
     street_bound: bool = True
     facade_margins: bool = True
     margin_z: float = 2.0
+    end_margin_z: float = 1.0
     theta_min_deg: float = 1.0
 
     def __post_init__(self):
         for name in ("s_threshold_deg2", "theta_thres_deg", "joint_gap_m", "no_reflector_sigma_scale", "delay_sigma_frac",
-                     "diffraction_excess_m", "margin_z", "theta_min_deg", "fallback_sigma_frac"):
+                     "diffraction_excess_m", "margin_z", "end_margin_z", "theta_min_deg", "fallback_sigma_frac"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0):
                 raise ConfigError(f"nlos.{name}", f"must be a finite number >= 0, got {v!r}")

@@ -36,15 +36,15 @@ def test_map_raises_recall_over_lidar_alone():
     assert lidar["facade_source"]["name"] == "sim"  # no map: today's LiDAR-only source
     assert both["facade_source"]["name"] == "lidar+map"
     r0, r1 = lidar["nlos"]["wls_nc_reflector"], both["nlos"]["wls_nc_reflector"]
-    assert r1["recall_over_2m"] >= r0["recall_over_2m"] + 0.22  # measured +0.254
+    assert r1["recall_over_2m"] >= r0["recall_over_2m"] + 0.18  # measured +0.198 (LiDAR alone 0.637)
     assert r1["precision"] >= 0.97  # measured 1.000
     # the registered position is far nearer the truth than the smoothed prior it started from
     al = both["facade_source"]["aligned_error_m"]
     assert al["aligned_median_m"] <= 0.75  # measured 0.68 m
     assert al["prior_median_m"] >= 20.0  # measured 26.3 m: the case the registration is for
     m0, m1 = lidar["methods"], both["methods"]
-    # measured 8.29 / 13.85 = 0.60
-    assert m1["fgo_window_nc_reflector_huber"]["h_mean_m"] <= 0.66 * m0["fgo_window_nc_reflector_huber"]["h_mean_m"]
+    # measured 8.66 / 12.14 = 0.71 (nlos.end_margin_z 1: the LiDAR-only window 13.85 -> 12.14 m)
+    assert m1["fgo_window_nc_reflector_huber"]["h_mean_m"] <= 0.78 * m0["fgo_window_nc_reflector_huber"]["h_mean_m"]
 
 
 def test_map_that_does_not_reach_the_drive_falls_back_to_lidar_alone(tmp_path, capsys):

@@ -178,6 +178,9 @@ def test_params_from_config():
         NlosParams.from_dict({"s_thres": 3})
     with pytest.raises(ConfigError, match="'nlos.theta_thres_deg'.*>= 0"):
         NlosParams.from_dict({"theta_thres_deg": -1})
+    with pytest.raises(ConfigError, match="'nlos.end_margin_z'.*>= 0"):
+        NlosParams.from_dict({"end_margin_z": -1})
+    assert NlosParams().end_margin_z == 1.0 and NlosParams().margin_z == 2.0
     with pytest.raises(ConfigError, match="'nlos.no_reflector'"):
         NlosParams(no_reflector="ignore")
     with pytest.raises(ConfigError, match="must be a number"):

@@ -55,14 +55,14 @@ def test_missed_causes_in_order():
 
 
 def test_a_row_inside_a_per_facade_margin_counts_as_theta_margin():
-    # a perceived wall (end sigmas 3 m): at the free end F (az 18.4 deg, 31.6 m away) its margin is
-    # atan(2 x 3 / 31.6) = 10.7 deg. A weak satellite at az 25 deg (6.6 deg from F: inside it, outside Table 1's 5 deg) is hidden by the
+    # a perceived wall (end sigmas 6 m): at the free end F (az 18.4 deg, 31.6 m away) its margin is
+    # atan(1 x 6 / 31.6) = 10.7 deg (end_margin_z 1). A weak satellite at az 25 deg (6.6 deg from F: inside it, outside Table 1's 5 deg) is hidden by the
     # wall but left LOS by that margin; with every margin off it is found -> 'theta_margin', not
     # 'not_perceived' (the true facade set has the same wall)
     from dataclasses import replace as dc_replace
 
     truth = walls(((10, -30), (10, 30), 30))
-    fac = dc_replace(truth, end_sigma_m=np.full((1, 2), 3.0), top_sigma_m=np.array([0.2]))
+    fac = dc_replace(truth, end_sigma_m=np.full((1, 2), 6.0), top_sigma_m=np.array([0.2]))
     t = range_table([25], [40], [35], ["G01"], np.zeros(1, int), 1)
     a = apply_nlos(t, [fac], "none", mode="exact")
     assert not a.table.nlos.flag.any()

@@ -40,12 +40,16 @@ def test_a_sharp_end_gets_a_narrower_theta_than_table_1():
     sat_az, sat_el = deg(43.0), deg(30.0)
     fixed = north_wall()  # no uncertainty: Table 1's theta 5 deg -> LOS
     assert not detect_nlos(sat_az, sat_el, [WEAK], fixed).flag[0]
-    sharp = with_sigma(north_wall(), 0.3, 0.05)  # theta = max(1 deg, atan(0.6 / 28.3) = 1.2 deg)
+    # end_margin_z 1: theta = max(1 deg, atan(0.3 / 28.3) = 0.6 deg) = the 1 deg floor
+    sharp = with_sigma(north_wall(), 0.3, 0.05)
     assert detect_nlos(sat_az, sat_el, [WEAK], sharp).flag[0]
-    vague = with_sigma(north_wall(), 2.0, 0.05)  # atan(4 / 28.3) = 8 deg
+    vague = with_sigma(north_wall(), 4.0, 0.05)  # atan(4 / 28.3) = 8 deg
     assert not detect_nlos(sat_az, sat_el, [WEAK], vague).flag[0]
     te, tf, _ = facade_margins(sharp, NlosParams())
-    assert np.degrees(tf[0]) == np.degrees(np.arctan2(0.6, np.hypot(20, 20)))
+    assert np.degrees(tf[0]) == 1.0  # theta_min_deg
+    te, tf, _ = facade_margins(sharp, NlosParams(end_margin_z=2.0))
+    assert np.degrees(tf[0]) == np.degrees(np.arctan2(0.6, np.hypot(20, 20)))  # 1.2 deg
+    assert np.degrees(facade_margins(vague, NlosParams())[1][0]) == np.degrees(np.arctan2(4.0, np.hypot(20, 20)))
     # switched off: the fixed margins although the facade carries sigmas
     assert not detect_nlos(sat_az, sat_el, [WEAK], sharp, NlosParams(facade_margins=False)).flag[0]
 
@@ -71,5 +75,8 @@ def test_a_remembered_end_keeps_table_1s_margin():
     out = m.update(1.0, np.zeros(2), Facades.empty())  # not in this frame
     r = np.hypot(12.0, [20.0, 30.0])
     np.testing.assert_allclose(np.sort(out.end_sigma_m[0]), np.sort(r * np.tan(np.radians(5.0)) / 2.0))
-    te, tf, _ = facade_margins(out, NlosParams())
+    # its sigma turns it by 5 deg at 2 sigma: Table 1's margin at end_margin_z 2, half of it at the default 1
+    te, tf, _ = facade_margins(out, NlosParams(end_margin_z=2.0))
     assert min(np.degrees(te[0]), np.degrees(tf[0])) >= 5.0 - 1e-9
+    te, tf, _ = facade_margins(out, NlosParams())
+    np.testing.assert_allclose(np.degrees([te[0], tf[0]]), np.degrees(np.arctan(np.tan(np.radians(5.0)) / 2.0)))
