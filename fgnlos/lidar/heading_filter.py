@@ -36,9 +36,10 @@ velocity's direction) adds c_k = course_k - h_ins_k +- sigma_course on epochs
 of straight driving, an absolute reference that averages that offset down
 (:func:`_course_terms`; sigma_course from its residuals, too). An INS yaw whose
 error drifts slowly (an IMU's yaw: gyro bias, alignment) shows no white noise in
-the links, so it would pass through; the course terms show its level, and where
-they stand out (``drift_z``) the same problem is solved with a weak INS prior
-(:func:`_drift_correction`).
+the links, so it would pass through, and where the links do show white noise the
+white prior holds on to the slow error's level; the course terms show that level,
+and where they stand out (``drift_z``) the same problem is solved with the INS
+prior about a free common level (:func:`_drift_correction`).
 
 :func:`rotate_facades` then moves a frame's facades to the corrected heading:
 with p_enu = R_z(yaw) R_pitch R_roll (p_body - lever arm) (``fgnlos.frames.enu_R_body``,
@@ -91,13 +92,15 @@ class HeadingFilterParams:
       in a turn, the antenna's lever arm and the tyres' slip angle set them apart).
     outlier_sigma 4: links whose residual after the solve exceeds 4 robust stds of
       all links' residuals are dropped and the problem solved once more.
-    drift_z 4: where the links show no white INS noise, the course terms' weighted mean
-      of (course - INS yaw) farther from 0 than 4 of its standard errors is an INS yaw
-      off by a slowly drifting error (an IMU yaw's gyro bias, its alignment), which
-      consecutive links cannot see (:func:`_drift_correction`). 4: on the presets' exact
+    drift_z 4: the course terms' weighted mean of (course - heading so far) farther from 0
+      than 4 of its standard errors is an INS yaw off by a slowly drifting error (an IMU
+      yaw's gyro bias, its alignment), which consecutive links cannot see
+      (:func:`_drift_correction`). 4: on the presets' exact
       INS the statistic was 0.09-2.45 (seeds 1-5 and 11-15 of both presets, about 180
-      course terms each), so they pass through; an offset of 0.1 deg stands out over
-      180 straight epochs of a 0.26 deg course (standard error 0.02 deg).
+      course terms each), and at most 0.67 with white yaw noise of 1 or 8 deg (canyon2,
+      seeds 11-15), so those results are unchanged; an offset of 0.1 deg stands out over
+      180 straight epochs of a 0.26 deg course (standard error 0.02 deg). On real
+      multipath (UrbanNav TST) the course is good to 6.3 deg per epoch, its mean to 0.64 deg.
     """
 
     max_lag: int = 3

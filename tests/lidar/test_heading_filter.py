@@ -188,18 +188,25 @@ def test_heading_filter_key_is_checked_on_simulated_and_recorded_drives():
         recorded(heading_filter="kalman")
 
 
+def _drifting_ins(seed: int, start_deg: float, end_deg: float, white_deg: float):
+    """(rng, positions, true heading, INS yaw, frames, course, speed) of the 100 s trajectory with an INS
+    yaw error drifting linearly from start_deg to end_deg plus white_deg white noise, and a Doppler
+    course with 0.3 deg white noise at 8 m/s."""
+    rng = np.random.default_rng(seed)
+    pos, true_h = _trajectory(100)
+    slow = np.radians(start_deg + (end_deg - start_deg) * np.arange(len(true_h)) / len(true_h))
+    ins_h = np.mod(true_h + slow + np.radians(white_deg) * rng.standard_normal(len(true_h)), 2 * np.pi)
+    frames = _frames(pos, true_h, ins_h, rng)
+    course = true_h + np.radians(0.3) * rng.standard_normal(len(true_h))
+    return rng, pos, true_h, ins_h, frames, course, np.full(len(true_h), 8.0)
+
+
 def test_course_over_ground_corrects_a_drifting_ins_yaw():
     """An IMU-like yaw error (an offset of 1 deg drifting to 4 deg over 100 s, 0.01 deg white) changes by
     hundredths of a degree between frames, so the links show no INS noise and the scans alone pass it
     through; the Doppler course (0.3 deg white on the straights) shows its level and the drift is
     removed. An exact INS with the same course stays untouched (HeadingFilterParams.drift_z)."""
-    rng = np.random.default_rng(7)
-    pos, true_h = _trajectory(100)
-    drift = np.radians(1.0 + 3.0 * np.arange(len(true_h)) / len(true_h))
-    ins_h = np.mod(true_h + drift + np.radians(0.01) * rng.standard_normal(len(true_h)), 2 * np.pi)
-    frames = _frames(pos, true_h, ins_h, rng)
-    course = true_h + np.radians(0.3) * rng.standard_normal(len(true_h))
-    speed = np.full(len(true_h), 8.0)
+    rng, pos, true_h, ins_h, frames, course, speed = _drifting_ins(7, 1.0, 4.0, 0.01)
     lone = smooth_heading(ins_h, frames)
     assert not lone.applied and lone.ins_sigma_deg < 0.1
     both = smooth_heading(ins_h, frames, None, course, speed)
@@ -217,13 +224,8 @@ def test_course_sets_the_level_of_a_noisy_drifting_ins_yaw():
     """An IMU yaw with both parts: 0.5 deg white noise (the links see it, the main rule applies) and a
     slow error of 2 deg drifting to 3 deg. The white prior alone holds on to the slow error's level
     against the course; the drift check frees that level, and the course sets it."""
-    rng = np.random.default_rng(8)
-    pos, true_h = _trajectory(100)
-    slow = np.radians(2.0 + 1.0 * np.arange(len(true_h)) / len(true_h))
-    ins_h = np.mod(true_h + slow + np.radians(0.5) * rng.standard_normal(len(true_h)), 2 * np.pi)
-    frames = _frames(pos, true_h, ins_h, rng)
-    course = true_h + np.radians(0.3) * rng.standard_normal(len(true_h))
-    res = smooth_heading(ins_h, frames, None, course, np.full(len(true_h), 8.0))
+    _, _, true_h, ins_h, frames, course, speed = _drifting_ins(8, 2.0, 3.0, 0.5)
+    res = smooth_heading(ins_h, frames, None, course, speed)
     err = np.degrees(_wrap(res.heading_rad - true_h))
     # measured (seed 8): mean -0.013 deg, std 0.037 deg (without the drift check: mean +0.77 deg)
     assert res.applied and abs(np.mean(err)) < 0.1 and np.std(err) < 0.1, (np.mean(err), np.std(err))
