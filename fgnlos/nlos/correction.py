@@ -330,6 +330,31 @@ def fallback_alpha_m(facades: Facades, blocking_idx, g: FacadeGeometry | None = 
     return np.where(d < w, w - d, w)
 
 
+def los_cn0_rows(table: RangeTable, p: NlosParams, facades_per_epoch, mode: str = "skyplot") -> np.ndarray | None:
+    """(n,) the drive's LOS C/N0 level [dB-Hz] at each row's elevation (``cn0_template``), None where
+    ``NlosParams.min_reflection_loss_db`` is inf (the default) or the drive has too few LOS rows.
+
+    The level is fitted on the usable rows that no facade blocks by geometry alone (Algorithm 3
+    without its C/N0 rule), so the NLOS rows, weaker by their reflection loss, do not pull it down.
+    """
+    from .cn0_template import fit_los_cn0
+
+    if not np.isfinite(p.min_reflection_loss_db):
+        return None
+    clear = table.usable.astype(bool).copy()
+    geometry_only = replace(p, snr_threshold_dbhz=np.inf)
+    for ep, rows in enumerate(table.epoch_rows()):
+        fac = facades_per_epoch[ep]
+        rows = rows[clear[rows]]
+        if fac is None or fac.n == 0 or len(rows) == 0:
+            continue
+        lab = _detect(*_check_sats(table.azim_rad[rows], table.elev_rad[rows], table.cn0_dbhz[rows]), fac,
+                      facade_geometry(fac), geometry_only, mode)
+        clear[rows[lab.flag]] = False
+    fit = fit_los_cn0(table.elev_rad, table.cn0_dbhz, clear)
+    return None if fit is None else fit.at(table.elev_rad)
+
+
 def apply_nlos(
     table: RangeTable,
     facades_per_epoch: Sequence[Facades | None],
@@ -366,13 +391,15 @@ def apply_nlos(
     plane_pt = np.full((n, 3), np.nan)
     plane_n = np.full((n, 3), np.nan)
     usable0 = table.usable.astype(bool)
+    los_cn0 = los_cn0_rows(table, p, facades_per_epoch, mode)
     for ep, rows in enumerate(table.epoch_rows()):
         fac = facades_per_epoch[ep]
         rows = rows[usable0[rows]]
         if fac is None or fac.n == 0 or len(rows) == 0:
             continue
         g = facade_geometry(fac)
-        lab = _detect(*_check_sats(table.azim_rad[rows], table.elev_rad[rows], table.cn0_dbhz[rows]), fac, g, p, mode)
+        lab = _detect(*_check_sats(table.azim_rad[rows], table.elev_rad[rows], table.cn0_dbhz[rows]), fac, g, p, mode,
+                      None if los_cn0 is None else los_cn0[rows])
         flag[rows] = lab.flag
         blocking[rows] = lab.blocking_facade
         nl = rows[lab.flag]

@@ -211,7 +211,9 @@ def detect_nlos(sat_az_rad, sat_el_rad, cn0_dbhz, facades: Facades, params: Nlos
     return _detect(az, el, cn0, facades, facade_geometry(facades), p, mode)
 
 
-def _detect(az, el, cn0, facades: Facades, geom: FacadeGeometry, p: NlosParams, mode: str) -> NlosLabels:
+def _detect(az, el, cn0, facades: Facades, geom: FacadeGeometry, p: NlosParams, mode: str, los_cn0_dbhz=None) -> NlosLabels:
+    """``los_cn0_dbhz``: (n,) the drive's LOS C/N0 level at each satellite's elevation
+    (``cn0_template.fit_los_cn0``), None: Table 1's fixed SNR_threshold alone."""
     e_az, e_el, f_az, f_el = facades.top_edge_az_el()
 
     s_xy = skyplot_xy_deg(az, el)[:, None, :]  # (n,1,2)
@@ -222,6 +224,9 @@ def _detect(az, el, cn0, facades: Facades, geom: FacadeGeometry, p: NlosParams, 
     eof = _angle(e_xy, f_xy)  # angle EOF
     thr_e, thr_f, s_thr = facade_margins(facades, p, (e_az, e_el, f_az, f_el))
     strong = cn0 > p.snr_threshold_dbhz  # NaN -> False
+    if los_cn0_dbhz is not None:
+        # too strong to be reflected: within the least reflection loss of the LOS level
+        strong |= cn0 > np.asarray(los_cn0_dbhz, float) - p.min_reflection_loss_db
     # theta_thres is the uncertainty of an edge END; where another facade continues the
     # outline from that end (a joint), a satellite below both tops there is not near an end
     j_e, j_f = joint_elevation_rad(facades, p.joint_gap_m, (e_el, f_el))

@@ -125,6 +125,20 @@ class NlosParams:
         0.50. The sweeps on tuning seeds 11-16 lose a little (Table 7 at 1 deg
         99.79 -> 99.67 %, Table 6 at 8 m 97.77 -> 97.27 %, at 2 m 99.89 both):
         rows nearer an end are labelled NLOS, and a few of those flip under noise.
+    min_reflection_loss_db : opt-in C/N0 rule relative to the drive's own LOS level
+        (``fgnlos.nlos.cn0_template``): a satellite whose C/N0 is within this many dB of
+        the median C/N0 of the rows no facade blocks at its elevation is too strong to be
+        reflected and is LOS, besides Table 1's fixed snr_threshold_dbhz. inf (default):
+        Table 1's rule alone. Why it is off: it trades recall for precision and the fix
+        does not gain. With 3 dB on tuning seeds 11-20, LiDAR only (``python -m
+        fgnlos.map_study --lidar --sources lidar --seeds 11,...,20 --set
+        nlos.min_reflection_loss_db=3``): precision canyon1 0.986 -> 1.000, canyon2
+        0.993 -> 0.999; recall_over_2m 0.903 -> 0.874, 0.881 -> 0.839 (canyon2 seed 18
+        0.674); wls_nc_reflector / wls 0.64 -> 0.65, 0.81 -> 0.81; window ratio 0.50 ->
+        0.49, 0.47 -> 0.49. On the real TST drive (LOS / NLOS by the building model at
+        the true position) 3 dB calls 67 % of the LOS rows and 16 % of the NLOS rows
+        strong; the fixed 45 dB-Hz calls 0.9 % and 0 % (that u-blox rarely reaches 45
+        dB-Hz below 50 deg).
     theta_min_deg : floor of the per-end theta [deg]: the angular error of the
         wall's azimuth that no distance shrinks (plane fit ~0.3 deg on a 10 m
         wall, the heading's error, the facade map's dead reckoning).
@@ -166,6 +180,7 @@ class NlosParams:
     margin_z: float = 2.0
     end_margin_z: float = 1.0
     theta_min_deg: float = 1.0
+    min_reflection_loss_db: float = float("inf")
 
     def __post_init__(self):
         for name in ("s_threshold_deg2", "theta_thres_deg", "joint_gap_m", "no_reflector_sigma_scale", "delay_sigma_frac",
@@ -176,6 +191,10 @@ class NlosParams:
         v = self.snr_threshold_dbhz
         if not isinstance(v, (int, float, np.floating)) or np.isnan(v):
             raise ConfigError("nlos.snr_threshold_dbhz", f"must be a number (inf disables the C/N0 rule), got {v!r}")
+        v = self.min_reflection_loss_db
+        if not isinstance(v, (int, float, np.floating)) or np.isnan(v) or v < 0:
+            raise ConfigError("nlos.min_reflection_loss_db",
+                              f"must be a number >= 0 (inf: Table 1's fixed threshold alone), got {v!r}")
         if self.no_reflector not in NO_REFLECTOR_POLICIES:
             raise ConfigError("nlos.no_reflector", f"must be one of {', '.join(NO_REFLECTOR_POLICIES)}, got {self.no_reflector!r}")
         if self.no_reflector_sigma_scale < 1:
