@@ -330,6 +330,20 @@ def fallback_alpha_m(facades: Facades, blocking_idx, g: FacadeGeometry | None = 
     return np.where(d < w, w - d, w)
 
 
+def flag_rows(table: RangeTable, rows_by_epoch, facades_per_epoch, p: NlosParams, mode: str, los_cn0_dbhz=None) -> np.ndarray:
+    """(n,) bool: Algorithm 3's NLOS flag of the rows ``rows_by_epoch[k]`` of each epoch k against its facades
+    (``los_cn0_dbhz``: (n,) LOS level per row for the relative C/N0 rule, or None)."""
+    flag = np.zeros(len(table.epoch_idx), bool)
+    for ep, rows in enumerate(rows_by_epoch):
+        fac = facades_per_epoch[ep]
+        if fac is None or fac.n == 0 or len(rows) == 0:
+            continue
+        lab = _detect(*_check_sats(table.azim_rad[rows], table.elev_rad[rows], table.cn0_dbhz[rows]), fac,
+                      facade_geometry(fac), p, mode, None if los_cn0_dbhz is None else los_cn0_dbhz[rows])
+        flag[rows] = lab.flag
+    return flag
+
+
 def los_cn0_rows(table: RangeTable, p: NlosParams, facades_per_epoch, mode: str = "skyplot") -> np.ndarray | None:
     """(n,) the drive's LOS C/N0 level [dB-Hz] at each row's elevation (``cn0_template``), None where
     ``NlosParams.min_reflection_loss_db`` is inf (the default) or the drive has too few LOS rows.
@@ -341,16 +355,9 @@ def los_cn0_rows(table: RangeTable, p: NlosParams, facades_per_epoch, mode: str 
 
     if not np.isfinite(p.min_reflection_loss_db):
         return None
-    clear = table.usable.astype(bool).copy()
-    geometry_only = replace(p, snr_threshold_dbhz=np.inf)
-    for ep, rows in enumerate(table.epoch_rows()):
-        fac = facades_per_epoch[ep]
-        rows = rows[clear[rows]]
-        if fac is None or fac.n == 0 or len(rows) == 0:
-            continue
-        lab = _detect(*_check_sats(table.azim_rad[rows], table.elev_rad[rows], table.cn0_dbhz[rows]), fac,
-                      facade_geometry(fac), geometry_only, mode)
-        clear[rows[lab.flag]] = False
+    usable = table.usable.astype(bool)
+    rows_by_epoch = [r[usable[r]] for r in table.epoch_rows()]
+    clear = usable & ~flag_rows(table, rows_by_epoch, facades_per_epoch, replace(p, snr_threshold_dbhz=np.inf), mode)
     fit = fit_los_cn0(table.elev_rad, table.cn0_dbhz, clear)
     return None if fit is None else fit.at(table.elev_rad)
 

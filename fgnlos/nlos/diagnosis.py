@@ -24,9 +24,7 @@ import numpy as np
 from fgnlos.gnss.types import RangeTable
 from fgnlos.lidar.types import Facades
 
-from .correction import NlosApplied, los_cn0_rows
-from .detection import _check_sats, _detect
-from .facade_geometry import facade_geometry
+from .correction import NlosApplied, flag_rows, los_cn0_rows
 from .params import NlosParams
 
 KIND_NAMES = {1: "single", 2: "double", 3: "diffracted"}
@@ -51,16 +49,7 @@ def label_stats(detected, kind, delay_m=None) -> dict:
 
 
 def _flags(table: RangeTable, rows_by_epoch, facades_per_epoch, params: NlosParams, mode: str) -> np.ndarray:
-    flag = np.zeros(len(table.epoch_idx), bool)
-    los_cn0 = los_cn0_rows(table, params, facades_per_epoch, mode)
-    for ep, rows in enumerate(rows_by_epoch):
-        fac = facades_per_epoch[ep]
-        if fac is None or fac.n == 0 or len(rows) == 0:
-            continue
-        lab = _detect(*_check_sats(table.azim_rad[rows], table.elev_rad[rows], table.cn0_dbhz[rows]), fac,
-                      facade_geometry(fac), params, mode, None if los_cn0 is None else los_cn0[rows])
-        flag[rows] = lab.flag
-    return flag
+    return flag_rows(table, rows_by_epoch, facades_per_epoch, params, mode, los_cn0_rows(table, params, facades_per_epoch, mode))
 
 
 def missed_causes(
