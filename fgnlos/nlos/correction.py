@@ -358,7 +358,7 @@ def los_cn0_rows(table: RangeTable, p: NlosParams, facades_per_epoch, mode: str 
     usable = table.usable.astype(bool)
     rows_by_epoch = [r[usable[r]] for r in table.epoch_rows()]
     clear = usable & ~flag_rows(table, rows_by_epoch, facades_per_epoch, replace(p, snr_threshold_dbhz=np.inf), mode)
-    fit = fit_los_cn0(table.elev_rad, table.cn0_dbhz, clear)
+    fit = fit_los_cn0(table.elev_rad, table.cn0_dbhz, clear, table.sat)
     return None if fit is None else fit.at(table.elev_rad)
 
 

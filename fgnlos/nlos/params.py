@@ -125,20 +125,27 @@ class NlosParams:
         0.50. The sweeps on tuning seeds 11-16 lose a little (Table 7 at 1 deg
         99.79 -> 99.67 %, Table 6 at 8 m 97.77 -> 97.27 %, at 2 m 99.89 both):
         rows nearer an end are labelled NLOS, and a few of those flip under noise.
-    min_reflection_loss_db : opt-in C/N0 rule relative to the drive's own LOS level
-        (``fgnlos.nlos.cn0_template``): a satellite whose C/N0 is within this many dB of
-        the median C/N0 of the rows no facade blocks at its elevation is too strong to be
-        reflected and is LOS, besides Table 1's fixed snr_threshold_dbhz. inf (default):
-        Table 1's rule alone. Why it is off: it trades recall for precision and the fix
-        does not gain. With 3 dB on tuning seeds 11-20, LiDAR only (``python -m
-        fgnlos.map_study --lidar --sources lidar --seeds 11,...,20 --set
-        nlos.min_reflection_loss_db=3``): precision canyon1 0.986 -> 1.000, canyon2
-        0.993 -> 0.999; recall_over_2m 0.903 -> 0.874, 0.881 -> 0.839 (canyon2 seed 18
-        0.674); wls_nc_reflector / wls 0.64 -> 0.65, 0.81 -> 0.81; window ratio 0.50 ->
-        0.49, 0.47 -> 0.49. On the real TST drive (LOS / NLOS by the building model at
-        the true position) 3 dB calls 67 % of the LOS rows and 16 % of the NLOS rows
-        strong; the fixed 45 dB-Hz calls 0.9 % and 0 % (that u-blox rarely reaches 45
-        dB-Hz below 50 deg).
+    min_reflection_loss_db : C/N0 rule relative to the drive's own LOS level
+        (``fgnlos.nlos.cn0_template``), besides Table 1's fixed snr_threshold_dbhz: a
+        satellite whose C/N0 is within this many dB of the LOS level at its elevation
+        (the 90th percentile of the rows no facade blocks) is too strong to be reflected
+        and is LOS. Why: Table 1's 45 dB-Hz is one receiver's number. A direct signal's
+        C/N0 rises with elevation, so 45 dB-Hz calls a 40 deg LOS signal of the simulator
+        (mean 44.6 dB-Hz) weak 60 % of the time, and all the false positives of tuning seed
+        canyon1/15 are one such satellite behind a list-raised top; the TST u-blox
+        reaches 45 dB-Hz on 0.9 % of its LOS rows below 50 deg, so there the fixed rule
+        never speaks. 5 dB (inf: Table 1's rule alone) was chosen on tuning seeds 11-20,
+        LiDAR only (``python -m fgnlos.map_study --lidar --sources lidar --seeds
+        11,...,20 --set nlos.min_reflection_loss_db=...``), inf -> 4 -> 5: precision
+        canyon1 0.986 -> 0.999 -> 1.000 (worst seed 0.966 -> 0.996 -> 0.998), canyon2
+        0.993 -> 0.998 -> 0.999 (0.986 -> 0.990 -> 0.994); recall_over_2m 0.903 ->
+        0.903 -> 0.903, 0.881 -> 0.880 -> 0.878; wls_nc_reflector / wls 0.64 -> 0.64
+        -> 0.64, 0.81 -> 0.81 -> 0.81; window ratio 0.50 -> 0.49 -> 0.49, 0.47 -> 0.47
+        -> 0.47. A level at the median of those rows instead (3 dB) lost recall
+        (0.874, 0.839): deep in a canyon the unperceived walls' NLOS rows are most of a
+        low band's clear rows. On the real TST drive (LOS / NLOS by the building model at
+        the true position) 5 dB calls 38 % of the LOS rows and 4.4 % of the NLOS rows
+        strong.
     theta_min_deg : floor of the per-end theta [deg]: the angular error of the
         wall's azimuth that no distance shrinks (plane fit ~0.3 deg on a 10 m
         wall, the heading's error, the facade map's dead reckoning).
@@ -180,7 +187,7 @@ class NlosParams:
     margin_z: float = 2.0
     end_margin_z: float = 1.0
     theta_min_deg: float = 1.0
-    min_reflection_loss_db: float = float("inf")
+    min_reflection_loss_db: float = 5.0
 
     def __post_init__(self):
         for name in ("s_threshold_deg2", "theta_thres_deg", "joint_gap_m", "no_reflector_sigma_scale", "delay_sigma_frac",

@@ -77,9 +77,11 @@ def test_map_that_does_not_reach_the_drive(tst_map, tmp_path, capsys):
 
 
 def test_los_cn0_level_separates_the_building_models_labels_on_tst(tst_map):
-    """The opt-in relative C/N0 rule (``nlos.min_reflection_loss_db``) on real signals: LOS / NLOS by
-    the building model at the true position. Measured: 3 dB under the LOS level calls 0.667 of the
-    LOS rows and 0.164 of the NLOS rows strong; Table 1's fixed 45 dB-Hz 0.009 and 0.000."""
+    """The relative C/N0 rule (``nlos.min_reflection_loss_db``, default 5 dB) on real signals: LOS / NLOS
+    by the building model at the true position. Measured: 5 dB under the LOS level (the LOS rows' 90th
+    percentile) calls 0.383 of the LOS rows and 0.044 of the NLOS rows strong; Table 1's fixed 45 dB-Hz
+    0.009 and 0.000."""
+    from fgnlos.nlos import NlosParams
     from fgnlos.evaluation.metrics import truth_ecef
     from fgnlos.nlos.cn0_template import fit_los_cn0
 
@@ -93,8 +95,8 @@ def test_los_cn0_level_separates_the_building_models_labels_on_tst(tst_map):
         if len(rows) and idx[k] >= 0:
             nlos[rows] = bmap.blocked_rows(t_ecef[idx[k]], table.sat_pos_ecef_m[rows])
             judged[rows] = True
-    fit = fit_los_cn0(table.elev_rad, table.cn0_dbhz, judged & ~nlos)
-    strong = table.cn0_dbhz > fit.at(table.elev_rad) - 3.0
-    assert np.mean(strong[judged & ~nlos]) >= 0.60  # measured 0.667
-    assert np.mean(strong[judged & nlos]) <= 0.18  # measured 0.164
+    fit = fit_los_cn0(table.elev_rad, table.cn0_dbhz, judged & ~nlos, table.sat)
+    strong = table.cn0_dbhz > fit.at(table.elev_rad) - NlosParams().min_reflection_loss_db
+    assert np.mean(strong[judged & ~nlos]) >= 0.35  # measured 0.383
+    assert np.mean(strong[judged & nlos]) <= 0.048  # measured 0.044
     assert np.mean(table.cn0_dbhz[judged & ~nlos] > 45.0) <= 0.02  # measured 0.009
