@@ -386,10 +386,12 @@ def solve_drive(job: Job, drive: Drive, progress: bool = True, map_cache: dict |
         pre["perception_s"] = time.perf_counter() - t0
         log.info("facades (%s): %d epochs in %.2f s", drive.facade_source, len(facades), pre["perception_s"])
         from fgnlos.nlos import apply_nlos
+        from fgnlos.nlos.correction import los_cn0_rows
 
         t0 = time.perf_counter()
+        los_cn0 = los_cn0_rows(drive.table, nparams, facades, mode)  # one level for all the corrections
         for corr in dict.fromkeys(corrections):
-            applied[corr] = apply_nlos(drive.table, facades, corr, nparams, mode=mode)
+            applied[corr] = apply_nlos(drive.table, facades, corr, nparams, mode=mode, los_cn0_dbhz=los_cn0)
         pre["apply_nlos_s"] = time.perf_counter() - t0
     imu_cache: dict = {}
     sols: list[Solution] = []

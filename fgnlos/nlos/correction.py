@@ -368,12 +368,16 @@ def apply_nlos(
     correction: str,
     params: NlosParams | None = None,
     mode: str = "skyplot",
+    los_cn0_dbhz="fit",
 ) -> NlosApplied:
     """Detect NLOS per epoch and correct / exclude / down-weight the rows.
 
     facades_per_epoch : one Facades (antenna-local ENU) or None per epoch of
         ``table``; None or empty means no detection at that epoch.
     correction : one of CORRECTIONS (see ``correction_for_method``).
+    los_cn0_dbhz : "fit" (default): the LOS C/N0 level of :func:`los_cn0_rows`, fitted here;
+        or its (n,) result [dB-Hz] or None, given by a caller that applies several
+        corrections to one drive (the level depends on the facades, not on the correction).
     Only usable rows are labelled; the others keep nlos.flag False.
     """
     p = params or NlosParams()
@@ -398,7 +402,7 @@ def apply_nlos(
     plane_pt = np.full((n, 3), np.nan)
     plane_n = np.full((n, 3), np.nan)
     usable0 = table.usable.astype(bool)
-    los_cn0 = los_cn0_rows(table, p, facades_per_epoch, mode)
+    los_cn0 = los_cn0_rows(table, p, facades_per_epoch, mode) if isinstance(los_cn0_dbhz, str) else los_cn0_dbhz
     for ep, rows in enumerate(table.epoch_rows()):
         fac = facades_per_epoch[ep]
         rows = rows[usable0[rows]]
