@@ -17,7 +17,7 @@ perceived walls do not enter, and the upper quantile keeps the level on the LOS 
 although the NLOS rows of the walls perception misses are among them (``LOS_QUANTILE``).
 ``NlosParams.min_reflection_loss_db`` turns it into the rule: a row within that many dB
 of the LOS level is too strong to be reflected (a reflection off concrete or glass
-loses several dB; the simulator draws 5-15 dB per facade in canyon1, 8-18 dB in
+loses several dB; the simulator draws 8-18 dB per facade in canyon1, 5-15 dB in
 canyon2); the measured trade is in ``NlosParams``. On the TST drive, the level from the
 building model's LOS rows is 39 / 41 / 41 / 43 / 42 / 43 / 42 dB-Hz at 29 / 33 / 42 / 44 /
 47 / 49 / 60 deg.
