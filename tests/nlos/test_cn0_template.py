@@ -83,6 +83,21 @@ def test_strong_rows_behind_a_wall_are_los_weak_ones_nlos():
     assert not rel.table.nlos.flag[np.degrees(t.azim_rad) == 270.0].any()
 
 
+def test_a_precomputed_level_is_used_as_given():
+    """``run`` fits the level once per drive and hands it to every correction's ``apply_nlos``: the
+    level given must be the one used (None: no relative rule), and the fitted one must equal it."""
+    from fgnlos.nlos.correction import los_cn0_rows
+
+    t, n_ep = _drive()
+    fac = [EAST_WALL] * n_ep
+    strong = (np.degrees(t.azim_rad) == 90.0) & (t.cn0_dbhz > _level(np.degrees(t.elev_rad)) - 2)
+    level = los_cn0_rows(t, NlosParams(), fac)
+    given = apply_nlos(t, fac, "none", los_cn0_dbhz=level).table.nlos.flag
+    assert np.array_equal(given, apply_nlos(t, fac, "none").table.nlos.flag)
+    assert not given[strong].any()
+    assert apply_nlos(t, fac, "none", los_cn0_dbhz=None).table.nlos.flag[strong].all()
+
+
 def test_level_stays_on_the_los_rows_when_most_clear_rows_are_reflected():
     """Deep in a canyon most of a low band's geometrically clear rows are NLOS rows of walls the scan
     missed (on simulated tuning seeds a band's clear rows were down to 15 % LOS): 70 % of the band
