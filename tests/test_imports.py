@@ -112,7 +112,7 @@ def test_deferred_imports_form_no_cycle_beyond_the_listed_ones():
 
 def test_the_pipelines_are_imported_by_nothing_below_them():
     edges = _edges()
-    above = {"pipeline", "run", "batch", "demo", "cli", "sweep", "map_study", "facade_map_study", "false_positive_study", "lidar_command"}
+    above = {"pipeline", "run", "batch", "demo", "cli", "sweep", "map_study", "facade_map_study", "false_positive_study", "budget_study", "lidar_command"}
     bad = sorted((a, b, files[0]) for (kind, a, b), files in edges.items() if b in above and a not in above
                  and not all((f, b) in LAZY_EXCEPTIONS for f in files))
     assert not bad, f"a stage imports the orchestration layer: {bad}"
@@ -130,7 +130,7 @@ def test_every_module_imports(mod):
 GROUND = {"errors", "frames", "parsing", "units"}
 FACTOR_LAYER = {"factors", "error_models"}
 ESTIMATORS = {"graph", "ins"}
-PIPELINES = {"pipeline", "run", "batch", "demo", "cli", "sweep", "map_study", "facade_map_study", "false_positive_study", "lidar_command"}
+PIPELINES = {"pipeline", "run", "batch", "demo", "cli", "sweep", "map_study", "facade_map_study", "false_positive_study", "budget_study", "lidar_command"}
 # measurement and model factors are built in fgnlos.factors only (not by an estimator loop)
 FACTOR_CLASSES = ("PseudorangeFactor", "PseudorangeFactorArm", "DopplerFactor", "CombinedImuFactor", "ImuFactor",
                   "PriorFactorPose3", "PriorFactorVector", "PriorFactorConstantBias", "BetweenFactorPose3",

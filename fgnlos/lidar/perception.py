@@ -82,8 +82,10 @@ class PerceptionParams:
       yaw_sigma_deg 0: the heading's error turns the whole frame, moving an end
         r_end from the antenna by r_end * sigma_yaw across the line of sight;
         it adds in quadrature to end_sigma_m. 0 fits the simulation's presets,
-        whose INS yaw is exact (sim.noise.yaw_deg 0); the yaw sweep (Table 7)
-        sets it to the level's sigma, a recorded drive to its INS's.
+        whose INS yaw is exact (sim.noise.yaw_deg 0), and the yaw sweep (Table 7),
+        whose noisy INS yaw the heading filter (``lidar.heading_filter``) replaces
+        with one the scans hold to a few hundredths of a degree; a drive posed by
+        an unfiltered INS yaw sets it to that INS's.
       top_sigma_list_m 3.0: a top completed from the height list is only as good
         as the lookup: the list entry picked at a position 5-10 m off (the
         smoothed prior) may be the neighbouring block's (story heights 3 m).

@@ -322,6 +322,17 @@ def fallback_alpha_m(facades: Facades, blocking_idx, g: FacadeGeometry | None = 
     reflector, which the street bounds: alpha = W. Measured on tuning seeds 11-20
     (LiDAR only): on rows that no facade reflects, the true extra path was 15-20 m
     on average whatever d_B (d_B > 40 m: d_B gave 71 m on average against 15 m true).
+
+    The image method gives a finer guess: the fewest bounces between the street's two
+    walls (d + 2 (W - d), d + 2 W, ... of perpendicular run) that bring the ray over B's
+    top, with the cos(daz) of the single-reflector model. On tuning seeds 11-13 it cut
+    the fallback rows' absolute error on both presets and in 16 m streets (canyon2
+    16.4 -> 15.4 m, the short double bounces' mean error -16.6 -> -7.6 m) and the
+    window's ratio on canyon2 (0.491 -> 0.435), yet raised wls_nc_reflector / wls
+    (at most 2 bounces, seeds 11-20: canyon1 0.637 -> 0.662, canyon2 0.811 -> 0.839;
+    at most 4, seeds 14-20: 0.673 -> 0.697, 0.790 -> 0.811; LiDAR only): the snapshot
+    fix also leans on the diffracted rows the fallback over-corrects and on the single
+    reflectors that fall short, and a better fallback alone upsets that balance. Not used.
     """
     d = np.asarray(facades.normal_distance_m, float)[np.asarray(blocking_idx, int)]
     w = street_width_m(facades, g)

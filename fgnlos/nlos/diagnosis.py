@@ -11,7 +11,8 @@ Public API:
   label_stats(detected, kind, delay_m)             extra keys for metrics["nlos"]
   missed_causes(table, kind, flag, facades, ...)   missed NLOS by first fixing relaxation
   correction_errors(applied, kind, delay_true_m, ...) correction error by kind
-Run ``python -m fgnlos.nlos.diagnosis --help`` for the multi-seed tables.
+  fix_error_budget(applied, kind, delay_true_m, solve) the fix with one error source replaced by the truth
+Run ``python -m fgnlos.budget_study --help`` for the budget over simulated drives.
 """
 
 from __future__ import annotations
@@ -147,4 +148,61 @@ def correction_errors(applied: NlosApplied, kind, delay_true_m, reflector_id_tru
             out["single_mae_m_right_reflector"] = round(float(np.abs(e[rows[ok]]).mean()), 2)
         if (~ok).any():
             out["single_mae_m_wrong_reflector"] = round(float(np.abs(e[rows[~ok]]).mean()), 2)
+    return out
+
+
+# the fix's error budget (fix_error_budget): each term replaces one error source by the truth
+BUDGET_TERMS = ("as_run", "exact_single_reflector", "exact_double_bounce", "exact_fallback", "exact_corrections",
+                "missed_corrected", "exact_all")
+
+
+def budget_delays(applied: NlosApplied, kind, delay_true_m) -> dict:
+    """The delay [m] each :data:`BUDGET_TERMS` term subtracts from every row, (n,) each.
+
+    'as_run' is the correction as applied. 'exact_<model>' gives the rows that model
+    corrected (``NlosApplied.reflector_idx`` >= 0: the single reflector; ``fallback``:
+    the 'paper' fallback; the other corrected rows: the double bounce) their true
+    extra path (0 on a LOS row: a false positive's correction removed), the other
+    rows keeping theirs; 'exact_corrections' does it for every corrected row.
+    'missed_corrected' gives the usable NLOS rows left uncorrected (not detected,
+    or flagged and left: down-weighted, implausible) their true extra path, the
+    corrected rows keeping theirs. 'exact_all': every usable row its true extra
+    path, as if detection and correction were both perfect.
+    """
+    k = np.asarray(kind)
+    tru = np.nan_to_num(np.asarray(delay_true_m, float))
+    t = applied.table
+    if len(k) != len(t.epoch_idx) or len(tru) != len(k):
+        raise ValueError(f"budget_delays: {len(k)} kinds / {len(tru)} delays for a table of {len(t.epoch_idx)} rows")
+    usable = t.usable.astype(bool)
+    d0 = np.asarray(t.nlos.delay_m, float)
+    corr = applied.corrected & usable
+    fb = corr & (np.zeros(len(k), bool) if applied.fallback is None else np.asarray(applied.fallback, bool))
+    single = corr & (applied.reflector_idx >= 0)
+    double = corr & ~single & ~fb
+    return {
+        "as_run": d0.copy(),
+        "exact_single_reflector": np.where(single, tru, d0),
+        "exact_double_bounce": np.where(double, tru, d0),
+        "exact_fallback": np.where(fb, tru, d0),
+        "exact_corrections": np.where(corr, tru, d0),
+        "missed_corrected": np.where(usable & ~corr & (k != 0), tru, d0),
+        "exact_all": np.where(usable, tru, 0.0),
+    }
+
+
+def fix_error_budget(applied: NlosApplied, kind, delay_true_m, solve) -> dict:
+    """{term: solve(table)} over :data:`BUDGET_TERMS` (:func:`budget_delays`): what each error
+    source of the NLOS chain costs the fix.
+
+    ``solve`` maps a RangeTable to a figure of merit (e.g. the mean 2D error [m] of
+    ``wls_nc_reflector`` against the truth); each term's table is the applied one
+    with its pseudoranges corrected by that term's delays instead, its weights
+    (``sigma_m``) and usable rows unchanged, so the terms differ only in the delays.
+    """
+    t = applied.table
+    raw = t.pseudorange_m + np.asarray(t.nlos.delay_m, float)  # the pseudoranges before any correction
+    out = {}
+    for term, d in budget_delays(applied, kind, delay_true_m).items():
+        out[term] = solve(replace(t, pseudorange_m=raw - d, nlos=replace(t.nlos, delay_m=d)))
     return out

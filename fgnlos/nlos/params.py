@@ -88,7 +88,11 @@ class NlosParams:
         way. 0.2 was the best of 0.1/0.2/0.3/0.5 on tuning seeds 11-15 (alpha
         then the blocking wall's distance)
         (wls_nc_reflector/wls, canyon2 0.857/0.853/0.862/0.891, canyon1
-        0.607/0.591/0.586/0.586), against 0.952/0.599 with 'downweight'.
+        0.607/0.591/0.586/0.586), against 0.952/0.599 with 'downweight'. In
+        narrower streets the balance tips the other way only on canyon1: tuning
+        seeds 11-13 with 16 m streets, 0.2/0.5/1.0 gave canyon1 0.878/0.785/0.741
+        but canyon2 0.841/0.875/0.936, and at the presets' widths canyon2
+        0.855/0.904/0.978 (canyon1 0.547/0.554/0.568): kept at 0.2.
     diffraction_excess_m : an NLOS satellite whose knife-edge path over its
         blocking top edge is longer than the direct one by less than this [m]
         is left uncorrected (flagged, pseudorange and sigma untouched): just
@@ -96,7 +100,13 @@ class NlosParams:
         centimetres) is stronger than any reflection. 0 (default) corrects every
         flagged row: with 0.3 m on the tuning drives (seed 11, both presets) the
         wls_nc_reflector error rose (10.6 -> 13.2 m, 26.5 -> 27.4 m), since the
-        reflected rows just behind an edge lose their correction too.
+        reflected rows just behind an edge lose their correction too. Nor does it
+        pay on the fallback rows alone (no perceived reflector, where a diffracted
+        row's perceived excess is 0.3-1.7 m in the median against 5-15 m for the
+        reflected ones): 0.5/1/2 m raised canyon1's ratio on tuning seeds 11-13
+        from 0.547 to 0.571/0.585/0.599 and left canyon2 and 16 m streets as they
+        were, since the fallback's over-correction of diffracted rows offsets its
+        under-correction of double bounces.
     facade_margins : facades that carry their uncertainty (``Facades.end_sigma_m``,
         ``top_sigma_m``: perception and the facade map) get per-end theta and a
         per-facade S_threshold from it (``detection.facade_margins``); facades
