@@ -34,6 +34,16 @@ Galileo ephemeris, ours runs ``--trials`` drives of ``--duration-s`` each
 NLOS rows and a few satellite tracks that sit at a margin decide the mean:
 each table is followed by P_s per trial (seed) and the standard error of their
 mean (:func:`trial_ps`), the yardstick for "ours against the paper's".
+Five trials leave a standard error of 0.7-2.7 % at Table 6's 2-8 m; the
+comparison with the paper takes about 20 (``fgnlos sweep table-6 --trials 20
+--seed 21``: P_s 99.32 / 98.89 / 98.32 / 97.14 %, standard errors 0.21-0.60,
+against the paper's 99.07 / 97.81 / 96.69 / 95.47; ``table-7`` the same:
+99.74 % at 1 deg, the paper's 100.0, and 99.72-99.73 % at 2-8 deg, the
+paper's 98.2-92.0). Table 7's levels all sit alike because the heading filter
+(``lidar.heading_filter``) replaces every noisy INS yaw with the one the scans
+and the Doppler course give, a few hundredths of a degree off the truth, while
+the noise-free level keeps the exact yaw: the rows that move are those within
+that much of a margin.
 """
 
 from __future__ import annotations
