@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+CANYONS = ("canyon1", "canyon2")  # the presets (configs/sim_<canyon>.yaml)
 ESTIMATORS = {"wls": ("wls", "wls_nc_reflector"), "window": ("fgo_window_huber", "fgo_window_nc_reflector_huber")}
 
 
@@ -34,9 +35,9 @@ def drive_budget(cfg: dict, estimators=("wls",)) -> dict:
     from fgnlos.nlos.diagnosis import fix_error_budget
     from fgnlos.run import nlos_settings, solve_method
 
+    params, mode, _ = nlos_settings(cfg, "sim")  # a bad nlos.* key fails before the drive is simulated
     drive = load_sim(cfg, {"facades"}, progress=False)
     facades = drive.facades(drive, False)
-    params, mode, _ = nlos_settings(cfg, "sim")
     applied = apply_nlos(drive.table, facades, "reflector", params, mode=mode)
 
     def mean_err(sol) -> float:
@@ -83,15 +84,39 @@ def print_budget(res: dict) -> None:
                                                                      for t in BUDGET_TERMS))
 
 
+def _seeds(text: str) -> list[int]:
+    try:
+        return [int(s) for s in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"comma-separated integers, got {text!r}") from None
+
+
+def _canyons(text: str) -> list[str]:
+    names = text.split(",")
+    bad = [c for c in names if c not in CANYONS]
+    if bad:
+        raise argparse.ArgumentTypeError(f"{', '.join(bad)} not among {', '.join(CANYONS)}")
+    return names
+
+
 def main(argv=None) -> None:
+    import sys
+
+    from fgnlos.errors import FgnlosError
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", default="11,12,13")
-    ap.add_argument("--canyons", default="canyon1,canyon2")
+    ap.add_argument("--seeds", type=_seeds, default="11,12,13")
+    ap.add_argument("--canyons", type=_canyons, default="canyon1,canyon2")
     ap.add_argument("--set", action="append", default=[], help="config override of every drive (key=value)")
     ap.add_argument("--window", action="store_true", help="also the sliding-window smoother")
     a = ap.parse_args(argv)
     est = ("wls", "window") if a.window else ("wls",)
-    print_budget(run(a.canyons.split(","), [int(s) for s in a.seeds.split(",")], a.set, est))
+    try:
+        res = run(a.canyons, a.seeds, a.set, est)
+    except FgnlosError as err:  # a bad --set key or value: one line naming it, nothing printed of the budget
+        print(f"error: {err}", file=sys.stderr)
+        raise SystemExit(2) from None
+    print_budget(res)
 
 
 if __name__ == "__main__":

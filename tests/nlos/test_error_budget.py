@@ -90,3 +90,17 @@ def test_budget_of_a_simulated_drive():
     # measured 3.08 m: with detection and correction both exact, the fix is down to LOS noise and multipath
     assert b["exact_all"] <= 3.4
     assert b["exact_all"] < b["exact_corrections"] < b["as_run"]
+
+
+def test_study_refuses_bad_arguments_in_one_line(capsys):
+    from fgnlos.budget_study import main
+
+    for argv, what in ((["--canyons", "canyon9"], "canyon9 not among canyon1, canyon2"),
+                       (["--seeds", "1,x"], "comma-separated integers, got '1,x'"),
+                       (["--seeds", "1", "--canyons", "canyon1", "--set", "nlos.bogus=1"], "'nlos.bogus': unknown key")):
+        with pytest.raises(SystemExit) as ex:
+            main(argv)
+        assert ex.value.code == 2
+        err = capsys.readouterr()
+        assert what in err.err and err.out == ""
+        assert "Traceback" not in err.err and what in err.err.strip().splitlines()[-1]  # the error is one line
