@@ -22,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 
-CANYONS = ("canyon1", "canyon2")  # the presets (configs/sim_<canyon>.yaml)
 ESTIMATORS = {"wls": ("wls", "wls_nc_reflector"), "window": ("fgo_window_huber", "fgo_window_nc_reflector_huber")}
 
 
@@ -92,10 +91,12 @@ def _seeds(text: str) -> list[int]:
 
 
 def _canyons(text: str) -> list[str]:
+    from fgnlos.sim.params import PRESETS  # each has its configs/sim_<canyon>.yaml
+
     names = text.split(",")
-    bad = [c for c in names if c not in CANYONS]
+    bad = [c for c in names if c not in PRESETS]
     if bad:
-        raise argparse.ArgumentTypeError(f"{', '.join(bad)} not among {', '.join(CANYONS)}")
+        raise argparse.ArgumentTypeError(f"{', '.join(bad)} not among {', '.join(PRESETS)}")
     return names
 
 
