@@ -205,8 +205,11 @@ class NlosApplied:
     none (the graph's position-dependent factor needs them); corrected,
     excluded, downweighted are bool; fallback (bool, None when not
     computed) marks rows that no facade reflects and the 'paper' fallback
-    corrected (``NlosParams.no_reflector``). Per epoch: n_nlos, n_corrected,
-    n_excluded, n_usable, available (n_usable >= 3 + number of systems).
+    corrected (``NlosParams.no_reflector``); weak (bool, None when not
+    computed) marks the rows Algorithm 3 calls LOS that are down-weighted as
+    too weak for a direct signal (``NlosParams.weak_sigma_scale``; they are also
+    in ``downweighted``). Per epoch: n_nlos, n_corrected, n_excluded, n_usable,
+    available (n_usable >= 3 + number of systems).
     """
 
     table: RangeTable
@@ -219,6 +222,7 @@ class NlosApplied:
     excluded: np.ndarray
     downweighted: np.ndarray
     fallback: np.ndarray | None = None
+    weak: np.ndarray | None = None
 
     def _per_epoch(self, mask):
         return np.bincount(self.table.epoch_idx[mask], minlength=self.table.n_epochs)
@@ -414,9 +418,11 @@ def apply_nlos(
     plane_n = np.full((n, 3), np.nan)
     usable0 = table.usable.astype(bool)
     los_cn0 = los_cn0_rows(table, p, facades_per_epoch, mode) if isinstance(los_cn0_dbhz, str) else los_cn0_dbhz
+    perceived = np.zeros(table.n_epochs, bool)  # epochs whose facades come from a scan (Facades.has_sigma)
     for ep, rows in enumerate(table.epoch_rows()):
         fac = facades_per_epoch[ep]
         rows = rows[usable0[rows]]
+        perceived[ep] = fac is not None and fac.has_sigma
         if fac is None or fac.n == 0 or len(rows) == 0:
             continue
         g = facade_geometry(fac)
@@ -486,10 +492,15 @@ def apply_nlos(
     if correction == "reflector" and p.no_reflector == "exclude":
         excluded |= no_refl
     downweighted = (no_refl & (p.no_reflector in ("downweight", "perceived"))) | implausible
+    weak = np.zeros(n, bool)
+    if correction in ("paper", "reflector") and los_cn0 is not None:
+        weak = weak_rows(table, flag, los_cn0, p) & perceived[table.epoch_idx]
     sigma = table.sigma_m.astype(float).copy()
     k_delay = np.where(fallback, p.fallback_sigma_frac, p.delay_sigma_frac)
     sigma[has_delay] = nlos_sigma_m(sigma[has_delay], delay[has_delay], k_delay[has_delay])
     sigma[downweighted] *= p.no_reflector_sigma_scale
+    sigma[weak] *= p.weak_sigma_scale
+    downweighted |= weak
     out = replace(
         table,
         pseudorange_m=table.pseudorange_m - delay,
@@ -497,4 +508,18 @@ def apply_nlos(
         usable=usable0 & ~excluded,
         sigma_m=sigma,
     )
-    return NlosApplied(out, correction, blocking, refl, plane_pt, plane_n, has_delay, excluded, downweighted, fallback)
+    return NlosApplied(out, correction, blocking, refl, plane_pt, plane_n, has_delay, excluded, downweighted, fallback, weak)
+
+
+def weak_rows(table: RangeTable, flag, los_cn0_dbhz, p: NlosParams) -> np.ndarray:
+    """(n,) bool: usable rows Algorithm 3 calls LOS (``flag`` False) whose C/N0 lies more than
+    ``NlosParams.min_reflection_loss_db`` under the drive's LOS level at their elevation
+    (``los_cn0_dbhz``, (n,) [dB-Hz], from :func:`los_cn0_rows`): as weak as a reflection, though
+    no facade explains it (``NlosParams.weak_sigma_scale`` says why they are down-weighted).
+    None for ``los_cn0_dbhz`` (no level: the rule is off) gives none."""
+    n = len(table.epoch_idx)
+    if los_cn0_dbhz is None or p.weak_sigma_scale <= 1:
+        return np.zeros(n, bool)
+    deficit_db = np.asarray(los_cn0_dbhz, float) - np.asarray(table.cn0_dbhz, float)
+    with np.errstate(invalid="ignore"):
+        return table.usable.astype(bool) & ~np.asarray(flag, bool) & (deficit_db > p.min_reflection_loss_db)

@@ -25,6 +25,7 @@ STYLE = {
     "downweighted": ("tab:orange", "s", "NLOS down-weighted"),
     "corrected": ("tab:blue", "D", "NLOS corrected"),
     "nlos_kept": ("tab:purple", "v", "NLOS (not handled)"),
+    "weak": ("tab:olive", "P", "weak, no wall: down-weighted"),
 }
 
 
@@ -71,6 +72,8 @@ def row_status(applied: NlosApplied) -> np.ndarray:
     st[t.nlos.flag] = "nlos_kept"
     st[applied.corrected] = "corrected"
     st[applied.downweighted] = "downweighted"
+    if applied.weak is not None:
+        st[applied.weak] = "weak"
     st[applied.excluded] = "nlos"
     return st
 

@@ -156,6 +156,31 @@ class NlosParams:
         low band's clear rows. On the real TST drive (LOS / NLOS by the building model at
         the true position) 5 dB calls 38 % of the LOS rows and 4.4 % of the NLOS rows
         strong.
+    weak_sigma_scale : sigma multiplier, in ``wls_nc`` / ``wls_nc_reflector`` (and the graphs
+        that take their rows), of a usable row that Algorithm 3 calls LOS although its C/N0
+        lies more than min_reflection_loss_db under the drive's LOS level (the same level
+        and margin as the rule above, read the other way: as weak as a reflection;
+        ``correction.weak_rows``); only on perceived facades (``Facades.has_sigma``), as
+        ``no_reflector: perceived`` reasons: the scan misses most walls, so such a row is
+        NLOS off a wall it did not see (or diffracted over an edge), and nothing can
+        correct it. 1 turns it off. Measured on the simulator's truth (tuning seeds 11-13,
+        both presets, LiDAR only): those rows are LOS in 0-2 % of cases, and the NLOS rows
+        among them carry a mean bias of 5-19 m (rms 17-43 m) while their eq. 12 sigma is
+        2.3-2.5 m: with their true C/N0 loss (10-13 dB median under the LOS level) eq. 12
+        inflates sigma by under 2x. The missed NLOS rows were the largest error left in the
+        corrected fix (``fgnlos.budget_study``'s ``missed_corrected``). 3, the 'downweight'
+        scale (no_reflector_sigma_scale: a row known to be off the direct path whose delay
+        is unknown), chosen from {1, 2, 3} on tuning seeds 14-20 at street widths 14, 16,
+        28 m and the presets' (harness replaying ``apply_nlos`` on the same perception),
+        wls_nc_reflector / wls 1 -> 2 -> 3: canyon1 0.746/0.731/0.751 (14 m),
+        0.726/0.659/0.642 (16 m), 0.673/0.607/0.583 (22 m), 0.512/0.468/0.461 (28 m);
+        canyon2 0.855/0.829/0.829 (14 m), 0.803/0.752/0.747 (16 m), 0.790/0.749/0.749
+        (18 m), 0.782/0.634/0.607 (28 m); fgo_window_nc_reflector_huber /
+        fgo_window_huber canyon1 0.540 -> 0.463, canyon2 0.476 -> 0.423 at the presets.
+        Where it loses: canyon1 at 16 m, seeds 11-13, 0.878 -> 0.958 (seed 13 11.5 ->
+        14.6 m): in a narrow street the weak rows are mostly diffracted (delay ~0.2 m),
+        and with them down-weighted a wrong 70 m-short correction of the few remaining
+        rows takes the fix.
     theta_min_deg : floor of the per-end theta [deg]: the angular error of the
         wall's azimuth that no distance shrinks (plane fit ~0.3 deg on a 10 m
         wall, the heading's error, the facade map's dead reckoning).
@@ -198,6 +223,7 @@ class NlosParams:
     end_margin_z: float = 1.0
     theta_min_deg: float = 1.0
     min_reflection_loss_db: float = 5.0
+    weak_sigma_scale: float = 3.0
 
     def __post_init__(self):
         for name in ("s_threshold_deg2", "theta_thres_deg", "joint_gap_m", "no_reflector_sigma_scale", "delay_sigma_frac",
@@ -214,8 +240,10 @@ class NlosParams:
                               f"must be a number >= 0 (inf: Table 1's fixed threshold alone), got {v!r}")
         if self.no_reflector not in NO_REFLECTOR_POLICIES:
             raise ConfigError("nlos.no_reflector", f"must be one of {', '.join(NO_REFLECTOR_POLICIES)}, got {self.no_reflector!r}")
-        if self.no_reflector_sigma_scale < 1:
-            raise ConfigError("nlos.no_reflector_sigma_scale", f"must be >= 1, got {self.no_reflector_sigma_scale!r}")
+        for name in ("no_reflector_sigma_scale", "weak_sigma_scale"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 1):
+                raise ConfigError(f"nlos.{name}", f"must be a finite number >= 1, got {v!r}")
 
     @classmethod
     def from_dict(cls, d: dict | None, prefix: str = "nlos") -> "NlosParams":

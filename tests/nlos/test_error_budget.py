@@ -2,7 +2,7 @@
 
 Figures of the simulated drive below measured by
   PYTHONPATH=. .venv/bin/python -m fgnlos.budget_study --canyons canyon1 --seeds 1 --set sim.duration_s=30
-(wls 15.00 m; wls_nc_reflector as run 6.59, exact corrections 4.31, everything exact 3.08 m).
+(wls 15.00 m; wls_nc_reflector as run 6.41, exact corrections 3.62, everything exact 3.12 m).
 """
 
 from __future__ import annotations
@@ -85,9 +85,9 @@ def test_budget_of_a_simulated_drive():
     assert b["as_run"] == pytest.approx(m["methods"]["wls_nc_reflector"]["h_mean_m"], abs=1e-3)
     assert b["baseline"] == pytest.approx(m["methods"]["wls"]["h_mean_m"], abs=1e-3)
     assert b["baseline"] == pytest.approx(15.00, abs=0.01)
-    # measured 4.31 m: exact delays on the rows we correct remove a third of the corrected fix's error
-    assert b["exact_corrections"] <= 4.75
-    # measured 3.08 m: with detection and correction both exact, the fix is down to LOS noise and multipath
+    # measured 3.62 m: exact delays on the rows we correct remove 44 % of the corrected fix's error
+    assert b["exact_corrections"] <= 4.0
+    # measured 3.12 m: with detection and correction both exact, the fix is down to LOS noise and multipath
     assert b["exact_all"] <= 3.4
     assert b["exact_all"] < b["exact_corrections"] < b["as_run"]
 

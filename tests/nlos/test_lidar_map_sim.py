@@ -3,9 +3,9 @@ the LiDAR-only source (configs/sim_canyon1.yaml), and its fallback when the map 
 
 Bounds ~10% beside the figures measured by the test's own runs (60 s of canyon 1, seed 1):
   PYTHONPATH=. .venv/bin/python -m fgnlos.map_study --lidar --seeds 1 --canyons canyon1 --set sim.duration_s=60
-(recall over rows with > 2 m extra path 0.573 -> 0.827 at precision 1.000 -> 1.000, 248 rows;
-fgo_window_nc_reflector_huber 13.85 -> 8.29 m mean 2D; aligned position 0.68 m from the truth
-(median) where the smoothed prior is 26.3 m off).
+(recall over rows with > 2 m extra path 0.637 -> 0.835 at precision 1.000 -> 1.000;
+fgo_window_nc_reflector_huber 7.64 -> 8.60 m mean 2D against fgo_window_huber's 29.05 m; aligned
+position 0.68 m from the truth (median) where the smoothed prior is 26.3 m off).
 """
 
 from __future__ import annotations
@@ -43,8 +43,13 @@ def test_map_raises_recall_over_lidar_alone():
     assert al["aligned_median_m"] <= 0.75  # measured 0.68 m
     assert al["prior_median_m"] >= 20.0  # measured 26.3 m: the case the registration is for
     m0, m1 = lidar["methods"], both["methods"]
-    # measured 8.66 / 12.14 = 0.71 (nlos.end_margin_z 1: the LiDAR-only window 13.85 -> 12.14 m)
-    assert m1["fgo_window_nc_reflector_huber"]["h_mean_m"] <= 0.78 * m0["fgo_window_nc_reflector_huber"]["h_mean_m"]
+    # both sources' corrected windows far below the uncorrected one (29.05 m): measured 8.60 m with the map
+    # (0.30x). LiDAR alone reaches 7.64 m (0.26x; 12.14 m before nlos.weak_sigma_scale): its down-weighted
+    # weak rows are the walls it misses, which the map supplies, so the map's facades do not take that rule
+    win = m0["fgo_window_huber"]["h_mean_m"]
+    assert m1["fgo_window_huber"]["h_mean_m"] == win  # the uncorrected window sees no facades
+    assert m1["fgo_window_nc_reflector_huber"]["h_mean_m"] <= 0.33 * win
+    assert m0["fgo_window_nc_reflector_huber"]["h_mean_m"] <= 0.29 * win
 
 
 def test_map_that_does_not_reach_the_drive_falls_back_to_lidar_alone(tmp_path, capsys):
