@@ -374,6 +374,12 @@ def _sim_metrics(drive: Drive, applied: dict, cfg: dict, preprocess_s: dict) -> 
     for corr, a in applied.items():
         rows = drive.table.usable
         out["nlos_extra"][correction_name(corr)] = label_stats(a.table.nlos.flag[rows], sim.labels.kind[rows], sim.labels.delay_m[rows])
+        if a.weak is not None and corr in ("paper", "reflector"):
+            # the rows called LOS but down-weighted as weak (NlosParams.weak_sigma_scale), by true path kind
+            k = sim.labels.kind[a.weak]
+            out["nlos_extra"][correction_name(corr)]["weak_rows"] = {
+                "n": int(a.weak.sum()), **{sim.labels.KIND_NAMES[i]: int(np.sum(k == i)) for i in range(4)},
+                "mean_true_delay_m": round(float(np.nanmean(sim.labels.delay_m[a.weak])), 3) if a.weak.any() else None}
     out["sim"] = {"stats": sim.stats(float(cfg["gnss"]["elev_mask_deg"])), "simulate_s": round(drive.preprocess_s["simulate_s"], 3),
                   "perception_s": round(preprocess_s.get("perception_s", 0.0), 3)}
     out["nlos_delay_error"] = _delay_errors(applied, sim, drive.table)

@@ -11,7 +11,8 @@ Public API:
   graph: fgnlos.nlos.graph_factor (mirror_satellites, nlos_factor_rows, ...),
          fgnlos.nlos.graph_source.MirroredNlosSource (FactorSource, imports GTSAM on use)
   cn0 level: fgnlos.nlos.cn0_template (fit_los_cn0: the drive's LOS C/N0 per elevation, the
-         rule nlos.min_reflection_loss_db)
+         rule nlos.min_reflection_loss_db; correction.weak_rows: the rows called LOS that are as
+         weak as a reflection, down-weighted by nlos.weak_sigma_scale)
   diagnosis: fgnlos.nlos.diagnosis (label_stats, missed_causes, correction_errors)
   figures: fgnlos.nlos.figures (matplotlib, imported on demand)
   facade map: fgnlos.nlos.facade_map (FacadeMap, dead_reckon, noisy_odometer, map_facades:

@@ -70,28 +70,19 @@ def test_bad_scale_is_refused_naming_the_key():
 
 def test_weak_rows_of_a_simulated_drive_are_nlos_and_their_weight_pays():
     from fgnlos.config import load_config
-    from fgnlos.drives.sim import load_sim
-    from fgnlos.evaluation.metrics import errors_against_truth
-    from fgnlos.methods import parse_method
-    from fgnlos.nlos.correction import los_cn0_rows
-    from fgnlos.run import nlos_settings, solve_method
+    from fgnlos.pipeline import run_config
 
-    cfg = load_config(Path(__file__).resolve().parents[2] / "configs" / "sim_canyon2.yaml", ["sim.seed=1", "sim.duration_s=30"])
-    drive = load_sim(cfg, {"facades"}, progress=False)
-    facades = drive.facades(drive, False)
-    p, mode, _ = nlos_settings(cfg, "sim")
-    level = los_cn0_rows(drive.table, p, facades, mode)
-    kind = drive.nlos_truth.kind
-
-    def fix(scale):
-        a = apply_nlos(drive.table, facades, "reflector", replace(p, weak_sigma_scale=scale), mode=mode, los_cn0_dbhz=level)
-        sol = solve_method(parse_method("wls_nc_reflector"), drive, a.table, cfg, a)
-        return a, float(np.nanmean(errors_against_truth(sol, drive.truth).err_h_m))
-
-    a, on_m = fix(p.weak_sigma_scale)
-    _, off_m = fix(1.0)
-    assert p.weak_sigma_scale == 3.0
-    assert 45 <= a.weak.sum() <= 60  # measured 52
-    assert np.mean(kind[a.weak] == 0) <= 0.05  # measured 0.0: a LOS row is rarely 5 dB under the level
-    assert off_m >= 13.7  # measured 15.25 m
-    assert on_m <= 9.7  # measured 8.82 m (wls 18.62 m)
+    sets = ["sim.seed=1", "sim.duration_s=30", "methods=[wls,wls_nc_reflector]"]
+    cfg = Path(__file__).resolve().parents[2] / "configs" / "sim_canyon2.yaml"
+    on = run_config(load_config(cfg, sets), None, progress=False).metrics
+    off = run_config(load_config(cfg, [*sets, "nlos.weak_sigma_scale=1"]), None, progress=False).metrics
+    weak = on["nlos"]["wls_nc_reflector"]["weak_rows"]
+    assert 45 <= weak["n"] <= 60  # measured 52
+    assert weak["los"] <= 0.05 * weak["n"]  # measured 0: a LOS row is rarely 5 dB under the level
+    assert weak["n"] == weak["los"] + weak["nlos_single"] + weak["nlos_double"] + weak["diffracted"]
+    assert off["nlos"]["wls_nc_reflector"]["weak_rows"]["n"] == 0
+    # the labels are Algorithm 3's either way
+    assert on["nlos"]["wls_nc_reflector"]["recall_over_2m"] == off["nlos"]["wls_nc_reflector"]["recall_over_2m"]
+    assert on["methods"]["wls"]["h_mean_m"] == pytest.approx(18.62, abs=0.01)
+    assert off["methods"]["wls_nc_reflector"]["h_mean_m"] >= 13.7  # measured 15.25 m
+    assert on["methods"]["wls_nc_reflector"]["h_mean_m"] <= 9.7  # measured 8.82 m
