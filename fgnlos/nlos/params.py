@@ -180,7 +180,16 @@ class NlosParams:
         Where it loses: canyon1 at 16 m, seeds 11-13, 0.878 -> 0.958 (seed 13 11.5 ->
         14.6 m): in a narrow street the weak rows are mostly diffracted (delay ~0.2 m),
         and with them down-weighted a wrong 70 m-short correction of the few remaining
-        rows takes the fix.
+        rows takes the fix. On the presets' tuning seeds 11-20 (``python -m
+        fgnlos.map_study --lidar --sources lidar --seeds 11,...,20``) the ratios went
+        0.64 -> 0.55 (canyon1) and 0.81 -> 0.73 (canyon2), the window's 0.49 -> 0.44 and
+        0.47 -> 0.43; labels, recall and precision do not change. The building map's
+        facades (``lidar+map``) have no sigma and do not take the rule (a map supplies
+        the walls the scan misses; forced on, seeds 11-13: wls_nc_reflector / wls 0.52 ->
+        0.49, 0.86 -> 0.79, the window unchanged). On the real TST u-blox, whose LOS C/N0
+        spreads far wider than the simulator's, the same rule on every row (no LiDAR there)
+        down-weights 59 % of the building model's LOS rows and 95 % of its NLOS rows, and
+        WLS improves a little (17.22 -> 16.73 m mean, ``tests/nlos/test_map_tst.py -k weak``).
     theta_min_deg : floor of the per-end theta [deg]: the angular error of the
         wall's azimuth that no distance shrinks (plane fit ~0.3 deg on a 10 m
         wall, the heading's error, the facade map's dead reckoning).

@@ -100,3 +100,41 @@ def test_los_cn0_level_separates_the_building_models_labels_on_tst(tst_map):
     assert np.mean(strong[judged & ~nlos]) >= 0.35  # measured 0.383
     assert np.mean(strong[judged & nlos]) <= 0.048  # measured 0.044
     assert np.mean(table.cn0_dbhz[judged & ~nlos] > 45.0) <= 0.02  # measured 0.009
+
+
+def test_weak_rows_on_real_signals_leave_wls_no_worse(tst_map):
+    """``nlos.weak_sigma_scale`` on the real u-blox: no LiDAR drive with GNSS is shared, so every usable row
+    is taken as one Algorithm 3 calls LOS (no facades) and the LOS level is fitted on the building model's
+    LOS rows at the true position. Measured: the rule down-weights 0.592 of the LOS rows and 0.952 of the
+    NLOS rows (the receiver's LOS C/N0 spreads over 17 dB at 40-50 deg, the simulator's over a few), and
+    WLS goes from 17.22 to 16.73 m mean 2D error (rms 24.07 -> 22.90 m)."""
+    from dataclasses import replace
+
+    from fgnlos.evaluation.metrics import truth_ecef
+    from fgnlos.gnss.wls import solve_wls
+    from fgnlos.nlos import NlosParams
+    from fgnlos.nlos.cn0_template import fit_los_cn0
+    from fgnlos.nlos.correction import weak_rows
+
+    cfg, table, wls, truth, bmap, _ = tst_map
+    idx = errors_against_truth(wls, truth, 0.1).truth_idx
+    t_ecef = truth_ecef(truth)
+    nlos = np.zeros(len(table.sat), bool)
+    judged = np.zeros(len(table.sat), bool)
+    for k, rows in enumerate(table.epoch_rows()):
+        rows = rows[table.usable[rows]]
+        if len(rows) and idx[k] >= 0:
+            nlos[rows] = bmap.blocked_rows(t_ecef[idx[k]], table.sat_pos_ecef_m[rows])
+            judged[rows] = True
+    level = fit_los_cn0(table.elev_rad, table.cn0_dbhz, judged & ~nlos, table.sat).at(table.elev_rad)
+    p = NlosParams()
+    weak = weak_rows(table, np.zeros(len(table.sat), bool), level, p)
+    assert 0.53 <= np.mean(weak[judged & ~nlos]) <= 0.65  # measured 0.592
+    assert np.mean(weak[judged & nlos]) >= 0.9  # measured 0.952
+    sigma = table.sigma_m.copy()
+    sigma[weak] *= p.weak_sigma_scale
+    before = errors_against_truth(wls, truth, 0.1).err_h_m
+    after = errors_against_truth(solve_wls(replace(table, sigma_m=sigma)), truth, 0.1).err_h_m
+    assert np.nanmean(before) == pytest.approx(17.22, abs=0.01)
+    assert np.nanmean(after) <= 17.22  # measured 16.73 m: no worse
+    assert np.sqrt(np.nanmean(after**2)) <= 23.5  # measured 22.90 m (24.07 before)
