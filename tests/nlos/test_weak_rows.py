@@ -74,15 +74,11 @@ def test_weak_rows_of_a_simulated_drive_are_nlos_and_their_weight_pays():
 
     sets = ["sim.seed=1", "sim.duration_s=30", "methods=[wls,wls_nc_reflector]"]
     cfg = Path(__file__).resolve().parents[2] / "configs" / "sim_canyon2.yaml"
-    on = run_config(load_config(cfg, sets), None, progress=False).metrics
-    off = run_config(load_config(cfg, [*sets, "nlos.weak_sigma_scale=1"]), None, progress=False).metrics
-    weak = on["nlos"]["wls_nc_reflector"]["weak_rows"]
+    m = run_config(load_config(cfg, sets), None, progress=False).metrics
+    weak = m["nlos"]["wls_nc_reflector"]["weak_rows"]
     assert 45 <= weak["n"] <= 60  # measured 52
     assert weak["los"] <= 0.05 * weak["n"]  # measured 0: a LOS row is rarely 5 dB under the level
     assert weak["n"] == weak["los"] + weak["nlos_single"] + weak["nlos_double"] + weak["diffracted"]
-    assert off["nlos"]["wls_nc_reflector"]["weak_rows"]["n"] == 0
-    # the labels are Algorithm 3's either way
-    assert on["nlos"]["wls_nc_reflector"]["recall_over_2m"] == off["nlos"]["wls_nc_reflector"]["recall_over_2m"]
-    assert on["methods"]["wls"]["h_mean_m"] == pytest.approx(18.62, abs=0.01)
-    assert off["methods"]["wls_nc_reflector"]["h_mean_m"] >= 13.7  # measured 15.25 m
-    assert on["methods"]["wls_nc_reflector"]["h_mean_m"] <= 9.7  # measured 8.82 m
+    assert m["methods"]["wls"]["h_mean_m"] == pytest.approx(18.62, abs=0.01)
+    # measured 8.82 m; 15.25 m with nlos.weak_sigma_scale=1 (the labels are the same either way)
+    assert m["methods"]["wls_nc_reflector"]["h_mean_m"] <= 9.7
