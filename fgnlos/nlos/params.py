@@ -71,7 +71,10 @@ class NlosParams:
         (wrong reflector, facade distance error) grows with the delay. 0.1 (was
         0.25): single-bounce corrections from LiDAR facades were measured at MAE
         1.9 m on a mean delay of 12 m; inflating more hands the fix to the
-        undetected NLOS rows (20 simulated drives, fgnlos.nlos.diagnosis).
+        undetected NLOS rows (20 simulated drives, fgnlos.nlos.diagnosis). Measured
+        again with weak_sigma_scale 3 (tuning seeds 11-20, presets and 16 m streets),
+        0.1/0.2/0.3: wls_nc_reflector / wls canyon2 0.734/0.760/0.786 (16 m
+        0.764/0.775/0.789), canyon1 0.553/0.558/0.577.
     fallback_sigma_frac : k of sigma' = sqrt(sigma^2 + (k * delay)^2) for a row that
         ``no_reflector: paper`` corrects (no single or double reflection found).
         That fallback is eq. 7-9 with alpha read as Fig. 6 draws it, a
@@ -92,7 +95,11 @@ class NlosParams:
         narrower streets the balance tips the other way only on canyon1: tuning
         seeds 11-13 with 16 m streets, 0.2/0.5/1.0 gave canyon1 0.878/0.785/0.741
         but canyon2 0.841/0.875/0.936, and at the presets' widths canyon2
-        0.855/0.904/0.978 (canyon1 0.547/0.554/0.568): kept at 0.2.
+        0.855/0.904/0.978 (canyon1 0.547/0.554/0.568): kept at 0.2. With
+        weak_sigma_scale 3 (tuning seeds 11-20) 0.5 helps canyon1 at every width
+        (14 m 0.771 -> 0.739, 16 m seeds 11-13 0.958 -> 0.876) and costs canyon2 at
+        28 m (0.620 -> 0.646), level elsewhere (presets 0.734 -> 0.729 on seeds 14-20,
+        0.702 -> 0.715 on 11-13): still 0.2, canyon2 being the tighter target.
     diffraction_excess_m : an NLOS satellite whose knife-edge path over its
         blocking top edge is longer than the direct one by less than this [m]
         is left uncorrected (flagged, pseudorange and sigma untouched): just
@@ -106,7 +113,9 @@ class NlosParams:
         reflected ones): 0.5/1/2 m raised canyon1's ratio on tuning seeds 11-13
         from 0.547 to 0.571/0.585/0.599 and left canyon2 and 16 m streets as they
         were, since the fallback's over-correction of diffracted rows offsets its
-        under-correction of double bounces.
+        under-correction of double bounces. With weak_sigma_scale 3 (tuning seeds
+        11-20) 0.5/1 m are worse still: presets canyon1 0.553 -> 0.618/0.638, canyon2
+        0.734 -> 0.747/0.754, 16 m canyon2 0.764 -> 0.791/0.794.
     facade_margins : facades that carry their uncertainty (``Facades.end_sigma_m``,
         ``top_sigma_m``: perception and the facade map) get per-end theta and a
         per-facade S_threshold from it (``detection.facade_margins``); facades
