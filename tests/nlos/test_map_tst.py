@@ -76,16 +76,11 @@ def test_map_that_does_not_reach_the_drive(tst_map, tmp_path, capsys):
     assert all(s == NO_MAP_STATUS for s in sol.status[wls.solved])
 
 
-def test_los_cn0_level_separates_the_building_models_labels_on_tst(tst_map):
-    """The relative C/N0 rule (``nlos.min_reflection_loss_db``, default 5 dB) on real signals: LOS / NLOS
-    by the building model at the true position. Measured: 5 dB under the LOS level (the LOS rows' 90th
-    percentile) calls 0.383 of the LOS rows and 0.044 of the NLOS rows strong; Table 1's fixed 45 dB-Hz
-    0.009 and 0.000."""
-    from fgnlos.nlos import NlosParams
+def _model_labels(table, wls, truth, bmap):
+    """(nlos, judged) (n,) bool: the building model's NLOS label of each usable row at the true position, and
+    which rows it judged (those of epochs the truth covers)."""
     from fgnlos.evaluation.metrics import truth_ecef
-    from fgnlos.nlos.cn0_template import fit_los_cn0
 
-    cfg, table, wls, truth, bmap, _ = tst_map
     idx = errors_against_truth(wls, truth, 0.1).truth_idx
     t_ecef = truth_ecef(truth)
     nlos = np.zeros(len(table.sat), bool)
@@ -95,6 +90,19 @@ def test_los_cn0_level_separates_the_building_models_labels_on_tst(tst_map):
         if len(rows) and idx[k] >= 0:
             nlos[rows] = bmap.blocked_rows(t_ecef[idx[k]], table.sat_pos_ecef_m[rows])
             judged[rows] = True
+    return nlos, judged
+
+
+def test_los_cn0_level_separates_the_building_models_labels_on_tst(tst_map):
+    """The relative C/N0 rule (``nlos.min_reflection_loss_db``, default 5 dB) on real signals: LOS / NLOS
+    by the building model at the true position. Measured: 5 dB under the LOS level (the LOS rows' 90th
+    percentile) calls 0.383 of the LOS rows and 0.044 of the NLOS rows strong; Table 1's fixed 45 dB-Hz
+    0.009 and 0.000."""
+    from fgnlos.nlos import NlosParams
+    from fgnlos.nlos.cn0_template import fit_los_cn0
+
+    cfg, table, wls, truth, bmap, _ = tst_map
+    nlos, judged = _model_labels(table, wls, truth, bmap)
     fit = fit_los_cn0(table.elev_rad, table.cn0_dbhz, judged & ~nlos, table.sat)
     strong = table.cn0_dbhz > fit.at(table.elev_rad) - NlosParams().min_reflection_loss_db
     assert np.mean(strong[judged & ~nlos]) >= 0.35  # measured 0.383
@@ -110,22 +118,13 @@ def test_weak_rows_on_real_signals_leave_wls_no_worse(tst_map):
     WLS goes from 17.22 to 16.73 m mean 2D error (rms 24.07 -> 22.90 m)."""
     from dataclasses import replace
 
-    from fgnlos.evaluation.metrics import truth_ecef
     from fgnlos.gnss.wls import solve_wls
     from fgnlos.nlos import NlosParams
     from fgnlos.nlos.cn0_template import fit_los_cn0
     from fgnlos.nlos.correction import weak_rows
 
     cfg, table, wls, truth, bmap, _ = tst_map
-    idx = errors_against_truth(wls, truth, 0.1).truth_idx
-    t_ecef = truth_ecef(truth)
-    nlos = np.zeros(len(table.sat), bool)
-    judged = np.zeros(len(table.sat), bool)
-    for k, rows in enumerate(table.epoch_rows()):
-        rows = rows[table.usable[rows]]
-        if len(rows) and idx[k] >= 0:
-            nlos[rows] = bmap.blocked_rows(t_ecef[idx[k]], table.sat_pos_ecef_m[rows])
-            judged[rows] = True
+    nlos, judged = _model_labels(table, wls, truth, bmap)
     level = fit_los_cn0(table.elev_rad, table.cn0_dbhz, judged & ~nlos, table.sat).at(table.elev_rad)
     p = NlosParams()
     weak = weak_rows(table, np.zeros(len(table.sat), bool), level, p)
