@@ -493,7 +493,7 @@ def apply_nlos(
         excluded |= no_refl
     downweighted = (no_refl & (p.no_reflector in ("downweight", "perceived"))) | implausible
     weak = np.zeros(n, bool)
-    if correction in ("paper", "reflector") and los_cn0 is not None:
+    if correction in ("paper", "reflector"):
         weak = weak_rows(table, flag, los_cn0, p) & perceived[table.epoch_idx]
     sigma = table.sigma_m.astype(float).copy()
     k_delay = np.where(fallback, p.fallback_sigma_frac, p.delay_sigma_frac)

@@ -176,8 +176,8 @@ class NlosParams:
         both presets, LiDAR only): those rows are LOS in 0-2 % of cases, and the NLOS rows
         among them carry a mean bias of 5-19 m (rms 17-43 m) while their eq. 12 sigma is
         2.3-2.5 m: with their true C/N0 loss (10-13 dB median under the LOS level) eq. 12
-        inflates sigma by under 2x. The missed NLOS rows were the largest error left in the
-        corrected fix (``fgnlos.budget_study``'s ``missed_corrected``). 3, the 'downweight'
+        inflates sigma by under 2x. The missed NLOS rows cost the corrected fix about as much
+        as its correction errors did (``fgnlos.budget_study``'s ``missed_corrected``). 3, the 'downweight'
         scale (no_reflector_sigma_scale: a row known to be off the direct path whose delay
         is unknown), chosen from {1, 2, 3} on tuning seeds 14-20 at street widths 14, 16,
         28 m and the presets' (harness replaying ``apply_nlos`` on the same perception),
