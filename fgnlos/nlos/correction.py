@@ -79,6 +79,20 @@ def choose_reflector(sat_dir_enu, facades: Facades, exclude_idx=None) -> Reflect
     antenna) hits another facade. Among valid facades the shortest extra path
     wins. ``exclude_idx`` (n,) optionally forbids one facade per satellite.
 
+    Where it goes wrong on perceived facades (simulator truth, canyon2 at 16 m,
+    tuning seeds 11-13, 1052 reflected rows it corrected): 667 of the 879 true
+    single bounces lie on the chosen plane (error ~0 m); the rest fall short:
+    150 off a tower set back 3-20 m behind a list-extended podium (-4.6 m on
+    average), 60 off another wall (-62 m), and 173 true double bounces (-25 m).
+    The C/N0 deficit under the drive's LOS level tells most of them apart
+    (canyon2: above 18 dB 84 % are not single bounces), but not in a way that
+    carries over (canyon1's walls lose up to 18 dB: at 20-22 dB 54 % are still
+    single), and acting on it did not pay (tuning seeds 14-17, wls_nc_reflector /
+    wls, canyon2 16 m 0.741): sigma x3 above 16-22 dB 0.765-0.805; the double
+    bounce's delay instead above 16-22 dB 0.741-0.750; nor did scaling every delay
+    (x1.15-1.5: canyon1 0.642 -> 0.666-0.780). As ``fallback_alpha_m`` found, the
+    snapshot fix balances errors of one sign across the row groups.
+
     sat_dir_enu : (n,3) unit ENU directions antenna -> satellite
     """
     u = np.asarray(sat_dir_enu, dtype=float).reshape(-1, 3)

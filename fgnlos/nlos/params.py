@@ -199,6 +199,9 @@ class NlosParams:
         spreads far wider than the simulator's, the same rule on every row (no LiDAR there)
         down-weights 59 % of the building model's LOS rows and 95 % of its NLOS rows, and
         WLS improves a little (17.22 -> 16.73 m mean, ``tests/nlos/test_map_tst.py -k weak``).
+        Past the grid's edge it loses (tuning seeds 14-20, same harness, 3 -> 5 -> 10):
+        canyon2 0.749 -> 0.771 -> 0.815 (presets), 0.829 -> 0.837 -> 0.851 (14 m); canyon1
+        0.583 -> 0.572 -> 0.585 (presets), 0.751 -> 0.793 -> 0.865 (14 m).
     theta_min_deg : floor of the per-end theta [deg]: the angular error of the
         wall's azimuth that no distance shrinks (plane fit ~0.3 deg on a 10 m
         wall, the heading's error, the facade map's dead reckoning).
