@@ -254,6 +254,8 @@ def nav_to_v3_lines(lines: list[str], start: int, sysl: str, path) -> list[str]:
             prn = int(parts[0])
             yy, mo, dd, hh, mi = (int(p) for p in parts[1:6])
             sec = float(parts[6])
+            if not np.isfinite(sec):  # float() reads 'nan' and 'inf'
+                raise ValueError
         except ValueError:
             raise InputError(path, f"garbled RINEX 2 navigation record start {ln[:22].strip()!r}", i + 1) from None
         year = yy + (2000 if yy < 80 else 1900) if yy < 100 else yy

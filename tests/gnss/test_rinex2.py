@@ -195,6 +195,17 @@ def test_v2_nav_truncated_record_names_its_line(tmp_path):
     assert "\n" not in str(ei.value)
 
 
+@pytest.mark.parametrize("sec", ["  nan", "  inf"])
+def test_v2_nav_record_with_a_non_number_second_names_its_line(tmp_path, sec):
+    # found by tests/reliability/test_corpus_rinex_v2_properties.py: float() reads 'nan' and 'inf'
+    lines = _gps_v2_file()
+    lines[5] = lines[5][:17] + sec + lines[5][22:]
+    p = _write(tmp_path, lines, "t.19n")
+    with pytest.raises(InputError, match="garbled RINEX 2 navigation record start") as ei:
+        read_nav([p])
+    assert ei.value.line == 6
+
+
 # ----------------------------------------------------------------- the shared TST drive as RINEX 2.11
 
 
