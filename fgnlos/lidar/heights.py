@@ -135,6 +135,19 @@ class PointHeightList:
             depth = np.where(np.isfinite(sky), sky_depth, depth)
         return (out, depth) if return_depth else out
 
+    def columns_enu(self, receiver_llh, max_range_m: float) -> np.ndarray:
+        """(m,3) the listed buildings within ``max_range_m`` [m] of the antenna (horizontally):
+        the east and north of each one's point in the antenna's ENU frame [m] and its height
+        above the street [m]. receiver_llh : (lat_deg, lon_deg, h_m)."""
+        lat, lon, _ = (float(v) for v in receiver_llh)
+        here = self.frame.from_geodetic(lat, lon).reshape(2)
+        idx = np.asarray(self._tree.query_ball_point(here, float(max_range_m)), dtype=np.int64)
+        if len(idx) == 0:
+            return np.zeros((0, 3))
+        idx.sort()
+        e, n, _ = pymap3d.geodetic2enu(self.lat_deg[idx], self.lon_deg[idx], 0.0, lat, lon, 0.0)
+        return np.c_[np.asarray(e, float), np.asarray(n, float), self.height_m[idx]]
+
     def _plane_frame(self, c, normal, receiver_llh):
         """Facade centres and unit normals (pointing behind the facade) in the list frame."""
         n = np.asarray(normal, float).reshape(-1, 3)[:, :2]

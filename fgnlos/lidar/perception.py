@@ -314,6 +314,8 @@ def perceive(points_xyz, params: PerceptionParams | None = None, heading_rad: fl
         facades = _with_blockers(facades, cl, ground, pose, p, cand, {s.cluster for s in kept})
     if p.far_tops:
         facades.far_tops_enu_m = far_tops(points_xyz, pose, p)
+    if height_list is not None and facades.n and hasattr(height_list, "columns_enu"):
+        facades.list_columns_enu_m = list_columns(height_list, llh, facades)
     times.transform_s += time.perf_counter() - t7
     return Perception(facades, records, times, cl, ground, segs, [r for _, r in verdict],
                       n_input, n_bad, int(is_ground.sum()))
@@ -326,6 +328,22 @@ def detect_facades(points_xyz, params: PerceptionParams | None = None, heading_r
     r = perceive(points_xyz, params, heading_rad, pose=pose, height_list=height_list,
                  receiver_llh=receiver_llh, receiver_ecef_m=receiver_ecef_m)
     return r.facades, r.surfaces, r.times
+
+
+# The height list's buildings within this of the antenna go with a frame (``list_columns``): a
+# reflection leg rising at the 15 deg elevation mask has climbed 80 m at 300 m, above most roofs.
+LIST_COLUMN_RANGE_M = 300.0
+
+
+def list_columns(height_list, llh, facades: Facades) -> np.ndarray:
+    """(m,3) ``Facades.list_columns_enu_m``: the listed buildings around the antenna in its ENU
+    frame, each at the street level its walls stand on (the median foot of the frame's
+    facades, antenna-relative) plus its listed height [m]."""
+    cols = height_list.columns_enu(llh, LIST_COLUMN_RANGE_M)
+    walls = ~facades.temporary_mask
+    street_z = float(np.median(np.asarray(facades.bottom_z_m, float)[walls])) if walls.any() else float(
+        np.median(facades.bottom_z_m))
+    return np.c_[cols[:, :2], street_z + cols[:, 2]]
 
 
 def _lookup_heights(height_list, geo: dict, llh, p: PerceptionParams):

@@ -46,6 +46,12 @@ class Facades:
     # where the top beam itself made it (a lower bound); free_m the horizontal range from the antenna
     # to which that beam above travels within the sensor's range. The facade map keeps them.
     far_tops_enu_m: np.ndarray | None = None
+    # Frame-level, not per facade: the height list's buildings around the antenna (perception fills
+    # it from a ``PointHeightList``), (m,3) rows (east, north of the listed point, a footprint centre,
+    # and up of its roof) in antenna ENU [m]. They stand where the scan sees no wall (a tower behind
+    # the front row, a block across a junction); the reflector choice tests its legs against them
+    # (``NlosParams.list_column_radius_m``).
+    list_columns_enu_m: np.ndarray | None = None
 
     def __post_init__(self):
         if self.ids is None:

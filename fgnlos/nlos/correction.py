@@ -66,7 +66,7 @@ class Reflection:
     specular_enu_m: np.ndarray
 
 
-def choose_reflector(sat_dir_enu, facades: Facades, exclude_idx=None) -> Reflection:
+def choose_reflector(sat_dir_enu, facades: Facades, exclude_idx=None, column_radius_m: float = 0.0) -> Reflection:
     """Facade that can reflect each satellite's signal into the antenna (image method).
 
     For facade i (plane n.p = -d, antenna at the origin, satellite at infinity
@@ -78,6 +78,8 @@ def choose_reflector(sat_dir_enu, facades: Facades, exclude_idx=None) -> Reflect
     inside the rectangle, and neither leg (P toward the satellite, P to the
     antenna) hits another facade. Among valid facades the shortest extra path
     wins. ``exclude_idx`` (n,) optionally forbids one facade per satellite.
+    ``column_radius_m`` > 0: the leg toward the satellite must also clear the
+    height list's buildings (``Facades.list_columns_enu_m``, :func:`_column_blocked`).
 
     Where it goes wrong on perceived facades (simulator truth, canyon2 at 16 m,
     tuning seeds 11-13, 1052 reflected rows it corrected): 667 of the 879 true
@@ -99,10 +101,41 @@ def choose_reflector(sat_dir_enu, facades: Facades, exclude_idx=None) -> Reflect
     n_sat, k = len(u), facades.n
     if n_sat == 0 or k == 0:
         return Reflection(np.full(n_sat, -1), np.full(n_sat, np.nan), np.zeros(n_sat, bool), np.full((n_sat, 3), np.nan))
-    return _choose(u, facade_geometry(facades), exclude_idx)
+    return _choose(u, facade_geometry(facades), exclude_idx, column_radius_m)
 
 
-def _choose(u, g: FacadeGeometry, exclude_idx=None) -> Reflection:
+def _column_blocked(P, u, plane_normal, columns, radius_m: float) -> np.ndarray:
+    """(c,) bool: whether the ray from each point P (c,3) toward the satellite u (c,3) passes
+    under a listed building's roof, one that stands in front of the point's own plane
+    (``plane_normal`` (c,3), toward the antenna; behind it is the reflecting building itself).
+
+    A list gives each building as one point (its footprint centre) and a height, not its
+    outline, so a building is taken as a column of radius ``radius_m`` about its point: the ray
+    is blocked where its horizontal track passes within that of the point while still below
+    the roof. Written here because no library tests rays against point-given buildings.
+    columns : (m,3) east, north, roof up [m], the frame of P.
+    """
+    P = np.asarray(P, float).reshape(-1, 3)
+    out = np.zeros(len(P), bool)
+    if columns is None or len(columns) == 0 or len(P) == 0 or radius_m <= 0:
+        return out
+    u = np.asarray(u, float).reshape(-1, 3)
+    h = np.linalg.norm(u[:, :2], axis=1)
+    go = h > 1e-9  # a satellite at the zenith passes over every roof
+    if not go.any():
+        return out
+    Pg, ug, hg, ng = P[go], u[go], h[go], np.asarray(plane_normal, float).reshape(-1, 3)[go]
+    d = columns[None, :, :2] - Pg[:, None, :2]  # (c,m,2) point -> column
+    dirh = ug[:, :2] / hg[:, None]
+    s = np.einsum("cmj,cj->cm", d, dirh)  # along the ray's track
+    perp = np.abs(d[..., 0] * dirh[:, None, 1] - d[..., 1] * dirh[:, None, 0])
+    z = Pg[:, 2, None] + s * (ug[:, 2] / hg)[:, None]  # the ray's height abreast of the column
+    front = np.einsum("cmj,cj->cm", d, ng[:, :2]) > 0
+    out[go] = np.any(front & (s > 0) & (perp < radius_m) & (z < columns[None, :, 2]), axis=1)
+    return out
+
+
+def _choose(u, g: FacadeGeometry, exclude_idx=None, column_radius_m: float = 0.0) -> Reflection:
     n_sat, k = len(u), g.n
     nu = u @ g.normal.T  # (n,k) = cos(el) cos(daz)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -120,7 +153,7 @@ def _choose(u, g: FacadeGeometry, exclude_idx=None) -> Reflection:
     leg_sat = np.isfinite(ray_hits(Pc, u[si], g)) & other  # (c,m)
     leg_rx = np.isfinite(ray_hits(Pc, -Pc, g, t_max=1.0)) & other
     ok = np.zeros_like(inside)
-    ok[si, fi] = ~(leg_sat.any(1) | leg_rx.any(1))
+    ok[si, fi] = ~(leg_sat.any(1) | leg_rx.any(1) | _column_blocked(Pc, u[si], g.normal[fi], g.columns, column_radius_m))
     if exclude_idx is not None:
         ex = np.asarray(exclude_idx).reshape(-1)
         ok &= np.arange(k)[None, :] != ex[:, None]
@@ -460,7 +493,7 @@ def apply_nlos(
             delay[nl] = paper_delay_m(fac.alpha_m[blocking[nl]], el)
             has_delay[nl] = True
             continue
-        r = _choose(az_el_to_enu(table.azim_rad[nl], el), g)
+        r = _choose(az_el_to_enu(table.azim_rad[nl], el), g, column_radius_m=p.list_column_radius_m)
         refl[nl] = r.reflector_idx
         ok = r.valid
         delay[nl[ok]] = r.delay_m[ok]

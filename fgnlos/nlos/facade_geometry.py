@@ -39,6 +39,8 @@ class FacadeGeometry:
     top_f_z_m: np.ndarray
     distance_m: np.ndarray
     valid: np.ndarray
+    # (m,3) ``Facades.list_columns_enu_m`` (listed buildings: east, north, roof up [m]), None: none
+    columns: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -75,7 +77,11 @@ def facade_geometry(facades: Facades) -> FacadeGeometry:
     normal[ok_n, :2] = nrm[ok_n, :2] / n_xy[ok_n, None]
     dist = -np.einsum("ij,ij->i", normal, e)
     valid = ok_len & ok_n & (dist > MIN_EDGE_LENGTH_M)
-    return FacadeGeometry(e, normal, along, length, bottom, e[:, 2].copy(), f[:, 2].copy(), dist, valid)
+    cols = facades.list_columns_enu_m
+    if cols is not None:
+        cols = np.asarray(cols, float).reshape(-1, 3)
+        cols = cols[np.isfinite(cols).all(axis=1)]
+    return FacadeGeometry(e, normal, along, length, bottom, e[:, 2].copy(), f[:, 2].copy(), dist, valid, cols)
 
 
 def ray_hits(origin_m, dir_vec, geom: FacadeGeometry, t_max=np.inf, top_margin_m: float = 0.0):

@@ -271,6 +271,7 @@ class FacadeMap:
         if self.p.podium_tops and len(self.top_z):
             tops = np.c_[self.top_xy - pos, self.top_z, self.top_seen, self.top_free, self.top_obs - pos]
             out = podium_tops(out, tops, self.p)
+        out.list_columns_enu_m = facades.list_columns_enu_m  # the frame's, in the same antenna frame
         return out
 
     def _add_tops(self, tops, pos, t_s: float):

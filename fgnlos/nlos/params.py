@@ -202,6 +202,25 @@ class NlosParams:
         Past the grid's edge it loses (tuning seeds 14-20, same harness, 3 -> 5 -> 10):
         canyon2 0.749 -> 0.771 -> 0.815 (presets), 0.829 -> 0.837 -> 0.851 (14 m); canyon1
         0.583 -> 0.572 -> 0.585 (presets), 0.751 -> 0.793 -> 0.865 (14 m).
+    list_column_radius_m : ``wls_nc_reflector`` refuses a single reflection whose ray toward
+        the satellite passes under the roof of a building of the height list
+        (``Facades.list_columns_enu_m``, ``correction._column_blocked``): the list knows the
+        buildings the scan does not see (a tower behind the front row, the far side of a
+        junction). A list gives a building as one point and a height, so it is taken as a
+        column of this radius about its point [m]; 10 m is half the narrowest street front
+        a building has (20-60 m, ``fgnlos.lidar.heights``), so the column stays inside the
+        footprint. 0 turns it off. Why: on the simulator's truth (canyon2 preset, tuning seeds
+        11-13, LiDAR only) 183 of 1132 single-reflector corrections had that ray blocked by
+        a building the scan had not seen (mean error -26.5 m), and 244 more reflected off a
+        podium above its real top (-20.7 m; a list gives a podium its tower's height); at the
+        true position, columns of 10 m refuse 56 % and 20 % of them, and 1 % of the 703 right
+        reflections. As run (columns at the prior position that Algorithm 2 uses,
+        ``python -m fgnlos.map_study --lidar --sources lidar --seeds 14,...,20`` with
+        ``--set nlos.list_column_radius_m=0`` for off), wls_nc_reflector / wls off -> on:
+        canyon2 0.750 -> 0.734 (presets), 0.830 -> 0.816 (14 m); canyon1 0.583 -> 0.580,
+        0.751 -> 0.751; fgo_window_nc_reflector_huber 3.70 -> 3.60 m (canyon2 presets).
+        Only the single reflector's far leg is tested: the double bounce and the fallback
+        keep their rules.
     theta_min_deg : floor of the per-end theta [deg]: the angular error of the
         wall's azimuth that no distance shrinks (plane fit ~0.3 deg on a 10 m
         wall, the heading's error, the facade map's dead reckoning).
@@ -245,10 +264,12 @@ class NlosParams:
     theta_min_deg: float = 1.0
     min_reflection_loss_db: float = 5.0
     weak_sigma_scale: float = 3.0
+    list_column_radius_m: float = 10.0
 
     def __post_init__(self):
         for name in ("s_threshold_deg2", "theta_thres_deg", "joint_gap_m", "no_reflector_sigma_scale", "delay_sigma_frac",
-                     "diffraction_excess_m", "margin_z", "end_margin_z", "theta_min_deg", "fallback_sigma_frac"):
+                     "diffraction_excess_m", "margin_z", "end_margin_z", "theta_min_deg", "fallback_sigma_frac",
+                     "list_column_radius_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v >= 0):
                 raise ConfigError(f"nlos.{name}", f"must be a finite number >= 0, got {v!r}")

@@ -2,8 +2,8 @@
 ``fgnlos.nlos.correction.weak_rows``): down-weighted on perceived facades, in the corrections only.
 
 The simulated figures were measured by the last test's own code (canyon2, seed 1, 30 s, LiDAR only): 52 weak rows of 384 usable, none LOS in the simulator's truth (25 single bounces, 1 double,
-26 diffracted; mean true extra path 39.3 m); wls 18.62 m, wls_nc_reflector 15.25 m with the scale at 1
-(off) and 8.82 m at the default 3.
+26 diffracted; mean true extra path 39.3 m); wls 18.62 m, wls_nc_reflector 14.63 m with the scale at 1
+(off) and 8.30 m at the default 3 (15.25 and 8.82 m before nlos.list_column_radius_m).
 """
 
 from __future__ import annotations
@@ -80,5 +80,5 @@ def test_weak_rows_of_a_simulated_drive_are_nlos_and_their_weight_pays():
     assert weak["los"] <= 0.05 * weak["n"]  # measured 0: a LOS row is rarely 5 dB under the level
     assert weak["n"] == weak["los"] + weak["nlos_single"] + weak["nlos_double"] + weak["diffracted"]
     assert m["methods"]["wls"]["h_mean_m"] == pytest.approx(18.62, abs=0.01)
-    # measured 8.82 m; 15.25 m with nlos.weak_sigma_scale=1 (the labels are the same either way)
-    assert m["methods"]["wls_nc_reflector"]["h_mean_m"] <= 9.7
+    # measured 8.30 m; 14.63 m with nlos.weak_sigma_scale=1 (the labels are the same either way)
+    assert m["methods"]["wls_nc_reflector"]["h_mean_m"] <= 9.1
