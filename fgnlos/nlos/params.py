@@ -219,8 +219,10 @@ class NlosParams:
         ``--set nlos.list_column_radius_m=0`` for off), wls_nc_reflector / wls off -> on:
         canyon2 0.750 -> 0.734 (presets), 0.830 -> 0.816 (14 m); canyon1 0.583 -> 0.580,
         0.751 -> 0.751; fgo_window_nc_reflector_huber 3.70 -> 3.60 m (canyon2 presets).
-        Only the single reflector's far leg is tested: the double bounce and the fallback
-        keep their rules.
+        Only the single reflector's far leg is tested: the same test on the double bounce's
+        leg toward the satellite (tuning seeds 14-20, presets) made canyon2 worse
+        (wls_nc_reflector 15.78 -> 15.87 m, the window 3.60 -> 3.78 m) and canyon1 mixed
+        (8.52 -> 8.59 m, window 3.38 -> 3.31 m); not adopted.
     theta_min_deg : floor of the per-end theta [deg]: the angular error of the
         wall's azimuth that no distance shrinks (plane fit ~0.3 deg on a 10 m
         wall, the heading's error, the facade map's dead reckoning).
