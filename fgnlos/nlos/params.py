@@ -219,6 +219,10 @@ class NlosParams:
         ``--set nlos.list_column_radius_m=0`` for off), wls_nc_reflector / wls off -> on:
         canyon2 0.750 -> 0.734 (presets), 0.830 -> 0.816 (14 m); canyon1 0.583 -> 0.580,
         0.751 -> 0.751; fgo_window_nc_reflector_huber 3.70 -> 3.60 m (canyon2 presets).
+        On the check seeds 1-5, measured once: wls_nc_reflector canyon2 13.82 -> 13.81 m
+        (presets; seed 4 13.27 -> 13.15), 15.92 -> 15.75 m (16 m); canyon1 7.64 -> 7.62,
+        12.37 -> 12.31 m; but the window a little worse, canyon2 4.10 -> 4.25 m (16 m: 4.46
+        -> 4.55), canyon1 3.02 -> 3.02 (3.83 -> 3.88).
         Only the single reflector's far leg is tested: the same test on the double bounce's
         leg toward the satellite (tuning seeds 14-20, presets) made canyon2 worse
         (wls_nc_reflector 15.78 -> 15.87 m, the window 3.60 -> 3.78 m) and canyon1 mixed
