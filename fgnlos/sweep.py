@@ -48,8 +48,9 @@ the Doppler course of its straight epochs (about 65 of 120 s, 0.2-0.28 deg
 each; canyon2 seeds 12-18 at 1 deg: filtered heading off by -0.046 to +0.012 deg
 on average), and it falls with the drive's length: seeds 21-30 give 99.66 +-
 0.15 % at 1 deg with 120 s drives and 99.81 +- 0.05 % with 300 s ones
-(``--duration-s 300``); the rows lost at 1 deg sit within 0.04 deg of an end
-margin, most of them during a stop.
+(``--duration-s 300``). The rows lost at 1 deg sit on a threshold: an edge end
+moved 0.04 deg across its theta, or a C/N0 at the LOS level's margin that the
+level moved by 0.1 dB (seeds 12-20).
 """
 
 from __future__ import annotations
