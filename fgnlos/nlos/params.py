@@ -217,7 +217,7 @@ class NlosParams:
         reflections. As run (columns at the prior position that Algorithm 2 uses,
         ``python -m fgnlos.map_study --lidar --sources lidar --seeds 14,...,20`` with
         ``--set nlos.list_column_radius_m=0`` for off), wls_nc_reflector / wls off -> on:
-        canyon2 0.750 -> 0.734 (presets), 0.830 -> 0.816 (14 m); canyon1 0.583 -> 0.580,
+        canyon2 0.749 -> 0.734 (presets), 0.830 -> 0.816 (14 m); canyon1 0.583 -> 0.580,
         0.751 -> 0.751; fgo_window_nc_reflector_huber 3.70 -> 3.60 m (canyon2 presets).
         On the check seeds 1-5, measured once: wls_nc_reflector canyon2 13.82 -> 13.81 m
         (presets; seed 4 13.27 -> 13.15), 15.92 -> 15.75 m (16 m); canyon1 7.64 -> 7.62,
