@@ -45,7 +45,7 @@ and the Doppler course give, a few hundredths of a degree off the truth, while
 the noise-free level keeps the exact yaw: the rows that move are those within
 that much of a margin. That offset is the drive's absolute heading information:
 the Doppler course of its straight epochs (about 65 of 120 s, 0.2-0.28 deg
-each; canyon2 seeds 12-18 at 1 deg: filtered heading off by -0.046 to +0.012 deg
+each; canyon2 seeds 12, 13, 15, 16, 18 at 1 deg: filtered heading off by -0.046 to +0.012 deg
 on average), and it falls with the drive's length: seeds 21-30 give 99.66 +-
 0.15 % at 1 deg with 120 s drives and 99.81 +- 0.05 % with 300 s ones
 (``--duration-s 300``). The rows lost at 1 deg sit on a threshold: an edge end
