@@ -227,6 +227,50 @@ class MaxMixture:
         return _isotropic(s[k]), float(m[k])
 
 
+@dataclass(frozen=True)
+class NlosShortfall:
+    """The residual of a corrected NLOS pseudorange: its own Gaussian, or a delay shortfall.
+
+    A corrected row is ``pr - d_hat`` with ``d_hat`` [m] the delay the NLOS
+    model predicts; its residual ``r = pr - d_hat - (range + c b)`` [m] is
+    ``N(0, sigma_row^2)`` when the model found the real path, and
+    ``N(mean_m, sigma_row^2 + sigma_m^2)`` with prior weight ``weight`` when it
+    did not (the row's own noise plus the shortfall's spread, so a short row
+    never weighs more than a right one): a
+    predicted path that is not the real one is shorter than it (the signal
+    took a longer way round: a reflector the scan never saw, a ray a hidden
+    building blocks, a podium given its tower's height), so the error is
+    one-sided. A two-component max-mixture (Olson & Agarwal 2013, as
+    :class:`MaxMixture`) whose first component is each row's own sigma, so
+    its components are in metres, not in units of the row's sigma; the
+    estimators take it by alternation (:mod:`fgnlos.nlos.shortfall`).
+    """
+
+    weight: float
+    mean_m: float
+    sigma_m: float
+
+    def __post_init__(self):
+        if not (0.0 < self.weight < 1.0 and np.isfinite(self.mean_m) and self.mean_m > 0
+                and np.isfinite(self.sigma_m) and self.sigma_m > 0):
+            raise ValueError(f"NlosShortfall: needs 0 < weight < 1, mean_m > 0 and sigma_m > 0, got {self}")
+
+    def short_sigma_m(self, sigma_row_m) -> np.ndarray:
+        """Sigma of the shortfall component of rows of sigma ``sigma_row_m``: ``hypot(sigma_row, sigma_m)`` [m]."""
+        return np.hypot(np.asarray(sigma_row_m, dtype=float), self.sigma_m)
+
+    def select(self, r_m, sigma_row_m) -> np.ndarray:
+        """(n,) bool: the shortfall component is the likelier at residuals ``r_m`` of rows of sigma ``sigma_row_m`` [m]."""
+        r = np.asarray(r_m, dtype=float)
+        s = np.asarray(sigma_row_m, dtype=float)
+        sb = self.short_sigma_m(s)
+        with np.errstate(invalid="ignore"):
+            nll_row = 0.5 * (r / s) ** 2 - np.log((1.0 - self.weight) / s)
+            nll_short = 0.5 * ((r - self.mean_m) / sb) ** 2 - np.log(self.weight / sb)
+            # one-sided: the wider shortfall component must not take a large negative residual
+            return np.isfinite(r) & (r > 0) & (nll_short < nll_row)
+
+
 def error_model(kernel: str, threshold: float | None = None) -> ErrorModel:
     """The :class:`ErrorModel` of a kernel name (``none``, ``huber``, ``cauchy``, ``gemanmcclure``, ``dcs``, ``tukey``)."""
     return ErrorModel(kernel, threshold)

@@ -266,7 +266,8 @@ def _solve_wls(spec: MethodSpec, m: MethodInput) -> Solution:
         return m.drive.wls
     from fgnlos.gnss.wls import WlsParams, solve_wls
 
-    sol = solve_wls(m.table, WlsParams(max_gdop=float(m.cfg["gnss"]["max_gdop"])), method=spec.name, x0_ecef_m=m.drive.x0_ecef_m)
+    wp = WlsParams(max_gdop=float(m.cfg["gnss"]["max_gdop"]))
+    sol = _with_shortfall(m, lambda t: solve_wls(t, wp, method=spec.name, x0_ecef_m=m.drive.x0_ecef_m))
     if spec.nlos == "exclude":
         # exclusion: an epoch left with too few satellites is unavailable (paper Tables 2-3)
         sol.pos_ecef_m[~m.applied.available] = np.nan
@@ -279,17 +280,40 @@ def _solve_graph(spec: MethodSpec, m: MethodInput) -> Solution:
     d = m.drive
     if spec.nlos == "reflector" and m.position_dependent:
         res = _graph_position_dependent(m.applied, spec.graph_method, m.graph_cfg, d)
-    elif m.odo_params is not None and spec.linked_epochs and d.odometry is not None:
-        from fgnlos.io.odometry import OdometrySource
+        m.factor_rows[spec.name] = res.sources
+        return res.solution
+    last = {}
 
-        src = OdometrySource(d.odometry, m.table.epoch_time_s, d.wls.pos_ecef_m, m.odo_params)
-        res = run_graph_detailed(m.table, spec.graph_method, m.graph_cfg, init=d.wls, extra_sources=[src], per_row=False)
-        n = src.n_rows.sum(axis=0)
-        log.info("method %s: odometry rows: %d speed/standstill, %d turn, %d vertical", spec.name, n[0], n[1], n[2])
-    else:
-        res = run_graph_detailed(m.table, spec.graph_method, m.graph_cfg, init=d.wls, per_row=False)
-    m.factor_rows[spec.name] = res.sources
-    return res.solution
+    def solve(table):
+        if m.odo_params is not None and spec.linked_epochs and d.odometry is not None:
+            from fgnlos.io.odometry import OdometrySource
+
+            src = OdometrySource(d.odometry, table.epoch_time_s, d.wls.pos_ecef_m, m.odo_params)
+            res = run_graph_detailed(table, spec.graph_method, m.graph_cfg, init=d.wls, extra_sources=[src], per_row=False)
+            n = src.n_rows.sum(axis=0)
+            log.info("method %s: odometry rows: %d speed/standstill, %d turn, %d vertical", spec.name, n[0], n[1], n[2])
+        else:
+            res = run_graph_detailed(table, spec.graph_method, m.graph_cfg, init=d.wls, per_row=False)
+        last["res"] = res
+        return res.solution
+
+    sol = _with_shortfall(m, solve)
+    m.factor_rows[spec.name] = last["res"].sources
+    return sol
+
+
+def _with_shortfall(m: MethodInput, solve) -> Solution:
+    """``solve(table)`` on the method's table; under the delay-shortfall mixture of its corrected rows
+    when its correction carries one (``nlos.shortfall_weight``, :mod:`fgnlos.nlos.shortfall`)."""
+    a = m.applied
+    if a is None or a.shortfall is None:
+        return solve(m.table)
+    from fgnlos.nlos.shortfall import solve_with_shortfall
+
+    t0 = time.perf_counter()
+    sol, _ = solve_with_shortfall(solve, m.table, a.shortfall_rows, a.shortfall)
+    sol.wall_s = time.perf_counter() - t0  # every solve of the alternation
+    return sol
 
 
 def _graph_position_dependent(applied, method: str, graph_cfg: dict, drive: Drive) -> Solution:
@@ -319,9 +343,15 @@ def _solve_ins(spec: MethodSpec, m: MethodInput) -> Solution:
 
     p = _ins_params(spec, m.cfg, m.graph_cfg, m.specs)
     imu = _imu_for(p, m)
-    res = run_ins(m.table, spec.graph_method, imu, p, init=m.drive.wls, nav_origin_ecef_m=m.drive.nav_origin_ecef_m)
-    m.factor_rows[spec.name] = res.sources
-    return res.solution
+    last = {}
+
+    def solve(table):
+        last["res"] = run_ins(table, spec.graph_method, imu, p, init=m.drive.wls, nav_origin_ecef_m=m.drive.nav_origin_ecef_m)
+        return last["res"].solution
+
+    sol = _with_shortfall(m, solve)
+    m.factor_rows[spec.name] = last["res"].sources
+    return sol
 
 
 def _imu_for(p, m: MethodInput):

@@ -255,7 +255,10 @@ class NlosApplied:
     corrected (``NlosParams.no_reflector``); weak (bool, None when not
     computed) marks the rows Algorithm 3 calls LOS that are down-weighted as
     too weak for a direct signal (``NlosParams.weak_sigma_scale``; they are also
-    in ``downweighted``). Per epoch: n_nlos, n_corrected, n_excluded, n_usable,
+    in ``downweighted``). shortfall (an :class:`fgnlos.error_models.NlosShortfall`,
+    None when off) is the error model the estimators give the rows
+    ``shortfall_rows`` ((n,) bool: reflector-corrected rows on perceived facades,
+    :mod:`fgnlos.nlos.shortfall`). Per epoch: n_nlos, n_corrected, n_excluded, n_usable,
     available (n_usable >= 3 + number of systems).
     """
 
@@ -270,6 +273,8 @@ class NlosApplied:
     downweighted: np.ndarray
     fallback: np.ndarray | None = None
     weak: np.ndarray | None = None
+    shortfall: object = None  # fgnlos.error_models.NlosShortfall of the rows ``shortfall_rows``, or None
+    shortfall_rows: np.ndarray | None = None  # (n,) bool: the corrected rows on perceived facades it applies to
 
     def _per_epoch(self, mask):
         return np.bincount(self.table.epoch_idx[mask], minlength=self.table.n_epochs)
@@ -555,7 +560,13 @@ def apply_nlos(
         usable=usable0 & ~excluded,
         sigma_m=sigma,
     )
-    return NlosApplied(out, correction, blocking, refl, plane_pt, plane_n, has_delay, excluded, downweighted, fallback, weak)
+    # the delay-shortfall mixture (NlosParams.shortfall_weight) is the reflector's error model on
+    # perceived facades, whose scan misses walls; exact geometry (the city's facades, a building map)
+    # and the paper's eq. 7-9 correction keep plain eq. 12 weights
+    short_rows = has_delay & perceived[table.epoch_idx] & out.usable if correction == "reflector" else np.zeros(n, bool)
+    shortfall = p.shortfall if short_rows.any() else None
+    return NlosApplied(out, correction, blocking, refl, plane_pt, plane_n, has_delay, excluded, downweighted, fallback, weak,
+                       shortfall, short_rows if shortfall is not None else None)
 
 
 def weak_rows(table: RangeTable, flag, los_cn0_dbhz, p: NlosParams) -> np.ndarray:

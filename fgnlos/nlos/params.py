@@ -227,6 +227,22 @@ class NlosParams:
         leg toward the satellite (tuning seeds 14-20, presets) made canyon2 worse
         (wls_nc_reflector 15.78 -> 15.87 m, the window 3.60 -> 3.78 m) and canyon1 mixed
         (8.52 -> 8.59 m, window 3.38 -> 3.31 m); not adopted.
+    shortfall_weight, shortfall_mean_m, shortfall_sigma_m : the error model of the rows
+        ``wls_nc_reflector`` corrects (:class:`fgnlos.error_models.NlosShortfall`, solved by
+        alternation in every estimator of the correction, :mod:`fgnlos.nlos.shortfall`): a
+        corrected row's residual is its own Gaussian, or with prior weight 0.3 a shortfall
+        N(20 m, (6 m)^2) of the predicted delay behind the real one. Why one-sided: a predicted
+        path that is not the real one is shorter than it. On the simulator's truth (canyon2
+        preset, tuning seeds 11-13) 427 of 1130 single-reflector corrections were 20.7-26.5 m
+        short on average (a ray blocked by an unseen building, a podium given its tower's
+        height; ``list_column_radius_m``) and the 'paper' fallback's rows 10-16 m short, while
+        the right ones were -0.4 m off: hence weight 0.3 (about the short fraction) and mean
+        20 m. The grid (weight 0.2 / 0.3 / 0.5, mean 15-30 m, sigma 4 / 6 / 10 m; tuning seeds
+        11-20, cached perception, street widths 14 / 16 / preset / 28 m, both presets) is a
+        plateau: every point beat no mixture at every width, sigma 6 m was best throughout
+        and (0.3, 20, 6) sits in its middle (canyon2 14 m 0.817 -> 0.734, the worst case of
+        the grid's best points 0.730-0.736). The paper's eq. 7-9 correction (``wls_nc``) keeps
+        plain eq. 12 weights. 0 weight turns it off.
     theta_min_deg : floor of the per-end theta [deg]: the angular error of the
         wall's azimuth that no distance shrinks (plane fit ~0.3 deg on a 10 m
         wall, the heading's error, the facade map's dead reckoning).
@@ -271,6 +287,19 @@ class NlosParams:
     min_reflection_loss_db: float = 5.0
     weak_sigma_scale: float = 3.0
     list_column_radius_m: float = 10.0
+    # the delay-shortfall mixture of the reflector's corrected rows (fgnlos.error_models.NlosShortfall)
+    shortfall_weight: float = 0.3
+    shortfall_mean_m: float = 20.0
+    shortfall_sigma_m: float = 6.0
+
+    @property
+    def shortfall(self):
+        """The :class:`fgnlos.error_models.NlosShortfall` of the corrected rows, None when ``shortfall_weight`` is 0."""
+        from fgnlos.error_models import NlosShortfall
+
+        if self.shortfall_weight == 0:
+            return None
+        return NlosShortfall(float(self.shortfall_weight), float(self.shortfall_mean_m), float(self.shortfall_sigma_m))
 
     def __post_init__(self):
         for name in ("s_threshold_deg2", "theta_thres_deg", "joint_gap_m", "no_reflector_sigma_scale", "delay_sigma_frac",
@@ -286,6 +315,13 @@ class NlosParams:
         if not isinstance(v, (int, float, np.floating)) or np.isnan(v) or v < 0:
             raise ConfigError("nlos.min_reflection_loss_db",
                               f"must be a number >= 0 (inf: Table 1's fixed threshold alone), got {v!r}")
+        v = self.shortfall_weight
+        if not (isinstance(v, (int, float, np.floating)) and 0 <= v < 1):
+            raise ConfigError("nlos.shortfall_weight", f"must be a number in [0, 1) (0 turns the shortfall mixture off), got {v!r}")
+        for name in ("shortfall_mean_m", "shortfall_sigma_m"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float, np.floating)) and np.isfinite(v) and v > 0):
+                raise ConfigError(f"nlos.{name}", f"must be a finite number > 0, got {v!r}")
         if self.no_reflector not in NO_REFLECTOR_POLICIES:
             raise ConfigError("nlos.no_reflector", f"must be one of {', '.join(NO_REFLECTOR_POLICIES)}, got {self.no_reflector!r}")
         for name in ("no_reflector_sigma_scale", "weak_sigma_scale"):

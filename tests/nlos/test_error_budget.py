@@ -2,7 +2,9 @@
 
 Figures of the simulated drive below measured by
   PYTHONPATH=. .venv/bin/python -m fgnlos.budget_study --canyons canyon1 --seeds 1 --set sim.duration_s=30
-(wls 15.00 m; wls_nc_reflector as run 6.41, exact corrections 3.62, everything exact 3.12 m).
+(wls 15.00 m; wls_nc_reflector as run 7.13, exact corrections 4.05, everything exact 3.13 m; with
+``--set nlos.shortfall_weight=0``, before the delay-shortfall mixture: 6.41, 3.62, 3.12 m -- this
+30 s is one of the drives it makes worse).
 """
 
 from __future__ import annotations
@@ -85,9 +87,9 @@ def test_budget_of_a_simulated_drive():
     assert b["as_run"] == pytest.approx(m["methods"]["wls_nc_reflector"]["h_mean_m"], abs=1e-3)
     assert b["baseline"] == pytest.approx(m["methods"]["wls"]["h_mean_m"], abs=1e-3)
     assert b["baseline"] == pytest.approx(15.00, abs=0.01)
-    # measured 3.62 m: exact delays on the rows we correct remove 44 % of the corrected fix's error
-    assert b["exact_corrections"] <= 4.0
-    # measured 3.12 m: with detection and correction both exact, the fix is down to LOS noise and multipath
+    # measured 4.05 m: exact delays on the rows we correct remove 43 % of the corrected fix's error
+    assert b["exact_corrections"] <= 4.45
+    # measured 3.13 m: with detection and correction both exact, the fix is down to LOS noise and multipath
     assert b["exact_all"] <= 3.4
     assert b["exact_all"] < b["exact_corrections"] < b["as_run"]
 

@@ -4,7 +4,7 @@ the LiDAR-only source (configs/sim_canyon1.yaml), and its fallback when the map 
 Bounds ~10% beside the figures measured by the test's own runs (60 s of canyon 1, seed 1):
   PYTHONPATH=. .venv/bin/python -m fgnlos.map_study --lidar --seeds 1 --canyons canyon1 --set sim.duration_s=60
 (recall over rows with > 2 m extra path 0.637 -> 0.835 at precision 1.000 -> 1.000;
-fgo_window_nc_reflector_huber 6.73 -> 8.60 m mean 2D against fgo_window_huber's 29.05 m; aligned
+fgo_window_nc_reflector_huber 8.68 -> 8.60 m mean 2D against fgo_window_huber's 29.05 m; aligned
 position 0.68 m from the truth (median) where the smoothed prior is 26.3 m off).
 """
 
@@ -44,13 +44,15 @@ def test_map_raises_recall_over_lidar_alone():
     assert al["prior_median_m"] >= 20.0  # measured 26.3 m: the case the registration is for
     m0, m1 = lidar["methods"], both["methods"]
     # both sources' corrected windows far below the uncorrected one (29.05 m): measured 8.60 m with the map
-    # (0.30x). LiDAR alone reaches 6.73 m (0.23x; 12.14 m before nlos.weak_sigma_scale, 7.64 m before
-    # nlos.list_column_radius_m): its down-weighted weak rows are the walls it misses, which the map
-    # supplies, so the map's facades do not take that rule
+    # (0.30x). LiDAR alone reaches 8.68 m (0.30x; 12.14 m before nlos.weak_sigma_scale, 7.64 m before
+    # nlos.list_column_radius_m, 6.73 m before nlos.shortfall_weight, which gains on the whole drives of
+    # the tuning and check seeds but loses on these 60 s: rows 8-9 m short shifted by its 20 m mean):
+    # its down-weighted weak rows are the walls it misses, which the map supplies, so the map's facades
+    # do not take that rule
     win = m0["fgo_window_huber"]["h_mean_m"]
     assert m1["fgo_window_huber"]["h_mean_m"] == win  # the uncorrected window sees no facades
     assert m1["fgo_window_nc_reflector_huber"]["h_mean_m"] <= 0.33 * win
-    assert m0["fgo_window_nc_reflector_huber"]["h_mean_m"] <= 0.255 * win
+    assert m0["fgo_window_nc_reflector_huber"]["h_mean_m"] <= 0.33 * win
 
 
 def test_map_that_does_not_reach_the_drive_falls_back_to_lidar_alone(tmp_path, capsys):
