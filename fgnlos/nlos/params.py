@@ -228,21 +228,33 @@ class NlosParams:
         (wls_nc_reflector 15.78 -> 15.87 m, the window 3.60 -> 3.78 m) and canyon1 mixed
         (8.52 -> 8.59 m, window 3.38 -> 3.31 m); not adopted.
     shortfall_weight, shortfall_mean_m, shortfall_sigma_m : the error model of the rows
-        ``wls_nc_reflector`` corrects (:class:`fgnlos.error_models.NlosShortfall`, solved by
-        alternation in every estimator of the correction, :mod:`fgnlos.nlos.shortfall`): a
-        corrected row's residual is its own Gaussian, or with prior weight 0.3 a shortfall
-        N(20 m, (6 m)^2) of the predicted delay behind the real one. Why one-sided: a predicted
-        path that is not the real one is shorter than it. On the simulator's truth (canyon2
-        preset, tuning seeds 11-13) 427 of 1130 single-reflector corrections were 20.7-26.5 m
-        short on average (a ray blocked by an unseen building, a podium given its tower's
-        height; ``list_column_radius_m``) and the 'paper' fallback's rows 10-16 m short, while
-        the right ones were -0.4 m off: hence weight 0.3 (about the short fraction) and mean
-        20 m. The grid (weight 0.2 / 0.3 / 0.5, mean 15-30 m, sigma 4 / 6 / 10 m; tuning seeds
-        11-20, cached perception, street widths 14 / 16 / preset / 28 m, both presets) is a
-        plateau: every point beat no mixture at every width, sigma 6 m was best throughout
-        and (0.3, 20, 6) sits in its middle (canyon2 14 m 0.817 -> 0.734, the worst case of
-        the grid's best points 0.730-0.736). The paper's eq. 7-9 correction (``wls_nc``) keeps
-        plain eq. 12 weights. 0 weight turns it off.
+        ``wls_nc_reflector`` corrects on perceived facades (:class:`fgnlos.error_models.NlosShortfall`,
+        taken by alternation in every estimator of the correction, :mod:`fgnlos.nlos.shortfall`):
+        a corrected row's residual is its own Gaussian, or with prior weight 0.3 a shortfall of
+        the predicted delay behind the real one, N(20 m, sigma_row^2 + (6 m)^2) and positive only.
+        Why one-sided: a predicted path that is not the real one is shorter than it. On the
+        simulator's truth (canyon2 preset, tuning seeds 11-13) 427 of 1130 single-reflector
+        corrections were 20.7-26.5 m short on average (a ray blocked by an unseen building, a
+        podium given its tower's height; ``list_column_radius_m``) and the 'paper' fallback's
+        rows 10-16 m short, while the right ones were -0.4 m off: hence weight 0.3 (about the
+        short fraction) and mean 20 m. A grid (weight 0.2 / 0.3 / 0.5, mean 15-30 m, sigma 4 /
+        6 / 10 m; tuning seeds 11-20 on cached perception, street widths 14 / 16 / preset /
+        28 m, both presets, wls_nc_reflector) is a plateau: every point beat no mixture at every
+        width, sigma 6 m was best throughout, and (0.3, 20, 6) sits in its middle (canyon2 at
+        14 m 0.817 -> 0.734). Exact geometry (``lidar.source: truth``, a building map: facades
+        without perception's sigmas) keeps plain weights: there the corrections are right and
+        the WLS's residuals are not, so the mixture shifted right rows (tuning seeds 11-12,
+        true facades: canyon2 0.616 -> 0.828). The paper's eq. 7-9 correction (``wls_nc``) keeps
+        plain eq. 12 weights. 0 weight turns it off. As run (``python -m fgnlos.map_study
+        --lidar --sources lidar``, off -> on; off is the figure of ``list_column_radius_m``),
+        wls_nc_reflector / wls, tuning seeds 14-20: canyon2 0.734 -> 0.626 (presets), 0.816 ->
+        0.702 (14 m); canyon1 0.580 -> 0.545, 0.751 -> 0.677; fgo_window_nc_reflector_huber /
+        fgo_window_huber canyon2 0.411 -> 0.363, 0.564 -> 0.471 (14 m); canyon1 0.463 -> 0.456, 0.541 -> 0.506.
+        On the check seeds 1-5, measured once: wls_nc_reflector / wls canyon2 0.727 -> 0.647
+        (presets; worst seed 0.70), 0.793 -> 0.651 (16 m); canyon1 0.559 -> 0.507, 0.741 ->
+        0.681; the window canyon2 0.575 -> 0.480, 0.603 -> 0.527; canyon1 0.448 -> 0.460 (a
+        little worse), 0.540 -> 0.499. A 60 s drive can lose (canyon1 seed 1: the window 6.73
+        -> 8.68 m, rows 8-9 m short shifted by the 20 m mean; ``tests/nlos/test_lidar_map_sim.py``).
     theta_min_deg : floor of the per-end theta [deg]: the angular error of the
         wall's azimuth that no distance shrinks (plane fit ~0.3 deg on a 10 m
         wall, the heading's error, the facade map's dead reckoning).
