@@ -255,6 +255,8 @@ class NlosParams:
         0.681; the window canyon2 0.575 -> 0.480, 0.603 -> 0.527; canyon1 0.448 -> 0.460 (a
         little worse), 0.540 -> 0.499. A 60 s drive can lose (canyon1 seed 1: the window 6.73
         -> 8.68 m, rows 8-9 m short shifted by the 20 m mean; ``tests/nlos/test_lidar_map_sim.py``).
+        Cost: 2-4 solves instead of one (``benchmarks/bench_shortfall.py``, canyon2 seed 1, 60 s:
+        wls_nc_reflector 2.0x, the window 4.0x its plain solve, medians of 5).
     theta_min_deg : floor of the per-end theta [deg]: the angular error of the
         wall's azimuth that no distance shrinks (plane fit ~0.3 deg on a 10 m
         wall, the heading's error, the facade map's dead reckoning).
