@@ -17,7 +17,7 @@ Starting from the all-Gaussian solution matters: at the uncorrected WLS fix
 (15-20 m off in the canyons) the residuals do not tell the components apart,
 and choosing there (as GTSAM's max-mixture factors would at the first
 linearisation) made the snapshot graph worse than no mixture on canyon2 seed 1
-(8.31 -> 10.69 m, 30 s) where the alternation made it better (8.31 -> 8.00 m).
+(8.31 -> 10.69 m, 30 s) where the alternation made it better (8.31 -> 8.23 m).
 The estimator is a plain function ``solve(table) -> Solution``, so the WLS,
 the snapshot graph and the smoothers take the mixture alike, with their own
 factors and kernels unchanged.
